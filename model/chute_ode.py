@@ -1,0 +1,64 @@
+"""Chute motion integrated numerically, with Coriolis side-wall friction (SPEC 11 ``coriolis``).
+
+In the frame of the chute, rotating at ``Omega`` about the furnace axis, a particle sliding at
+speed ``v`` down a chute inclined at ``alpha`` from the vertical moves radially at
+``v sin(alpha)``. The Coriolis acceleration ``2 Omega v sin(alpha)`` presses it against the
+chute's side wall, and the friction there adds ``-2 mu Omega v sin(alpha)`` along the chute:
+
+    v dv/ds = g (cos(alpha) - mu sin(alpha)) + Omega^2 s f(alpha) - 2 mu Omega v sin(alpha)
+
+where ``f`` is the rotation factor of Eq. 2. Without the last term this integrates to Eq. 2
+exactly, which is how the integrator is checked. With ``w = v^2`` and ``s = sigma l_beta``
+every stream is integrated over ``sigma`` in [0, 1] in one system.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+CHECKPOINTS = 33
+"""Points along the chute where a stall (``w <= 0``) is looked for."""
+
+
+def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_length,
+                      rotation_speed, gravity, rotation_term, rtol=1e-8):
+    """``v^2`` at the chute tip [m^2/s^2] with Coriolis side-wall friction, and a stall flag.
+
+    Parameters
+    ----------
+    speed_after_impact : ndarray [m/s]
+    chute_angle : ndarray [rad]
+    friction : ndarray [-]
+    effective_length : ndarray [m]
+        Zero where the stream misses the chute.
+    rotation_speed : float [rad/s]
+    gravity : float [m/s^2]
+    rotation_term : callable
+        ``f(sin(alpha), cos(alpha), mu)`` of Eq. 2.
+    rtol : float [-]
+        Relative tolerance of the Runge-Kutta integration (``atol`` is ``rtol * 1e-3 m^2/s^2``).
+
+    Returns
+    -------
+    w_tip : ndarray [m^2/s^2]
+    stalled : ndarray of bool
+        Where ``w`` reaches zero on the chute: the stream stops there.
+    """
+    shape = np.shape(chute_angle)
+    alpha, v1, mu, l_beta = (np.ravel(np.broadcast_to(x, shape)).astype(float)
+                             for x in (chute_angle, speed_after_impact, friction, effective_length))
+    sin_a, cos_a = np.sin(alpha), np.cos(alpha)
+    slide = 2.0 * gravity * (cos_a - mu * sin_a)
+    spin = 2.0 * rotation_speed**2 * rotation_term(sin_a, cos_a, mu)
+    side = 4.0 * mu * rotation_speed * sin_a
+
+    def rhs(sigma, w):
+        rate = l_beta * (slide + spin * sigma * l_beta - side * np.sqrt(np.maximum(w, 0.0)))
+        return np.where((w <= 0.0) & (rate < 0.0), 0.0, rate)
+
+    solution = solve_ivp(rhs, (0.0, 1.0), np.square(v1), method="RK45", rtol=rtol,
+                         atol=rtol * 1e-3, t_eval=np.linspace(0.0, 1.0, CHECKPOINTS))
+    w = solution.y
+    stalled = (w <= 0.0).any(axis=1) & (l_beta > 0)
+    return w[:, -1].reshape(shape), stalled.reshape(shape)

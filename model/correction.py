@@ -1,0 +1,324 @@
+"""Chute-angle correction for a fluctuating stock line (paper Sect. 3.4, Eq. 12, Fig. 11; SPEC 5).
+
+For each gear: ``L`` is the falling point at the reference stock line with the nominal angle, the
+target is ``L' = L + H_d/tan(beta_s)`` with ``H_d = h - h_ref`` (Eq. 12), and the corrected angle
+is the one whose falling point at the measured stock line ``h`` is ``L'``.
+
+The falling point is not monotonic in the angle: it peaks (near 57-58 deg by default) and falls
+after that, so the paper's single solution in 0-90 deg does not exist in general. The search keeps
+to the rising branch: a grid of angles brackets it, and a bracketing solver refines the root.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .effects import Effects
+from .errors import InvalidInput, choose
+from .furnace import Furnace
+from .landing import FlatStockLine, Launch
+from .trajectory import OK, STATUS_NAMES, Stream, Trajectories, free_falling_point, solve_trajectories
+
+GEAR_STATUS_NAMES = STATUS_NAMES + ("unreachable", "nominal_past_peak")
+"""Gear statuses: the trajectory statuses, plus
+
+- ``unreachable``: no angle on the rising branch lands on the target; the corrected angle is the
+  nearest feasible one (the lowest angle that meets the chute, or the falling point's peak);
+- ``nominal_past_peak``: the nominal angle lies past the peak at the reference stock line; the
+  corrected angle is the rising-branch angle with the same falling point.
+"""
+UNREACHABLE, NOMINAL_PAST_PEAK = len(STATUS_NAMES), len(STATUS_NAMES) + 1
+
+
+@dataclass(frozen=True)
+class RootSearch:
+    """Settings of the rising-branch root search.
+
+    Parameters
+    ----------
+    method : {"illinois", "bisection"}
+        ``bisection`` is the paper's dichotomy (Fig. 11); ``illinois`` is regula falsi with the
+        Illinois modification, which needs far fewer falling-point evaluations.
+    tolerance : float [rad]
+        Stop when the last step in angle is below this.
+    max_iterations : int
+        The paper's ND.
+    grid_step : float [rad]
+        Spacing of the angle grid that brackets the rising branch.
+    """
+
+    method: str = "illinois"
+    tolerance: float = np.radians(1e-4)
+    max_iterations: int = 60
+    grid_step: float = np.radians(1.0)
+
+    def __post_init__(self):
+        choose(ROOT_METHODS, self.method, "numerics.root_method")
+        if not (np.isfinite(self.tolerance) and self.tolerance > 0):
+            raise InvalidInput("numerics.angle_tolerance", "must be positive")
+        if not (isinstance(self.max_iterations, int) and 1 <= self.max_iterations <= 1000):
+            raise InvalidInput("numerics.max_iterations", "must be an integer in [1, 1000]")
+        if not (np.isfinite(self.grid_step) and np.radians(0.01) <= self.grid_step <= np.radians(10)):
+            raise InvalidInput("numerics.angle_grid_step", "must lie in [0.01, 10] deg")
+
+
+@dataclass(frozen=True)
+class Corrections:
+    """Corrected chute angles, one entry per gear.
+
+    Attributes
+    ----------
+    nominal_angle : ndarray [rad]
+    corrected_angle : ndarray [rad]
+        NaN where the stream cannot reach the burden at all (see ``status_code``).
+    reference_falling_point : ndarray [m]
+        ``L`` at the reference stock line and the nominal angle.
+    target_falling_point : ndarray [m]
+        ``L'`` of Eq. 12.
+    status_code : ndarray of int
+        Index into :data:`GEAR_STATUS_NAMES`.
+    residual : ndarray [m]
+        ``|L(alpha') - L'|`` reached by the search (0 where it did not run).
+    reference : Trajectories
+        At the nominal angles and the reference stock line.
+    corrected : Trajectories
+        At the corrected angles (the nominal one where there is none) and the measured stock line.
+    iterations : int
+        Solver iterations used (the largest over the gears).
+    converged : bool
+        Every gear's search met the tolerance within ``max_iterations``.
+    search : RootSearch
+    """
+
+    nominal_angle: np.ndarray
+    corrected_angle: np.ndarray
+    reference_falling_point: np.ndarray
+    target_falling_point: np.ndarray
+    status_code: np.ndarray
+    residual: np.ndarray
+    reference: Trajectories
+    corrected: Trajectories
+    iterations: int
+    converged: bool
+    search: RootSearch
+
+    @property
+    def status(self) -> list[str]:
+        return [GEAR_STATUS_NAMES[c] for c in self.status_code]
+
+
+def target_falling_point(reference_falling_point, stock_line, reference_stock_line, stack_angle):
+    """``L' = L + H_d/tan(beta_s)`` with ``H_d = h - h_ref`` (Eq. 12) [m].
+
+    Parameters
+    ----------
+    reference_falling_point : float or ndarray [m]
+    stock_line, reference_stock_line : float [m]
+    stack_angle : float [rad]
+    """
+    return reference_falling_point + (stock_line - reference_stock_line) / np.tan(stack_angle)
+
+
+def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: float,
+                   reference_stock_line: float, effects: Effects = Effects(),
+                   search: RootSearch | None = None, ode_rtol: float = 1e-8) -> Corrections:
+    """Correct each gear's chute angle for a measured stock line (Sect. 3.4).
+
+    Parameters
+    ----------
+    furnace : Furnace
+    stream : Stream
+        One entry per gear.
+    nominal_angle : ndarray [rad]
+        The gears' angles in the charging matrix, set for the reference stock line.
+    stock_line : float [m]
+        The measured stock line ``h``.
+    reference_stock_line : float [m]
+        The specified stock line ``h_ref`` (1.4 m in the paper).
+    effects : Effects
+        The falling points are taken on a flat stock line whatever ``effects.landing`` says:
+        Eq. 12 is defined on flat stock lines.
+    search : RootSearch, optional
+        The defaults of :class:`RootSearch` when omitted.
+    ode_rtol : float [-]
+
+    Notes
+    -----
+    A stock line above the reference gives ``H_d < 0``; the same formula applies.
+    """
+    for name, value in (("stock_line", stock_line), ("reference_stock_line", reference_stock_line)):
+        check_stock_line(furnace, value, name)
+    search = search or RootSearch()
+    nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
+    stream = stream.broadcast(nominal.size)
+
+    def falling_point(angle, depth):
+        return free_falling_point(furnace, stream, angle, depth, effects, ode_rtol)
+
+    step = np.radians(0.01)
+    probe = falling_point(np.stack([nominal, np.minimum(nominal + step, np.pi / 2)]), reference_stock_line)
+    reference, past_peak = probe[0], probe[1] < probe[0]
+    target = target_falling_point(reference, stock_line, reference_stock_line, furnace.stack_angle)
+
+    grid = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, search.grid_step)
+    on_grid = free_falling_point(furnace, stream.expanded(), grid, stock_line, effects, ode_rtol)
+    branch = _rising_branch(grid, on_grid, lambda a: falling_point(a, stock_line))
+    angle, residual, iterations, converged = _solve(branch, target, search,
+                                                    lambda a: falling_point(a, stock_line))
+
+    has_reference = np.isfinite(reference)
+    angle = np.where(has_reference & np.isfinite(angle), angle, nominal)
+    both = solve_trajectories(furnace, stream.tile(2), np.concatenate([nominal, angle]),
+                              FlatStockLine(np.repeat([reference_stock_line, stock_line], nominal.size)),
+                              Effects(**{**vars(effects), "landing": "stock_line"}), ode_rtol)
+    ref_traj, new_traj = _split(both, nominal.size)
+    status = np.select(
+        [ref_traj.status_code != OK, new_traj.status_code != OK, branch.unreachable(target), past_peak],
+        [ref_traj.status_code, new_traj.status_code, UNREACHABLE, NOMINAL_PAST_PEAK],
+        OK,
+    )
+    reachable = np.isin(new_traj.status_code, (OK,)) & (ref_traj.status_code == OK)
+    return Corrections(
+        nominal_angle=nominal,
+        corrected_angle=np.where(reachable, angle, np.nan),
+        reference_falling_point=ref_traj.free_falling_point,
+        target_falling_point=np.where(has_reference, target, np.nan),
+        status_code=status,
+        residual=np.where(reachable, residual, np.nan),
+        reference=ref_traj,
+        corrected=new_traj,
+        iterations=iterations,
+        converged=converged,
+        search=search,
+    )
+
+
+def check_stock_line(furnace: Furnace, depth: float, name: str = "stock_line"):
+    """Refuse a stock line outside (suspension point, bottom of the stack] [m]."""
+    top, bottom = furnace.chute.suspension_depth, furnace.bottom_depth
+    if not (np.isfinite(depth) and top < depth <= bottom):
+        raise InvalidInput(name, f"must lie in ({top:g}, {bottom:g}] m: between the chute's "
+                                 "suspension point and the bottom of the stack")
+
+
+@dataclass(frozen=True)
+class _Branch:
+    """The rising branch of ``L(alpha)`` per gear: from ``low`` to its peak at ``peak``."""
+
+    grid: np.ndarray
+    values: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    peak: np.ndarray
+    peak_value: np.ndarray
+
+    def unreachable(self, target):
+        low = np.take_along_axis(self.values, self.start[:, None], 1)[:, 0]
+        return ~((target >= low) & (target <= self.peak_value))
+
+
+def _rising_branch(grid, values, falling_point) -> _Branch:
+    """First run of finite, strictly rising values on each row, and its refined peak."""
+    n = grid.size
+    finite = np.isfinite(values)
+    start = np.argmax(finite, axis=1)
+    with np.errstate(invalid="ignore"):
+        rises = np.diff(values, axis=1) > 0
+    index = np.arange(n - 1)[None, :]
+    stops = ~rises & (index >= start[:, None])
+    end = np.where(stops.any(axis=1), np.argmax(stops, axis=1), n - 1)
+    rows = np.arange(values.shape[0])
+    peak, peak_value = grid[end], values[rows, end]
+    interior = (end > 0) & (end < n - 1)
+    if interior.any():
+        # Parabola through the three grid points around the last rising one, then checked.
+        e = end[interior]
+        y0, y1, y2 = values[interior, e - 1], values[interior, e], values[interior, e + 1]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            shift = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
+        shift = np.where(np.isfinite(shift), np.clip(shift, 0.0, 1.0), 0.0)
+        candidate = grid[e] + shift * (grid[1] - grid[0])
+        full = np.full(values.shape[0], np.nan)
+        full[interior] = candidate
+        value = falling_point(np.where(interior, full, peak))
+        better = interior & (value > peak_value)
+        peak = np.where(better, full, peak)
+        peak_value = np.where(better, value, peak_value)
+    return _Branch(grid, values, start, end, peak, peak_value)
+
+
+def _solve(branch: _Branch, target, search: RootSearch, falling_point):
+    """Bracket each reachable target on the grid, then refine it with the chosen method.
+
+    Returns the angles [rad], the residuals ``|L - L'|`` [m], the iterations used and whether
+    every search converged. Unreachable targets get the nearest feasible angle.
+    """
+    values, grid = branch.values, branch.grid
+    rows = np.arange(values.shape[0])
+    index = np.arange(grid.size)[None, :]
+    in_branch = (index >= branch.start[:, None]) & (index <= branch.end[:, None])
+    with np.errstate(invalid="ignore"):
+        above = in_branch & (values >= target[:, None])
+    reachable = ~branch.unreachable(target)
+    on_grid = above.any(axis=1)
+    hi_index = np.where(on_grid, np.argmax(above, axis=1), branch.end)
+    lo_index = np.maximum(hi_index - 1, branch.start)
+    lo = np.where(on_grid, grid[lo_index], grid[branch.end])
+    hi = np.where(on_grid, grid[hi_index], branch.peak)
+    f_lo = np.where(on_grid, values[rows, lo_index], values[rows, branch.end]) - target
+    f_hi = np.where(on_grid, values[rows, hi_index], branch.peak_value) - target
+
+    step = choose(ROOT_METHODS, search.method, "numerics.root_method")
+    angle, f_angle = hi, f_hi
+    active = reachable & (f_lo < 0) & (f_hi > 0)
+    last_side = np.zeros(rows.size)
+    iterations = 0
+    while active.any() and iterations < search.max_iterations:
+        iterations += 1
+        trial = np.where(active, step(lo, hi, f_lo, f_hi), angle)
+        f_trial = falling_point(trial) - target
+        left = active & (f_trial < 0)
+        right = active & (f_trial >= 0)
+        # Illinois: when the same end is replaced twice running, halve the value at the other.
+        f_hi = np.where(left & (last_side < 0), 0.5 * f_hi, f_hi)
+        f_lo = np.where(right & (last_side > 0), 0.5 * f_lo, f_lo)
+        lo, f_lo = np.where(left, trial, lo), np.where(left, f_trial, f_lo)
+        hi, f_hi = np.where(right, trial, hi), np.where(right, f_trial, f_hi)
+        last_side = np.where(left, -1.0, np.where(right, 1.0, last_side))
+        moved = np.abs(trial - angle)
+        angle, f_angle = np.where(active, trial, angle), np.where(active, f_trial, f_angle)
+        active = active & (moved >= search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
+
+    first = np.take_along_axis(values, branch.start[:, None], 1)[:, 0]
+    nearest = np.where(target < first, grid[branch.start], branch.peak)
+    angle = np.where(reachable, angle, nearest)
+    residual = np.where(reachable, np.abs(f_angle), 0.0)
+    return angle, residual, iterations, not active.any()
+
+
+def _illinois(lo, hi, f_lo, f_hi):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        trial = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+    return np.where(np.isfinite(trial) & (trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
+
+
+def _bisection(lo, hi, f_lo, f_hi):
+    return 0.5 * (lo + hi)
+
+
+ROOT_METHODS = {"illinois": _illinois, "bisection": _bisection}
+"""Bracketing step rules: each maps a bracket ``[lo, hi]`` and its end values to a trial angle."""
+
+
+def _split(t: Trajectories, n: int) -> tuple[Trajectories, Trajectories]:
+    """The first ``n`` entries of ``t`` and the rest."""
+
+    def part(sl):
+        def cut(x):
+            return Launch(*(v[sl] for v in vars(x).values())) if isinstance(x, Launch) else x[sl]
+
+        return Trajectories(**{k: cut(x) for k, x in vars(t).items()})
+
+    return part(slice(0, n)), part(slice(n, None))

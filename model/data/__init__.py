@@ -1,0 +1,1 @@
+"""Furnace files shipped with the model."""

@@ -1,0 +1,199 @@
+"""Furnace and chute geometry (SPEC 1-2).
+
+Coordinates: ``z`` is the depth below the zero stock line [m], positive downwards; ``r`` is the
+distance from the furnace axis [m]. The model is axisymmetric. Angles are in radians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InvalidInput
+
+
+@dataclass(frozen=True)
+class Chute:
+    """The rotating chute of a bell-less top.
+
+    Parameters
+    ----------
+    length : float [m]
+        ``l``, the chute length from the suspension point P.
+    offset : float [m]
+        ``e``, the distance from the chute's axis line to its working surface.
+    tip_clearance : float [m]
+        ``h2``, how far a vertical chute's tip hangs above the zero stock line.
+    valve_height : float [m]
+        ``H0``, the height of the throttle valve above P.
+    rotation_speed : float [rad/s]
+        ``Omega = 2 pi n``, the chute's angular speed about the furnace axis.
+    """
+
+    length: float = 2.6
+    offset: float = 0.8
+    tip_clearance: float = 0.25
+    valve_height: float = 4.15
+    rotation_speed: float = 2 * np.pi * 8 / 60
+
+    def __post_init__(self):
+        for name in ("length", "valve_height"):
+            _require_positive(f"chute.{name}", getattr(self, name))
+        for name in ("offset", "tip_clearance", "rotation_speed"):
+            _require_non_negative(f"chute.{name}", getattr(self, name))
+
+    @property
+    def suspension_depth(self) -> float:
+        """``z_P = -(l + h2)`` [m], the depth of the suspension point (negative: above zero)."""
+        return -(self.length + self.tip_clearance)
+
+    @property
+    def contact_angle(self) -> float:
+        """``atan(e/l)`` [rad]: below this chute angle the stream misses the chute (SPEC 2)."""
+        return float(np.arctan2(self.offset, self.length))
+
+
+@dataclass(frozen=True)
+class Feeder:
+    """The throttle valve and feeding pipe above the chute.
+
+    Parameters
+    ----------
+    throttle_opening : float [rad]
+        ``gamma``, the opening of the throttle valve.
+    pipe_diameter : float [m]
+        ``d``, the diameter of the feeding pipe.
+    """
+
+    throttle_opening: float = np.radians(45.0)
+    pipe_diameter: float = 0.6
+
+    def __post_init__(self):
+        _require_non_negative("feeder.throttle_opening", self.throttle_opening)
+        _require_positive("feeder.pipe_diameter", self.pipe_diameter)
+
+
+@dataclass(frozen=True)
+class Furnace:
+    """The furnace top: throat, upper stack, chute and feeder.
+
+    Parameters
+    ----------
+    throat_radius : float [m]
+        ``R = D0/2``.
+    throat_height : float [m]
+        ``H_h``, the depth at which the cylindrical throat ends and the stack widens.
+    stack_angle : float [rad]
+        ``beta_s``, the stack wall angle from the horizontal.
+    stack_height : float [m]
+        ``H_s``, the stack height below the throat.
+    stock_rod_radius : float [m]
+        The radius at which the stock rod reads the stock line (SPEC 7).
+    gravity : float [m/s^2]
+    """
+
+    throat_radius: float = 3.0
+    throat_height: float = 1.4
+    stack_angle: float = np.radians(83.0)
+    stack_height: float = 12.6
+    stock_rod_radius: float = 2.7
+    gravity: float = 9.81
+    chute: Chute = field(default_factory=Chute)
+    feeder: Feeder = field(default_factory=Feeder)
+
+    def __post_init__(self):
+        for name in ("throat_radius", "stack_height", "gravity"):
+            _require_positive(name, getattr(self, name))
+        _require_non_negative("throat_height", self.throat_height)
+        if not 0 < self.stack_angle <= np.pi / 2:
+            raise InvalidInput("stack_angle", "must lie in (0, 90] deg from the horizontal")
+        if not 0 <= self.stock_rod_radius < self.throat_radius:
+            raise InvalidInput("stock_rod_radius", "must lie in [0, R) inside the throat")
+        if self.chute.length >= self.throat_radius:
+            raise InvalidInput("chute.length", "must be shorter than the throat radius")
+
+    @property
+    def bottom_depth(self) -> float:
+        """``H_h + H_s`` [m], the deepest point the model describes."""
+        return self.throat_height + self.stack_height
+
+    @property
+    def wall_slope(self) -> float:
+        """``dr_w/dz = 1/tan(beta_s)`` [-] of the stack wall."""
+        return 1.0 / np.tan(self.stack_angle)
+
+    def wall_radius(self, depth):
+        """Wall radius ``r_w(z)`` [m] at ``depth`` [m] (SPEC 1).
+
+        ``R`` down to the throat height (and above the zero stock line), then
+        ``R + (z - H_h)/tan(beta_s)``.
+        """
+        below_throat = np.maximum(np.asarray(depth, dtype=float) - self.throat_height, 0.0)
+        return self.throat_radius + below_throat * self.wall_slope
+
+    def depth_of_wall_radius(self, radius):
+        """Inverse of :meth:`wall_radius` for radii beyond the throat [m]."""
+        beyond = np.maximum(np.asarray(radius, dtype=float) - self.throat_radius, 0.0)
+        return self.throat_height + beyond / self.wall_slope
+
+    def volume_above(self, depth):
+        """Furnace volume ``W(z)`` [m^3] between the zero stock line and ``depth``.
+
+        The volume coordinate of the descending model (SPEC 7). Above the zero stock line it
+        continues the throat cylinder, so it is negative there.
+        """
+        z = np.asarray(depth, dtype=float)
+        R, Hh, c = self.throat_radius, self.throat_height, self.wall_slope
+        throat = np.pi * R**2 * np.minimum(z, Hh)
+        below = np.maximum(z - Hh, 0.0)
+        stack = np.pi * (R**2 * below + R * c * below**2 + c**2 * below**3 / 3.0)
+        return throat + stack
+
+    def depth_of_volume(self, volume):
+        """Inverse of :meth:`volume_above`: the depth [m] with ``W(z) = volume``."""
+        W = np.asarray(volume, dtype=float)
+        R, Hh, c = self.throat_radius, self.throat_height, self.wall_slope
+        W_throat = np.pi * R**2 * Hh
+        in_throat = W / (np.pi * R**2)
+        # Below the throat W - W_throat = pi/(3c) ((R + c x)^3 - R^3), solved for x exactly.
+        excess = np.maximum(W - W_throat, 0.0)
+        radius = np.cbrt(R**3 + 3.0 * c * excess / np.pi)
+        in_stack = Hh + (radius - R) / c
+        return np.where(W <= W_throat, in_throat, in_stack)
+
+
+def effective_length(chute: Chute, chute_angle):
+    """Effective chute length ``l_beta = l - e/tan(alpha)`` [m] (SPEC 2).
+
+    Parameters
+    ----------
+    chute : Chute
+    chute_angle : float or ndarray [rad]
+        ``alpha``, from the vertical.
+
+    Returns
+    -------
+    float or ndarray [m]
+        Zero or negative below :attr:`Chute.contact_angle`, where the stream misses the chute.
+    """
+    alpha = np.asarray(chute_angle, dtype=float)
+    return chute.length - chute.offset * np.cos(alpha) / np.maximum(np.sin(alpha), 1e-300)
+
+
+def tip_position(chute: Chute, chute_angle):
+    """Radius and depth of the chute tip ``(l_beta sin(alpha), z_P + l cos(alpha) + e sin(alpha))`` [m]."""
+    alpha = np.asarray(chute_angle, dtype=float)
+    radius = np.maximum(effective_length(chute, alpha), 0.0) * np.sin(alpha)
+    depth = chute.suspension_depth + chute.length * np.cos(alpha) + chute.offset * np.sin(alpha)
+    return radius, depth
+
+
+def _require_positive(name: str, value: float):
+    if not (np.isfinite(value) and value > 0):
+        raise InvalidInput(name, f"must be a positive finite number, got {value!r}")
+
+
+def _require_non_negative(name: str, value: float):
+    if not (np.isfinite(value) and value >= 0):
+        raise InvalidInput(name, f"must be a finite number >= 0, got {value!r}")

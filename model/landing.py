@@ -1,0 +1,168 @@
+"""Free flight from the chute tip and where it ends (Eq. 3; SPEC 4).
+
+The paper lands the stream on a flat stock line. The ``surface`` landing goes beyond the paper
+and finds the first crossing of the trajectory with the current burden surface. Either way the
+stream may meet the furnace wall first; it then runs down the wall and lands there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .furnace import Furnace
+
+FLIGHT_SAMPLES = 48
+"""Samples along a flight used to bracket a crossing before it is refined by bisection."""
+BISECTION_STEPS = 40
+"""Bisection steps on a bracket of the flight time: refines it by a factor ``2**-40``."""
+
+
+@dataclass(frozen=True)
+class Launch:
+    """Position [m] and velocity [m/s] of the stream as it leaves the chute, per stream."""
+
+    radius: np.ndarray
+    depth: np.ndarray
+    radial_speed: np.ndarray
+    tangential_speed: np.ndarray
+    vertical_speed: np.ndarray
+
+    def expanded(self) -> Launch:
+        """The same launch with a trailing axis, to evaluate many times per stream."""
+        return Launch(*(np.asarray(v)[..., None] for v in vars(self).values()))
+
+    def position(self, time, gravity=9.81):
+        """Radius and depth [m] after ``time`` [s] of free flight (Eq. 3).
+
+        ``r = sqrt((r_tip + v2 sin(alpha) t)^2 + (Omega r_tip t)^2)``,
+        ``z = z_tip + v2 cos(alpha) t + g t^2/2``.
+        """
+        radius = np.hypot(self.radius + self.radial_speed * time, self.tangential_speed * time)
+        depth = self.depth + self.vertical_speed * time + 0.5 * gravity * np.square(time)
+        return radius, depth
+
+    def time_to_depth(self, depth, gravity=9.81):
+        """Flight time [s] to ``depth`` [m]: the root of ``Y = v_z t + g t^2/2`` (Eq. 3).
+
+        Written as ``2Y/(v_z + sqrt(v_z^2 + 2 g Y))``, which keeps its precision for small drops.
+        Zero where ``depth`` is at or above the launch.
+        """
+        drop = np.maximum(depth - self.depth, 0.0)
+        root = np.sqrt(np.square(self.vertical_speed) + 2.0 * gravity * drop)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(drop > 0, 2.0 * drop / (self.vertical_speed + root), 0.0)
+
+
+@dataclass(frozen=True)
+class FlatStockLine:
+    """A flat burden surface at ``depth`` [m] (the paper's landing)."""
+
+    depth: float
+
+    def depth_at(self, radius):
+        return np.broadcast_to(np.float64(self.depth), np.shape(radius))
+
+
+@dataclass(frozen=True)
+class BurdenSurface:
+    """A burden surface given on a radial grid: ``depth`` [m] at ``radius`` [m], ``radius`` rising."""
+
+    radius: np.ndarray
+    depth: np.ndarray
+
+    def depth_at(self, radius):
+        return np.interp(radius, self.radius, self.depth)
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """Where each flight ends. See :class:`model.trajectory.Trajectories` for the fields."""
+
+    time: np.ndarray
+    radius: np.ndarray
+    free_radius: np.ndarray
+    depth: np.ndarray
+    wall_collision: np.ndarray
+    collision_depth: np.ndarray
+
+
+def land(furnace: Furnace, launch: Launch, landing) -> Arrival:
+    """Follow each flight to the landing surface or the wall, whichever it meets first."""
+    g = furnace.gravity
+    t_free = _free_landing_time(launch, landing, g)
+    r_free, z_free = launch.position(t_free, g)
+    t_wall, hits_wall = _wall_time(furnace, launch, t_free, r_free)
+    hits_wall = hits_wall & (t_wall < t_free)
+    wall_depth = launch.position(t_wall, g)[1]
+    end_depth = np.where(hits_wall, _depth_at_wall(landing, wall_depth), z_free)
+    return Arrival(
+        time=np.where(hits_wall, t_wall, t_free),
+        radius=np.where(hits_wall, furnace.wall_radius(end_depth), r_free),
+        free_radius=r_free,
+        depth=end_depth,
+        wall_collision=hits_wall,
+        collision_depth=np.where(hits_wall, wall_depth, np.nan),
+    )
+
+
+def _free_landing_time(launch: Launch, landing, gravity):
+    if isinstance(landing, FlatStockLine):
+        return launch.time_to_depth(landing.depth, gravity)
+    t_hi = launch.time_to_depth(np.max(landing.depth), gravity) * (1 + 1e-9) + 1e-12
+
+    def below_surface(t):
+        r, z = (launch.expanded() if np.ndim(t) > np.ndim(launch.radius) else launch).position(t, gravity)
+        return z - landing.depth_at(r)
+
+    t_cross, found = first_crossing(below_surface, t_hi)
+    return np.where(found, t_cross, t_hi)
+
+
+def _wall_time(furnace: Furnace, launch: Launch, t_free, r_free):
+    """First time the flight reaches the wall before ``t_free``; flights that end inside the
+    throat radius cannot have reached it, since the wall is nowhere narrower than the throat."""
+    maybe = np.asarray(r_free >= furnace.throat_radius)
+    if not maybe.any():
+        return np.zeros_like(np.asarray(t_free, dtype=float)), maybe
+
+    def beyond_wall(t):
+        r, z = (launch.expanded() if np.ndim(t) > np.ndim(launch.radius) else launch).position(t, furnace.gravity)
+        return r - furnace.wall_radius(z)
+
+    return first_crossing(beyond_wall, np.where(maybe, t_free, 0.0))
+
+
+def _depth_at_wall(landing, wall_depth):
+    if isinstance(landing, FlatStockLine):
+        return np.broadcast_to(np.float64(landing.depth), np.shape(wall_depth))
+    return np.maximum(landing.depth[-1], wall_depth)
+
+
+def first_crossing(gap, t_hi, samples=FLIGHT_SAMPLES, steps=BISECTION_STEPS):
+    """First ``t`` in ``(0, t_hi]`` where ``gap(t)`` turns non-negative, per flight.
+
+    ``gap`` takes times shaped like ``t_hi`` or with one more trailing axis. The flight is
+    sampled at ``samples`` points, and the first bracketing interval is bisected ``steps`` times.
+
+    Returns
+    -------
+    time : ndarray [s]
+        The upper end of the final bracket (where ``gap >= 0``); ``t_hi`` where none is found.
+    found : ndarray of bool
+    """
+    t_hi = np.asarray(t_hi, dtype=float)
+    grid = t_hi[..., None] * np.linspace(0.0, 1.0, samples)
+    inside = gap(grid) >= 0
+    found = inside.any(axis=-1)
+    first = np.argmax(inside, axis=-1)
+    lo = np.take_along_axis(grid, np.maximum(first - 1, 0)[..., None], -1)[..., 0]
+    hi = np.take_along_axis(grid, first[..., None], -1)[..., 0]
+    lo = np.where(first == 0, hi, lo)
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        ahead = gap(mid) >= 0
+        hi = np.where(ahead, mid, hi)
+        lo = np.where(ahead, lo, mid)
+    return np.where(found, hi, t_hi), found

@@ -1,0 +1,417 @@
+"""Scenes: which effects a computation includes and which outputs it needs (SPEC 11).
+
+:class:`BurdenChain` plays the part of pvlib's ``ModelChain``: it runs only the stages that the
+scene's outputs need, records which sub-models it used, how long each stage took and the
+tolerances and residuals reached, and returns a typed :class:`ChainResult`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from . import landing as landing_models
+from .charging import ChargingMatrix, Gear, check_gears
+from .correction import GEAR_STATUS_NAMES, RootSearch, check_stock_line, correct_angles
+from .effects import Effects
+from .errors import InvalidInput, UnknownName, choose
+from .furnace_file import FurnaceConfig
+from .trajectory import (ATTENUATION_MODELS, ROTATION_TERMS, STATUS_NAMES, Stream, Trajectories,
+                         solve_trajectories, trajectory_points)
+
+PRESETS = {
+    "original": Effects(initial_velocity=False, attenuation="constant", constant_k=0.8, chute_rotation="paper"),
+    "improved": Effects(),
+}
+"""The paper's two trajectory models (Table 7): without ``v0`` and with ``k = 0.8``, or Eqs. 5-11."""
+
+LANDINGS = {"stock_line": "flat stock line at the measured depth (the paper)",
+            "surface": "first crossing with the current burden surface"}
+
+OUTPUTS = ("angles", "trajectories", "profile", "ratio_profile", "layers")
+STAGES = ("correction", "trajectories", "charge", "ratio", "layers")
+STAGES_FOR_OUTPUT = {
+    "angles": ("correction",),
+    "trajectories": ("correction", "trajectories"),
+    "profile": ("correction", "charge"),
+    "ratio_profile": ("correction", "charge", "ratio"),
+    "layers": ("correction", "charge", "layers"),
+}
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Numerical settings: the knobs that trade accuracy for time.
+
+    Parameters
+    ----------
+    root_method : {"illinois", "bisection"}
+    angle_tolerance : float [rad]
+        Step tolerance of the correction's root search.
+    max_iterations : int
+        Iteration cap of the root search (the paper's ND).
+    angle_grid_step : float [rad]
+        Grid that brackets the falling point's rising branch.
+    ode_rtol : float [-]
+        Relative tolerance of the integrated chute motion (``coriolis`` only).
+    grid_cells : int
+        Radial cells of the burden profile model.
+    volume_tolerance : float [-]
+        Heap volume tolerance ``eps`` of Eq. 4, relative to the ring volume.
+    warmup_charges : int
+        Charges laid before the reported one when no burden state is given, so that the
+        reported charge lies on a surface shaped by the same matrix.
+    min_coke_thickness : float [m]
+        Below this coke thickness the ore/coke ratio is null.
+    """
+
+    root_method: str = "illinois"
+    angle_tolerance: float = np.radians(1e-4)
+    max_iterations: int = 60
+    angle_grid_step: float = np.radians(1.0)
+    ode_rtol: float = 1e-8
+    grid_cells: int = 120
+    volume_tolerance: float = 1e-6
+    warmup_charges: int = 2
+    min_coke_thickness: float = 0.01
+
+    def root_search(self) -> RootSearch:
+        return RootSearch(self.root_method, self.angle_tolerance, self.max_iterations, self.angle_grid_step)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A preset, the effects it overrides, the outputs asked for and the numerics."""
+
+    preset: str = "improved"
+    effects: Effects = field(default_factory=Effects)
+    outputs: tuple[str, ...] = ("angles",)
+    numerics: Numerics = field(default_factory=Numerics)
+
+    @classmethod
+    def build(cls, preset: str = "improved", effects: Mapping | None = None,
+              outputs: Iterable[str] = ("angles",), numerics: Mapping | None = None) -> Scene:
+        """A validated scene; every unknown name raises an error that lists the valid ones."""
+        base = choose(PRESETS, preset, "scene.preset")
+        effects = dict(effects or {})
+        valid_effects = {f.name for f in fields(Effects)}
+        for key in effects:
+            if key not in valid_effects:
+                raise UnknownName("scene.effects", key, valid_effects)
+        chosen = replace(base, **effects)
+        for key, table in (("attenuation", ATTENUATION_MODELS), ("chute_rotation", ROTATION_TERMS),
+                           ("landing", LANDINGS)):
+            choose(table, getattr(chosen, key), f"scene.effects.{key}")
+        for key in ("initial_velocity", "coriolis"):
+            if not isinstance(getattr(chosen, key), bool):
+                raise InvalidInput(f"scene.effects.{key}", "must be true or false")
+        if not 0 < chosen.constant_k <= 1:
+            raise InvalidInput("scene.effects.constant_k", "must lie in (0, 1]")
+        outputs = tuple(dict.fromkeys(outputs))
+        if not outputs:
+            raise InvalidInput("scene.outputs", f"must name at least one of {', '.join(OUTPUTS)}")
+        for name in outputs:
+            choose(STAGES_FOR_OUTPUT, name, "scene.outputs")
+        numerics = dict(numerics or {})
+        valid_numerics = {f.name for f in fields(Numerics)}
+        for key in numerics:
+            if key not in valid_numerics:
+                raise UnknownName("scene.numerics", key, valid_numerics)
+        settings = Numerics(**numerics)
+        settings.root_search()
+        return cls(preset, chosen, outputs, settings)
+
+    @property
+    def stages(self) -> tuple[str, ...]:
+        """The stages the outputs need, in the order they run."""
+        needed = {s for name in self.outputs for s in STAGES_FOR_OUTPUT[name]}
+        return tuple(s for s in STAGES if s in needed)
+
+    def models(self) -> dict[str, object]:
+        """The sub-models this scene uses, by effect."""
+        return {"preset": self.preset, **vars(self.effects)}
+
+
+@dataclass(frozen=True)
+class GearAngle:
+    """The correction of one gear.
+
+    Attributes
+    ----------
+    material : str
+    gear : int
+    rings : int
+    chute_angle : float [rad]
+        Nominal, from the charging matrix.
+    corrected_angle : float [rad]
+        NaN where the stream cannot reach the burden (see ``status``).
+    falling_point : float [m]
+        At the corrected angle and the measured stock line; the wall radius after a collision.
+    reference_falling_point : float [m]
+        ``L``: nominal angle, reference stock line.
+    target_falling_point : float [m]
+        ``L'`` of Eq. 12.
+    wall_collision : bool
+        At the corrected angle and the measured stock line.
+    collision_depth : float [m]
+        NaN without a collision.
+    attenuation_extrapolated : bool
+        ``k`` used outside its fitted 20-45 deg.
+    residual : float [m]
+        ``|L(alpha') - L'|`` reached by the search.
+    status : str
+        One of :data:`model.correction.GEAR_STATUS_NAMES`.
+    """
+
+    material: str
+    gear: int
+    rings: int
+    chute_angle: float
+    corrected_angle: float
+    falling_point: float
+    reference_falling_point: float
+    target_falling_point: float
+    wall_collision: bool
+    collision_depth: float
+    attenuation_extrapolated: bool
+    residual: float
+    status: str
+
+
+@dataclass(frozen=True)
+class TrajectoryPath:
+    """Points of one gear's stream at its corrected angle, from the impact on the chute [m]."""
+
+    material: str
+    gear: int
+    radius: np.ndarray
+    depth: np.ndarray
+
+
+@dataclass(frozen=True)
+class StageRecord:
+    """What one stage ran: its wall time [s], and named tolerances and residuals (with units)."""
+
+    name: str
+    seconds: float
+    tolerances: Mapping[str, float] = field(default_factory=dict)
+    residuals: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """The models a chain used and the stages it ran, in order."""
+
+    models: Mapping[str, object]
+    stages: tuple[StageRecord, ...]
+
+
+@dataclass(frozen=True)
+class ChainResult:
+    """The outputs of one run; an output the scene did not ask for is ``None``.
+
+    Attributes
+    ----------
+    stock_line : float [m]
+    reference_stock_line : float [m]
+    angles : tuple of GearAngle
+        Every gear of the matrix, in charging order.
+    trajectories : tuple of TrajectoryPath or None
+    profile, ratio_profile, layers : or None
+        From the profile model (``model.profile``, ``model.ratio``, ``model.descent``).
+    bed : or None
+        The burden state after the charge, when a charge was laid.
+    diagnostics : Diagnostics
+    """
+
+    stock_line: float
+    reference_stock_line: float
+    angles: tuple[GearAngle, ...]
+    trajectories: tuple[TrajectoryPath, ...] | None
+    profile: object | None
+    ratio_profile: object | None
+    layers: object | None
+    bed: object | None
+    diagnostics: Diagnostics
+
+
+@dataclass(frozen=True)
+class TrajectoryRun:
+    """Trajectories of one material at given angles, with their points and diagnostics."""
+
+    material: str
+    stock_line: float
+    trajectories: Trajectories
+    radius: np.ndarray
+    depth: np.ndarray
+    diagnostics: Diagnostics
+
+
+class BurdenChain:
+    """Runs a scene on a furnace: only the stages that the scene's outputs need.
+
+    Parameters
+    ----------
+    config : FurnaceConfig
+    scene : Scene
+    """
+
+    def __init__(self, config: FurnaceConfig, scene: Scene | None = None):
+        self.config = config
+        self.scene = scene or Scene()
+
+    def trajectories(self, material: str, chute_angle, stock_line: float, surface=None) -> TrajectoryRun:
+        """Trajectories of ``material`` at ``chute_angle`` [rad] down to ``stock_line`` [m].
+
+        ``surface`` (a :class:`model.landing.BurdenSurface`) is used with ``landing: surface``;
+        without it the surface is the flat stock line.
+        """
+        started = time.perf_counter()
+        furnace = self.config.furnace
+        check_stock_line(furnace, stock_line)
+        angles = np.atleast_1d(np.asarray(chute_angle, dtype=float))
+        if angles.size == 0:
+            raise InvalidInput("angles", "must hold at least one angle")
+        stream = Stream.of(self.config.material(material), furnace, self.scene.effects)
+        landing = self._landing(stock_line, surface)
+        result = solve_trajectories(furnace, stream, angles, landing, self.scene.effects,
+                                    self.scene.numerics.ode_rtol)
+        radius, depth = trajectory_points(result, furnace.chute, furnace.gravity)
+        record = StageRecord("trajectories", time.perf_counter() - started, self._flight_tolerances())
+        return TrajectoryRun(material, stock_line, result, radius, depth,
+                             Diagnostics(self.scene.models(), (record,)))
+
+    def run(self, stock_line: float, reference_stock_line: float | None = None,
+            matrix: ChargingMatrix | None = None, batches: Sequence[tuple[str, float]] | None = None,
+            bed=None) -> ChainResult:
+        """Correct the matrix for ``stock_line`` [m] and compute what the outputs need.
+
+        Parameters
+        ----------
+        stock_line : float [m]
+            The measured stock line.
+        reference_stock_line : float [m], optional
+            The furnace file's when omitted.
+        matrix : ChargingMatrix, optional
+            The furnace file's when omitted.
+        batches : sequence of (material, mass [kg]), optional
+            What to charge, in order; the furnace file's batches in the matrix's sequence when
+            omitted. Used by the charge stage only.
+        bed : optional
+            The burden state to charge onto; without it a fresh bed is charged
+            ``numerics.warmup_charges`` times first.
+        """
+        check_stock_line(self.config.furnace, stock_line)
+        reference = self.config.reference_stock_line if reference_stock_line is None else reference_stock_line
+        check_stock_line(self.config.furnace, reference, "reference_stock_line")
+        matrix = matrix or self.config.matrix
+        for material in matrix.gears:
+            self.config.material(material)
+        state = _RunState(stock_line, reference, matrix, batches, bed)
+        records = []
+        for stage in self.scene.stages:
+            started = time.perf_counter()
+            tolerances, residuals = getattr(self, f"_stage_{stage}")(state)
+            records.append(StageRecord(stage, time.perf_counter() - started, tolerances, residuals))
+        return ChainResult(
+            stock_line=stock_line,
+            reference_stock_line=reference,
+            angles=state.angles,
+            trajectories=state.paths,
+            profile=state.profile,
+            ratio_profile=state.ratio,
+            layers=state.layers,
+            bed=state.bed_after,
+            diagnostics=Diagnostics(self.scene.models(), tuple(records)),
+        )
+
+    def _landing(self, stock_line, surface):
+        if self.scene.effects.landing == "surface" and surface is not None:
+            return surface
+        return landing_models.FlatStockLine(stock_line)
+
+    def _flight_tolerances(self) -> dict[str, float]:
+        tolerances = {"flight_bisection_steps": float(landing_models.BISECTION_STEPS)}
+        if self.scene.effects.coriolis:
+            tolerances["ode_rtol"] = self.scene.numerics.ode_rtol
+        return tolerances
+
+    def _stage_correction(self, state: _RunState):
+        rows = state.matrix.rows()
+        materials = [self.config.material(m) for m, _ in rows]
+        stream = Stream.of(materials, self.config.furnace, self.scene.effects)
+        nominal = np.array([g.chute_angle for _, g in rows])
+        search = self.scene.numerics.root_search()
+        result = correct_angles(self.config.furnace, stream, nominal, state.stock_line,
+                                state.reference_stock_line, self.scene.effects, search,
+                                self.scene.numerics.ode_rtol)
+        state.corrections = result
+        state.angles = tuple(_gear_angle(m, g, result, i) for i, (m, g) in enumerate(rows))
+        residual = float(np.nanmax(result.residual)) if np.isfinite(result.residual).any() else 0.0
+        tolerances = {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
+                      "angle_grid_step_rad": search.grid_step, **self._flight_tolerances()}
+        return tolerances, {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
+                            "converged": float(result.converged)}
+
+    def _stage_trajectories(self, state: _RunState):
+        furnace = self.config.furnace
+        radius, depth = trajectory_points(state.corrections.corrected, furnace.chute, furnace.gravity)
+        state.paths = tuple(TrajectoryPath(a.material, a.gear, radius[i], depth[i])
+                            for i, a in enumerate(state.angles))
+        return self._flight_tolerances(), {}
+
+
+@dataclass
+class _RunState:
+    """What the stages of one run hand to each other."""
+
+    stock_line: float
+    reference_stock_line: float
+    matrix: ChargingMatrix
+    batches: Sequence[tuple[str, float]] | None
+    bed: object | None
+    corrections: object | None = None
+    angles: tuple[GearAngle, ...] = ()
+    paths: tuple[TrajectoryPath, ...] | None = None
+    profile: object | None = None
+    ratio: object | None = None
+    layers: object | None = None
+    bed_after: object | None = None
+
+
+def _gear_angle(material: str, gear: Gear, c, i: int) -> GearAngle:
+    new = c.corrected
+    return GearAngle(
+        material=material,
+        gear=gear.number,
+        rings=gear.rings,
+        chute_angle=float(c.nominal_angle[i]),
+        corrected_angle=float(c.corrected_angle[i]),
+        falling_point=float(new.falling_point[i]),
+        reference_falling_point=float(c.reference_falling_point[i]),
+        target_falling_point=float(c.target_falling_point[i]),
+        wall_collision=bool(new.wall_collision[i]),
+        collision_depth=float(new.collision_depth[i]),
+        attenuation_extrapolated=bool(new.attenuation_extrapolated[i]),
+        residual=float(c.residual[i]),
+        status=GEAR_STATUS_NAMES[c.status_code[i]],
+    )
+
+
+def matrix_from_rows(gears: Mapping[str, Sequence[tuple[int, float, int]]],
+                     sequence: Sequence[str] | None = None) -> ChargingMatrix:
+    """A matrix from ``{material: [(gear, angle [rad], rings), ...]}``, in the given order."""
+    table = {m: tuple(Gear(int(n), float(a), r) for n, a, r in rows) for m, rows in gears.items()}
+    for m, rows in table.items():
+        check_gears(rows, f"matrix.{m}")
+    order = tuple(sequence) if sequence else tuple(m for m in ("coke", "ore") if m in table) + tuple(
+        m for m in table if m not in ("coke", "ore"))
+    return ChargingMatrix(table, order)
+
+
+__all__ = ["BurdenChain", "ChainResult", "Diagnostics", "GearAngle", "LANDINGS", "Numerics", "OUTPUTS",
+           "PRESETS", "STAGES", "STATUS_NAMES", "Scene", "StageRecord", "TrajectoryPath", "TrajectoryRun",
+           "matrix_from_rows"]

@@ -1,0 +1,428 @@
+"""Burden trajectory: impact on the chute, sliding, free flight (paper Eqs. 1-3, 5-11; SPEC 2-4).
+
+All functions are vectorised: chute angles and per-stream parameters broadcast together, so one
+call serves every gear of a charging matrix.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import chute_ode
+from .effects import Effects
+from .errors import InvalidInput, choose
+from .furnace import Chute, Furnace, effective_length, tip_position
+from .landing import FlatStockLine, Launch, land
+from .materials import Material, initial_velocity
+
+STATUS_NAMES = ("ok", "no_chute_contact", "tip_buried", "attenuation_nonpositive", "stalled")
+"""Trajectory statuses, indexed by :attr:`Trajectories.status_code`.
+
+- ``ok``: the stream slides down the chute and flies to the landing.
+- ``no_chute_contact``: ``l_beta <= 0`` (below ``atan(e/l)``); the stream falls down the axis.
+- ``tip_buried``: the burden surface is at or above the chute tip; nothing can be charged.
+- ``attenuation_nonpositive``: the attenuation fit gives ``k <= 0`` at this (extrapolated) angle.
+- ``stalled``: the speed on the chute reaches zero (``v^2 <= 0``): the burden stays on the chute.
+"""
+OK, NO_CHUTE_CONTACT, TIP_BURIED, ATTENUATION_NONPOSITIVE, STALLED = range(len(STATUS_NAMES))
+MOVING = (OK, NO_CHUTE_CONTACT)
+
+
+def _dem_linear(material: Material, effects: Effects):
+    fit = material.attenuation
+    return fit.intercept, fit.per_degree * 180.0 / np.pi, fit.fit_range
+
+
+def _constant(material: Material, effects: Effects):
+    if not 0 < effects.constant_k <= 1:
+        raise InvalidInput("effects.constant_k", "must lie in (0, 1]")
+    return effects.constant_k, 0.0, (-np.inf, np.inf)
+
+
+ATTENUATION_MODELS = {"dem_linear": _dem_linear, "constant": _constant}
+"""Attenuation sub-models: each gives ``k = intercept + per_radian*alpha`` and its fit range."""
+
+ROTATION_TERMS = {
+    "paper": lambda sin_a, cos_a, mu: sin_a**2 - sin_a * cos_a,
+    "physical": lambda sin_a, cos_a, mu: sin_a**2 + mu * sin_a * cos_a,
+    "off": lambda sin_a, cos_a, mu: 0.0 * sin_a,
+}
+"""Angular factor ``f(alpha)`` of the rotation term ``C = Omega^2 l_beta^2 f(alpha)`` of Eq. 2."""
+
+
+@dataclass(frozen=True)
+class Stream:
+    """What the trajectory needs of the burden, one entry per stream (broadcasts with angles).
+
+    Parameters
+    ----------
+    initial_velocity : ndarray [m/s]
+    friction : ndarray [-]
+    k_intercept, k_per_radian : ndarray [-], [1/rad]
+        The attenuation law ``k(alpha)`` chosen by the effects.
+    fit_low, fit_high : ndarray [rad]
+        Where that law is fitted; outside it is extrapolated.
+    """
+
+    initial_velocity: np.ndarray
+    friction: np.ndarray
+    k_intercept: np.ndarray
+    k_per_radian: np.ndarray
+    fit_low: np.ndarray
+    fit_high: np.ndarray
+
+    @classmethod
+    def of(cls, materials: Material | Sequence[Material], furnace: Furnace, effects: Effects) -> Stream:
+        """The stream of one material, or one entry per material of a sequence."""
+        single = isinstance(materials, Material)
+        items = [materials] if single else list(materials)
+        law = choose(ATTENUATION_MODELS, effects.attenuation, "effects.attenuation")
+        rows = []
+        for m in items:
+            k0, k1, (lo, hi) = law(m, effects)
+            v0 = initial_velocity(m, furnace.feeder.throttle_opening, furnace.feeder.pipe_diameter)
+            rows.append((v0 if effects.initial_velocity else 0.0, m.friction, k0, k1, lo, hi))
+        columns = np.array(rows, dtype=float).T
+        if single:
+            columns = columns[:, 0]
+        return cls(*columns)
+
+    def _map(self, change) -> Stream:
+        return Stream(*(change(np.asarray(v, dtype=float)) for v in vars(self).values()))
+
+    def broadcast(self, n: int) -> Stream:
+        """The same stream as ``n`` entries (a single material repeated)."""
+        return self._map(lambda v: np.broadcast_to(v, (n,)).copy())
+
+    def expanded(self) -> Stream:
+        """With a trailing axis, to broadcast each entry against a grid of angles."""
+        return self._map(lambda v: v[..., None])
+
+    def tile(self, reps: int) -> Stream:
+        """The entries repeated ``reps`` times end to end."""
+        return self._map(lambda v: np.tile(v, reps))
+
+    def attenuation(self, chute_angle):
+        """``k(alpha)`` [-]."""
+        return self.k_intercept + self.k_per_radian * chute_angle
+
+    def extrapolated(self, chute_angle):
+        """True where ``chute_angle`` lies outside the attenuation fit."""
+        return (chute_angle < self.fit_low - 1e-12) | (chute_angle > self.fit_high + 1e-12)
+
+
+def impact_speed(initial_velocity, chute_angle, chute: Chute, gravity=9.81):
+    """Speed of the stream where it meets the chute, ``v_b = sqrt(v0^2 + 2 g (H0 + e/sin(alpha)))`` (SPEC 3).
+
+    Parameters
+    ----------
+    initial_velocity : float or ndarray [m/s]
+    chute_angle : float or ndarray [rad]
+        Must be above 0: a vertical chute is never met.
+    chute : Chute
+    gravity : float [m/s^2]
+
+    Returns
+    -------
+    float or ndarray [m/s]
+    """
+    drop = chute.valve_height + chute.offset / np.sin(chute_angle)
+    return np.sqrt(np.square(initial_velocity) + 2.0 * gravity * drop)
+
+
+def speed_after_impact(attenuation, chute_angle, impact_speed):
+    """Speed along the chute just after impact, ``v1 = k cos(alpha) v_b`` (Eq. 1, with Eq. 8's ``k``)."""
+    return attenuation * np.cos(chute_angle) * impact_speed
+
+
+def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_length,
+                      rotation_speed, gravity=9.81, rotation="paper"):
+    """Squared speed at the chute tip, Eq. (2).
+
+    ``v2^2 = v1^2 + 2 g (cos(alpha) - mu sin(alpha)) l_beta + Omega^2 l_beta^2 f(alpha)``, with
+    ``f`` from :data:`ROTATION_TERMS`. The paper writes ``4 pi^2 w^2`` with ``w`` in rev/s, which
+    is ``Omega^2`` with ``Omega`` in rad/s.
+
+    Parameters
+    ----------
+    speed_after_impact : float or ndarray [m/s]
+    chute_angle : float or ndarray [rad]
+    friction : float or ndarray [-]
+    effective_length : float or ndarray [m]
+    rotation_speed : float [rad/s]
+    gravity : float [m/s^2]
+    rotation : {"paper", "physical", "off"}
+
+    Returns
+    -------
+    float or ndarray [m^2/s^2]
+        Zero or negative where the stream stalls at the tip.
+    """
+    term = choose(ROTATION_TERMS, rotation, "effects.chute_rotation")
+    sin_a, cos_a = np.sin(chute_angle), np.cos(chute_angle)
+    slide = 2.0 * gravity * (cos_a - friction * sin_a) * effective_length
+    spin = rotation_speed**2 * effective_length**2 * term(sin_a, cos_a, friction)
+    return np.square(speed_after_impact) + slide + spin
+
+
+def stalls_on_chute(speed_after_impact, chute_angle, friction, effective_length,
+                    rotation_speed, gravity=9.81, rotation="paper"):
+    """True where ``v^2`` reaches zero anywhere on the chute, not only at the tip.
+
+    Along the chute ``v^2(s) = v1^2 + 2 A s + B s^2`` (the integrand of Eq. 2), so the minimum
+    over ``0 <= s <= l_beta`` is at an end or at ``s = -A/B``.
+    """
+    term = choose(ROTATION_TERMS, rotation, "effects.chute_rotation")
+    sin_a, cos_a = np.sin(chute_angle), np.cos(chute_angle)
+    a = gravity * (cos_a - friction * sin_a)
+    b = rotation_speed**2 * term(sin_a, cos_a, friction)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_min = np.clip(np.where(b > 0, -a / b, 0.0), 0.0, effective_length)
+    w_min = np.square(speed_after_impact) + 2.0 * a * s_min + b * s_min**2
+    w_tip = np.square(speed_after_impact) + 2.0 * a * effective_length + b * effective_length**2
+    return np.minimum(w_min, w_tip) <= 0.0
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """The trajectory of each stream, one entry per chute angle.
+
+    Where ``status`` is neither ``ok`` nor ``no_chute_contact`` the quantities after the failing
+    step are NaN; the edges of the program turn them into nulls with the status beside them.
+
+    Attributes
+    ----------
+    chute_angle : ndarray [rad]
+    status_code : ndarray of int
+        Index into :data:`STATUS_NAMES`.
+    impact_speed : ndarray [m/s]
+        ``v_b``.
+    attenuation : ndarray [-]
+        ``k``.
+    attenuation_extrapolated : ndarray of bool
+        ``k`` used outside its fitted angle range.
+    speed_after_impact : ndarray [m/s]
+        ``v1`` (Eq. 1).
+    effective_length : ndarray [m]
+        ``l_beta``.
+    tip_speed : ndarray [m/s]
+        ``v2`` (Eq. 2, or the integrated chute motion).
+    launch : Launch
+        Position and velocity at the chute tip (the stream's start when it misses the chute).
+    fall_time : ndarray [s]
+    falling_point : ndarray [m]
+        Radius where the burden lands; the wall radius after a wall collision.
+    free_falling_point : ndarray [m]
+        Radius where the free trajectory meets the landing surface, ignoring the wall (Eq. 3).
+    landing_depth : ndarray [m]
+    wall_collision : ndarray of bool
+    collision_depth : ndarray [m]
+        Depth where the stream meets the wall; NaN without a collision.
+    """
+
+    chute_angle: np.ndarray
+    status_code: np.ndarray
+    impact_speed: np.ndarray
+    attenuation: np.ndarray
+    attenuation_extrapolated: np.ndarray
+    speed_after_impact: np.ndarray
+    effective_length: np.ndarray
+    tip_speed: np.ndarray
+    launch: Launch
+    fall_time: np.ndarray
+    falling_point: np.ndarray
+    free_falling_point: np.ndarray
+    landing_depth: np.ndarray
+    wall_collision: np.ndarray
+    collision_depth: np.ndarray
+
+    @property
+    def status(self) -> list[str]:
+        """The status names, one per angle."""
+        return [STATUS_NAMES[c] for c in np.atleast_1d(self.status_code)]
+
+    @property
+    def moving(self) -> np.ndarray:
+        """True where the stream reaches the burden (``ok`` or ``no_chute_contact``)."""
+        return np.isin(self.status_code, MOVING)
+
+
+@dataclass(frozen=True)
+class _Slide:
+    """The stream from the valve to the chute tip, before statuses are assigned."""
+
+    alpha: np.ndarray
+    contact: np.ndarray
+    effective_length: np.ndarray
+    impact_speed: np.ndarray
+    attenuation: np.ndarray
+    speed_after_impact: np.ndarray
+    tip_speed_squared: np.ndarray
+    stalled: np.ndarray
+    tip_radius: np.ndarray
+    tip_depth: np.ndarray
+    omega: float
+
+
+def _slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_rtol: float) -> _Slide:
+    """Eqs. 1-2 for every stream: impact, attenuation and sliding to the tip."""
+    chute, g = furnace.chute, furnace.gravity
+    alpha = np.asarray(chute_angle, dtype=float) + 0.0 * stream.friction
+    if np.any(~np.isfinite(alpha) | (alpha < 0) | (alpha > np.pi / 2)):
+        raise InvalidInput("chute_angle", "must lie in [0, 90] deg")
+    omega = 0.0 if effects.chute_rotation == "off" else chute.rotation_speed
+    l_beta = effective_length(chute, alpha)
+    contact = l_beta > 0
+    l_beta = np.where(contact, l_beta, 0.0)
+    v_b = impact_speed(stream.initial_velocity, np.where(contact, alpha, np.pi / 4), chute, g)
+    k = stream.attenuation(alpha)
+    v1 = speed_after_impact(k, alpha, v_b)
+    mu = stream.friction
+    if effects.coriolis:
+        w_tip, stalled = chute_ode.tip_speed_squared(v1, alpha, mu, l_beta, omega, g,
+                                                     ROTATION_TERMS[effects.chute_rotation], ode_rtol)
+    else:
+        w_tip = tip_speed_squared(v1, alpha, mu, l_beta, omega, g, effects.chute_rotation)
+        stalled = None
+    r_tip, z_tip = tip_position(chute, alpha)
+    return _Slide(alpha, contact, l_beta, v_b, k, v1, w_tip, stalled, r_tip, z_tip, omega)
+
+
+def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line,
+                       effects: Effects = Effects(), ode_rtol: float = 1e-8):
+    """Radius [m] where the free trajectory meets a flat stock line (Eq. 3), ignoring the wall.
+
+    The lean path of the correction's root search: NaN where the stream stalls at the tip, where
+    ``k <= 0`` or where the tip is buried; zero where the chute is missed.
+
+    Parameters
+    ----------
+    furnace : Furnace
+    stream : Stream
+    chute_angle : float or ndarray [rad]
+    stock_line : float or ndarray [m]
+    effects : Effects
+    ode_rtol : float [-]
+    """
+    s = _slide(furnace, stream, chute_angle, effects, ode_rtol)
+    with np.errstate(invalid="ignore"):
+        v2 = np.sqrt(np.where(s.attenuation > 0, s.tip_speed_squared, np.nan))
+    drop = np.where(stock_line > s.tip_depth, stock_line - s.tip_depth, np.nan)
+    v_z = v2 * np.cos(s.alpha)
+    t = 2.0 * drop / (v_z + np.sqrt(v_z**2 + 2.0 * furnace.gravity * drop))
+    radius = np.hypot(s.tip_radius + v2 * np.sin(s.alpha) * t, s.omega * s.tip_radius * t)
+    return np.where(s.contact, radius, np.where(np.isnan(drop), np.nan, 0.0))
+
+
+def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=None,
+                       effects: Effects = Effects(), ode_rtol: float = 1e-8) -> Trajectories:
+    """Trajectories from the throttle valve to the landing, for each chute angle.
+
+    Parameters
+    ----------
+    furnace : Furnace
+    stream : Stream
+        Broadcasts with ``chute_angle``.
+    chute_angle : float or ndarray [rad]
+        In [0, pi/2].
+    landing : FlatStockLine or BurdenSurface
+        Where the trajectory ends; a flat stock line at the furnace's throat height by default.
+        A flat stock line's depth may be an array that broadcasts with the angles.
+    effects : Effects
+    ode_rtol : float [-]
+        Relative tolerance of the integrated chute motion (``effects.coriolis`` only).
+
+    Notes
+    -----
+    The hard regimes of SPEC 4 are statuses (:data:`STATUS_NAMES`), checked in that order:
+    the tip buried under the surface, then ``k <= 0``, then a stall on the chute.
+    """
+    if landing is None:
+        landing = FlatStockLine(furnace.throat_height)
+    s = _slide(furnace, stream, chute_angle, effects, ode_rtol)
+    stalled = s.stalled
+    if stalled is None:
+        stalled = stalls_on_chute(s.speed_after_impact, s.alpha, stream.friction, s.effective_length,
+                                  s.omega, furnace.gravity, effects.chute_rotation)
+    buried = landing.depth_at(s.tip_radius) <= s.tip_depth
+    contact = s.contact
+    status = np.select(
+        [buried, contact & (s.attenuation <= 0), contact & stalled, ~contact],
+        [TIP_BURIED, ATTENUATION_NONPOSITIVE, STALLED, NO_CHUTE_CONTACT],
+        OK,
+    )
+    moving = (status == OK) | (status == NO_CHUTE_CONTACT)
+    v2 = np.where(contact & moving, np.sqrt(np.maximum(s.tip_speed_squared, 0.0)), np.nan)
+    launch = _launch(furnace.chute, s, moving, v2, stream.initial_velocity)
+    arrival = land(furnace, launch, landing)
+    collided = moving & arrival.wall_collision
+
+    def if_moving(x):
+        return np.where(moving, x, np.nan)
+
+    return Trajectories(
+        chute_angle=s.alpha,
+        status_code=status,
+        impact_speed=np.where(contact, s.impact_speed, np.nan),
+        attenuation=np.where(contact, s.attenuation, np.nan),
+        attenuation_extrapolated=contact & stream.extrapolated(s.alpha),
+        speed_after_impact=np.where(contact & ~buried, s.speed_after_impact, np.nan),
+        effective_length=s.effective_length,
+        tip_speed=v2,
+        launch=launch,
+        fall_time=if_moving(arrival.time),
+        falling_point=if_moving(arrival.radius),
+        free_falling_point=if_moving(arrival.free_radius),
+        landing_depth=if_moving(arrival.depth),
+        wall_collision=collided,
+        collision_depth=np.where(collided, arrival.collision_depth, np.nan),
+    )
+
+
+def _launch(chute: Chute, s: _Slide, moving, v2, v0) -> Launch:
+    """Start of free flight: the chute tip, or the throttle valve when the chute is missed."""
+    valve_depth = chute.suspension_depth - chute.valve_height
+    flying = s.contact & moving
+    speed = np.where(flying, v2, 0.0)
+    return Launch(
+        radius=np.where(s.contact, s.tip_radius, 0.0),
+        depth=np.where(s.contact, s.tip_depth, valve_depth),
+        radial_speed=speed * np.sin(s.alpha),
+        tangential_speed=np.where(flying, s.omega * s.tip_radius, 0.0),
+        vertical_speed=np.where(flying, speed * np.cos(s.alpha), np.where(moving, v0, 0.0)),
+    )
+
+
+def trajectory_points(trajectories: Trajectories, chute: Chute, gravity=9.81, points: int = 40):
+    """Points along each stream, for plots: the chute from the impact point, then the flight.
+
+    Returns
+    -------
+    radius, depth : ndarray [m], shape ``(n_angles, 2 + points)``
+        NaN rows for streams that do not reach the burden. The flight ends at the wall collision
+        or the landing.
+    """
+    alpha = np.atleast_1d(trajectories.chute_angle)
+    launch = trajectories.launch
+    end = np.where(trajectories.wall_collision, np.nan, trajectories.fall_time)
+    contact = np.atleast_1d(trajectories.effective_length) > 0
+    safe_alpha = np.where(contact, alpha, np.pi / 4)
+    impact_depth = chute.suspension_depth + chute.offset / np.sin(safe_alpha)
+    start_depth = np.where(contact, impact_depth, np.atleast_1d(launch.depth))
+    t_end = np.where(np.isnan(np.atleast_1d(end)), _collision_time(trajectories, gravity), end)
+    t = np.linspace(0.0, 1.0, points)[None, :] * np.atleast_1d(t_end)[:, None]
+    r, z = launch.expanded().position(t, gravity)
+    radius = np.column_stack([np.zeros_like(alpha), np.atleast_1d(launch.radius), r])
+    depth = np.column_stack([start_depth, np.atleast_1d(launch.depth), z])
+    gone = ~np.atleast_1d(trajectories.moving)
+    radius[gone] = np.nan
+    depth[gone] = np.nan
+    return radius, depth
+
+
+def _collision_time(trajectories: Trajectories, gravity):
+    launch = trajectories.launch
+    return launch.time_to_depth(np.atleast_1d(trajectories.collision_depth), gravity)

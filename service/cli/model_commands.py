@@ -1,0 +1,89 @@
+"""``burden trajectory`` and ``burden correct``: the trajectory model and the angle correction."""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Annotated, Optional
+
+import typer
+
+from model.errors import BurdenError
+
+from .. import present
+from .app import app
+from .options import (EffectOption, FurnaceOption, JsonOption, PresetOption, fail, make_chain,
+                      matrix_option, parse_angles)
+
+
+def _number(value, digits=3, width=8) -> str:
+    return f"{value:{width}.{digits}f}" if value is not None else f"{'-':>{width}}"
+
+
+@app.command()
+def trajectory(
+    stock_line: Annotated[float, typer.Option("--stock-line", help="Stock line depth [m].")] = 2.0,
+    angles: Annotated[str, typer.Option("--angles", help="Chute angles [deg], comma-separated.")] = "20,25,30,35,40,45",
+    material: Annotated[str, typer.Option("--material", help="Material name from the furnace file.")] = "sinter",
+    preset: PresetOption = "improved",
+    effect: EffectOption = None,
+    furnace: FurnaceOption = None,
+    points: Annotated[bool, typer.Option("--points", help="Include trajectory points in the JSON.")] = False,
+    as_json: JsonOption = False,
+):
+    """Falling points of one material at several chute angles (paper Table 7 by default)."""
+    try:
+        chain = make_chain(furnace, preset, effect, ("trajectories",))
+        run = chain.trajectories(material, parse_angles(angles), stock_line)
+    except BurdenError as exc:
+        fail(exc)
+    rows = present.trajectory_results(run, with_points=points)
+    if as_json:
+        typer.echo(json.dumps({"material": material, "stock_line_m": stock_line, "results": rows,
+                               "diagnostics": present.diagnostics(run.diagnostics)}, indent=2))
+        return
+    typer.echo(f"{material} at a {stock_line:g} m stock line, {preset} model, {chain.config.name}")
+    typer.echo(f"{'angle':>7} {'v_b':>7} {'k':>6} {'v1':>7} {'v2':>7} {'L [m]':>7}  status")
+    for r in rows:
+        note = r["status"] + (" wall collision at %.2f m" % r["collision_depth_m"] if r["wall_collision"] else "")
+        note += " (k extrapolated)" if r["attenuation_extrapolated"] else ""
+        typer.echo(f"{r['angle_deg']:7.2f} {_number(r['impact_speed_m_s'], 2, 7)} "
+                   f"{_number(r['attenuation'], 3, 6)} {_number(r['speed_after_impact_m_s'], 2, 7)} "
+                   f"{_number(r['tip_speed_m_s'], 2, 7)} {_number(r['falling_point_m'], 3, 7)}  {note}")
+
+
+@app.command()
+def correct(
+    stock_line: Annotated[float, typer.Option("--stock-line", help="Measured stock line depth [m].")],
+    reference: Annotated[Optional[float], typer.Option("--reference", help="Specified stock line [m]; the furnace file's by default.")] = None,
+    ore: Annotated[Optional[str], typer.Option("--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")] = None,
+    coke: Annotated[Optional[str], typer.Option("--coke", help="Coke matrix, same notation.")] = None,
+    preset: PresetOption = "improved",
+    effect: EffectOption = None,
+    furnace: FurnaceOption = None,
+    as_json: JsonOption = False,
+):
+    """Corrected chute angles per gear for a measured stock line (paper Sect. 3.4, Eq. 12)."""
+    try:
+        chain = make_chain(furnace, preset, effect, ("angles",))
+        result = chain.run(stock_line, reference, matrix_option(chain.config, ore, coke))
+    except BurdenError as exc:
+        fail(exc)
+    rows = [present.gear_angle(g) for g in result.angles]
+    if as_json:
+        typer.echo(json.dumps({"stock_line_m": stock_line, "reference_stock_line_m": result.reference_stock_line,
+                               "gears": rows, "diagnostics": present.diagnostics(result.diagnostics)}, indent=2))
+        return
+    shift = stock_line - result.reference_stock_line
+    typer.echo(f"stock line {stock_line:g} m, reference {result.reference_stock_line:g} m "
+               f"(H_d = {shift:+.3f} m), {preset} model")
+    typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corrected':>9} {'L_ref':>7} {'target':>7} {'L':>7}  status")
+    for r in rows:
+        note = r["status"] + (" wall collision" if r["wall_collision"] else "")
+        typer.echo(f"{r['material']:>8} {r['gear']:4d} {r['angle_deg']:7.2f} {_number(r['corrected_angle_deg'], 2, 9)} "
+                   f"{_number(r['reference_falling_point_m'], 3, 7)} {_number(r['target_falling_point_m'], 3, 7)} "
+                   f"{_number(r['falling_point_m'], 3, 7)}  {note}")
+    stage = result.diagnostics.stages[0]
+    typer.echo(f"root search: {int(stage.residuals['iterations'])} iterations, tolerance "
+               f"{math.degrees(stage.tolerances['angle_tolerance_rad']):.1e} deg, max residual "
+               f"{stage.residuals['max_falling_point_residual_m']:.1e} m")
