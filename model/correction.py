@@ -164,7 +164,9 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
 
     grid = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, search.grid_step)
     on_grid = free_falling_point(furnace, stream.expanded(), grid, stock_line, effects, ode_rtol)
-    branch = _rising_branch(grid, on_grid, lambda a: falling_point(a, stock_line))
+    branch = _rising_branch(grid, on_grid)
+    branch = _refine_peaks(branch, target > branch.peak_value, lambda rows, angles: free_falling_point(
+        furnace, stream.take(rows).expanded(), angles, stock_line, effects, ode_rtol))
     angle, residual, iterations, converged = _solve(branch, target, search,
                                                     lambda a: falling_point(a, stock_line))
 
@@ -219,8 +221,8 @@ class _Branch:
         return ~((target >= low) & (target <= self.peak_value))
 
 
-def _rising_branch(grid, values, falling_point) -> _Branch:
-    """First run of finite, strictly rising values on each row, and its refined peak."""
+def _rising_branch(grid, values) -> _Branch:
+    """First run of finite, strictly rising values on each row; its peak is the run's last point."""
     n = grid.size
     finite = np.isfinite(values)
     start = np.argmax(finite, axis=1)
@@ -230,23 +232,31 @@ def _rising_branch(grid, values, falling_point) -> _Branch:
     stops = ~rises & (index >= start[:, None])
     end = np.where(stops.any(axis=1), np.argmax(stops, axis=1), n - 1)
     rows = np.arange(values.shape[0])
-    peak, peak_value = grid[end], values[rows, end]
-    interior = (end > 0) & (end < n - 1)
-    if interior.any():
-        # Parabola through the three grid points around the last rising one, then checked.
-        e = end[interior]
-        y0, y1, y2 = values[interior, e - 1], values[interior, e], values[interior, e + 1]
+    return _Branch(grid, values, start, end, grid[end], values[rows, end])
+
+
+def _refine_peaks(branch: _Branch, wanted, falling_point) -> _Branch:
+    """Locate the peak of the rows in ``wanted`` between grid points: two parabolic steps, the
+    second on a stencil ten times finer, each kept only if it raises the falling point."""
+    interior = wanted & (branch.end > branch.start) & (branch.end < branch.grid.size - 1)
+    if not interior.any():
+        return branch
+    rows = np.flatnonzero(interior)
+    centre, width = branch.peak[rows], np.full(rows.size, branch.grid[1] - branch.grid[0])
+    y1 = branch.peak_value[rows]
+    y0, y2 = branch.values[rows, branch.end[rows] - 1], branch.values[rows, branch.end[rows] + 1]
+    peak, value = branch.peak.copy(), branch.peak_value.copy()
+    for _ in range(2):
         with np.errstate(invalid="ignore", divide="ignore"):
             shift = 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
-        shift = np.where(np.isfinite(shift), np.clip(shift, 0.0, 1.0), 0.0)
-        candidate = grid[e] + shift * (grid[1] - grid[0])
-        full = np.full(values.shape[0], np.nan)
-        full[interior] = candidate
-        value = falling_point(np.where(interior, full, peak))
-        better = interior & (value > peak_value)
-        peak = np.where(better, full, peak)
-        peak_value = np.where(better, value, peak_value)
-    return _Branch(grid, values, start, end, peak, peak_value)
+        candidate = centre + np.where(np.isfinite(shift), np.clip(shift, -1.0, 1.0), 0.0) * width
+        width = width / 10.0
+        stencil = falling_point(rows, np.stack([candidate - width, candidate, candidate + width], axis=1))
+        better = stencil[:, 1] > value[rows]
+        peak[rows] = np.where(better, candidate, peak[rows])
+        value[rows] = np.where(better, stencil[:, 1], value[rows])
+        centre, (y0, y1, y2) = candidate, stencil.T
+    return _Branch(branch.grid, branch.values, branch.start, branch.end, peak, value)
 
 
 def _solve(branch: _Branch, target, search: RootSearch, falling_point):

@@ -101,6 +101,10 @@ class Stream:
         """With a trailing axis, to broadcast each entry against a grid of angles."""
         return self._map(lambda v: v[..., None])
 
+    def take(self, rows) -> Stream:
+        """The entries at ``rows``."""
+        return self._map(lambda v: v[rows])
+
     def tile(self, reps: int) -> Stream:
         """The entries repeated ``reps`` times end to end."""
         return self._map(lambda v: np.tile(v, reps))
@@ -179,7 +183,7 @@ def stalls_on_chute(speed_after_impact, chute_angle, friction, effective_length,
     sin_a, cos_a = np.sin(chute_angle), np.cos(chute_angle)
     a = gravity * (cos_a - friction * sin_a)
     b = rotation_speed**2 * term(sin_a, cos_a, friction)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         s_min = np.clip(np.where(b > 0, -a / b, 0.0), 0.0, effective_length)
     w_min = np.square(speed_after_impact) + 2.0 * a * s_min + b * s_min**2
     w_tip = np.square(speed_after_impact) + 2.0 * a * effective_length + b * effective_length**2
@@ -295,7 +299,7 @@ def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line
                        effects: Effects = Effects(), ode_rtol: float = 1e-8):
     """Radius [m] where the free trajectory meets a flat stock line (Eq. 3), ignoring the wall.
 
-    The lean path of the correction's root search: NaN where the stream stalls at the tip, where
+    The lean path of the correction's root search: NaN where the stream stalls on the chute, where
     ``k <= 0`` or where the tip is buried; zero where the chute is missed.
 
     Parameters
@@ -308,8 +312,12 @@ def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line
     ode_rtol : float [-]
     """
     s = _slide(furnace, stream, chute_angle, effects, ode_rtol)
+    stalled = s.stalled
+    if stalled is None:
+        stalled = stalls_on_chute(s.speed_after_impact, s.alpha, stream.friction, s.effective_length,
+                                  s.omega, furnace.gravity, effects.chute_rotation)
     with np.errstate(invalid="ignore"):
-        v2 = np.sqrt(np.where(s.attenuation > 0, s.tip_speed_squared, np.nan))
+        v2 = np.sqrt(np.where((s.attenuation > 0) & ~stalled, s.tip_speed_squared, np.nan))
     drop = np.where(stock_line > s.tip_depth, stock_line - s.tip_depth, np.nan)
     v_z = v2 * np.cos(s.alpha)
     t = 2.0 * drop / (v_z + np.sqrt(v_z**2 + 2.0 * furnace.gravity * drop))
@@ -397,26 +405,25 @@ def _launch(chute: Chute, s: _Slide, moving, v2, v0) -> Launch:
 
 
 def trajectory_points(trajectories: Trajectories, chute: Chute, gravity=9.81, points: int = 40):
-    """Points along each stream, for plots: the chute from the impact point, then the flight.
+    """Points along each stream, for plots: the impact on the chute, then the flight from the tip.
 
     Returns
     -------
-    radius, depth : ndarray [m], shape ``(n_angles, 2 + points)``
+    radius, depth : ndarray [m], shape ``(n_angles, 1 + points)``
         NaN rows for streams that do not reach the burden. The flight ends at the wall collision
         or the landing.
     """
     alpha = np.atleast_1d(trajectories.chute_angle)
     launch = trajectories.launch
-    end = np.where(trajectories.wall_collision, np.nan, trajectories.fall_time)
     contact = np.atleast_1d(trajectories.effective_length) > 0
-    safe_alpha = np.where(contact, alpha, np.pi / 4)
-    impact_depth = chute.suspension_depth + chute.offset / np.sin(safe_alpha)
+    impact_depth = chute.suspension_depth + chute.offset / np.sin(np.where(contact, alpha, np.pi / 4))
     start_depth = np.where(contact, impact_depth, np.atleast_1d(launch.depth))
-    t_end = np.where(np.isnan(np.atleast_1d(end)), _collision_time(trajectories, gravity), end)
-    t = np.linspace(0.0, 1.0, points)[None, :] * np.atleast_1d(t_end)[:, None]
+    end = np.where(np.atleast_1d(trajectories.wall_collision), _collision_time(trajectories, gravity),
+                   np.atleast_1d(trajectories.fall_time))
+    t = np.linspace(0.0, 1.0, points)[None, :] * end[:, None]
     r, z = launch.expanded().position(t, gravity)
-    radius = np.column_stack([np.zeros_like(alpha), np.atleast_1d(launch.radius), r])
-    depth = np.column_stack([start_depth, np.atleast_1d(launch.depth), z])
+    radius = np.column_stack([np.zeros_like(alpha), r])
+    depth = np.column_stack([start_depth, z])
     gone = ~np.atleast_1d(trajectories.moving)
     radius[gone] = np.nan
     depth[gone] = np.nan

@@ -1,0 +1,70 @@
+"""Property tests over the whole valid input box (hypothesis)."""
+
+import math
+
+import numpy as np
+from hypothesis import assume, given
+from hypothesis import strategies as st
+
+from model import default_furnace
+from model.correction import RootSearch, correct_angles
+from model.effects import Effects
+from model.landing import FlatStockLine
+from model.trajectory import Stream, solve_trajectories
+
+CONFIG = default_furnace()
+FURNACE = CONFIG.furnace
+TOP, BOTTOM = FURNACE.chute.suspension_depth, FURNACE.bottom_depth
+
+materials = st.sampled_from(sorted(CONFIG.materials))
+effects = st.builds(Effects, initial_velocity=st.booleans(), attenuation=st.sampled_from(["dem_linear", "constant"]),
+                    constant_k=st.floats(0.05, 1.0), chute_rotation=st.sampled_from(["paper", "physical", "off"]))
+angles = st.lists(st.floats(0.0, 90.0), min_size=1, max_size=8)
+stock_lines = st.floats(TOP + 1e-6, BOTTOM)
+
+
+@given(materials, effects, angles, stock_lines)
+def test_falling_points_are_finite_and_non_negative_or_carry_a_status(material, effect, angles_deg, stock_line):
+    stream = Stream.of(CONFIG.material(material), FURNACE, effect)
+    t = solve_trajectories(FURNACE, stream, np.radians(angles_deg), FlatStockLine(stock_line), effect)
+    moving = t.moving
+    assert np.all(np.isfinite(t.falling_point[moving]))
+    assert np.all(t.falling_point[moving] >= 0)
+    assert np.all(t.falling_point[moving] <= FURNACE.wall_radius(stock_line) + 1e-9)
+    assert np.all(np.isnan(t.falling_point[~moving]))
+    assert np.all(np.isfinite(t.collision_depth[t.wall_collision]))
+
+
+@given(st.sampled_from(["ore", "coke", "sinter", "pellet"]), st.lists(st.floats(20.0, 50.0), min_size=1, max_size=6),
+       st.floats(0.5, 3.0))
+def test_the_reference_stock_line_reproduces_the_nominal_angle(material, nominal_deg, reference):
+    stream = Stream.of(CONFIG.material(material), FURNACE, Effects())
+    nominal = np.radians(nominal_deg)
+    c = correct_angles(FURNACE, stream, nominal, reference, reference)
+    ok = np.array(c.status) == "ok"
+    assume(ok.any())
+    assert np.all(np.abs(c.corrected_angle[ok] - nominal[ok]) <= RootSearch().tolerance)
+
+
+@given(st.sampled_from(["ore", "coke"]), st.floats(20.0, 45.0), st.floats(0.6, 10.0), st.floats(0.6, 10.0))
+def test_corrected_angles_fall_as_the_stock_line_deepens(material, nominal_deg, h1, h2):
+    assume(abs(h1 - h2) > 1e-3)
+    shallow, deep = sorted((h1, h2))
+    stream = Stream.of(CONFIG.material(material), FURNACE, Effects())
+    nominal = np.radians([nominal_deg])
+    a = correct_angles(FURNACE, stream, nominal, shallow, 1.4)
+    b = correct_angles(FURNACE, stream, nominal, deep, 1.4)
+    assume(a.status == ["ok"] and b.status == ["ok"])
+    assert b.corrected_angle[0] < a.corrected_angle[0]
+
+
+@given(st.sampled_from(["ore", "coke"]), st.floats(0.0, 90.0), stock_lines, st.floats(0.5, 5.0))
+def test_the_correction_always_answers_with_a_status_and_finite_angles(material, nominal_deg, stock_line, reference):
+    stream = Stream.of(CONFIG.material(material), FURNACE, Effects())
+    c = correct_angles(FURNACE, stream, np.radians([nominal_deg]), stock_line, reference)
+    if c.status[0] in ("ok", "unreachable", "nominal_past_peak"):
+        assert math.isfinite(c.corrected_angle[0])
+        assert 0 <= c.corrected_angle[0] <= math.pi / 2
+        assert math.isfinite(c.corrected.falling_point[0])
+    else:
+        assert math.isnan(c.corrected_angle[0])

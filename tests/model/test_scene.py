@@ -1,0 +1,73 @@
+"""Scenes: presets, effects, outputs and the stages they run (SPEC 11)."""
+
+import numpy as np
+import pytest
+
+from model import BurdenChain, Scene, default_furnace
+from model.errors import InvalidInput, UnknownName
+
+
+@pytest.mark.parametrize("outputs, stages", [
+    (("angles",), ("correction",)),
+    (("trajectories",), ("correction", "trajectories")),
+    (("profile",), ("correction", "charge")),
+    (("ratio_profile",), ("correction", "charge", "ratio")),
+    (("layers", "angles"), ("correction", "charge", "layers")),
+])
+def test_outputs_decide_the_stages(outputs, stages):
+    assert Scene.build(outputs=outputs).stages == stages
+
+
+def test_angles_alone_run_only_the_correction():
+    result = BurdenChain(default_furnace(), Scene.build(outputs=("angles",))).run(3.0)
+    assert [s.name for s in result.diagnostics.stages] == ["correction"]
+    assert result.trajectories is None and result.ratio_profile is None and result.profile is None
+    stage = result.diagnostics.stages[0]
+    assert stage.seconds > 0
+    assert stage.tolerances["angle_tolerance_rad"] == pytest.approx(np.radians(1e-4))
+    assert stage.residuals["max_falling_point_residual_m"] < 1e-5
+
+
+def test_the_original_preset_is_the_papers_original_model():
+    effects = Scene.build("original").effects
+    assert (effects.initial_velocity, effects.attenuation, effects.constant_k) == (False, "constant", 0.8)
+    assert effects.chute_rotation == "paper"
+
+
+def test_effects_override_the_preset_and_are_recorded():
+    scene = Scene.build("original", {"chute_rotation": "physical", "coriolis": True})
+    models = scene.models()
+    assert models["preset"] == "original" and models["chute_rotation"] == "physical" and models["coriolis"]
+
+
+@pytest.mark.parametrize("kwargs, field, listed", [
+    ({"preset": "best"}, "scene.preset", "improved, original"),
+    ({"effects": {"colioris": True}}, "scene.effects", "coriolis"),
+    ({"effects": {"attenuation": "cubic"}}, "scene.effects.attenuation", "constant, dem_linear"),
+    ({"effects": {"chute_rotation": "fast"}}, "scene.effects.chute_rotation", "off, paper, physical"),
+    ({"effects": {"landing": "moon"}}, "scene.effects.landing", "stock_line, surface"),
+    ({"outputs": ["angels"]}, "scene.outputs", "angles"),
+    ({"numerics": {"grid": 3}}, "scene.numerics", "grid_cells"),
+])
+def test_unknown_names_list_the_valid_ones(kwargs, field, listed):
+    with pytest.raises(UnknownName) as caught:
+        Scene.build(**kwargs)
+    assert caught.value.field == field
+    assert listed in str(caught.value)
+
+
+@pytest.mark.parametrize("kwargs", [{"outputs": []}, {"effects": {"coriolis": "yes"}},
+                                    {"effects": {"constant_k": 0.0}}])
+def test_invalid_scene_values_are_refused(kwargs):
+    with pytest.raises(InvalidInput):
+        Scene.build(**kwargs)
+
+
+def test_trajectory_points_start_on_the_chute_and_end_on_the_stock_line():
+    chain = BurdenChain(default_furnace(), Scene.build(outputs=("trajectories",)))
+    run = chain.trajectories("sinter", np.radians([30.0]), 2.0)
+    assert run.radius[0, 0] == 0.0  # the impact on the chute, on the axis
+    assert run.radius[0, -1] == pytest.approx(run.trajectories.falling_point[0])
+    assert run.depth[0, -1] == pytest.approx(2.0)
+    assert run.radius[0, 1] == pytest.approx(run.trajectories.launch.radius[0])  # the chute tip
+    assert np.all(np.diff(run.depth[0]) > 0)
