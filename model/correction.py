@@ -117,6 +117,11 @@ def target_falling_point(reference_falling_point, stock_line, reference_stock_li
     reference_falling_point : float or ndarray [m]
     stock_line, reference_stock_line : float [m]
     stack_angle : float [rad]
+
+    Examples
+    --------
+    >>> round(float(target_falling_point(2.0, 3.0, 1.4, np.radians(83))), 4)
+    2.1965
     """
     return reference_falling_point + (stock_line - reference_stock_line) / np.tan(stack_angle)
 

@@ -128,6 +128,11 @@ class Furnace:
 
         ``R`` down to the throat height (and above the zero stock line), then
         ``R + (z - H_h)/tan(beta_s)``.
+
+        Examples
+        --------
+        >>> round(float(Furnace().wall_radius(2.4)), 6)  # 3 + 1/tan(83 deg)
+        3.122785
         """
         below_throat = np.maximum(np.asarray(depth, dtype=float) - self.throat_height, 0.0)
         return self.throat_radius + below_throat * self.wall_slope
@@ -176,6 +181,11 @@ def effective_length(chute: Chute, chute_angle):
     -------
     float or ndarray [m]
         Zero or negative below :attr:`Chute.contact_angle`, where the stream misses the chute.
+
+    Examples
+    --------
+    >>> round(float(effective_length(Chute(), np.radians(30))), 6)  # 2.6 - 0.8/tan(30 deg)
+    1.214359
     """
     alpha = np.asarray(chute_angle, dtype=float)
     return chute.length - chute.offset * np.cos(alpha) / np.maximum(np.sin(alpha), 1e-300)

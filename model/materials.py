@@ -111,6 +111,13 @@ def initial_velocity(material: Material, throttle_opening, pipe_diameter):
     -----
     The paper gives no range for its DEM runs (Fig. 6 is not reproduced in the text); the default
     45 deg and 600 mm give about 2.1-2.3 m/s.
+
+    Examples
+    --------
+    >>> from model import default_furnace
+    >>> sinter = default_furnace().material("sinter")
+    >>> round(float(initial_velocity(sinter, np.radians(45), 0.6)), 5)  # Eq. 6
+    2.11965
     """
     fit = material.initial_velocity
     return (
@@ -136,6 +143,12 @@ def attenuation_coefficient(material: Material, chute_angle):
     -----
     Fitted on 20-45 deg (Tables 3-5). Outside that range the value is an extrapolation; see
     :func:`is_extrapolated`.
+
+    Examples
+    --------
+    >>> from model import default_furnace
+    >>> round(float(attenuation_coefficient(default_furnace().material("sinter"), np.radians(30))), 3)  # Eq. 10
+    0.593
     """
     fit = material.attenuation
     return fit.intercept + fit.per_degree * np.degrees(chute_angle)

@@ -132,6 +132,11 @@ def impact_speed(initial_velocity, chute_angle, chute: Chute, gravity=9.81):
     Returns
     -------
     float or ndarray [m/s]
+
+    Examples
+    --------
+    >>> round(float(impact_speed(2.11965, np.radians(30), Chute())), 3)  # Table 4 (DEM): 10.79
+    10.831
     """
     drop = chute.valve_height + chute.offset / np.sin(chute_angle)
     return np.sqrt(np.square(initial_velocity) + 2.0 * gravity * drop)
