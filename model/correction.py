@@ -168,7 +168,8 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     target = target_falling_point(reference, stock_line, reference_stock_line, furnace.stack_angle)
 
     grid = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, search.grid_step)
-    on_grid = free_falling_point(furnace, stream.expanded(), grid, stock_line, effects, ode_rtol)
+    distinct, which = stream.distinct()
+    on_grid = free_falling_point(furnace, distinct.expanded(), grid, stock_line, effects, ode_rtol)[which]
     branch = _rising_branch(grid, on_grid)
     branch = _refine_peaks(branch, target > branch.peak_value, lambda rows, angles: free_falling_point(
         furnace, stream.take(rows).expanded(), angles, stock_line, effects, ode_rtol))
@@ -181,12 +182,11 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
                               FlatStockLine(np.repeat([reference_stock_line, stock_line], nominal.size)),
                               Effects(**{**vars(effects), "landing": "stock_line"}), ode_rtol)
     ref_traj, new_traj = _split(both, nominal.size)
-    status = np.select(
-        [ref_traj.status_code != OK, new_traj.status_code != OK, branch.unreachable(target), past_peak],
-        [ref_traj.status_code, new_traj.status_code, UNREACHABLE, NOMINAL_PAST_PEAK],
-        OK,
-    )
-    reachable = np.isin(new_traj.status_code, (OK,)) & (ref_traj.status_code == OK)
+    reachable = (new_traj.status_code == OK) & (ref_traj.status_code == OK)
+    status = np.where(ref_traj.status_code != OK, ref_traj.status_code,
+                      np.where(new_traj.status_code != OK, new_traj.status_code,
+                               np.where(branch.unreachable(target), UNREACHABLE,
+                                        np.where(past_peak, NOMINAL_PAST_PEAK, OK))))
     return Corrections(
         nominal_angle=nominal,
         corrected_angle=np.where(reachable, angle, np.nan),

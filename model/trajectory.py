@@ -95,7 +95,13 @@ class Stream:
 
     def broadcast(self, n: int) -> Stream:
         """The same stream as ``n`` entries (a single material repeated)."""
-        return self._map(lambda v: np.broadcast_to(v, (n,)).copy())
+        return self if np.shape(self.friction) == (n,) else self._map(lambda v: np.full(n, v))
+
+    def distinct(self) -> tuple[Stream, np.ndarray]:
+        """The distinct entries, and for each entry the index of its distinct one."""
+        table = np.column_stack([np.atleast_1d(v) for v in vars(self).values()])
+        unique, inverse = np.unique(table, axis=0, return_inverse=True)
+        return Stream(*unique.T), inverse.ravel()
 
     def expanded(self) -> Stream:
         """With a trailing axis, to broadcast each entry against a grid of angles."""
@@ -280,7 +286,7 @@ def _slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_
     """Eqs. 1-2 for every stream: impact, attenuation and sliding to the tip."""
     chute, g = furnace.chute, furnace.gravity
     alpha = np.asarray(chute_angle, dtype=float) + 0.0 * stream.friction
-    if np.any(~np.isfinite(alpha) | (alpha < 0) | (alpha > np.pi / 2)):
+    if not (alpha.min() >= 0 and alpha.max() <= np.pi / 2):  # NaN fails both
         raise InvalidInput("chute_angle", "must lie in [0, 90] deg")
     omega = 0.0 if effects.chute_rotation == "off" else chute.rotation_speed
     l_beta = effective_length(chute, alpha)
