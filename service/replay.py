@@ -1,0 +1,394 @@
+"""Replaying recorded stock-line traces against a running ``burden serve``, as a plant's rig does.
+
+A trace is a CSV file, one row per dump (see docs/deploy.md). :func:`read_trace` reads it and
+marks the rows that cannot even be sent; :func:`replay` posts the others to ``POST /v1/dumps`` in
+order, checks every answer with :func:`check_answer` and collects a :class:`Report`: what was
+accepted, every error by kind (an expected refusal apart from a failure), latencies and the
+corrected angle of every gear.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from datetime import datetime
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+from model.errors import BurdenError, InvalidInput
+
+from . import present
+from .cli.options import parse_matrix_rows
+
+REQUEST_COLUMNS = ("dump_id", "material", "stock_line_m", "batch_mass_kg")
+TIME_COLUMNS = ("time_s", "time")
+OPTIONAL_COLUMNS = ("matrix", "expect")
+ACCEPTED, MISSING_VALUE, UNPARSEABLE = "accepted", "client:missing_value", "client:unparseable"
+INVALID_ANSWER, UNCLEAR_REFUSAL, TRANSPORT = "invalid_answer", "unclear_refusal", "transport"
+PERCENTILES = (50, 95, 99)
+STOCK_LINE_BIN_M = 0.1
+
+
+@dataclass(frozen=True)
+class TraceRow:
+    """One dump of a trace, as read.
+
+    Attributes
+    ----------
+    trace : str
+        The trace's file name.
+    line : int
+        Line number in the file (the header is line 1).
+    time_s : float or None [s]
+        Since the trace's first timed row; ``None`` when the row has no time.
+    measured_at : str or None
+        The row's ISO 8601 time, sent as ``measured_at``.
+    stock_line_m : float or None [m]
+        As the stock rods read it; NaN and infinities are kept and sent.
+    matrix : list of dict or None
+        ``[{gear, angle_deg, rings}]`` overriding the furnace's matrix for this dump.
+    expect : str
+        ``ok``, ``client`` (the row cannot be sent) or an HTTP status such as ``422``.
+    problem : tuple of (kind, reason) or None
+        Why the row cannot be sent.
+    """
+
+    trace: str
+    line: int
+    time_s: float | None
+    measured_at: str | None
+    dump_id: str
+    material: str
+    stock_line_m: float | None
+    batch_mass_kg: float | None
+    matrix: list[dict] | None
+    expect: str
+    problem: tuple[str, str] | None
+
+
+@dataclass(frozen=True)
+class Trace:
+    name: str
+    rows: tuple[TraceRow, ...]
+
+
+@dataclass
+class Outcome:
+    """What became of one row: ``kind`` is ``accepted`` or the kind of error."""
+
+    trace: str
+    line: int
+    dump_id: str
+    material: str
+    stock_line_m: float | None
+    clock_s: float | None
+    expect: str
+    kind: str
+    expected: bool
+    reason: str = ""
+    status_code: int | None = None
+    latency_s: float | None = None
+    gears: list[dict] = field(default_factory=list)
+
+
+def read_trace(path) -> Trace:
+    """Read a trace CSV; a malformed header raises :class:`InvalidInput`, a malformed row does not.
+
+    Lines starting with ``#`` are comments. A row with a missing or unparseable value comes back
+    with its ``problem`` set, so that the replay can report it and go on.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise InvalidInput(str(path), f"cannot read the trace: {exc}") from None
+    numbered = [(n, text) for n, text in enumerate(lines, 1) if text.strip() and not text.startswith("#")]
+    if not numbered:
+        raise InvalidInput(str(path), "the trace is empty")
+    reader = csv.DictReader(text for _, text in numbered)
+    _check_columns(path, reader.fieldnames or [])
+    rows = [_row(path.name, numbered[i + 1][0], record) for i, record in enumerate(reader)]
+    start = next((r.time_s for r in rows if r.time_s is not None), 0.0)
+    return Trace(path.name, tuple(_since(r, start) for r in rows))
+
+
+def _check_columns(path: Path, columns: Sequence[str]):
+    missing = [c for c in REQUEST_COLUMNS if c not in columns]
+    times = [c for c in TIME_COLUMNS if c in columns]
+    unknown = [c for c in columns if c not in REQUEST_COLUMNS + TIME_COLUMNS + OPTIONAL_COLUMNS]
+    if missing or len(times) != 1 or unknown:
+        raise InvalidInput(str(path), f"columns must be one of {' or '.join(TIME_COLUMNS)}, "
+                                      f"{', '.join(REQUEST_COLUMNS)} and optionally {', '.join(OPTIONAL_COLUMNS)}; "
+                                      f"missing: {', '.join(missing) or 'none'}, unknown: {', '.join(unknown) or 'none'}")
+
+
+def _row(trace: str, line: int, record: Mapping[str, str]) -> TraceRow:
+    text = {k: (v or "").strip() for k, v in record.items() if k is not None}
+    expect = text.get("expect") or "ok"
+    if not (expect in ("ok", "client") or (expect.isdigit() and 400 <= int(expect) < 500)):
+        raise InvalidInput(f"{trace}:{line}.expect", f"must be ok, client or a 4xx status, got {expect!r}")
+    problems = [(MISSING_VALUE, f"{name}: missing") for name in REQUEST_COLUMNS if not text[name]]
+    values = {}
+    for name in ("stock_line_m", "batch_mass_kg", "time_s"):
+        values[name] = _number(text.get(name, ""), name, problems)
+    measured_at, clock = _iso_time(text.get("time", ""), problems)
+    matrix = _matrix(text.get("matrix", ""), problems)
+    return TraceRow(trace, line, values["time_s"] if "time_s" in text else clock, measured_at or None,
+                    text["dump_id"], text["material"], values["stock_line_m"], values["batch_mass_kg"],
+                    matrix, expect, problems[0] if problems else None)
+
+
+def _number(value: str, name: str, problems: list) -> float | None:
+    if not value:
+        return None
+    try:
+        return float(value)
+    except ValueError:
+        problems.append((UNPARSEABLE, f"{name}: not a number: {value!r}"))
+        return None
+
+
+def _iso_time(value: str, problems: list) -> tuple[str, float | None]:
+    if not value:
+        return "", None
+    try:
+        return value, datetime.fromisoformat(value).timestamp()
+    except ValueError:
+        problems.append((UNPARSEABLE, f"time: not an ISO 8601 time: {value!r}"))
+        return "", None
+
+
+def _matrix(value: str, problems: list) -> list[dict] | None:
+    if not value:
+        return None
+    try:
+        return matrix_rows(parse_matrix_rows(value, "matrix"))
+    except BurdenError as exc:
+        problems.append((UNPARSEABLE, str(exc)))
+        return None
+
+
+def matrix_rows(rows: Iterable[tuple[int, float, int]]) -> list[dict]:
+    """``(gear, angle [rad], rings)`` as the request's ``[{gear, angle_deg, rings}]``."""
+    # Rounded so that degrees -> radians -> degrees gives back the recorded value exactly.
+    return [{"gear": int(g), "angle_deg": round(math.degrees(a), 9), "rings": int(r)} for g, a, r in rows]
+
+
+def _since(row: TraceRow, start: float) -> TraceRow:
+    if row.time_s is None:
+        return row
+    return replace(row, time_s=row.time_s - start)
+
+
+def furnace_matrices(config) -> dict[str, list[dict]]:
+    """The request matrix per material of a :class:`model.FurnaceConfig`."""
+    return {m: matrix_rows((g.number, g.chute_angle, g.rings) for g in gears)
+            for m, gears in config.matrix.gears.items()}
+
+
+def dump_body(row: TraceRow, matrices: Mapping[str, list[dict]]) -> dict:
+    """The ``POST /v1/dumps`` body of a row; the furnace's matrix unless the row overrides it."""
+    body = {"dump_id": row.dump_id, "material": row.material, "stock_line_m": row.stock_line_m,
+            "batch_mass_kg": row.batch_mass_kg,
+            "matrix": row.matrix if row.matrix is not None else matrices.get(row.material, [])}
+    if row.measured_at:
+        body["measured_at"] = row.measured_at
+    return body
+
+
+def check_answer(row: TraceRow, body: Mapping, status_code: int, answer) -> tuple[str, str, list[dict]]:
+    """Judge one answer: ``(kind, reason, gears)``.
+
+    A 2xx answer must hold only finite numbers and a finite corrected angle for every gear that
+    was sent; a 4xx answer must say why. ``kind`` is ``accepted``, ``http_<status>``,
+    ``invalid_answer`` or ``unclear_refusal``.
+    """
+    if not 200 <= status_code < 300:
+        reason = refusal_reason(answer)
+        if 400 <= status_code < 500 and not reason:
+            return UNCLEAR_REFUSAL, f"HTTP {status_code} without a reason", []
+        return f"http_{status_code}", reason, []
+    bad = non_finite_paths(answer)
+    if bad:
+        return INVALID_ANSWER, f"non-finite numbers at {', '.join(bad[:3])}", []
+    gears = answer.get("gears") if isinstance(answer, dict) else None
+    if not isinstance(gears, list):
+        return INVALID_ANSWER, "no gears in the answer", []
+    mine = {g.get("gear"): g for g in gears if isinstance(g, dict) and g.get("material", row.material) == row.material}
+    sent = [g["gear"] for g in body["matrix"]]
+    missing = [n for n in sent if not isinstance((mine.get(n) or {}).get("corrected_angle_deg"), (int, float))]
+    if missing or set(mine) != set(sent):
+        return INVALID_ANSWER, f"gears sent {sent}, answered {sorted(mine)}, without a corrected angle {missing}", []
+    return ACCEPTED, "", [{"gear": n, "angle_deg": next(g["angle_deg"] for g in body["matrix"] if g["gear"] == n),
+                           "corrected_angle_deg": mine[n]["corrected_angle_deg"], "status": mine[n].get("status")}
+                          for n in sent]
+
+
+def refusal_reason(answer) -> str:
+    """The reason an error answer gives, as one line (FastAPI's ``detail`` or the whole body)."""
+    if isinstance(answer, dict) and "detail" in answer:
+        answer = answer["detail"]
+    if isinstance(answer, str):
+        return answer.strip()
+    if isinstance(answer, list):
+        return "; ".join(refusal_reason(item) for item in answer)
+    if isinstance(answer, dict):
+        where = answer.get("field") or answer.get("loc")
+        why = answer.get("msg") or answer.get("reason") or answer.get("message")
+        if why:
+            where = ".".join(map(str, where)) if isinstance(where, list) else where
+            return f"{where}: {why}" if where else str(why)
+        return json.dumps(answer, sort_keys=True) if answer else ""
+    return ""
+
+
+def non_finite_paths(value, path: str = "$") -> list[str]:
+    """JSON paths of every NaN or infinity in a parsed answer."""
+    if isinstance(value, float):
+        return [] if math.isfinite(value) else [path]
+    if isinstance(value, dict):
+        return [p for k, v in value.items() for p in non_finite_paths(v, f"{path}.{k}")]
+    if isinstance(value, list):
+        return [p for i, v in enumerate(value) for p in non_finite_paths(v, f"{path}[{i}]")]
+    return []
+
+
+def is_expected(expect: str, kind: str) -> bool:
+    if expect == "ok":
+        return kind == ACCEPTED
+    if expect == "client":
+        return kind.startswith("client:")
+    return kind == f"http_{expect}"
+
+
+class Replayer:
+    """Posts trace rows to a running service over an ``httpx.Client`` whose ``base_url`` is set.
+
+    Parameters
+    ----------
+    client : httpx.Client
+        Any client with the service's base URL, e.g. ``httpx.Client(base_url=url)`` or
+        FastAPI's ``TestClient(app)``.
+    matrices : mapping of material to list of dict
+        The furnace's matrices, for rows without an override.
+    speed : float
+        How many times faster than recorded the trace is played; 0 plays as fast as possible.
+    api_key : str, optional
+        Sent as ``X-API-Key``.
+    """
+
+    def __init__(self, client: httpx.Client, matrices: Mapping[str, list[dict]], speed: float = 0.0,
+                 api_key: str | None = None):
+        if not (math.isfinite(speed) and speed >= 0):
+            raise InvalidInput("--speed", "must be a finite number >= 0")
+        self.client, self.matrices, self.speed = client, matrices, speed
+        self.headers = {"Content-Type": "application/json", **({"X-API-Key": api_key} if api_key else {})}
+
+    def play(self, traces: Sequence[Trace], progress: Callable[[int], None] = lambda n: None) -> Report:
+        """Every row of every trace, in order; each trace starts where the previous one ended."""
+        outcomes, offset = [], 0.0
+        for trace in traces:
+            started = time.monotonic()
+            for row in trace.rows:
+                clock = None if row.time_s is None else offset + row.time_s
+                if row.time_s is not None and self.speed > 0:
+                    time.sleep(max(0.0, started + row.time_s / self.speed - time.monotonic()))
+                outcomes.append(self.send(row, clock))
+                progress(1)
+            offset += max((r.time_s for r in trace.rows if r.time_s is not None), default=0.0)
+        return Report([t.name for t in traces], outcomes)
+
+    def send(self, row: TraceRow, clock: float | None = None) -> Outcome:
+        """Post one row and judge the answer; a row that cannot be sent is judged as it is."""
+        common = dict(trace=row.trace, line=row.line, dump_id=row.dump_id, material=row.material,
+                      stock_line_m=row.stock_line_m, clock_s=clock, expect=row.expect)
+        if row.problem:
+            kind, reason = row.problem
+            return Outcome(**common, kind=kind, expected=is_expected(row.expect, kind), reason=reason)
+        body = dump_body(row, self.matrices)
+        # allow_nan: a stock rod's NaN goes out as the JSON the level-2 side would send.
+        content = json.dumps(body, allow_nan=True)
+        started = time.perf_counter()
+        try:
+            response = self.client.post("/v1/dumps", content=content, headers=self.headers)
+        except httpx.TransportError as exc:
+            return Outcome(**common, kind=TRANSPORT, expected=False, reason=f"{type(exc).__name__}: {exc}")
+        latency = time.perf_counter() - started
+        try:
+            answer = response.json()
+        except ValueError:
+            answer = response.text
+        kind, reason, gears = check_answer(row, body, response.status_code, answer)
+        return Outcome(**common, kind=kind, expected=is_expected(row.expect, kind), reason=reason,
+                       status_code=response.status_code, latency_s=latency, gears=gears)
+
+
+@dataclass
+class Report:
+    """The outcome of every row of a replay, and what they add up to."""
+
+    traces: list[str]
+    outcomes: list[Outcome]
+
+    @property
+    def ok(self) -> bool:
+        """Every row came out as its trace expected."""
+        return all(o.expected for o in self.outcomes)
+
+    @property
+    def accepted(self) -> list[Outcome]:
+        return [o for o in self.outcomes if o.kind == ACCEPTED]
+
+    def errors_by_kind(self) -> dict[str, dict[str, int]]:
+        counts = defaultdict(lambda: {"expected": 0, "unexpected": 0})
+        for o in self.outcomes:
+            if o.kind != ACCEPTED:
+                counts[o.kind]["expected" if o.expected else "unexpected"] += 1
+        return dict(sorted(counts.items()))
+
+    def latency_ms(self) -> dict[str, float | int | None]:
+        """Percentiles of the answer times of every row sent [ms]."""
+        times = np.array([o.latency_s for o in self.outcomes if o.latency_s is not None]) * 1000.0
+        values = np.percentile(times, PERCENTILES) if times.size else [None] * len(PERCENTILES)
+        return {"requests": int(times.size),
+                **{f"p{p}": None if v is None else float(v) for p, v in zip(PERCENTILES, values)}}
+
+    def angles_by_stock_line(self) -> list[dict]:
+        """Mean corrected angle per gear in 0.1 m stock-line bins, per material and nominal matrix."""
+        groups = defaultdict(lambda: defaultdict(list))
+        for o in self.accepted:
+            nominal = tuple((g["gear"], g["angle_deg"]) for g in o.gears)
+            groups[(o.material, nominal)][round(o.stock_line_m / STOCK_LINE_BIN_M) * STOCK_LINE_BIN_M].append(o)
+        tables = []
+        for (material, nominal), bins in sorted(groups.items()):
+            rows = [{"stock_line_m": round(line, 3), "dumps": len(dumps),
+                     "corrected_angle_deg": {str(gear): float(np.mean([d.gears[i]["corrected_angle_deg"] for d in dumps]))
+                                             for i, (gear, _) in enumerate(nominal)}}
+                    for line, dumps in sorted(bins.items())]
+            tables.append({"material": material, "nominal_angle_deg": {str(g): a for g, a in nominal}, "bins": rows})
+        return tables
+
+    def to_dict(self) -> dict:
+        """The report as JSON-ready data (``--report``)."""
+        return {
+            "ok": self.ok,
+            "traces": self.traces,
+            "rows": len(self.outcomes),
+            "accepted": len(self.accepted),
+            "errors": self.errors_by_kind(),
+            "latency_ms": self.latency_ms(),
+            "angles_by_stock_line": self.angles_by_stock_line(),
+            # A trace's NaN or infinite stock line becomes null: the report is strict JSON.
+            "outcomes": [{**asdict(o), "stock_line_m": present.finite(o.stock_line_m)} for o in self.outcomes],
+        }
+
+
+__all__ = ["Outcome", "Replayer", "Report", "Trace", "TraceRow", "check_answer", "dump_body", "furnace_matrices",
+           "matrix_rows", "non_finite_paths", "read_trace", "refusal_reason"]

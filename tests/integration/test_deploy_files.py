@@ -1,0 +1,154 @@
+"""The deployment files cannot be built here (no Docker engine), so their key lines are checked as
+text and structure, and the commands they run are run outside the container."""
+
+from __future__ import annotations
+
+import configparser
+import importlib.util
+import json
+import shlex
+from pathlib import Path
+
+import pytest
+import yaml  # comes with schemathesis, a dev dependency
+
+ROOT = Path(__file__).resolve().parents[2]
+DEPLOY = ROOT / "deploy"
+
+
+def dockerfile_stages() -> dict[str, list[tuple[str, str]]]:
+    """``{stage: [(INSTRUCTION, arguments)]}`` in file order, continuation lines joined."""
+    text = (DEPLOY / "Dockerfile").read_text().replace("\\\n", " ")
+    stages, current = {}, None
+    for line in text.splitlines():
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        keyword, _, args = line.partition(" ")
+        if keyword.upper() == "FROM":
+            current = args.split()[-1]
+            stages[current] = []
+        if current is not None:
+            stages[current].append((keyword.upper(), " ".join(args.split())))
+    return stages
+
+
+def instruction(stage, keyword) -> list[str]:
+    return [args for k, args in stage if k == keyword]
+
+
+def exec_form(args: str) -> list[str]:
+    """An exec-form argument list; a shell-form one fails here."""
+    if args.startswith("CMD "):
+        args = args[4:]
+    value = json.loads(args)
+    assert isinstance(value, list) and all(isinstance(v, str) for v in value), args
+    return value
+
+
+def serve_options(argv: list[str]) -> dict[str, str]:
+    assert argv[1:2] == ["serve"], argv
+    return dict(zip(argv[2::2], argv[3::2]))
+
+
+def compose() -> dict:
+    return yaml.safe_load((DEPLOY / "compose.yaml").read_text())
+
+
+def unit() -> configparser.ConfigParser:
+    parser = configparser.ConfigParser(strict=False, interpolation=None)
+    parser.optionxform = str
+    parser.read_string((DEPLOY / "burden.service").read_text())
+    return parser
+
+
+def test_the_runtime_image_is_the_default_stage_on_python_slim():
+    stages = dockerfile_stages()
+    assert list(stages)[-1] == "runtime"
+    assert "ARG PYTHON_IMAGE=python:3.11-slim" in (DEPLOY / "Dockerfile").read_text()
+    parents = {name: instruction(stage, "FROM")[0].split()[0] for name, stage in stages.items()}
+    assert parents == {"base": "${PYTHON_IMAGE}", "integration": "base", "runtime": "base"}
+
+
+def test_the_project_is_installed_from_its_own_files():
+    stages = dockerfile_stages()
+    copied = {args.split()[0] for args in instruction(stages["base"], "COPY")}
+    assert {"pyproject.toml", "model", "service"} <= copied
+    assert instruction(stages["runtime"], "RUN")[0].startswith("pip install --no-cache-dir . ")
+
+
+def test_the_service_runs_as_a_non_root_user_with_its_database_on_a_volume():
+    runtime = dockerfile_stages()["runtime"]
+    users = instruction(runtime, "USER")
+    assert users and users[-1] not in ("root", "0")
+    argv = exec_form(instruction(runtime, "CMD")[-1])
+    assert argv[0] == "burden"
+    options = serve_options(argv)
+    assert options["--host"] == "0.0.0.0"
+    volumes = exec_form(instruction(runtime, "VOLUME")[-1])
+    assert str(Path(options["--db"]).parent) in volumes
+    assert any(f"chown {users[-1]}" in r and str(Path(options["--db"]).parent) in r for r in instruction(runtime, "RUN"))
+
+
+def test_the_health_check_needs_no_curl_and_shutdown_is_sigterm():
+    runtime = dockerfile_stages()["runtime"]
+    check = instruction(runtime, "HEALTHCHECK")[-1]
+    argv = exec_form(check[check.index("CMD "):])
+    assert argv[0] == "python" and "curl" not in check
+    script = argv[1]
+    assert any(a.split()[-1] == script for a in instruction(runtime, "COPY"))
+    port = serve_options(exec_form(instruction(runtime, "CMD")[-1]))["--port"]
+    assert argv[2] == f"http://127.0.0.1:{port}/readyz"
+    assert instruction(runtime, "STOPSIGNAL") == ["SIGTERM"]
+
+
+def test_the_integration_image_runs_the_integration_tests_against_the_service():
+    stage = dockerfile_stages()["integration"]
+    assert exec_form(instruction(stage, "CMD")[-1])[:1] == ["pytest"]
+    assert "tests/integration" in exec_form(instruction(stage, "CMD")[-1])
+    assert {a.split()[0] for a in instruction(stage, "COPY")} >= {"tests", "deploy"}
+
+
+def test_compose_builds_both_stages_and_the_rig_waits_for_a_healthy_service():
+    services = compose()["services"]
+    stages = dockerfile_stages()
+    for name, target in (("burden", "runtime"), ("integration", "integration")):
+        build = services[name]["build"]
+        assert (DEPLOY / build["context"] / build["dockerfile"]).resolve() == DEPLOY / "Dockerfile"
+        assert build["target"] in stages and build["target"] == target
+    rig = services["integration"]
+    assert rig["depends_on"]["burden"]["condition"] == "service_healthy"
+    port = serve_options(exec_form(instruction(stages["runtime"], "CMD")[-1]))["--port"]
+    assert rig["environment"]["BURDEN_URL"] == f"http://burden:{port}"
+
+
+def test_compose_keeps_the_database_on_a_named_volume():
+    spec = compose()
+    runtime = dockerfile_stages()["runtime"]
+    volume_path = exec_form(instruction(runtime, "VOLUME")[-1])[0]
+    mounts = dict(m.split(":", 1) for m in spec["services"]["burden"]["volumes"])
+    assert mounts == {"burden-data": volume_path}
+    assert "burden-data" in spec["volumes"]
+    assert spec["services"]["burden"]["stop_signal"] == "SIGTERM"
+
+
+def test_the_systemd_unit_runs_burden_serve_as_its_own_user_with_state_under_var_lib():
+    service = unit()["Service"]
+    argv = shlex.split(service["ExecStart"])
+    assert Path(argv[0]).name == "burden"
+    options = serve_options(argv)
+    assert Path(options["--db"]).parent == Path("/var/lib") / service["StateDirectory"]
+    assert service["User"] not in ("root", "0")
+    assert service["KillSignal"] == "SIGTERM" and service["Restart"] == "on-failure"
+    assert service["ProtectSystem"] == "strict"
+    assert unit()["Install"]["WantedBy"] == "multi-user.target"
+
+
+def test_the_traces_are_what_their_generator_writes():
+    spec = importlib.util.spec_from_file_location("generate_traces", DEPLOY / "traces" / "generate.py")
+    generate = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generate)
+    written = generate.traces()
+    assert sorted(written) == sorted(p.name for p in (DEPLOY / "traces").glob("*.csv"))
+    for name, text in written.items():
+        assert (DEPLOY / "traces" / name).read_text() == text, name

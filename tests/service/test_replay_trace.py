@@ -1,0 +1,205 @@
+"""Reading stock-line traces and judging answers (service.replay), without a server."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from model import default_furnace
+from model.errors import InvalidInput
+from service.replay import (ACCEPTED, INVALID_ANSWER, MISSING_VALUE, UNCLEAR_REFUSAL, UNPARSEABLE, Outcome,
+                            Report, TraceRow, check_answer, dump_body, furnace_matrices, is_expected,
+                            non_finite_paths, read_trace, refusal_reason)
+
+HEADER = "time_s,dump_id,material,stock_line_m,batch_mass_kg,matrix,expect\n"
+
+
+def write(tmp_path, text, name="trace.csv"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_rows_keep_their_line_numbers_and_times_start_at_zero(tmp_path):
+    path = write(tmp_path, "# a comment line\n" + HEADER + "600,a-1,coke,1.41,8800,,\n\n900,a-2,ore,1.39,36000,,ok\n")
+    trace = read_trace(path)
+    assert trace.name == "trace.csv"
+    assert [(r.line, r.dump_id, r.time_s, r.expect) for r in trace.rows] == [(3, "a-1", 0.0, "ok"),
+                                                                              (5, "a-2", 300.0, "ok")]
+    assert trace.rows[0].stock_line_m == 1.41 and trace.rows[1].batch_mass_kg == 36000.0
+    assert all(r.problem is None and r.measured_at is None for r in trace.rows)
+
+
+def test_an_iso_time_column_is_sent_as_measured_at_and_paces_the_trace(tmp_path):
+    path = write(tmp_path, "time,dump_id,material,stock_line_m,batch_mass_kg\n"
+                           "2024-03-04T06:00:00Z,b-1,coke,1.4,8800\n2024-03-04T06:04:30Z,b-2,ore,1.4,36000\n")
+    rows = read_trace(path).rows
+    assert [r.time_s for r in rows] == [0.0, 270.0]
+    assert rows[1].measured_at == "2024-03-04T06:04:30Z"
+    assert dump_body(rows[1], {"ore": []})["measured_at"] == "2024-03-04T06:04:30Z"
+
+
+def test_a_matrix_override_is_read_in_the_cli_notation_with_exact_degrees(tmp_path):
+    path = write(tmp_path, HEADER + '0,c-1,ore,1.4,36000,"42.1,40,38/3,3,2",ok\n0,c-2,coke,1.4,8800,"41,39/3,3/7,6",\n')
+    first, second = read_trace(path).rows
+    assert first.matrix == [{"gear": 9, "angle_deg": 42.1, "rings": 3}, {"gear": 8, "angle_deg": 40.0, "rings": 3},
+                            {"gear": 7, "angle_deg": 38.0, "rings": 2}]
+    assert [g["gear"] for g in second.matrix] == [7, 6]
+    assert dump_body(first, {"ore": "not used"})["matrix"] == first.matrix
+
+
+def test_an_empty_matrix_means_the_furnace_files_matrix():
+    matrices = furnace_matrices(default_furnace())
+    assert [(g["gear"], g["angle_deg"], g["rings"]) for g in matrices["ore"]] == [
+        (9, 42.0, 3), (8, 40.0, 3), (7, 38.0, 3), (6, 35.0, 3), (5, 31.0, 2)]
+    assert [g["angle_deg"] for g in matrices["coke"]] == [41.0, 39.0, 37.0, 34.0, 30.0, 25.0]
+    row = TraceRow("t", 2, 0.0, None, "d-1", "coke", 1.4, 8800.0, None, "ok", None)
+    assert dump_body(row, matrices) == {"dump_id": "d-1", "material": "coke", "stock_line_m": 1.4,
+                                        "batch_mass_kg": 8800.0, "matrix": matrices["coke"]}
+
+
+def test_rows_that_cannot_be_sent_say_why_and_the_rest_are_kept(tmp_path):
+    path = write(tmp_path, HEADER + ",d-1,coke,,8800,,client\n0,,coke,1.4,8800,,client\n0,d-3,coke,1.4x,8800,,client\n"
+                                    '0,d-4,ore,1.4,36000,"42,40/3",client\nabc,d-5,ore,1.4,36000,,client\n'
+                                    "0,d-6,coke,nan,8800,,422\n0,d-7,coke,-inf,8800,,422\n")
+    rows = read_trace(path).rows
+    assert [r.problem for r in rows[:5]] == [
+        (MISSING_VALUE, "stock_line_m: missing"), (MISSING_VALUE, "dump_id: missing"),
+        (UNPARSEABLE, "stock_line_m: not a number: '1.4x'"), (UNPARSEABLE, "matrix: 2 angles, 1 ring counts and 2 gears"),
+        (UNPARSEABLE, "time_s: not a number: 'abc'")]
+    assert rows[0].time_s is None
+    assert math.isnan(rows[5].stock_line_m) and rows[6].stock_line_m == -math.inf
+    assert rows[5].problem is None and rows[6].problem is None
+
+
+@pytest.mark.parametrize("header, missing", [
+    ("dump_id,material,stock_line_m,batch_mass_kg\n", "time"),
+    ("time_s,time,dump_id,material,stock_line_m,batch_mass_kg\n", "time"),
+    ("time_s,dump_id,material,stock_line,batch_mass_kg\n", "missing: stock_line_m, unknown: stock_line"),
+])
+def test_a_malformed_header_is_refused_naming_the_columns(tmp_path, header, missing):
+    with pytest.raises(InvalidInput, match=missing):
+        read_trace(write(tmp_path, header + "0,x,coke,1.4,8800\n"))
+
+
+def test_an_unknown_expectation_is_refused(tmp_path):
+    with pytest.raises(InvalidInput, match=r"trace.csv:2.expect"):
+        read_trace(write(tmp_path, HEADER + "0,x,coke,1.4,8800,,500\n"))
+
+
+def test_an_empty_or_missing_trace_is_refused(tmp_path):
+    with pytest.raises(InvalidInput, match="empty"):
+        read_trace(write(tmp_path, "# nothing\n"))
+    with pytest.raises(InvalidInput, match="cannot read"):
+        read_trace(tmp_path / "absent.csv")
+
+
+@pytest.mark.parametrize("expect, kind, expected", [
+    ("ok", ACCEPTED, True), ("ok", "http_422", False), ("422", "http_422", True), ("422", ACCEPTED, False),
+    ("409", "http_422", False), ("client", MISSING_VALUE, True), ("client", UNPARSEABLE, True),
+    ("client", "http_422", False), ("ok", INVALID_ANSWER, False), ("422", UNCLEAR_REFUSAL, False),
+])
+def test_an_outcome_is_expected_only_when_it_is_what_the_trace_says(expect, kind, expected):
+    assert is_expected(expect, kind) is expected
+
+
+def test_non_finite_numbers_are_found_wherever_they_are():
+    answer = json.loads('{"a": 1.0, "b": [2, NaN, {"c": Infinity}], "d": {"e": -Infinity, "f": null}}')
+    assert non_finite_paths(answer) == ["$.b[1]", "$.b[2].c", "$.d.e"]
+    assert non_finite_paths({"gears": [{"corrected_angle_deg": 41.9}]}) == []
+
+
+def _row(matrix=None, material="ore"):
+    return TraceRow("t.csv", 2, 0.0, None, "d-1", material, 1.5, 36000.0, matrix, "ok", None)
+
+
+BODY = {"matrix": [{"gear": 9, "angle_deg": 42.0, "rings": 3}, {"gear": 8, "angle_deg": 40.0, "rings": 3}]}
+
+
+def _gear(material, gear, corrected):
+    return {"material": material, "gear": gear, "angle_deg": 42.0, "corrected_angle_deg": corrected, "status": "ok"}
+
+
+def test_an_answer_with_a_corrected_angle_for_every_gear_is_accepted():
+    answer = {"gears": [_gear("ore", 9, 41.6), _gear("ore", 8, 39.6)], "ratio_profile": None}
+    kind, reason, gears = check_answer(_row(), BODY, 201, answer)
+    assert (kind, reason) == (ACCEPTED, "")
+    assert gears == [{"gear": 9, "angle_deg": 42.0, "corrected_angle_deg": 41.6, "status": "ok"},
+                     {"gear": 8, "angle_deg": 40.0, "corrected_angle_deg": 39.6, "status": "ok"}]
+
+
+@pytest.mark.parametrize("answer, words", [
+    ({"gears": [_gear("ore", 9, 41.6)]}, "answered [9]"),
+    ({"gears": [_gear("ore", 9, 41.6), _gear("ore", 8, None)]}, "without a corrected angle [8]"),
+    ({"gears": [_gear("ore", 9, 41.6), _gear("ore", 8, 39.0), _gear("ore", 7, 37.0)]}, "answered [7, 8, 9]"),
+    ({"gears": [_gear("ore", 9, 41.6), _gear("ore", 8, math.nan)]}, "non-finite numbers at $.gears[1]"),
+    ({"result": "fine"}, "no gears"),
+    ("<html>ok</html>", "no gears"),
+])
+def test_an_answer_without_every_gear_or_with_a_nan_is_invalid(answer, words):
+    kind, reason, gears = check_answer(_row(), BODY, 201, answer)
+    assert kind == INVALID_ANSWER and words in reason and gears == []
+
+
+def test_refusals_are_judged_by_status_and_must_say_why():
+    detail = {"detail": [{"field": "stock_line_m", "reason": "Input should be a finite number", "type": "x",
+                          "loc": ["body", "stock_line_m"]}]}
+    assert check_answer(_row(), BODY, 422, detail) == ("http_422", "stock_line_m: Input should be a finite number", [])
+    assert check_answer(_row(), BODY, 409, {"detail": "dump d-1 was logged with another body"})[:2] == (
+        "http_409", "dump d-1 was logged with another body")
+    assert check_answer(_row(), BODY, 422, {})[0] == UNCLEAR_REFUSAL
+    assert check_answer(_row(), BODY, 500, "Internal Server Error")[:2] == ("http_500", "Internal Server Error")
+
+
+def test_refusal_reasons_read_fastapi_and_plain_bodies():
+    assert refusal_reason({"detail": [{"loc": ["body", "matrix", 0, "rings"], "msg": "too small"}]}) == \
+        "body.matrix.0.rings: too small"
+    assert refusal_reason([{"reason": "a"}, {"reason": "b"}]) == "a; b"
+    assert refusal_reason({"error": "x"}) == '{"error": "x"}'
+    assert refusal_reason(None) == ""
+
+
+def _outcome(kind, expected, latency=None, stock_line=1.4, gears=(), material="ore"):
+    return Outcome("t.csv", 2, "d", material, stock_line, 0.0, "ok", kind, expected, latency_s=latency,
+                   gears=list(gears))
+
+
+def test_the_report_counts_errors_by_kind_and_expectation():
+    report = Report(["t.csv"], [_outcome(ACCEPTED, True), _outcome("http_422", True), _outcome("http_422", False),
+                                _outcome(MISSING_VALUE, True), _outcome(ACCEPTED, False)])
+    assert report.errors_by_kind() == {MISSING_VALUE: {"expected": 1, "unexpected": 0},
+                                       "http_422": {"expected": 1, "unexpected": 1}}
+    assert not report.ok and len(report.accepted) == 2
+    assert Report(["t.csv"], [_outcome(ACCEPTED, True), _outcome("http_409", True)]).ok
+
+
+def test_latency_percentiles_are_those_of_the_requests_sent():
+    outcomes = [_outcome(ACCEPTED, True, latency=ms / 1000) for ms in range(1, 101)] + [_outcome(MISSING_VALUE, True)]
+    latency = Report(["t.csv"], outcomes).latency_ms()
+    assert latency["requests"] == 100
+    # numpy's linear interpolation over 1..100 ms: p50 = 50.5, p95 = 95.05, p99 = 99.01
+    assert latency["p50"] == pytest.approx(50.5) and latency["p95"] == pytest.approx(95.05)
+    assert latency["p99"] == pytest.approx(99.01)
+    assert Report([], []).latency_ms() == {"requests": 0, "p50": None, "p95": None, "p99": None}
+
+
+def test_corrected_angles_are_tabled_per_material_matrix_and_stock_line_bin():
+    def gears(a9, a8):
+        return [{"gear": 9, "angle_deg": 42.0, "corrected_angle_deg": a9}, {"gear": 8, "angle_deg": 40.0,
+                                                                          "corrected_angle_deg": a8}]
+    report = Report(["t.csv"], [_outcome(ACCEPTED, True, stock_line=1.38, gears=gears(42.1, 40.1)),
+                                _outcome(ACCEPTED, True, stock_line=1.42, gears=gears(41.9, 39.9)),
+                                _outcome(ACCEPTED, True, stock_line=2.96, gears=gears(35.0, 33.0)),
+                                _outcome("http_422", True, stock_line=1.4)])
+    (table,) = report.angles_by_stock_line()
+    assert table["material"] == "ore" and table["nominal_angle_deg"] == {"9": 42.0, "8": 40.0}
+    assert [(b["stock_line_m"], b["dumps"]) for b in table["bins"]] == [(1.4, 2), (3.0, 1)]
+    assert table["bins"][0]["corrected_angle_deg"] == pytest.approx({"9": 42.0, "8": 40.0})
+
+
+def test_the_report_is_strict_json_even_for_a_nan_stock_line():
+    report = Report(["t.csv"], [_outcome("http_422", True, stock_line=math.nan)])
+    data = json.loads(json.dumps(report.to_dict(), allow_nan=False))
+    assert data["outcomes"][0]["stock_line_m"] is None and data["ok"] is True
