@@ -1,5 +1,6 @@
 """``burden``: the command-line entry point."""
 
+from . import bench  # noqa: F401  (registers bench accuracy, bench speed)
 from . import model_commands  # noqa: F401  (registers trajectory, correct)
 from .app import app
 

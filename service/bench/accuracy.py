@@ -1,0 +1,136 @@
+"""Accuracy against time, knob by knob (``burden bench accuracy``).
+
+Every study measures, side by side in one run, the error of each setting against a converged
+reference of the same model (or against the paper's DEM figures) and the median time per call.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from model import default_furnace
+from model.correction import RootSearch, correct_angles
+from model.effects import Effects
+from model.landing import FlatStockLine
+from model.scene import PRESETS
+from model.trajectory import Stream, solve_trajectories
+
+from .harness import Timing, time_calls
+
+TABLE_7_ANGLES = np.radians([20, 25, 30, 35, 40, 45])
+TABLE_7_DEM = np.array([0.82, 1.22, 1.61, 2.03, 2.42, 2.74])
+TABLES_3_5_DEM = {
+    "pellet": [11.47, 11.07, 10.82, 10.63, 10.50, 10.40],
+    "sinter": [11.39, 11.03, 10.79, 10.60, 10.47, 10.36],
+    "coke": [11.48, 11.10, 10.84, 10.65, 10.50, 10.40],
+}
+
+
+@dataclass(frozen=True)
+class Point:
+    """One setting of one knob: its error (named, with its unit) and its time per call."""
+
+    knob: str
+    setting: str
+    error_name: str
+    error: float
+    unit: str
+    timing: Timing
+    reference: bool = False
+
+
+def _rounds(quick: bool) -> int:
+    return 5 if quick else 15
+
+
+def matrix_streams(config=None, effects: Effects = Effects()):
+    """The furnace file's whole matrix as one stream per gear, with the nominal angles."""
+    config = config or default_furnace()
+    rows = config.matrix.rows()
+    stream = Stream.of([config.material(m) for m, _ in rows], config.furnace, effects)
+    return config, stream, np.array([g.chute_angle for _, g in rows])
+
+
+def root_search(quick: bool) -> list[Point]:
+    """Tolerance and iteration cap (the paper's ND) of the correction's root search."""
+    config, stream, nominal = matrix_streams()
+    furnace = config.furnace
+    reference = RootSearch("illinois", tolerance=1e-13, max_iterations=200)
+    settings = {"illinois, converged (reference)": reference}
+    for tol_deg in ((1e-2, 1e-4, 1e-6) if quick else (1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-8)):
+        settings[f"illinois, tol {tol_deg:g} deg"] = RootSearch("illinois", math.radians(tol_deg))
+    for nd in ((2, 6, 10, 14) if quick else (1, 2, 4, 6, 8, 10, 14, 20, 30)):
+        settings[f"bisection, ND = {nd}"] = RootSearch("bisection", 1e-13, nd)
+
+    def run(search):
+        return [correct_angles(furnace, stream, nominal, h, config.reference_stock_line, search=search).corrected_angle
+                for h in (3.0, 4.0)]
+
+    exact = run(reference)
+    timings = time_calls({name: (lambda s=s: run(s)) for name, s in settings.items()}, rounds=_rounds(quick))
+    points = []
+    for name, search in settings.items():
+        error = max(np.max(np.abs(a - b)) for a, b in zip(run(search), exact))
+        points.append(Point("root search", name, "max |angle - converged| over 11 gears at 3 and 4 m",
+                            math.degrees(error), "deg", _per_call(timings[name], 2), search is reference))
+    return points
+
+
+def chute_motion(quick: bool) -> list[Point]:
+    """The closed-form Eq. 2 against the integrated chute motion with Coriolis side-wall friction."""
+    config = default_furnace()
+    furnace = config.furnace
+    coriolis = Effects(coriolis=True)
+    stream = Stream.of(config.material("sinter"), furnace, coriolis)
+    landing = FlatStockLine(2.0)
+
+    def solve(effects, rtol=1e-8):
+        return solve_trajectories(furnace, stream, TABLE_7_ANGLES, landing, effects, rtol).falling_point
+
+    exact = solve(coriolis, 1e-12)
+    settings: dict[str, Callable[[], np.ndarray]] = {"closed form, no Coriolis (Eq. 2)": lambda: solve(Effects())}
+    for rtol in ((1e-3, 1e-6, 1e-9) if quick else (1e-3, 1e-4, 1e-6, 1e-8, 1e-10)):
+        settings[f"Coriolis ODE, rtol {rtol:g}"] = lambda r=rtol: solve(coriolis, r)
+    settings["Coriolis ODE, rtol 1e-12 (reference)"] = lambda: solve(coriolis, 1e-12)
+    timings = time_calls(settings, rounds=_rounds(quick))
+    return [Point("chute motion", name, "max |L - Coriolis ODE at rtol 1e-12| (sinter, Table 7 angles, 2 m)",
+                  float(np.max(np.abs(fn() - exact))), "m", timings[name], "reference" in name)
+            for name, fn in settings.items()]
+
+
+def trajectory_models(quick: bool) -> list[Point]:
+    """The paper's original and improved models against its DEM (Table 7, Tables 3-5)."""
+    config = default_furnace()
+    furnace = config.furnace
+
+    def solve(material, effects):
+        stream = Stream.of(config.material(material), furnace, effects)
+        return solve_trajectories(furnace, stream, TABLE_7_ANGLES, FlatStockLine(2.0), effects)
+
+    timings = time_calls({p: (lambda e=e: solve("sinter", e)) for p, e in PRESETS.items()}, rounds=_rounds(quick))
+    points = []
+    for preset, effects in PRESETS.items():
+        relative = np.max(np.abs(solve("sinter", effects).falling_point / TABLE_7_DEM - 1.0)) * 100.0
+        points.append(Point("trajectory model", preset, "max |L/L_DEM - 1|, Table 7", float(relative), "%",
+                            timings[preset]))
+        speeds = max(np.max(np.abs(solve(m, effects).impact_speed / np.array(dem) - 1.0))
+                     for m, dem in TABLES_3_5_DEM.items())
+        points.append(Point("trajectory model", preset, "max |v_b/v_b,DEM - 1|, Tables 3-5", float(speeds) * 100.0,
+                            "%", timings[preset]))
+    return points
+
+
+def _per_call(timing: Timing, calls: int) -> Timing:
+    return Timing(*(v / calls for v in (timing.median, timing.q1, timing.q3, timing.minimum)), timing.runs)
+
+
+STUDIES: dict[str, Callable[[bool], list[Point]]] = {
+    "root search": root_search,
+    "chute motion": chute_motion,
+    "trajectory model": trajectory_models,
+}
+"""Knob studies by name; each returns its points, reference included."""

@@ -1,0 +1,42 @@
+"""``burden bench accuracy`` and ``burden bench speed``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from tqdm import tqdm
+
+from .app import app
+
+bench = typer.Typer(help="Benchmarks: what accuracy costs in time, and the speed targets.", no_args_is_help=True)
+app.add_typer(bench, name="bench")
+
+
+@bench.command()
+def accuracy(
+    quick: Annotated[bool, typer.Option("--quick", help="Fewer settings and rounds: about a minute on 2 cores.")] = False,
+    csv_path: Annotated[Optional[Path], typer.Option("--csv", help="Write the points to this CSV file.")] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw error against time (log-log) to this PNG.")] = None,
+    only: Annotated[Optional[list[str]], typer.Option("--only", help="Run only these knobs (repeatable).")] = None,
+):
+    """Error against a converged reference (or the paper's DEM) and median time, knob by knob."""
+    from ..bench.accuracy import STUDIES
+    from ..bench.report import accuracy_table, write_csv
+
+    names = list(only or STUDIES)
+    unknown = [n for n in names if n not in STUDIES]
+    if unknown:
+        typer.echo(f"error: --only: unknown knob {unknown[0]!r}; valid knobs are {', '.join(STUDIES)}", err=True)
+        raise typer.Exit(2)
+    points = []
+    for name in tqdm(names, desc="knobs", unit="knob", disable=None):
+        points.extend(STUDIES[name](quick))
+    typer.echo(accuracy_table(points))
+    if csv_path:
+        write_csv(points, csv_path)
+    if plot:
+        from ..bench.figures import accuracy_figure
+
+        accuracy_figure(points).savefig(plot, dpi=120)
