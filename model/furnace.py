@@ -188,15 +188,24 @@ def effective_length(chute: Chute, chute_angle):
     1.214359
     """
     alpha = np.asarray(chute_angle, dtype=float)
-    return chute.length - chute.offset * np.cos(alpha) / np.maximum(np.sin(alpha), 1e-300)
+    return chute_geometry(chute, np.sin(alpha), np.cos(alpha))[0]
 
 
 def tip_position(chute: Chute, chute_angle):
     """Radius and depth of the chute tip ``(l_beta sin(alpha), z_P + l cos(alpha) + e sin(alpha))`` [m]."""
     alpha = np.asarray(chute_angle, dtype=float)
-    radius = np.maximum(effective_length(chute, alpha), 0.0) * np.sin(alpha)
-    depth = chute.suspension_depth + chute.length * np.cos(alpha) + chute.offset * np.sin(alpha)
-    return radius, depth
+    return chute_geometry(chute, np.sin(alpha), np.cos(alpha))[1:]
+
+
+def chute_geometry(chute: Chute, sin_alpha, cos_alpha):
+    """``l_beta``, tip radius and tip depth [m] from the sine and cosine of the chute angle.
+
+    The tip radius is zero where ``l_beta <= 0`` (the stream misses the chute).
+    """
+    l_beta = chute.length - chute.offset * cos_alpha / np.maximum(sin_alpha, 1e-300)
+    radius = np.maximum(l_beta, 0.0) * sin_alpha
+    depth = chute.suspension_depth + chute.length * cos_alpha + chute.offset * sin_alpha
+    return l_beta, radius, depth
 
 
 def _require_positive(name: str, value: float):

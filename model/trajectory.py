@@ -14,7 +14,7 @@ import numpy as np
 from . import chute_ode
 from .effects import Effects
 from .errors import InvalidInput, choose
-from .furnace import Chute, Furnace, effective_length, tip_position
+from .furnace import Chute, Furnace, chute_geometry
 from .landing import FlatStockLine, Launch, land
 from .materials import Material, initial_velocity
 
@@ -144,7 +144,11 @@ def impact_speed(initial_velocity, chute_angle, chute: Chute, gravity=9.81):
     >>> round(float(impact_speed(2.11965, np.radians(30), Chute())), 3)  # Table 4 (DEM): 10.79
     10.831
     """
-    drop = chute.valve_height + chute.offset / np.sin(chute_angle)
+    return _impact_speed(initial_velocity, np.sin(chute_angle), chute, gravity)
+
+
+def _impact_speed(initial_velocity, sin_alpha, chute: Chute, gravity):
+    drop = chute.valve_height + chute.offset / sin_alpha
     return np.sqrt(np.square(initial_velocity) + 2.0 * gravity * drop)
 
 
@@ -176,11 +180,8 @@ def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_lengt
     float or ndarray [m^2/s^2]
         Zero or negative where the stream stalls at the tip.
     """
-    term = choose(ROTATION_TERMS, rotation, "effects.chute_rotation")
-    sin_a, cos_a = np.sin(chute_angle), np.cos(chute_angle)
-    slide = 2.0 * gravity * (cos_a - friction * sin_a) * effective_length
-    spin = rotation_speed**2 * effective_length**2 * term(sin_a, cos_a, friction)
-    return np.square(speed_after_impact) + slide + spin
+    a, b = _speed_profile(np.sin(chute_angle), np.cos(chute_angle), friction, rotation_speed, gravity, rotation)
+    return np.square(speed_after_impact) + 2.0 * a * effective_length + b * np.square(effective_length)
 
 
 def stalls_on_chute(speed_after_impact, chute_angle, friction, effective_length,
@@ -190,14 +191,21 @@ def stalls_on_chute(speed_after_impact, chute_angle, friction, effective_length,
     Along the chute ``v^2(s) = v1^2 + 2 A s + B s^2`` (the integrand of Eq. 2), so the minimum
     over ``0 <= s <= l_beta`` is at an end or at ``s = -A/B``.
     """
+    a, b = _speed_profile(np.sin(chute_angle), np.cos(chute_angle), friction, rotation_speed, gravity, rotation)
+    return _stalls(np.square(speed_after_impact), a, b, effective_length)
+
+
+def _speed_profile(sin_alpha, cos_alpha, friction, rotation_speed, gravity, rotation):
+    """``A = g (cos - mu sin)`` and ``B = Omega^2 f(alpha)`` of ``v^2(s) = v1^2 + 2 A s + B s^2``."""
     term = choose(ROTATION_TERMS, rotation, "effects.chute_rotation")
-    sin_a, cos_a = np.sin(chute_angle), np.cos(chute_angle)
-    a = gravity * (cos_a - friction * sin_a)
-    b = rotation_speed**2 * term(sin_a, cos_a, friction)
+    return gravity * (cos_alpha - friction * sin_alpha), rotation_speed**2 * term(sin_alpha, cos_alpha, friction)
+
+
+def _stalls(v1_squared, a, b, effective_length):
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         s_min = np.clip(np.where(b > 0, -a / b, 0.0), 0.0, effective_length)
-    w_min = np.square(speed_after_impact) + 2.0 * a * s_min + b * s_min**2
-    w_tip = np.square(speed_after_impact) + 2.0 * a * effective_length + b * effective_length**2
+    w_min = v1_squared + 2.0 * a * s_min + b * s_min**2
+    w_tip = v1_squared + 2.0 * a * effective_length + b * effective_length**2
     return np.minimum(w_min, w_tip) <= 0.0
 
 
@@ -270,6 +278,8 @@ class _Slide:
     """The stream from the valve to the chute tip, before statuses are assigned."""
 
     alpha: np.ndarray
+    sin_alpha: np.ndarray
+    cos_alpha: np.ndarray
     contact: np.ndarray
     effective_length: np.ndarray
     impact_speed: np.ndarray
@@ -289,21 +299,23 @@ def _slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_
     if not (alpha.min() >= 0 and alpha.max() <= np.pi / 2):  # NaN fails both
         raise InvalidInput("chute_angle", "must lie in [0, 90] deg")
     omega = 0.0 if effects.chute_rotation == "off" else chute.rotation_speed
-    l_beta = effective_length(chute, alpha)
+    sin_a, cos_a = np.sin(alpha), np.cos(alpha)
+    l_beta, r_tip, z_tip = chute_geometry(chute, sin_a, cos_a)
     contact = l_beta > 0
     l_beta = np.where(contact, l_beta, 0.0)
-    v_b = impact_speed(stream.initial_velocity, np.where(contact, alpha, np.pi / 4), chute, g)
+    v_b = _impact_speed(stream.initial_velocity, np.where(contact, sin_a, np.sqrt(0.5)), chute, g)
     k = stream.attenuation(alpha)
-    v1 = speed_after_impact(k, alpha, v_b)
+    v1 = k * cos_a * v_b  # Eq. 1
     mu = stream.friction
     if effects.coriolis:
         w_tip, stalled = chute_ode.tip_speed_squared(v1, alpha, mu, l_beta, omega, g,
                                                      ROTATION_TERMS[effects.chute_rotation], ode_rtol)
     else:
-        w_tip = tip_speed_squared(v1, alpha, mu, l_beta, omega, g, effects.chute_rotation)
-        stalled = None
-    r_tip, z_tip = tip_position(chute, alpha)
-    return _Slide(alpha, contact, l_beta, v_b, k, v1, w_tip, stalled, r_tip, z_tip, omega)
+        a, b = _speed_profile(sin_a, cos_a, mu, omega, g, effects.chute_rotation)
+        v1_squared = np.square(v1)
+        w_tip = v1_squared + 2.0 * a * l_beta + b * np.square(l_beta)  # Eq. 2
+        stalled = _stalls(v1_squared, a, b, l_beta)
+    return _Slide(alpha, sin_a, cos_a, contact, l_beta, v_b, k, v1, w_tip, stalled, r_tip, z_tip, omega)
 
 
 def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line,
@@ -323,16 +335,12 @@ def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line
     ode_rtol : float [-]
     """
     s = _slide(furnace, stream, chute_angle, effects, ode_rtol)
-    stalled = s.stalled
-    if stalled is None:
-        stalled = stalls_on_chute(s.speed_after_impact, s.alpha, stream.friction, s.effective_length,
-                                  s.omega, furnace.gravity, effects.chute_rotation)
     with np.errstate(invalid="ignore"):
-        v2 = np.sqrt(np.where((s.attenuation > 0) & ~stalled, s.tip_speed_squared, np.nan))
+        v2 = np.sqrt(np.where((s.attenuation > 0) & ~s.stalled, s.tip_speed_squared, np.nan))
     drop = np.where(stock_line > s.tip_depth, stock_line - s.tip_depth, np.nan)
-    v_z = v2 * np.cos(s.alpha)
+    v_z = v2 * s.cos_alpha
     t = 2.0 * drop / (v_z + np.sqrt(v_z**2 + 2.0 * furnace.gravity * drop))
-    radius = np.hypot(s.tip_radius + v2 * np.sin(s.alpha) * t, s.omega * s.tip_radius * t)
+    radius = np.hypot(s.tip_radius + v2 * s.sin_alpha * t, s.omega * s.tip_radius * t)
     return np.where(s.contact, radius, np.where(np.isnan(drop), np.nan, 0.0))
 
 
@@ -363,9 +371,6 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=No
         landing = FlatStockLine(furnace.throat_height)
     s = _slide(furnace, stream, chute_angle, effects, ode_rtol)
     stalled = s.stalled
-    if stalled is None:
-        stalled = stalls_on_chute(s.speed_after_impact, s.alpha, stream.friction, s.effective_length,
-                                  s.omega, furnace.gravity, effects.chute_rotation)
     buried = landing.depth_at(s.tip_radius) <= s.tip_depth
     contact = s.contact
     status = np.select(
@@ -409,9 +414,9 @@ def _launch(chute: Chute, s: _Slide, moving, v2, v0) -> Launch:
     return Launch(
         radius=np.where(s.contact, s.tip_radius, 0.0),
         depth=np.where(s.contact, s.tip_depth, valve_depth),
-        radial_speed=speed * np.sin(s.alpha),
+        radial_speed=speed * s.sin_alpha,
         tangential_speed=np.where(flying, s.omega * s.tip_radius, 0.0),
-        vertical_speed=np.where(flying, speed * np.cos(s.alpha), np.where(moving, v0, 0.0)),
+        vertical_speed=np.where(flying, speed * s.cos_alpha, np.where(moving, v0, 0.0)),
     )
 
 
