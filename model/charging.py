@@ -1,8 +1,10 @@
-"""Charging matrices: gears, their chute angles and ring counts (paper Sect. 3.4).
+"""Charging matrices: gears, their chute angles and ring counts (paper Sect. 3.4), and laying a batch.
 
 A matrix such as ``O(42,40,38,35,31 / 3,3,3,3,2)`` lists, for one material, the chute angle of
 each gear (superscripts) and how many chute revolutions, hence rings, are charged at it
-(subscripts). The gears are charged in the order listed.
+(subscripts). The gears are charged in the order listed. A batch is laid ring by ring, each
+ring a heap of the profile model (:mod:`model.profile`) at its falling point on the current
+surface.
 """
 
 from __future__ import annotations
@@ -12,7 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InvalidInput
+from .descent import BurdenBed, Descent, descend_to_stock_line, trim
+from .errors import InvalidInput, PhysicallyImpossible
+from .furnace import Furnace
+from .materials import Material
+from .profile import lay_heap, volume_between
 
 
 @dataclass(frozen=True)
@@ -79,3 +85,149 @@ def ring_angles(gears, angles=None):
     """
     per_gear = np.array([g.chute_angle for g in gears]) if angles is None else np.asarray(angles, float)
     return np.repeat(per_gear, [g.rings for g in gears])
+
+
+def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
+    """Volume of one ring [m^3]: batch mass / bulk density / rings of the batch (SPEC 6).
+
+    Parameters
+    ----------
+    mass : float [kg]
+    bulk_density : float [kg/m^3]
+    rings : int
+    """
+    if not (np.isfinite(mass) and mass > 0):
+        raise InvalidInput("batch_mass", f"must be a positive finite mass, got {mass!r}")
+    return float(mass) / bulk_density / rings
+
+
+@dataclass(frozen=True)
+class Ring:
+    """One ring as laid: where it fell and the heap it made.
+
+    Attributes
+    ----------
+    gear : int
+    chute_angle : float [rad]
+    falling_point : float [m]
+        The heap's apex radius.
+    apex_depth : float [m]
+    volume : float [m^3]
+        ``V_r``.
+    residual : float [-]
+        ``|V_laid - V_r| / V_r`` reached by the apex search.
+    iterations : int
+    """
+
+    gear: int
+    chute_angle: float
+    falling_point: float
+    apex_depth: float
+    volume: float
+    residual: float
+    iterations: int
+
+
+@dataclass(frozen=True)
+class BatchRecord:
+    """One batch as charged.
+
+    Attributes
+    ----------
+    material, kind : str
+    mass : float [kg]
+    volume : float [m^3]
+        Batch mass / bulk density.
+    laid_volume : float [m^3]
+        Sum of the heaps' volumes on the grid.
+    rings : tuple of Ring
+    descent : model.descent.Descent
+        How the bed descended before the batch.
+    """
+
+    material: str
+    kind: str
+    mass: float
+    volume: float
+    laid_volume: float
+    rings: tuple[Ring, ...]
+    descent: Descent
+
+    @property
+    def max_residual(self) -> float:
+        return max(r.residual for r in self.rings)
+
+
+def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angles, mass: float, aim,
+              stock_line: float, memory_depth: float, tolerance: float = 1e-6) -> tuple[BurdenBed, BatchRecord]:
+    """Charge one batch: descend to the stock line, lay its rings one by one, keep it as a layer.
+
+    Parameters
+    ----------
+    furnace : Furnace
+    bed : BurdenBed
+    material : Material
+    gears : sequence of Gear
+        The batch's gears in charging order.
+    angles : ndarray [rad]
+        The chute angle of each gear (the corrected angles).
+    mass : float [kg]
+    aim : callable ``(ring_index, surface_volume_coordinate) -> float``
+        The falling point [m] of a ring, given the surface it lands on (``W`` [m^3] on the grid).
+    stock_line : float [m]
+        Read at the stock rod; the bed descends to it first.
+    memory_depth : float [m]
+        Layers wholly below it are summarised (:func:`model.descent.trim`).
+    tolerance : float [-]
+        Relative volume tolerance of each heap (Eq. 4).
+    """
+    bed, descent = descend_to_stock_line(bed, furnace, stock_line)
+    per_ring = ring_volume(mass, material.bulk_density, sum(g.rings for g in gears))
+    chute_angles = ring_angles(gears, angles)
+    numbers = np.repeat([g.number for g in gears], [g.rings for g in gears])
+    top, depth = bed.top, furnace.depth_of_volume(bed.top)
+    rings = []
+    for i, alpha in enumerate(chute_angles):
+        falling_point = float(aim(i, top))
+        if not np.isfinite(falling_point):
+            raise PhysicallyImpossible(f"matrix.{material.name}.gear_{numbers[i]}",
+                                       f"ring {i + 1} of the batch reaches no burden surface")
+        heap = lay_heap(furnace, top, depth, per_ring, falling_point, material.repose.inner,
+                        float(material.repose.outer(alpha)), tolerance)
+        top, depth = heap.volume_coordinate, heap.depth
+        rings.append(Ring(int(numbers[i]), float(alpha), falling_point, heap.apex_depth, per_ring,
+                          heap.residual, heap.iterations))
+    laid = float(volume_between(bed.top, top, bed.cells))
+    record = BatchRecord(material.name, material.kind, float(mass), float(mass) / material.bulk_density,
+                         laid, tuple(rings), descent)
+    return trim(bed.with_layer(top, material.name, material.kind), furnace, memory_depth), record
+
+
+@dataclass(frozen=True)
+class ChargeProfile:
+    """The burden profile of a charge (the ``profile`` output).
+
+    Attributes
+    ----------
+    stock_line : float [m]
+    surface_before : model.landing.BurdenSurface
+        The burden surface before the charge, before any descent.
+    surface : model.landing.BurdenSurface
+        The burden surface after the charge.
+    batches : tuple of BatchRecord
+        In charging order, each with its rings.
+    warmup_charges : int
+        Charges laid on a fresh bed before this one (0 when a burden state was given).
+    volume_tolerance : float [-]
+    """
+
+    stock_line: float
+    surface_before: object
+    surface: object
+    batches: tuple[BatchRecord, ...]
+    warmup_charges: int
+    volume_tolerance: float
+
+    @property
+    def max_residual(self) -> float:
+        return max(b.max_residual for b in self.batches)

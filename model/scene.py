@@ -14,11 +14,14 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from . import landing as landing_models
-from .charging import ChargingMatrix, Gear, check_gears
+from .charging import ChargeProfile, ChargingMatrix, Gear, check_gears, lay_batch
 from .correction import GEAR_STATUS_NAMES, RootSearch, check_stock_line, correct_angles
+from .descent import boundary_points, descend_to_stock_line, flat_bed, layer_structure
 from .effects import Effects
-from .errors import InvalidInput, UnknownName, choose
+from .errors import InvalidInput, PhysicallyImpossible, UnknownName, choose
 from .furnace_file import FurnaceConfig
+from .profile import MAX_HEAP_ITERATIONS, grid_nodes
+from .ratio import top_charge_ratio
 from .trajectory import (ATTENUATION_MODELS, ROTATION_TERMS, STATUS_NAMES, Stream, Trajectories,
                          solve_trajectories, trajectory_points)
 
@@ -362,6 +365,130 @@ class BurdenChain:
         state.paths = tuple(TrajectoryPath(a.material, a.gear, radius[i], depth[i])
                             for i, a in enumerate(state.angles))
         return self._flight_tolerances(), {}
+
+    def _stage_charge(self, state: _RunState):
+        furnace, numerics = self.config.furnace, self.scene.numerics
+        plans = [self._batch_plan(state, material, mass) for material, mass in self._batches(state)]
+        bed, warmups = state.bed, 0
+        if bed is None:
+            bed, warmups = flat_bed(furnace, state.stock_line, numerics.grid_cells), numerics.warmup_charges
+        entering = []
+        for _ in range(warmups):
+            entering.append(descend_to_stock_line(bed, furnace, state.stock_line)[0].top)
+            bed = self._charge(bed, state, plans)[0]
+        entering.append(descend_to_stock_line(bed, furnace, state.stock_line)[0].top)
+        before = bed
+        state.bed_after, records = self._charge(bed, state, plans)
+        if "profile" in self.scene.outputs:
+            state.profile = ChargeProfile(state.stock_line, before.surface(furnace), state.bed_after.surface(furnace),
+                                          records, warmups, numerics.volume_tolerance)
+        rings = [r for b in records for r in b.rings]
+        residuals = {
+            "max_volume_residual": max(r.residual for r in rings),
+            "charge_volume_residual_m3": abs(sum(b.laid_volume - b.volume for b in records)),
+            "max_heap_iterations": float(max(r.iterations for r in rings)),
+            "descent_m3": sum(b.descent.volume for b in records),
+            "stock_line_shortfall_m": max(b.descent.shortfall for b in records),
+        }
+        if warmups:
+            change = furnace.depth_of_volume(entering[-1]) - furnace.depth_of_volume(entering[-2])
+            residuals["warmup_surface_change_m"] = float(np.max(np.abs(change)))
+        tolerances = {"volume_tolerance": numerics.volume_tolerance, "grid_cells": float(bed.cells),
+                      "warmup_charges": float(warmups), "heap_iteration_cap": float(MAX_HEAP_ITERATIONS)}
+        if self.scene.effects.landing == "surface":
+            tolerances.update(self._flight_tolerances())
+        return tolerances, residuals
+
+    def _stage_ratio(self, state: _RunState):
+        minimum = self.scene.numerics.min_coke_thickness
+        state.ratio = top_charge_ratio(self.config.furnace, state.bed_after, self._closing_kind(state.matrix),
+                                       minimum)
+        residuals = {} if state.ratio is None else {
+            "undefined_ore_to_coke_points": float(np.count_nonzero(np.isnan(state.ratio.ore_to_coke)))}
+        return {"min_coke_thickness_m": minimum}, residuals
+
+    def _stage_layers(self, state: _RunState):
+        state.layers = layer_structure(state.bed_after, self.config.furnace, self.config.memory_depth)
+        return ({"memory_depth_m": self.config.memory_depth},
+                {"layers_kept": float(len(state.layers.kinds)), "layers_dropped": float(state.layers.dropped_layers)})
+
+    def _batches(self, state: _RunState) -> list[tuple[str, float]]:
+        """The batches to charge: as given, or the furnace file's in the matrix's sequence."""
+        if state.batches is None:
+            missing = [m for m in state.matrix.sequence if m not in self.config.batch_mass]
+            if missing:
+                raise InvalidInput("batches", f"the furnace file gives no batch mass for {', '.join(missing)}")
+            return [(m, self.config.batch_mass[m]) for m in state.matrix.sequence]
+        if not state.batches:
+            raise InvalidInput("batches", "must hold at least one batch")
+        for i, (material, mass) in enumerate(state.batches):
+            choose(state.matrix.gears, material, f"batches[{i}].material")
+            if not (np.isfinite(mass) and mass > 0):
+                raise InvalidInput(f"batches[{i}].mass", f"must be a positive finite mass, got {mass!r}")
+        return list(state.batches)
+
+    def _batch_plan(self, state: _RunState, material: str, mass: float) -> _BatchPlan:
+        """The corrected angles of ``material``'s gears and where their rings are aimed."""
+        gears = state.matrix.gears[material]
+        corrected = [a for a in state.angles if a.material == material]
+        for a in corrected:
+            if not np.isfinite(a.corrected_angle):
+                raise PhysicallyImpossible(f"matrix.{material}.gear_{a.gear}",
+                                           f"cannot be charged at a {state.stock_line:g} m stock line: {a.status}")
+        angles = np.array([a.corrected_angle for a in corrected])
+        aim = choose(AIMS, self.scene.effects.landing, "scene.effects.landing")(self, material, gears, corrected)
+        return _BatchPlan(self.config.material(material), gears, angles, mass, aim)
+
+    def _charge(self, bed, state: _RunState, plans):
+        records = []
+        for plan in plans:
+            bed, record = lay_batch(self.config.furnace, bed, plan.material, plan.gears, plan.angles, plan.mass,
+                                    plan.aim, state.stock_line, self.config.memory_depth,
+                                    self.scene.numerics.volume_tolerance)
+            records.append(record)
+        return bed, tuple(records)
+
+    def _closing_kind(self, matrix: ChargingMatrix) -> str:
+        """The kind charged last in a charge: from the run's matrix when it holds ore and coke,
+        else from the furnace file's."""
+        for sequence in (matrix.sequence, self.config.matrix.sequence):
+            kinds = [self.config.material(m).kind for m in sequence]
+            if {"ore", "coke"} <= set(kinds):
+                return kinds[-1]
+        return "ore"
+
+
+def _aim_at_stock_line(chain: BurdenChain, material: str, gears, corrected):
+    """Every ring lands where the correction stage's trajectory met the flat stock line."""
+    points = np.repeat([a.falling_point for a in corrected], [g.rings for g in gears])
+    return lambda ring, surface: points[ring]
+
+
+def _aim_at_surface(chain: BurdenChain, material: str, gears, corrected):
+    """Each ring's trajectory is followed to the surface as the rings before it left it."""
+    furnace, effects = chain.config.furnace, chain.scene.effects
+    stream = Stream.of(chain.config.material(material), furnace, effects)
+    angles = np.repeat([a.corrected_angle for a in corrected], [g.rings for g in gears])
+
+    def aim(ring, surface):
+        landing = landing_models.BurdenSurface(*boundary_points(furnace, grid_nodes(surface.size - 1), surface))
+        t = solve_trajectories(furnace, stream, angles[ring], landing, effects, chain.scene.numerics.ode_rtol)
+        return float(t.falling_point)
+
+    return aim
+
+
+AIMS = {"stock_line": _aim_at_stock_line, "surface": _aim_at_surface}
+"""How a charge finds each ring's falling point, by ``effects.landing``."""
+
+
+@dataclass(frozen=True)
+class _BatchPlan:
+    material: object
+    gears: tuple[Gear, ...]
+    angles: np.ndarray
+    mass: float
+    aim: object
 
 
 @dataclass
