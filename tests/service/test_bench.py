@@ -1,0 +1,48 @@
+"""The accuracy benchmark's references are converged: finer settings agree far better than the
+coarsest. Times are measured but never asserted (that is what ``burden bench`` is for)."""
+
+import pytest
+
+from service.bench.accuracy import STUDIES
+
+
+def errors(knob):
+    points = STUDIES[knob](True)
+    assert all(p.timing.median > 0 for p in points)
+    return {p.setting: p.error for p in points}
+
+
+def test_root_search_reference_is_converged():
+    e = errors("root search")
+    assert e["illinois, converged (reference)"] == 0.0
+    assert e["illinois, tol 1e-06 deg"] < 1e-3 * e["bisection, ND = 2"]
+    assert e["bisection, ND = 14"] < e["bisection, ND = 10"] < e["bisection, ND = 6"] < e["bisection, ND = 2"]
+
+
+def test_coriolis_ode_reference_is_converged():
+    e = errors("chute motion")
+    assert e["Coriolis ODE, rtol 1e-09"] < 1e-2 * e["Coriolis ODE, rtol 0.001"]
+    assert e["Coriolis ODE, rtol 1e-06"] < e["Coriolis ODE, rtol 0.001"]
+    # the side-wall friction is a real effect, far above the integration error
+    assert e["closed form, no Coriolis (Eq. 2)"] > 1e3 * e["Coriolis ODE, rtol 1e-06"]
+
+
+def test_the_improved_model_is_closer_to_the_dem_than_the_original():
+    points = STUDIES["trajectory model"](True)
+    table_7 = {p.setting: p.error for p in points if "Table 7" in p.error_name}
+    assert table_7["improved"] < 2.0 < table_7["original"]
+    assert table_7["original"] == pytest.approx(12.0, abs=0.5)  # the paper's 12.04 % at 45 deg
+
+
+def test_bench_accuracy_cli_writes_csv_and_plot(tmp_path):
+    from typer.testing import CliRunner
+
+    from service.cli import app
+
+    out = CliRunner().invoke(app, ["bench", "accuracy", "--quick", "--only", "trajectory model",
+                                   "--csv", str(tmp_path / "a.csv"), "--plot", str(tmp_path / "a.png")])
+    assert out.exit_code == 0, out.output
+    assert (tmp_path / "a.csv").read_text().startswith("knob,setting")
+    assert (tmp_path / "a.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    bad = CliRunner().invoke(app, ["bench", "accuracy", "--only", "colour"])
+    assert bad.exit_code == 2 and "valid knobs" in bad.output
