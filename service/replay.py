@@ -177,8 +177,12 @@ def _matrix(value: str, problems: list) -> list[dict] | None:
 
 def matrix_rows(rows: Iterable[tuple[int, float, int]]) -> list[dict]:
     """``(gear, angle [rad], rings)`` as the request's ``[{gear, angle_deg, rings}]``."""
+    return [_gear_row(g, math.degrees(a), r) for g, a, r in rows]
+
+
+def _gear_row(gear, angle_deg: float, rings) -> dict:
     # Rounded so that degrees -> radians -> degrees gives back the recorded value exactly.
-    return [{"gear": int(g), "angle_deg": round(math.degrees(a), 9), "rings": int(r)} for g, a, r in rows]
+    return {"gear": int(gear), "angle_deg": round(angle_deg, 9), "rings": int(rings)}
 
 
 def _since(row: TraceRow, start: float) -> TraceRow:
@@ -191,6 +195,18 @@ def furnace_matrices(config) -> dict[str, list[dict]]:
     """The request matrix per material of a :class:`model.FurnaceConfig`."""
     return {m: matrix_rows((g.number, g.chute_angle, g.rings) for g in gears)
             for m, gears in config.matrix.gears.items()}
+
+
+def service_matrices(client: httpx.Client) -> dict[str, list[dict]]:
+    """The request matrix per material of the furnace the service uses (``GET /v1/furnace``)."""
+    try:
+        response = client.get("/v1/furnace")
+        response.raise_for_status()
+        charging = response.json()["charging"]
+        return {m: [_gear_row(g["gear"], g["angle_deg"], g["rings"]) for g in charging[m]]
+                for m in charging["sequence"]}
+    except (httpx.HTTPError, ValueError, KeyError, TypeError) as exc:
+        raise InvalidInput("--url", f"cannot read the furnace's matrices from {client.base_url}: {exc}") from None
 
 
 def dump_body(row: TraceRow, matrices: Mapping[str, list[dict]]) -> dict:
@@ -391,4 +407,4 @@ class Report:
 
 
 __all__ = ["Outcome", "Replayer", "Report", "Trace", "TraceRow", "check_answer", "dump_body", "furnace_matrices",
-           "matrix_rows", "non_finite_paths", "read_trace", "refusal_reason"]
+           "matrix_rows", "non_finite_paths", "read_trace", "refusal_reason", "service_matrices"]

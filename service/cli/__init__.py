@@ -2,6 +2,7 @@
 
 from . import bench  # noqa: F401  (registers bench accuracy, bench speed)
 from . import model_commands  # noqa: F401  (registers trajectory, correct)
+from . import replay  # noqa: F401  (registers replay)
 from .app import app
 
 

@@ -7,10 +7,16 @@ import configparser
 import importlib.util
 import json
 import shlex
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 import yaml  # comes with schemathesis, a dev dependency
+
+from tests.server import READY_TIMEOUT_S, STOP_TIMEOUT_S, burden_command, environment, free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
@@ -152,3 +158,42 @@ def test_the_traces_are_what_their_generator_writes():
     assert sorted(written) == sorted(p.name for p in (DEPLOY / "traces").glob("*.csv"))
     for name, text in written.items():
         assert (DEPLOY / "traces" / name).read_text() == text, name
+
+
+def healthcheck(url: str) -> int:
+    """The image's health check script, run as the container runs it."""
+    return subprocess.run([sys.executable, str(DEPLOY / "healthcheck.py"), url], timeout=30).returncode
+
+
+def deployed_commands() -> dict[str, list[str]]:
+    return {"Dockerfile": exec_form(instruction(dockerfile_stages()["runtime"], "CMD")[-1]),
+            "burden.service": shlex.split(unit()["Service"]["ExecStart"])}
+
+
+@pytest.mark.parametrize("source", ["Dockerfile", "burden.service"])
+def test_the_deployed_command_serves_passes_the_health_check_and_stops_on_sigterm(source, tmp_path):
+    """The same arguments, outside a container: only the port and the database path are moved."""
+    options = serve_options(deployed_commands()[source])
+    port = free_port()
+    options.update({"--port": str(port), "--db": str(tmp_path / Path(options["--db"]).name)})
+    url = f"http://127.0.0.1:{port}/readyz"
+    with open(tmp_path / "serve.log", "wb") as log:
+        process = subprocess.Popen(burden_command() + ["serve", *[x for kv in options.items() for x in kv]],
+                                   stdout=log, stderr=subprocess.STDOUT, env=environment({}))
+    try:
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while healthcheck(url) != 0:
+            assert process.poll() is None and time.monotonic() < deadline, (tmp_path / "serve.log").read_text()
+            time.sleep(0.2)
+        process.send_signal(signal.SIGTERM)
+        # uvicorn shuts down, then re-raises the signal: a clean exit for systemd and Docker (143).
+        assert process.wait(STOP_TIMEOUT_S) in (0, -signal.SIGTERM)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    events = [json.loads(line).get("event") for line in (tmp_path / "serve.log").read_text().splitlines()
+              if line.startswith("{")]
+    assert "Application shutdown complete." in events
+    assert healthcheck(url) == 1
+    assert (tmp_path / "burden.db").exists()

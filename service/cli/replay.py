@@ -1,0 +1,93 @@
+"""``burden replay``: play stock-line traces as dumps against a running service and judge every answer."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import httpx
+import typer
+from tqdm import tqdm
+
+from model.errors import BurdenError
+
+from .. import replay as engine
+from .app import app
+from .options import fail, load_config
+
+LONG_TRACE_ROWS = 50
+"""A progress bar is drawn from this many rows on, and only on a terminal."""
+LISTED_ERRORS = 40
+
+
+@app.command()
+def replay(
+    traces: Annotated[list[Path], typer.Argument(help="Trace CSV files, played in the order given.", show_default=False)],
+    url: Annotated[str, typer.Option("--url", envvar="BURDEN_URL", help="Base URL of the running service.")],
+    speed: Annotated[float, typer.Option("--speed", help="Play the trace X times faster than recorded; 0 (the default) plays as fast as possible.")] = 0.0,
+    report: Annotated[Optional[Path], typer.Option("--report", help="Write the full report as JSON to this file.")] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the stock line and the corrected angles over time to this PNG.")] = None,
+    api_key: Annotated[Optional[str], typer.Option("--api-key", envvar="BURDEN_API_KEY", help="Sent as X-API-Key.", show_default=False)] = None,
+    furnace: Annotated[Optional[Path], typer.Option("--furnace", help="Take the default matrices from this furnace file instead of GET /v1/furnace.")] = None,
+    timeout: Annotated[float, typer.Option("--timeout", help="Seconds to wait for each answer.")] = 30.0,
+):
+    """Replay traces as dumps (POST /v1/dumps) and check every answer; exit 1 if any was not as expected.
+
+    Rows without a matrix use the service's own (GET /v1/furnace), or the matrix of --furnace.
+    """
+    try:
+        loaded = [engine.read_trace(path) for path in traces]
+        with httpx.Client(base_url=url, timeout=timeout) as client:
+            matrices = (engine.furnace_matrices(load_config(furnace)) if furnace
+                        else engine.service_matrices(client))
+            total = sum(len(t.rows) for t in loaded)
+            with tqdm(total=total, unit="dump", file=sys.stderr,
+                      disable=not sys.stderr.isatty() or total < LONG_TRACE_ROWS) as bar:
+                result = engine.Replayer(client, matrices, speed, api_key).play(loaded, bar.update)
+    except BurdenError as exc:
+        fail(exc)
+    typer.echo(summary(result))
+    if report:
+        report.write_text(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+    if plot:
+        from ..replay_plot import replay_figure
+        replay_figure(result).savefig(plot, dpi=120)
+    raise typer.Exit(0 if result.ok else 1)
+
+
+def summary(report: engine.Report) -> str:
+    """The replay in a few lines: counts, errors by kind, latency, corrected angles, rows with errors."""
+    unexpected = sum(not o.expected for o in report.outcomes)
+    lines = [f"replayed {len(report.traces)} trace(s), {len(report.outcomes)} rows: {len(report.accepted)} accepted, "
+             f"{len(report.outcomes) - len(report.accepted)} errors, {unexpected} not as expected"]
+    if report.errors_by_kind():
+        lines.append("errors by kind:")
+        lines += [f"  {kind:24} {n['expected']:4d} expected {n['unexpected']:4d} unexpected"
+                  for kind, n in report.errors_by_kind().items()]
+    latency = report.latency_ms()
+    if latency["requests"]:
+        lines.append(f"latency over {latency['requests']} requests: " + ", ".join(
+            f"p{p} {latency[f'p{p}']:.1f} ms" for p in engine.PERCENTILES))
+    for table in report.angles_by_stock_line():
+        lines += _angle_table(table)
+    errors = [o for o in report.outcomes if o.kind != engine.ACCEPTED or not o.expected]
+    if errors:
+        lines.append("rows with errors:")
+        lines += [f"  {'expected  ' if o.expected else 'UNEXPECTED'} {o.trace}:{o.line} {o.dump_id or '-'} "
+                  f"(expect {o.expect}) {o.kind}: {o.reason}" for o in errors[:LISTED_ERRORS]]
+        if len(errors) > LISTED_ERRORS:
+            lines.append(f"  ... and {len(errors) - LISTED_ERRORS} more (--report lists every row)")
+    return "\n".join(lines)
+
+
+def _angle_table(table: dict) -> list[str]:
+    gears = list(table["nominal_angle_deg"])
+    nominal = ",".join(f"{a:g}" for a in table["nominal_angle_deg"].values())
+    lines = [f"corrected angle [deg] of {table['material']} against the stock line, nominal {nominal}:",
+             f"  {'stock line [m]':>14} {'dumps':>5} " + " ".join(f"{'gear ' + g:>7}" for g in gears)]
+    for row in table["bins"]:
+        lines.append(f"  {row['stock_line_m']:14.1f} {row['dumps']:5d} "
+                     + " ".join(f"{row['corrected_angle_deg'][g]:7.2f}" for g in gears))
+    return lines
