@@ -84,6 +84,16 @@ class Numerics:
     def root_search(self) -> RootSearch:
         return RootSearch(self.root_method, self.angle_tolerance, self.max_iterations, self.angle_grid_step)
 
+    def check_profile(self):
+        """Refuse profile-model settings out of range."""
+        grid_nodes(self.grid_cells)
+        if not (np.isfinite(self.volume_tolerance) and 0 < self.volume_tolerance <= 0.1):
+            raise InvalidInput("numerics.volume_tolerance", "must lie in (0, 0.1]")
+        if not (isinstance(self.warmup_charges, int) and 0 <= self.warmup_charges <= 20):
+            raise InvalidInput("numerics.warmup_charges", "must be an integer in [0, 20]")
+        if not (np.isfinite(self.min_coke_thickness) and self.min_coke_thickness > 0):
+            raise InvalidInput("numerics.min_coke_thickness", "must be a positive thickness [m]")
+
 
 @dataclass(frozen=True)
 class Scene:
@@ -125,6 +135,7 @@ class Scene:
                 raise UnknownName("scene.numerics", key, valid_numerics)
         settings = Numerics(**numerics)
         settings.root_search()
+        settings.check_profile()
         return cls(preset, chosen, outputs, settings)
 
     @property

@@ -108,3 +108,76 @@ def plain(value):
     if isinstance(value, np.bool_):
         return bool(value)
     return value
+
+
+def surface(s) -> dict:
+    """A burden surface or boundary (:class:`model.landing.BurdenSurface`) as radii and depths."""
+    return {"r_m": finite_list(s.radius), "z_m": finite_list(s.depth)}
+
+
+def ring(r) -> dict:
+    return {
+        "gear": r.gear,
+        "angle_deg": degrees(r.chute_angle),
+        "falling_point_m": finite(r.falling_point),
+        "apex_depth_m": finite(r.apex_depth),
+        "volume_m3": finite(r.volume),
+        "volume_residual": finite(r.residual),
+        "iterations": r.iterations,
+    }
+
+
+def batch(b) -> dict:
+    """One batch as charged (:class:`model.charging.BatchRecord`)."""
+    d = b.descent
+    return {
+        "material": b.material,
+        "kind": b.kind,
+        "mass_kg": finite(b.mass),
+        "volume_m3": finite(b.volume),
+        "laid_volume_m3": finite(b.laid_volume),
+        "descent": {"volume_m3": finite(d.volume), "stock_line_m": finite(d.stock_line),
+                    "surface_depth_m": finite(d.surface_depth), "shortfall_m": finite(d.shortfall)},
+        "rings": [ring(r) for r in b.rings],
+    }
+
+
+def profile(p) -> dict:
+    """The burden profile of a charge (:class:`model.charging.ChargeProfile`)."""
+    return {
+        "stock_line_m": finite(p.stock_line),
+        "surface_before": surface(p.surface_before),
+        "surface": surface(p.surface),
+        "warmup_charges": p.warmup_charges,
+        "volume_tolerance": finite(p.volume_tolerance),
+        "max_volume_residual": finite(p.max_residual),
+        "batches": [batch(b) for b in p.batches],
+    }
+
+
+def ratio_profile(r) -> dict:
+    """The radial ore/coke profile of a charge (:class:`model.ratio.RatioProfile`); null where undefined."""
+    return {
+        "r_m": finite_list(r.radius),
+        "r_over_R": finite_list(r.r_over_R),
+        "fractional_radius": finite_list(r.fractional_radius),
+        "ore_fraction": finite_list(r.ore_fraction),
+        "ore_to_coke": finite_list(r.ore_to_coke),
+        "ore_thickness_m": finite_list(r.ore_thickness),
+        "coke_thickness_m": finite_list(r.coke_thickness),
+        "min_coke_thickness_m": finite(r.min_coke_thickness),
+        "ore_material": r.ore_material,
+        "coke_material": r.coke_material,
+    }
+
+
+def layers(s) -> dict:
+    """The layers kept in the furnace (:class:`model.descent.LayerStructure`), oldest first."""
+    return {
+        "layers": [{"material": m, "kind": k, "volume_m3": finite(v)}
+                   for m, k, v in zip(s.materials, s.kinds, s.volume)],
+        "boundaries": [{"r_m": finite_list(r), "z_m": finite_list(z)} for r, z in zip(s.radius, s.depth)],
+        "dropped_layers": s.dropped_layers,
+        "dropped_volume_m3": {k: finite(v) for k, v in s.dropped_volume.items()},
+        "memory_depth_m": finite(s.memory_depth),
+    }

@@ -1,6 +1,7 @@
 """``burden``: the command-line entry point."""
 
 from . import bench  # noqa: F401  (registers bench accuracy, bench speed)
+from . import charge  # noqa: F401  (registers charge)
 from . import model_commands  # noqa: F401  (registers trajectory, correct)
 from . import replay  # noqa: F401  (registers replay)
 from .app import app

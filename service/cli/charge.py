@@ -1,0 +1,109 @@
+"""``burden charge``: lay a charge and print its burden profile, ore/coke ratio and layers."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Optional
+
+import numpy as np
+import typer
+
+from model.errors import BurdenError
+
+from .. import present
+from .app import app
+from .options import EffectOption, FurnaceOption, JsonOption, PresetOption, fail, make_chain, matrix_option
+
+OUTPUTS = ("angles", "trajectories", "profile", "ratio_profile", "layers")
+SAMPLES = 13
+
+
+def _cell(value, digits=3, width=7) -> str:
+    return f"{value:{width}.{digits}f}" if value is not None else f"{'-':>{width}}"
+
+
+@app.command()
+def charge(
+    stock_line: Annotated[float, typer.Option("--stock-line", help="Measured stock line depth [m].")],
+    reference: Annotated[Optional[float], typer.Option("--reference", help="Specified stock line [m]; the furnace file's by default.")] = None,
+    ore: Annotated[Optional[str], typer.Option("--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")] = None,
+    coke: Annotated[Optional[str], typer.Option("--coke", help="Coke matrix, same notation.")] = None,
+    ore_mass: Annotated[Optional[float], typer.Option("--ore-mass", help="Ore batch mass [kg]; the furnace file's by default.")] = None,
+    coke_mass: Annotated[Optional[float], typer.Option("--coke-mass", help="Coke batch mass [kg]; the furnace file's by default.")] = None,
+    cells: Annotated[Optional[int], typer.Option("--cells", help="Radial grid cells of the profile model.")] = None,
+    warmup: Annotated[Optional[int], typer.Option("--warmup", help="Charges laid on the fresh bed before the one reported.")] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the burden profile, trajectories, layers and ratio to this PNG.")] = None,
+    preset: PresetOption = "improved",
+    effect: EffectOption = None,
+    furnace: FurnaceOption = None,
+    as_json: JsonOption = False,
+):
+    """Burden profile, radial ore/coke ratio and layers of a charge at a stock line (paper Figs. 12-13)."""
+    numerics = {k: v for k, v in (("grid_cells", cells), ("warmup_charges", warmup)) if v is not None}
+    try:
+        chain = make_chain(furnace, preset, effect, OUTPUTS, numerics)
+        matrix = matrix_option(chain.config, ore, coke)
+        masses = {**chain.config.batch_mass, **{m: v for m, v in (("ore", ore_mass), ("coke", coke_mass))
+                                                if v is not None}}
+        batches = [(m, masses[m]) for m in matrix.sequence if m in masses]
+        result = chain.run(stock_line, reference, matrix, batches)
+        if plot is not None:
+            from .. import plots
+
+            plot.write_bytes(plots.png_bytes(plots.charge_figure(result, chain.config)))
+    except BurdenError as exc:
+        fail(exc)
+    if as_json:
+        typer.echo(json.dumps({
+            "stock_line_m": stock_line,
+            "reference_stock_line_m": result.reference_stock_line,
+            "gears": [present.gear_angle(g) for g in result.angles],
+            "profile": present.profile(result.profile),
+            "ratio_profile": present.ratio_profile(result.ratio_profile) if result.ratio_profile else None,
+            "layers": present.layers(result.layers),
+            "diagnostics": present.diagnostics(result.diagnostics),
+        }, indent=2, allow_nan=False))
+        return
+    _print_tables(chain, result, preset)
+    if plot is not None:
+        typer.echo(f"plot written to {plot}")
+
+
+def _print_tables(chain, result, preset):
+    p = result.profile
+    typer.echo(f"charge at a {result.stock_line:g} m stock line (reference {result.reference_stock_line:g} m), "
+               f"{preset} model, {chain.config.name}; {p.warmup_charges} warm-up charges before it")
+    typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corr.':>7} {'L [m]':>7} {'rings':>5}")
+    for g in map(present.gear_angle, result.angles):
+        typer.echo(f"{g['material']:>8} {g['gear']:4d} {g['angle_deg']:7.2f} {_cell(g['corrected_angle_deg'], 2)} "
+                   f"{_cell(g['falling_point_m'])} {g['rings']:5d}  {g['status']}")
+    typer.echo("\nburden profile: surface depth z [m] after the charge")
+    rows = np.linspace(0, len(p.surface.radius) - 1, SAMPLES).round().astype(int)
+    typer.echo("  r [m] " + " ".join(f"{p.surface.radius[i]:6.2f}" for i in rows))
+    typer.echo("  z [m] " + " ".join(f"{p.surface.depth[i]:6.2f}" for i in rows))
+    for b in p.batches:
+        typer.echo(f"  {b.material}: {b.mass:,.0f} kg = {b.volume:.3f} m^3 in {len(b.rings)} rings, laid "
+                   f"{b.laid_volume:.3f} m^3; descended {b.descent.volume:.3f} m^3 first")
+    r = result.ratio_profile
+    if r is None:
+        typer.echo("\nno ore layer lies on coke on top: no ore/coke ratio")
+    else:
+        ratio = present.ratio_profile(r)
+        typer.echo(f"\nradial ore/coke ratio ({r.ore_material} on {r.coke_material}; ore/coke is '-' where the "
+                   f"coke is thinner than {r.min_coke_thickness * 1000:g} mm)")
+        typer.echo(f"{'r [m]':>7} {'r/R':>6} {'t_o [m]':>7} {'t_c [m]':>7} {'ore fr.':>7} {'ore/coke':>8}")
+        for i in rows:
+            typer.echo(f"{ratio['r_m'][i]:7.3f} {ratio['r_over_R'][i]:6.3f} {ratio['ore_thickness_m'][i]:7.3f} "
+                       f"{ratio['coke_thickness_m'][i]:7.3f} {_cell(ratio['ore_fraction'][i])} "
+                       f"{_cell(ratio['ore_to_coke'][i], 3, 8)}")
+    s = result.layers
+    typer.echo(f"\nlayers kept above the memory depth {s.memory_depth:g} m, newest first "
+               f"({s.dropped_layers} older layers summarised)")
+    typer.echo(f"{'material':>8} {'V [m^3]':>8} {'top at axis':>11} {'at wall':>8} [m]")
+    for i in reversed(range(len(s.kinds))):
+        typer.echo(f"{s.materials[i]:>8} {s.volume[i]:8.3f} {s.depth[i + 1][0]:11.3f} {s.depth[i + 1][-1]:8.3f}")
+    typer.echo("\nstages")
+    for stage in result.diagnostics.stages:
+        residuals = ", ".join(f"{k} {v:.3g}" for k, v in stage.residuals.items())
+        typer.echo(f"  {stage.name:<12} {stage.seconds * 1000:8.2f} ms  {residuals}")

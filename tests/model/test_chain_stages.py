@@ -1,0 +1,139 @@
+"""The chain runs only the stages the outputs need and reports each one (SPEC 11; issue 3)."""
+
+import numpy as np
+import pytest
+
+from model import BurdenChain, Scene, default_furnace
+from model.charging import ChargingMatrix, Gear
+from model.descent import BurdenBed, flat_bed
+from model.errors import InvalidInput, PhysicallyImpossible, UnknownName
+
+CONFIG = default_furnace()
+FURNACE = CONFIG.furnace
+
+
+def chain(*outputs, **numerics):
+    return BurdenChain(CONFIG, Scene.build("improved", {}, outputs, numerics))
+
+
+def dump(c, material, bed, stock_line=2.0):
+    """One dump as the service makes it: one batch of one material on the current bed."""
+    matrix = ChargingMatrix({material: CONFIG.matrix.gears[material]}, (material,))
+    return c.run(stock_line, matrix=matrix, batches=[(material, CONFIG.batch_mass[material])], bed=bed)
+
+
+def test_angles_alone_never_reach_the_profile_model():
+    # a gear below atan(e/l) cannot be charged; asking for angles only must not try to charge it
+    matrix = ChargingMatrix({"ore": (Gear(9, np.radians(10.0), 2),), "coke": CONFIG.matrix.gears["coke"]})
+    result = chain("angles").run(2.0, matrix=matrix)
+    assert [s.name for s in result.diagnostics.stages] == ["correction"]
+    assert result.bed is None and result.profile is None and result.layers is None
+    with pytest.raises(PhysicallyImpossible) as caught:
+        chain("profile").run(2.0, matrix=matrix)
+    assert caught.value.field == "matrix.ore.gear_9" and "no_chute_contact" in caught.value.reason
+
+
+@pytest.mark.parametrize("outputs, stages", [
+    (("profile",), ["correction", "charge"]),
+    (("ratio_profile",), ["correction", "charge", "ratio"]),
+    (("layers",), ["correction", "charge", "layers"]),
+    (("angles", "trajectories", "profile", "ratio_profile", "layers"),
+     ["correction", "trajectories", "charge", "ratio", "layers"]),
+])
+def test_each_stage_reports_its_time_tolerances_and_residuals(outputs, stages):
+    result = chain(*outputs).run(3.0)
+    records = {s.name: s for s in result.diagnostics.stages}
+    assert list(records) == stages
+    assert all(s.seconds > 0 for s in records.values())
+    charge = records["charge"]
+    assert charge.tolerances["volume_tolerance"] == 1e-6 and charge.tolerances["grid_cells"] == 120
+    assert charge.tolerances["warmup_charges"] == 2
+    assert 0 <= charge.residuals["max_volume_residual"] <= 1e-6
+    assert charge.residuals["descent_m3"] > 0 and charge.residuals["stock_line_shortfall_m"] == 0
+    if "ratio" in records:
+        assert records["ratio"].tolerances["min_coke_thickness_m"] == 0.01
+
+
+def test_only_the_outputs_asked_for_are_returned():
+    result = chain("ratio_profile").run(3.0)
+    assert result.ratio_profile is not None and result.bed is not None
+    assert result.profile is None and result.layers is None and result.trajectories is None
+    assert chain("layers").run(3.0).ratio_profile is None
+
+
+def test_a_dump_charges_one_batch_on_the_bed_given():
+    c = chain("angles", "ratio_profile", "layers")
+    bed = flat_bed(FURNACE, 2.0, 60)
+    after_coke = dump(c, "coke", bed)
+    assert after_coke.ratio_profile is None
+    assert after_coke.bed.kinds == ("coke",)
+    charge = after_coke.diagnostics.stages[1]
+    assert charge.tolerances["warmup_charges"] == 0 and charge.tolerances["grid_cells"] == 60
+    after_ore = dump(c, "ore", after_coke.bed)
+    assert after_ore.bed.kinds == ("coke", "ore")
+    assert after_ore.ratio_profile.ore_material == "ore" and after_ore.layers.kinds == ("coke", "ore")
+    assert [a.material for a in after_ore.angles] == ["ore"] * 5
+
+
+def test_the_same_bed_gives_the_same_answer_twice():
+    c = chain("ratio_profile")
+    bed = dump(c, "coke", flat_bed(FURNACE, 2.0, 60)).bed
+    snapshot = bed.to_dict()
+    first, second = dump(c, "ore", bed), dump(c, "ore", BurdenBed.from_dict(snapshot))
+    assert np.array_equal(first.bed.tops, second.bed.tops)
+    assert bed.to_dict() == snapshot
+
+
+def test_a_surface_below_the_stock_line_is_charged_where_it_is_and_reported():
+    c = chain("profile")
+    result = dump(c, "coke", flat_bed(FURNACE, 3.0, 60), stock_line=2.5)
+    charge = result.diagnostics.stages[1]
+    assert charge.residuals["stock_line_shortfall_m"] == pytest.approx(0.5)
+    assert charge.residuals["descent_m3"] == 0
+    assert result.profile.batches[0].descent.shortfall == pytest.approx(0.5)
+
+
+def test_an_ore_first_sequence_reports_the_coke_on_ore_charge():
+    matrix = ChargingMatrix(CONFIG.matrix.gears, ("ore", "coke"))
+    result = chain("ratio_profile", "profile").run(2.0, matrix=matrix)
+    assert [b.material for b in result.profile.batches] == ["ore", "coke"]
+    assert result.bed.kinds[-2:] == ("ore", "coke") and result.ratio_profile is not None
+
+
+@pytest.mark.parametrize("batches, error, field", [
+    ([("slag", 1000.0)], UnknownName, "batches[0].material"),
+    ([("ore", 0.0)], InvalidInput, "batches[0].mass"),
+    ([("ore", float("nan"))], InvalidInput, "batches[0].mass"),
+    ([], InvalidInput, "batches"),
+])
+def test_bad_batches_are_refused(batches, error, field):
+    with pytest.raises(error) as caught:
+        chain("profile").run(2.0, batches=batches)
+    assert caught.value.field == field
+
+
+def test_a_matrix_without_batch_masses_needs_batches():
+    matrix = ChargingMatrix({"sinter": CONFIG.matrix.gears["ore"]}, ("sinter",))
+    with pytest.raises(InvalidInput, match="sinter"):
+        chain("profile").run(2.0, matrix=matrix)
+    result = chain("profile").run(2.0, matrix=matrix, batches=[("sinter", 30000.0)])
+    assert result.profile.batches[0].volume == pytest.approx(30000.0 / 1800.0)
+
+
+def test_numerics_change_the_grid_and_warmup():
+    result = chain("profile", grid_cells=40, warmup_charges=0, volume_tolerance=1e-9).run(2.0)
+    assert result.bed.cells == 40 and result.profile.warmup_charges == 0
+    assert result.profile.max_residual <= 1e-9
+
+
+@pytest.mark.parametrize("numerics, field", [
+    ({"grid_cells": 2}, "numerics.grid_cells"),
+    ({"grid_cells": 12.5}, "numerics.grid_cells"),
+    ({"volume_tolerance": 0.0}, "numerics.volume_tolerance"),
+    ({"warmup_charges": -1}, "numerics.warmup_charges"),
+    ({"min_coke_thickness": float("nan")}, "numerics.min_coke_thickness"),
+])
+def test_profile_numerics_out_of_range_are_refused_when_the_scene_is_built(numerics, field):
+    with pytest.raises(InvalidInput) as caught:
+        Scene.build(outputs=("profile",), numerics=numerics)
+    assert caught.value.field == field
