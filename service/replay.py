@@ -124,9 +124,10 @@ def _check_columns(path: Path, columns: Sequence[str]):
     times = [c for c in TIME_COLUMNS if c in columns]
     unknown = [c for c in columns if c not in REQUEST_COLUMNS + TIME_COLUMNS + OPTIONAL_COLUMNS]
     if missing or len(times) != 1 or unknown:
-        raise InvalidInput(str(path), f"columns must be one of {' or '.join(TIME_COLUMNS)}, "
-                                      f"{', '.join(REQUEST_COLUMNS)} and optionally {', '.join(OPTIONAL_COLUMNS)}; "
-                                      f"missing: {', '.join(missing) or 'none'}, unknown: {', '.join(unknown) or 'none'}")
+        raise InvalidInput(str(path), f"needs one time column ({' or '.join(TIME_COLUMNS)}), the columns "
+                                      f"{', '.join(REQUEST_COLUMNS)}, and may have {', '.join(OPTIONAL_COLUMNS)}; "
+                                      f"time columns: {', '.join(times) or 'none'}, missing: {', '.join(missing) or 'none'}, "
+                                      f"unknown: {', '.join(unknown) or 'none'}")
 
 
 def _row(trace: str, line: int, record: Mapping[str, str]) -> TraceRow:
@@ -135,6 +136,8 @@ def _row(trace: str, line: int, record: Mapping[str, str]) -> TraceRow:
     if not (expect in ("ok", "client") or (expect.isdigit() and 400 <= int(expect) < 500)):
         raise InvalidInput(f"{trace}:{line}.expect", f"must be ok, client or a 4xx status, got {expect!r}")
     problems = [(MISSING_VALUE, f"{name}: missing") for name in REQUEST_COLUMNS if not text[name]]
+    if None in record:
+        problems.insert(0, (UNPARSEABLE, f"more values than the header has columns: {record[None]}"))
     values = {}
     for name in ("stock_line_m", "batch_mass_kg", "time_s"):
         values[name] = _number(text.get(name, ""), name, problems)
@@ -323,8 +326,8 @@ class Replayer:
 
     def send(self, row: TraceRow, clock: float | None = None) -> Outcome:
         """Post one row and judge the answer; a row that cannot be sent is judged as it is."""
-        common = dict(trace=row.trace, line=row.line, dump_id=row.dump_id, material=row.material,
-                      stock_line_m=row.stock_line_m, clock_s=clock, expect=row.expect)
+        common = {"trace": row.trace, "line": row.line, "dump_id": row.dump_id, "material": row.material,
+                  "stock_line_m": row.stock_line_m, "clock_s": clock, "expect": row.expect}
         if row.problem:
             kind, reason = row.problem
             return Outcome(**common, kind=kind, expected=is_expected(row.expect, kind), reason=reason)

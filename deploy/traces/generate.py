@@ -12,7 +12,7 @@ import csv
 import io
 import math
 import random
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -20,7 +20,7 @@ SPECIFIED_LINE = 1.4
 BATCH_KG = {"coke": 8800.0, "ore": 36000.0}
 HOPPER_NOISE_KG = {"coke": 40.0, "ore": 150.0}
 NEW_MATRIX = {"ore": "43,41,39,36,32/3,3,3,3,2", "coke": "42,40,38,35,31,26/3,3,3,3,2,2"}
-NOISY_START = datetime(2024, 3, 4, 6, 0, tzinfo=timezone.utc)
+NOISY_START = datetime(2024, 3, 4, 6, 0, tzinfo=UTC)
 
 
 def dump_times(rng: random.Random, hours: float) -> list[float]:

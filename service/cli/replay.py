@@ -60,8 +60,9 @@ def replay(
 def summary(report: engine.Report) -> str:
     """The replay in a few lines: counts, errors by kind, latency, corrected angles, rows with errors."""
     unexpected = sum(not o.expected for o in report.outcomes)
-    lines = [f"replayed {len(report.traces)} trace(s), {len(report.outcomes)} rows: {len(report.accepted)} accepted, "
-             f"{len(report.outcomes) - len(report.accepted)} errors, {unexpected} not as expected"]
+    not_accepted = len(report.outcomes) - len(report.accepted)
+    lines = [(f"replayed {len(report.traces)} trace(s), {len(report.outcomes)} rows: {len(report.accepted)} accepted, "
+              f"{not_accepted} errors, {unexpected} not as expected")]
     if report.errors_by_kind():
         lines.append("errors by kind:")
         lines += [f"  {kind:24} {n['expected']:4d} expected {n['unexpected']:4d} unexpected"

@@ -87,8 +87,8 @@ def replayed(client, api_key, trace_files, pytestconfig) -> Replayed:
 
 
 def pytest_terminal_summary(terminalreporter, config):
-    """The replay's summary at the end of the run, as ``burden replay`` prints it."""
+    """The replay's summary, as ``burden replay`` prints it: against a deployment, or with ``-v``."""
     report = config.stash.get(REPORT, None)
-    if report is not None:
+    if report is not None and (os.environ.get("BURDEN_URL") or config.getoption("verbose") > 0):
         terminalreporter.section("replay of deploy/traces")
         terminalreporter.write_line(summary(report))

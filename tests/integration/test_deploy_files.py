@@ -45,9 +45,7 @@ def instruction(stage, keyword) -> list[str]:
 
 def exec_form(args: str) -> list[str]:
     """An exec-form argument list; a shell-form one fails here."""
-    if args.startswith("CMD "):
-        args = args[4:]
-    value = json.loads(args)
+    value = json.loads(args.removeprefix("CMD "))
     assert isinstance(value, list) and all(isinstance(v, str) for v in value), args
     return value
 
@@ -162,7 +160,7 @@ def test_the_traces_are_what_their_generator_writes():
 
 def healthcheck(url: str) -> int:
     """The image's health check script, run as the container runs it."""
-    return subprocess.run([sys.executable, str(DEPLOY / "healthcheck.py"), url], timeout=30).returncode
+    return subprocess.run([sys.executable, str(DEPLOY / "healthcheck.py"), url], timeout=30, check=False).returncode
 
 
 def deployed_commands() -> dict[str, list[str]]:

@@ -9,9 +9,23 @@ import pytest
 
 from model import default_furnace
 from model.errors import InvalidInput
-from service.replay import (ACCEPTED, INVALID_ANSWER, MISSING_VALUE, UNCLEAR_REFUSAL, UNPARSEABLE, Outcome,
-                            Report, TraceRow, check_answer, dump_body, furnace_matrices, is_expected,
-                            non_finite_paths, read_trace, refusal_reason)
+from service.replay import (
+    ACCEPTED,
+    INVALID_ANSWER,
+    MISSING_VALUE,
+    UNCLEAR_REFUSAL,
+    UNPARSEABLE,
+    Outcome,
+    Report,
+    TraceRow,
+    check_answer,
+    dump_body,
+    furnace_matrices,
+    is_expected,
+    non_finite_paths,
+    read_trace,
+    refusal_reason,
+)
 
 HEADER = "time_s,dump_id,material,stock_line_m,batch_mass_kg,matrix,expect\n"
 
@@ -63,20 +77,22 @@ def test_an_empty_matrix_means_the_furnace_files_matrix():
 def test_rows_that_cannot_be_sent_say_why_and_the_rest_are_kept(tmp_path):
     path = write(tmp_path, HEADER + ",d-1,coke,,8800,,client\n0,,coke,1.4,8800,,client\n0,d-3,coke,1.4x,8800,,client\n"
                                     '0,d-4,ore,1.4,36000,"42,40/3",client\nabc,d-5,ore,1.4,36000,,client\n'
-                                    "0,d-6,coke,nan,8800,,422\n0,d-7,coke,-inf,8800,,422\n")
+                                    "0,d-6,coke,nan,8800,,422\n0,d-7,coke,-inf,8800,,422\n"
+                                    "0,d-8,coke,1.4,8800,,client,surplus\n")
     rows = read_trace(path).rows
-    assert [r.problem for r in rows[:5]] == [
+    assert [r.problem for r in rows[:5] + rows[7:]] == [
         (MISSING_VALUE, "stock_line_m: missing"), (MISSING_VALUE, "dump_id: missing"),
         (UNPARSEABLE, "stock_line_m: not a number: '1.4x'"), (UNPARSEABLE, "matrix: 2 angles, 1 ring counts and 2 gears"),
-        (UNPARSEABLE, "time_s: not a number: 'abc'")]
+        (UNPARSEABLE, "time_s: not a number: 'abc'"),
+        (UNPARSEABLE, "more values than the header has columns: ['surplus']")]
     assert rows[0].time_s is None
     assert math.isnan(rows[5].stock_line_m) and rows[6].stock_line_m == -math.inf
     assert rows[5].problem is None and rows[6].problem is None
 
 
 @pytest.mark.parametrize("header, missing", [
-    ("dump_id,material,stock_line_m,batch_mass_kg\n", "time"),
-    ("time_s,time,dump_id,material,stock_line_m,batch_mass_kg\n", "time"),
+    ("dump_id,material,stock_line_m,batch_mass_kg\n", "time columns: none"),
+    ("time_s,time,dump_id,material,stock_line_m,batch_mass_kg\n", "time columns: time_s, time"),
     ("time_s,dump_id,material,stock_line,batch_mass_kg\n", "missing: stock_line_m, unknown: stock_line"),
 ])
 def test_a_malformed_header_is_refused_naming_the_columns(tmp_path, header, missing):
