@@ -103,7 +103,8 @@ class HeapRays:
     inner_lift: np.ndarray
     outer_lift: np.ndarray
     throat_below: np.ndarray
-    inner_below: np.ndarray
+    inner_rate: np.ndarray
+    inner_limit: np.ndarray
 
     @classmethod
     def of(cls, furnace: Furnace, rho, falling_point: float, tan_inner: float, tan_outer: float) -> HeapRays:
@@ -112,21 +113,21 @@ class HeapRays:
         r_throat = rho * R
         inside = r_throat <= falling_point
         throat_offset = np.where(inside, tan_inner, -tan_outer) * (falling_point - r_throat)
-        apex_line = R - c * Hh
-        inner_divisor = 1.0 + tan_inner * c * rho
-        inner_offset = tan_inner * (falling_point - rho * apex_line)
-        # The throat piece holds while z* <= H_h; the inner stack piece while rho r_w(z*) <= r_f,
-        # which fails on rays already outside r_f where the stack begins.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            crossing = (falling_point / rho - apex_line) / c
-        inner_below = np.where(inside, crossing * inner_divisor - inner_offset, -np.inf)
-        return cls(throat_offset, inner_offset, tan_outer * (rho * apex_line - falling_point), 1.0 / inner_divisor,
-                   1.0 / (1.0 - tan_outer * c * rho), Hh - throat_offset, inner_below)
+        apex_line = falling_point - rho * (R - c * Hh)
+        inner_divisor = 1.0 + (tan_inner * c) * rho
+        inner_offset = tan_inner * apex_line
+        # The throat piece holds while z* <= H_h. The inner stack piece holds while
+        # rho r_w(z*) <= r_f, that is z_a rho c <= (r_f - rho (R - c H_h)) divisor - rho c offset;
+        # never on rays already outside r_f where the stack begins.
+        inner_rate = c * rho
+        inner_limit = np.where(inside, apex_line * inner_divisor - inner_rate * inner_offset, -np.inf)
+        return cls(throat_offset, inner_offset, -tan_outer * apex_line, 1.0 / inner_divisor,
+                   1.0 / (1.0 - (tan_outer * c) * rho), Hh - throat_offset, inner_rate, inner_limit)
 
     def depth(self, apex_depth: float):
         """Depth ``z*`` [m] of the heap surface on every ray, and ``dz*/dz_a`` [-]."""
         in_throat = apex_depth <= self.throat_below
-        inner = apex_depth <= self.inner_below
+        inner = apex_depth * self.inner_rate <= self.inner_limit
         lift = np.where(in_throat, 1.0, np.where(inner, self.inner_lift, self.outer_lift))
         offset = np.where(in_throat, self.throat_offset, np.where(inner, self.inner_offset, self.outer_offset))
         return (apex_depth + offset) * lift, lift
@@ -218,6 +219,7 @@ def lay_heap(furnace: Furnace, volume_coordinate, depth, ring_volume: float, fal
     cells = W_old.size - 1
     rho, weights = grid_nodes(cells), grid_weights(cells)
     rays = HeapRays.of(furnace, rho, falling_point, tan_inner, tan_outer)
+    column = _Column.of(furnace)
     allowed = max(tolerance * ring_volume, VOLUME_FLOOR)
     empty = float(np.max(z_old))
     deep, shallow = empty, -np.inf
@@ -225,9 +227,9 @@ def lay_heap(furnace: Furnace, volume_coordinate, depth, ring_volume: float, fal
     for iteration in range(1, MAX_HEAP_ITERATIONS + 1):
         apex = trial
         z_heap, lift = rays.depth(apex)
-        W_heap = furnace.volume_above(z_heap)
-        covered = W_heap < W_old
-        added = float(np.dot(weights, np.maximum(W_old - W_heap, 0.0)))
+        W_heap, area = column.volume_and_area(z_heap)
+        gain = W_old - W_heap
+        added = float(np.dot(weights, np.maximum(gain, 0.0)))
         excess = added - ring_volume
         if abs(excess) <= allowed:
             break
@@ -235,10 +237,30 @@ def lay_heap(furnace: Furnace, volume_coordinate, depth, ring_volume: float, fal
             shallow = apex
         else:
             deep = apex
-        slope = -np.pi * float(np.dot(weights * covered, np.square(furnace.wall_radius(z_heap)) * lift))
+        slope = -float(np.dot(weights * (gain > 0), area * lift))
         trial = _next_apex(apex, excess, slope, shallow, deep, empty)
     return Heap(np.minimum(W_old, W_heap), np.minimum(z_old, z_heap), float(apex), added,
                 abs(excess) / ring_volume, iteration)
+
+
+@dataclass(frozen=True)
+class _Column:
+    """:meth:`Furnace.volume_above` and the cross-section ``pi r_w(z)^2`` [m^2] together, in one pass."""
+
+    radius: float
+    throat_height: float
+    slope: float
+
+    @classmethod
+    def of(cls, furnace: Furnace) -> _Column:
+        return cls(furnace.throat_radius, furnace.throat_height, furnace.wall_slope)
+
+    def volume_and_area(self, depth):
+        R, Hh, c = self.radius, self.throat_height, self.slope
+        below = np.maximum(depth - Hh, 0.0)
+        wall = R + c * below
+        volume = np.pi * (R * R * np.minimum(depth, Hh) + below * (R * R + below * (R * c + c * c / 3.0 * below)))
+        return volume, np.pi * wall * wall
 
 
 def _first_apex(furnace, rho, z_old, volume, falling_point, tan_inner, tan_outer):

@@ -94,7 +94,7 @@ def test_flat_landing_uses_the_corrected_falling_points():
     rings = result.profile.batches[1].rings
     assert [r.falling_point for r in rings] == pytest.approx(np.repeat([a.falling_point for a in ore],
                                                                       [a.rings for a in ore]))
-    assert [r.chute_angle for r in rings][0] == pytest.approx(ore[0].corrected_angle)
+    assert rings[0].chute_angle == pytest.approx(ore[0].corrected_angle)
 
 
 def test_surface_landing_follows_each_ring_to_the_current_surface():

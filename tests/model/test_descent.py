@@ -8,8 +8,15 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from model import default_furnace
-from model.descent import (BurdenBed, descend, descend_to_stock_line, flat_bed, layer_structure, total_volume,
-                           trim)
+from model.descent import (
+    BurdenBed,
+    descend,
+    descend_to_stock_line,
+    flat_bed,
+    layer_structure,
+    total_volume,
+    trim,
+)
 from model.errors import InvalidInput
 from model.profile import grid_nodes, lay_heap, volume_between
 
@@ -88,8 +95,10 @@ def test_descent_conserves_physical_volume_measured_in_r_and_z():
 def test_a_descent_of_zero_changes_nothing():
     bed = layered_bed()
     assert descend(bed, 0.0) is bed
-    same, record = descend_to_stock_line(descend_to_stock_line(bed, FURNACE, 2.0)[0], FURNACE, 2.0)
+    settled = descend_to_stock_line(bed, FURNACE, 2.0)[0]
+    again, record = descend_to_stock_line(settled, FURNACE, 2.0)
     assert record.volume == pytest.approx(0.0, abs=1e-9)
+    assert np.allclose(again.tops, settled.tops, rtol=0, atol=1e-9)
 
 
 def test_descent_to_the_stock_line_puts_the_surface_at_the_stock_rod_there():

@@ -68,8 +68,8 @@ def test_heap_depth_solves_its_defining_equation_on_every_ray(seed):
     inner, outer = np.radians(rng.uniform(5, 60, 2))
     z = heap_depth(FURNACE, rho, apex, r_f, inner, outer)
     for zj, rj in zip(z, rho):
-        def gap(depth):
-            r = rj * FURNACE.wall_radius(depth)
+        def gap(depth, ray=rj):
+            r = ray * FURNACE.wall_radius(depth)
             return depth - apex - np.tan(inner if r <= r_f else outer) * abs(r - r_f)
         assert zj == pytest.approx(brentq(gap, -50, 50, xtol=1e-13), abs=1e-11)
 

@@ -68,7 +68,7 @@ def test_charge_errors_exit_with_status_2_and_name_the_field():
 def test_the_console_script_charges():
     burden = Path(sys.executable).with_name("burden")
     done = subprocess.run([str(burden), "charge", "--stock-line", "2.0", "--cells", "30", "--json"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["ratio_profile"]["ore_fraction"]
 
