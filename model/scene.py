@@ -383,11 +383,10 @@ class BurdenChain:
         bed, warmups = state.bed, 0
         if bed is None:
             bed, warmups = flat_bed(furnace, state.stock_line, numerics.grid_cells), numerics.warmup_charges
-        entering = []
+        warmed = None
         for _ in range(warmups):
-            entering.append(descend_to_stock_line(bed, furnace, state.stock_line)[0].top)
+            warmed = descend_to_stock_line(bed, furnace, state.stock_line)[0].top
             bed = self._charge(bed, state, plans)[0]
-        entering.append(descend_to_stock_line(bed, furnace, state.stock_line)[0].top)
         before = bed
         state.bed_after, records = self._charge(bed, state, plans)
         if "profile" in self.scene.outputs:
@@ -401,8 +400,9 @@ class BurdenChain:
             "descent_m3": sum(b.descent.volume for b in records),
             "stock_line_shortfall_m": max(b.descent.shortfall for b in records),
         }
-        if warmups:
-            change = furnace.depth_of_volume(entering[-1]) - furnace.depth_of_volume(entering[-2])
+        if warmed is not None:
+            entering = descend_to_stock_line(before, furnace, state.stock_line)[0].top
+            change = furnace.depth_of_volume(entering) - furnace.depth_of_volume(warmed)
             residuals["warmup_surface_change_m"] = float(np.max(np.abs(change)))
         tolerances = {"volume_tolerance": numerics.volume_tolerance, "grid_cells": float(bed.cells),
                       "warmup_charges": float(warmups), "heap_iteration_cap": float(MAX_HEAP_ITERATIONS)}
@@ -433,7 +433,7 @@ class BurdenChain:
         if not state.batches:
             raise InvalidInput("batches", "must hold at least one batch")
         for i, (material, mass) in enumerate(state.batches):
-            choose(state.matrix.gears, material, f"batches[{i}].material")
+            choose(dict.fromkeys(state.matrix.sequence), material, f"batches[{i}].material")
             if not (np.isfinite(mass) and mass > 0):
                 raise InvalidInput(f"batches[{i}].mass", f"must be a positive finite mass, got {mass!r}")
         return list(state.batches)

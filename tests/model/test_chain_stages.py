@@ -137,3 +137,10 @@ def test_profile_numerics_out_of_range_are_refused_when_the_scene_is_built(numer
     with pytest.raises(InvalidInput) as caught:
         Scene.build(outputs=("profile",), numerics=numerics)
     assert caught.value.field == field
+
+
+def test_a_batch_of_a_material_the_matrix_does_not_charge_is_refused():
+    matrix = ChargingMatrix(CONFIG.matrix.gears, ("ore",))
+    with pytest.raises(UnknownName) as caught:
+        chain("profile").run(2.0, matrix=matrix, batches=[("coke", 8800.0)])
+    assert caught.value.field == "batches[0].material" and "ore" in caught.value.reason
