@@ -1,0 +1,57 @@
+"""Settings of ``burden serve``: pydantic-settings, read from ``BURDEN_*`` environment variables.
+
+One :class:`Settings` object is made per process (:func:`settings`); tests build their own and
+hand them to :func:`service.app.create_app`.
+"""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+ENV_PREFIX = "BURDEN_"
+
+
+class Settings(BaseSettings):
+    """Everything a plant installation sets; each field is the variable ``BURDEN_<NAME>``."""
+
+    model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, extra="forbid", frozen=True)
+
+    db: str = Field("burden.db", description="SQLite file path, or a SQLAlchemy URL such as "
+                                             "postgresql+psycopg://user@host/burden.")
+    furnace_file: Path | None = Field(None, description="Furnace TOML file; the paper's 1080 m^3 furnace when unset.")
+    api_key: SecretStr | None = Field(None, description="When set, POST /v1/dumps needs it in X-API-Key.")
+    host: str = Field("127.0.0.1", description="Address `burden serve` listens on.")
+    port: int = Field(8000, ge=1, le=65535)
+    max_body_bytes: int = Field(1_048_576, ge=1024, description="Larger request bodies get 413.")
+    max_page: int = Field(1000, ge=1, description="Largest `limit` of GET /v1/dumps.")
+    busy_timeout_ms: int = Field(30_000, ge=0, description="SQLite busy timeout.")
+    snapshot_every: int = Field(100, ge=0, description="Snapshot the burden state every N dumps; 0: never.")
+    dump_preset: str = Field("improved", description="Scene preset used for dumps.")
+    dump_effects: dict[str, Any] = Field(default_factory=dict, description="Effects overridden for dumps (JSON).")
+    dump_numerics: dict[str, Any] = Field(default_factory=dict, description="Numerics overridden for dumps (JSON).")
+    log_level: str = Field("info", pattern="^(debug|info|warning|error)$")
+
+    def database_url(self) -> str:
+        """A SQLAlchemy URL: ``db`` itself when it is one, else a SQLite file URL."""
+        if "://" in self.db:
+            return self.db
+        return f"sqlite:///{Path(self.db).expanduser().resolve()}"
+
+
+def unknown_variables(environ=None) -> list[str]:
+    """``BURDEN_*`` variables that name no setting (a misspelt one must not go unnoticed)."""
+    environ = os.environ if environ is None else environ
+    known = {ENV_PREFIX + name.upper() for name in Settings.model_fields}
+    return sorted(k for k in environ if k.upper().startswith(ENV_PREFIX) and k.upper() not in known)
+
+
+@lru_cache(maxsize=1)
+def settings() -> Settings:
+    """The process's settings, read once from the environment."""
+    return Settings()

@@ -1,0 +1,135 @@
+"""The dump log's database: tables, the engine, SQLite's durability settings and sessions.
+
+SQLite (the embedded default) runs in WAL mode with ``synchronous=FULL`` and a busy timeout;
+write transactions start with ``BEGIN IMMEDIATE``, so a writer takes the lock before it reads
+and can never fail half-way with "database is locked". Any other SQLAlchemy URL (PostgreSQL for
+a plant-wide installation) is used as it is. Alembic owns the schema (``service/migrations``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from functools import lru_cache
+from datetime import datetime, timezone
+from importlib import resources
+from pathlib import Path
+
+from alembic import command
+from alembic.config import Config
+from alembic.script import ScriptDirectory
+from fastapi import Request
+from sqlalchemy import Engine, Float, ForeignKey, Integer, String, Text, create_engine, event, inspect, text
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+BEGIN_OPTION = "burden_begin"
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class DumpRecord(Base):
+    """One acknowledged dump: the canonical request, the answer given, in log order (``seq``)."""
+
+    __tablename__ = "dumps"
+    __table_args__ = {"sqlite_autoincrement": True}
+
+    seq: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    dump_id: Mapped[str] = mapped_column(String(128), unique=True, nullable=False)
+    material: Mapped[str] = mapped_column(String(32), nullable=False)
+    stock_line_m: Mapped[float] = mapped_column(Float, nullable=False)
+    batch_mass_kg: Mapped[float] = mapped_column(Float, nullable=False)
+    measured_at: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    logged_at: Mapped[str] = mapped_column(String(64), nullable=False)
+    request_sha256: Mapped[str] = mapped_column(String(64), nullable=False)
+    request_json: Mapped[str] = mapped_column(Text, nullable=False)
+    answer_json: Mapped[str] = mapped_column(Text, nullable=False)
+
+
+class SnapshotRecord(Base):
+    """The burden state right after dump ``seq``, for the state fingerprint ``state_key``."""
+
+    __tablename__ = "snapshots"
+
+    seq: Mapped[int] = mapped_column(Integer, ForeignKey("dumps.seq"), primary_key=True)
+    state_key: Mapped[str] = mapped_column(String(64), primary_key=True)
+    created_at: Mapped[str] = mapped_column(String(64), nullable=False)
+    bed_json: Mapped[str] = mapped_column(Text, nullable=False)
+
+
+def utc_now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="microseconds")
+
+
+def make_engine(url: str, busy_timeout_ms: int = 30_000) -> Engine:
+    """An engine for ``url``; SQLite connections get WAL, ``synchronous=FULL`` and the timeout."""
+    if not url.startswith("sqlite"):
+        return create_engine(url, pool_pre_ping=True)
+    engine = create_engine(url, connect_args={"timeout": busy_timeout_ms / 1000.0})
+
+    @event.listens_for(engine, "connect")
+    def _pragmas(dbapi_connection, _record):
+        dbapi_connection.isolation_level = None  # the driver's own BEGIN is replaced by ours below
+        cursor = dbapi_connection.cursor()
+        for pragma in ("journal_mode=WAL", "synchronous=FULL", f"busy_timeout={int(busy_timeout_ms)}",
+                       "foreign_keys=ON"):
+            cursor.execute(f"PRAGMA {pragma}")
+        cursor.close()
+
+    @event.listens_for(engine, "begin")
+    def _begin(connection):
+        connection.exec_driver_sql(f"BEGIN {connection.get_execution_options().get(BEGIN_OPTION, 'DEFERRED')}")
+
+    return engine
+
+
+class Database:
+    """The engine, a session factory for reads and one for writes (``BEGIN IMMEDIATE`` on SQLite)."""
+
+    def __init__(self, url: str, busy_timeout_ms: int = 30_000):
+        self.url = url
+        self.engine = make_engine(url, busy_timeout_ms)
+        self.writer = self.engine.execution_options(**{BEGIN_OPTION: "IMMEDIATE"})
+        self.read_session = sessionmaker(self.engine, expire_on_commit=False)
+        self.write_session = sessionmaker(self.writer, expire_on_commit=False)
+
+    def upgrade(self):
+        """Bring the schema to the newest Alembic revision (idempotent)."""
+        config = alembic_config()
+        with self.writer.connect() as connection:
+            config.attributes["connection"] = connection
+            command.upgrade(config, "head")
+
+    def revision(self) -> str | None:
+        """The schema revision the database is at (``None`` before the first migration)."""
+        with self.engine.connect() as connection:
+            if not inspect(connection).has_table("alembic_version"):
+                return None
+            return connection.execute(text("SELECT version_num FROM alembic_version")).scalar()
+
+    def ping(self):
+        with self.engine.connect() as connection:
+            connection.execute(text("SELECT 1"))
+
+    def dispose(self):
+        self.engine.dispose()
+
+
+def alembic_config() -> Config:
+    """Alembic's configuration, found inside the installed package."""
+    root = Path(str(resources.files("service")))
+    config = Config(str(root / "alembic.ini"))
+    config.set_main_option("script_location", str(root / "migrations"))
+    return config
+
+
+@lru_cache(maxsize=1)
+def head_revision() -> str:
+    """The newest revision the code knows."""
+    return ScriptDirectory.from_config(alembic_config()).get_current_head()
+
+
+def read_session(request: Request) -> Iterator[Session]:
+    """FastAPI dependency: a read-only session of the app's database."""
+    with request.app.state.db.read_session() as session:
+        yield session

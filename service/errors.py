@@ -1,0 +1,157 @@
+"""One error path from every refusal to an HTTP answer.
+
+Every error answer has the shape of :class:`service.schemas.ErrorAnswer`: a list of
+``{field, reason, type}`` and the request id. The submitted value is never echoed: it may be a
+NaN or an infinity, which JSON cannot carry (FastAPI's default 422 echoes it and then fails).
+"""
+
+from __future__ import annotations
+
+import re
+from types import UnionType
+from typing import Annotated, Any, Union, get_args, get_origin
+
+import structlog
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel
+from starlette.exceptions import HTTPException
+
+from model.errors import BurdenError, UnknownName
+
+log = structlog.get_logger("burden.service")
+
+MODEL_FIELDS = [
+    (re.compile(r"^(reference_)?stock_line\b"), r"\g<0>_m"),
+    (re.compile(r"^angles\b"), "angles_deg"),
+    (re.compile(r"\.angle$"), ".angle_deg"),
+    (re.compile(r"^effects\."), "scene.effects."),
+]
+"""How the model names the fields of a request (``stock_line``) and how the request names them."""
+DUMP_FIELDS = [(re.compile(r"^matrix\.(ore|coke)"), "matrix")]
+"""A dump's matrix is one material's gear list."""
+
+
+class ApiError(Exception):
+    """A refusal raised by a route: 401, 404, 409."""
+
+    def __init__(self, status_code: int, field: str, reason: str, type_: str, **extra):
+        super().__init__(f"{field}: {reason}")
+        self.status_code, self.item = status_code, {"field": field, "reason": reason, "type": type_, **extra}
+
+
+def request_id(request: Request) -> str | None:
+    return getattr(request.state, "request_id", None)
+
+
+def error_answer(request: Request, status_code: int, items: list[dict], reason: str) -> JSONResponse:
+    if status_code in (409, 413, 422):
+        route = getattr(request.scope.get("route"), "path", "unmatched")
+        for item in items:
+            request.app.state.metrics.rejected.labels(route, item["type"]).inc()
+    request.state.refused = {"reason": reason, "fields": [item["field"] for item in items]}
+    return JSONResponse({"detail": items, "request_id": request_id(request)}, status_code=status_code)
+
+
+def field_path(loc) -> str:
+    """``("body", "matrix", "ore", 0, "rings")`` as ``matrix.ore[0].rings``."""
+    parts = list(loc[1:]) if loc and loc[0] in ("body", "query", "path", "header") else list(loc)
+    text = ""
+    for part in parts:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text or (loc[0] if loc else "body")
+
+
+def request_field(model_field: str, path: str) -> str:
+    """The request's name of a field the model names ``model_field``."""
+    rules = MODEL_FIELDS + (DUMP_FIELDS if path.startswith("/v1/dumps") else [])
+    for pattern, replacement in rules:
+        model_field = pattern.sub(replacement, model_field)
+    return model_field
+
+
+def _strip(annotation):
+    while True:
+        origin = get_origin(annotation)
+        if origin is Annotated:
+            annotation = get_args(annotation)[0]
+        elif origin in (Union, UnionType):
+            annotation = next(a for a in get_args(annotation) if a is not type(None))
+        else:
+            return annotation
+
+
+def valid_fields(request: Request, loc) -> list[str] | None:
+    """The fields the body model allows where an unknown one was sent."""
+    body = getattr(request.scope.get("route"), "body_field", None)
+    node: Any = body.field_info.annotation if body is not None else None
+    for part in loc[1:-1]:
+        node = _strip(node)
+        if isinstance(part, int):
+            node = get_args(node)[0] if get_origin(node) is list else None
+        elif isinstance(node, type) and issubclass(node, BaseModel) and part in node.model_fields:
+            node = node.model_fields[part].annotation
+        else:
+            return None
+    node = _strip(node)
+    return sorted(node.model_fields) if isinstance(node, type) and issubclass(node, BaseModel) else None
+
+
+def _validation_item(request: Request, error: dict) -> dict:
+    loc = list(error.get("loc", ()))
+    ctx = error.get("ctx") or {}
+    reason = str(ctx["error"]) if error["type"] in ("value_error", "json_invalid") and "error" in ctx else error["msg"]
+    if error["type"] == "json_invalid":
+        reason = f"body is not valid JSON: {reason} at character {loc[-1] if len(loc) > 1 else 0}"
+        loc = ["body"]
+    item = {"field": field_path(loc), "reason": reason, "type": error["type"], "loc": loc}
+    if error["type"] == "extra_forbidden":
+        item["reason"] = "is not a known field"
+        item["valid"] = valid_fields(request, loc)
+    return item
+
+
+async def validation_failed(request: Request, exc: RequestValidationError) -> JSONResponse:
+    items = [_validation_item(request, e) for e in exc.errors()]
+    return error_answer(request, 422, items, "invalid request")
+
+
+async def model_refused(request: Request, exc: BurdenError) -> JSONResponse:
+    item = {"field": request_field(exc.field, request.url.path), "reason": exc.reason,
+            "type": re.sub(r"(?<!^)(?=[A-Z])", "_", type(exc).__name__).lower(), "model_field": exc.field}
+    if isinstance(exc, UnknownName):
+        item["valid"] = list(exc.valid)
+    return error_answer(request, 422, [item], "refused by the model")
+
+
+async def api_refused(request: Request, exc: ApiError) -> JSONResponse:
+    return error_answer(request, exc.status_code, [exc.item], exc.item["type"])
+
+
+async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
+    if exc.status_code == 400:  # FastAPI's only 400: a body it could not decode (not UTF-8)
+        reason = f"body is not valid JSON: {exc.__cause__ or exc.detail}"
+        return error_answer(request, 422, [{"field": "body", "reason": reason, "type": "json_invalid"}], "json_invalid")
+    kinds = {404: "not_found", 405: "method_not_allowed", 413: "body_too_large"}
+    kind = kinds.get(exc.status_code, "http_error")
+    field = "body" if exc.status_code == 413 else "path"
+    reason = (f"the body exceeds {request.app.state.settings.max_body_bytes} bytes" if exc.status_code == 413
+              else str(exc.detail))
+    answer = error_answer(request, exc.status_code, [{"field": field, "reason": reason, "type": kind}], kind)
+    answer.headers.update(exc.headers or {})
+    return answer
+
+
+async def internal_error(request: Request, exc: Exception) -> JSONResponse:
+    log.error("internal_error", request_id=request_id(request), path=request.url.path, exc_info=exc)
+    item = {"field": "body", "reason": "internal error; see the service log", "type": "internal_error"}
+    return JSONResponse({"detail": [item], "request_id": request_id(request)}, status_code=500)
+
+
+def install(app: FastAPI):
+    app.add_exception_handler(RequestValidationError, validation_failed)
+    app.add_exception_handler(BurdenError, model_refused)
+    app.add_exception_handler(ApiError, api_refused)
+    app.add_exception_handler(HTTPException, http_refused)
+    app.add_exception_handler(Exception, internal_error)

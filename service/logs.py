@@ -1,0 +1,107 @@
+"""Structured logs: JSON lines through structlog, one per request with its request id.
+
+The standard library's loggers (uvicorn's among them) go through the same JSON renderer. Request
+headers are never logged, and any string equal to a configured secret is masked as well.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import sys
+import time
+import uuid
+
+import structlog
+from starlette.datastructures import MutableHeaders
+
+from .metrics import Metrics
+
+REQUEST_ID_HEADER = "X-Request-ID"
+REQUEST_ID = re.compile(r"^[A-Za-z0-9._:-]{1,128}$")
+MASK = "***"
+
+log = structlog.get_logger("burden.service")
+
+
+def masking(secrets):
+    """A processor that masks every occurrence of ``secrets`` in string values."""
+    secrets = [s for s in secrets if s]
+
+    def mask(_logger, _name, event: dict) -> dict:
+        for key, value in event.items():
+            if isinstance(value, str):
+                for secret in secrets:
+                    value = value.replace(secret, MASK)
+                event[key] = value
+        return event
+
+    return mask
+
+
+def configure_logging(level: str = "info", secrets=(), stream=None):
+    """JSON lines on ``stream`` (stderr by default) for structlog and the standard library."""
+    shared = [structlog.contextvars.merge_contextvars, structlog.stdlib.add_log_level,
+              structlog.stdlib.add_logger_name, structlog.processors.TimeStamper(fmt="iso", utc=True)]
+    structlog.configure(
+        processors=shared + [structlog.stdlib.ProcessorFormatter.wrap_for_formatter],
+        logger_factory=structlog.stdlib.LoggerFactory(),
+        wrapper_class=structlog.stdlib.BoundLogger,
+        cache_logger_on_first_use=True,
+    )
+    formatter = structlog.stdlib.ProcessorFormatter(
+        foreign_pre_chain=shared,
+        processors=[structlog.stdlib.ProcessorFormatter.remove_processors_meta, structlog.processors.format_exc_info,
+                    masking(secrets), structlog.processors.JSONRenderer()],
+    )
+    handler = logging.StreamHandler(stream or sys.stderr)
+    handler.setFormatter(formatter)
+    root = logging.getLogger()
+    root.handlers = [handler]
+    root.setLevel(level.upper())
+    for name in ("uvicorn", "uvicorn.error", "uvicorn.access"):
+        logging.getLogger(name).handlers = []
+        logging.getLogger(name).propagate = True
+
+
+def _request_id(scope) -> str:
+    for name, value in scope.get("headers", ()):
+        if name == b"x-request-id":
+            text = value.decode("latin-1")
+            if REQUEST_ID.match(text):
+                return text
+    return uuid.uuid4().hex
+
+
+class RequestLog:
+    """Pure ASGI middleware: request id (taken from X-Request-ID or made), metrics, one log line."""
+
+    def __init__(self, app, metrics: Metrics):
+        self.app, self.metrics = app, metrics
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        request_id = _request_id(scope)
+        scope.setdefault("state", {})["request_id"] = request_id
+        status = 500
+        started = time.perf_counter()
+
+        async def send_with_id(message):
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = message["status"]
+                MutableHeaders(scope=message).append(REQUEST_ID_HEADER, request_id)
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_with_id)
+        finally:
+            elapsed = time.perf_counter() - started
+            route = getattr(scope.get("route"), "path", "unmatched")
+            self.metrics.observe_request(scope["method"], route, status, elapsed)
+            client = scope.get("client")
+            log.info("request", request_id=request_id, method=scope["method"], path=scope["path"], route=route,
+                     status=status, duration_ms=round(elapsed * 1000.0, 3), client=client[0] if client else None,
+                     refused=scope["state"].get("refused"))

@@ -1,0 +1,44 @@
+"""Prometheus metrics of one app: requests, latency, dumps logged, inputs rejected, solver time.
+
+Each app has its own registry, so that tests can build several apps in one process.
+"""
+
+from __future__ import annotations
+
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+from prometheus_client.exposition import CONTENT_TYPE_LATEST
+
+LATENCY_BUCKETS = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
+CONTENT_TYPE = CONTENT_TYPE_LATEST
+
+
+class Metrics:
+    def __init__(self):
+        self.registry = CollectorRegistry()
+        r = self.registry
+        self.requests = Counter("burden_http_requests", "HTTP requests answered.", ["method", "route", "status"],
+                                registry=r)
+        self.latency = Histogram("burden_http_request_duration_seconds", "Time to answer a request.",
+                                 ["method", "route"], buckets=LATENCY_BUCKETS, registry=r)
+        self.dumps = Counter("burden_dumps_logged", "Dumps committed to the log.", ["material"], registry=r)
+        self.retries = Counter("burden_dump_retries", "Dump retries answered from the log.", registry=r)
+        self.rejected = Counter("burden_inputs_rejected", "Requests refused for their input.", ["route", "reason"],
+                                registry=r)
+        self.solver = Histogram("burden_solver_seconds", "Time in each stage of the model.", ["stage"],
+                                buckets=LATENCY_BUCKETS, registry=r)
+        self.replayed = Gauge("burden_state_replayed_dumps", "Dumps replayed to rebuild the state at start.",
+                              registry=r)
+        self.replay_failures = Gauge("burden_state_replay_failures",
+                                     "Logged dumps the model refused while rebuilding the state.", registry=r)
+        self.dumps_in_log = Gauge("burden_dumps_in_log", "Dumps in the log.", registry=r)
+
+    def observe_request(self, method: str, route: str, status: int, seconds: float):
+        self.requests.labels(method, route, str(status)).inc()
+        self.latency.labels(method, route).observe(seconds)
+
+    def observe_stages(self, diagnostics):
+        for stage in diagnostics.stages:
+            self.solver.labels(stage.name).observe(stage.seconds)
+
+    def render(self) -> bytes:
+        return generate_latest(self.registry)

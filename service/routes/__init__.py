@@ -1,0 +1,5 @@
+"""One router per resource; :data:`ROUTERS` lists them in the order the docs show them."""
+
+from . import corrections, dumps, furnace, health, state, trajectories
+
+ROUTERS = [trajectories.router, corrections.router, dumps.router, state.router, furnace.router, health.router]

@@ -1,0 +1,50 @@
+"""POST /v1/corrections: corrected chute angles for a measured stock line, and what else the scene asks."""
+
+from __future__ import annotations
+
+import math
+
+from fastapi import APIRouter, Request
+
+from model.scene import matrix_from_rows
+
+from .. import present
+from ..schemas import CorrectionAnswer, CorrectionRequest, Matrix
+from .deps import chain_for, refusals
+
+router = APIRouter(tags=["model"])
+
+
+def charging_matrix(config, matrix: Matrix):
+    """The furnace file's matrix with the request's materials replacing its gears (as ``burden correct``)."""
+    rows = {m: [(g.number, g.chute_angle, g.rings) for g in gears] for m, gears in config.matrix.gears.items()}
+    for material, gears in matrix.rows().items():
+        rows[material] = [(g.gear, math.radians(g.angle_deg), g.rings) for g in gears]
+    return matrix_from_rows(rows, config.matrix.sequence)
+
+
+@router.post("/v1/corrections", response_model=CorrectionAnswer, response_model_exclude_unset=True,
+             responses=refusals(413, 422))
+def corrections(body: CorrectionRequest, request: Request):
+    """Correct every gear's angle for ``stock_line_m`` (paper Sect. 3.4, Eq. 12).
+
+    ``scene.outputs`` decides what else is computed, and nothing more runs: ``trajectories``
+    (the path of each gear's stream), ``profile``, ``ratio_profile`` and ``layers`` (a what-if
+    charge of the whole matrix on a fresh bed after warm-up charges; the furnace's state is not
+    touched). A gear that cannot be charged (stall, buried tip) has its status and null angles.
+    """
+    config = request.app.state.config
+    chain = chain_for(request, body.scene, tuple(body.scene.outputs))
+    result = chain.run(body.stock_line_m, body.reference_stock_line_m, charging_matrix(config, body.matrix))
+    request.app.state.metrics.observe_stages(result.diagnostics)
+    answer = {"stock_line_m": body.stock_line_m, "reference_stock_line_m": result.reference_stock_line,
+              "gears": [present.gear_angle(g) for g in result.angles],
+              "diagnostics": present.diagnostics(result.diagnostics)}
+    if result.trajectories is not None:
+        answer["trajectories"] = [{"material": p.material, "gear": p.gear, "r_m": present.finite_list(p.radius),
+                                   "z_m": present.finite_list(p.depth)} for p in result.trajectories]
+    for name in ("profile", "ratio_profile", "layers"):
+        value = getattr(result, name)
+        if name in body.scene.outputs and value is not None:
+            answer[name] = getattr(present, name)(value)
+    return answer

@@ -1,0 +1,53 @@
+"""Dependencies shared by the routers: the app's state, its database and the API key check."""
+
+from __future__ import annotations
+
+import hmac
+
+from fastapi import Request, Security
+from fastapi.security import APIKeyHeader
+
+from model import BurdenChain, Scene
+
+from ..db import Database
+from ..errors import ApiError
+from ..schemas import ErrorAnswer, TrajectoryScene
+from ..state import FurnaceState
+
+api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False,
+                              description="Needed by POST /v1/dumps when the service has an API key.")
+
+REFUSALS = {
+    401: "X-API-Key missing or wrong (only when the service has an API key).",
+    404: "No such dump.",
+    409: "This dump_id was logged with another body; the reason names the differing fields.",
+    413: "The body exceeds the configured size (BURDEN_MAX_BODY_BYTES).",
+    422: "Invalid input, or refused by the model: the field and the reason.",
+}
+
+
+def refusals(*codes: int) -> dict:
+    """OpenAPI entries for the error answers a route can give."""
+    return {code: {"model": ErrorAnswer, "description": REFUSALS[code]} for code in codes}
+
+
+def furnace_state(request: Request) -> FurnaceState:
+    return request.app.state.furnace_state
+
+
+def database(request: Request) -> Database:
+    return request.app.state.db
+
+
+def require_api_key(request: Request, key: str | None = Security(api_key_header)):
+    """With an API key configured, refuse a request without it (compared in constant time)."""
+    expected = request.app.state.settings.api_key
+    if expected is None:
+        return
+    if key is None or not hmac.compare_digest(key.encode(), expected.get_secret_value().encode()):
+        raise ApiError(401, "X-API-Key", "missing or wrong API key", "unauthorized")
+
+
+def chain_for(request: Request, scene: TrajectoryScene, outputs=("angles",)) -> BurdenChain:
+    """A chain on the app's furnace for a request's scene (validated by the model)."""
+    return BurdenChain(request.app.state.config, Scene.build(scene.preset, scene.effects.overrides(), outputs))

@@ -1,0 +1,75 @@
+"""The dump log: POST /v1/dumps, GET /v1/dumps, GET /v1/dumps/{dump_id} and its plot."""
+
+from __future__ import annotations
+
+import json
+
+from fastapi import APIRouter, Depends, Path, Query, Request, Response
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from ..db import Database, DumpRecord, read_session
+from ..errors import ApiError
+from ..schemas import DUMP_ID_PATTERN, DumpAnswer, DumpDetail, DumpList, DumpRequest
+from ..state import FurnaceState, not_found
+from .deps import database, furnace_state, refusals, require_api_key
+
+router = APIRouter(tags=["dumps"])
+DumpId = Path(pattern=DUMP_ID_PATTERN, description="The dump_id the dump was logged with.")
+RETRY_HEADER = "X-Idempotent-Replay"
+
+
+@router.post("/v1/dumps", status_code=201, response_model=DumpAnswer, dependencies=[Depends(require_api_key)],
+             responses={**refusals(401, 409, 413, 422),
+                        201: {"description": "Logged (or, for a retry, the answer stored when it was logged; "
+                                             f"then `{RETRY_HEADER}: true`)."}})
+def post_dump(body: DumpRequest, response: Response, state: FurnaceState = Depends(furnace_state),
+              db: Database = Depends(database)):
+    """Correct the gears for the measured stock line, lay the batch on the furnace's burden, log it.
+
+    The dump and its answer are committed to the log before the answer is sent. A retry with the
+    same ``dump_id`` and body gets the stored answer and logs nothing; the same ``dump_id`` with
+    another body gets 409. A gear that cannot be charged at this stock line (stall, buried tip)
+    gets 422 naming the physics, and nothing is logged.
+    """
+    answer, retry = state.record(db, body)
+    response.headers[RETRY_HEADER] = "true" if retry else "false"
+    return answer
+
+
+@router.get("/v1/dumps", response_model=DumpList, responses=refusals(422))
+def list_dumps(request: Request, session: Session = Depends(read_session),
+               limit: int = Query(50, ge=1, description="Dumps per page (at most BURDEN_MAX_PAGE)."),
+               before: int | None = Query(None, ge=1, description="Only dumps logged before this `seq`.")):
+    """The logged dumps, newest first; follow ``next_before`` for older pages."""
+    largest = request.app.state.settings.max_page
+    if limit > largest:
+        raise ApiError(422, "limit", f"must be at most {largest} (BURDEN_MAX_PAGE)", "less_than_equal")
+    query = select(DumpRecord.seq, DumpRecord.dump_id, DumpRecord.material, DumpRecord.stock_line_m,
+                   DumpRecord.batch_mass_kg, DumpRecord.measured_at, DumpRecord.logged_at)
+    if before is not None:
+        query = query.where(DumpRecord.seq < before)
+    rows = session.execute(query.order_by(DumpRecord.seq.desc()).limit(limit + 1)).mappings().all()
+    dumps = [dict(r) for r in rows[:limit]]
+    return {"dumps": dumps, "next_before": dumps[-1]["seq"] if len(rows) > limit else None}
+
+
+@router.get("/v1/dumps/{dump_id}", response_model=DumpDetail, responses=refusals(404, 422))
+def get_dump(dump_id: str = DumpId, session: Session = Depends(read_session)):
+    """The logged request (as validated) and the answer it was given."""
+    row = session.scalar(select(DumpRecord).where(DumpRecord.dump_id == dump_id))
+    if row is None:
+        raise not_found(dump_id)
+    return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
+            "request": json.loads(row.request_json), "answer": json.loads(row.answer_json)}
+
+
+@router.get("/v1/dumps/{dump_id}/plot.png", response_class=Response, responses={
+    **refusals(404, 422), 200: {"content": {"image/png": {}}, "description": "The burden profile with the "
+                                "trajectories and layers, and the ore/coke ratio beside it."}})
+def plot_dump(dump_id: str = DumpId, state: FurnaceState = Depends(furnace_state), db: Database = Depends(database)):
+    """The dump drawn again from the log: profile, trajectories, layers and ratio."""
+    from ..plots import charge_figure, png_bytes  # matplotlib is loaded only when a plot is asked for
+
+    result = state.replay_for_plot(db, dump_id)
+    return Response(png_bytes(charge_figure(result, state.config)), media_type="image/png")

@@ -1,0 +1,17 @@
+"""GET /v1/state: the furnace's current burden surface and layers."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends
+
+from ..schemas import StateAnswer
+from ..state import FurnaceState
+from .deps import furnace_state
+
+router = APIRouter(tags=["state"])
+
+
+@router.get("/v1/state", response_model=StateAnswer)
+def current_state(state: FurnaceState = Depends(furnace_state)):
+    """The burden surface and layers after the last logged dump (rebuilt from the log at start)."""
+    return state.describe()

@@ -1,0 +1,36 @@
+"""POST /v1/trajectories: falling points of one material at several chute angles."""
+
+from __future__ import annotations
+
+import math
+
+from fastapi import APIRouter, Depends, Request
+
+from model.correction import check_stock_line
+
+from .. import present
+from ..schemas import TrajectoryAnswer, TrajectoryRequest
+from ..state import FurnaceState
+from .deps import chain_for, furnace_state, refusals
+
+router = APIRouter(tags=["model"])
+
+
+@router.post("/v1/trajectories", response_model=TrajectoryAnswer, response_model_exclude_unset=True,
+             responses=refusals(413, 422))
+def trajectories(body: TrajectoryRequest, request: Request, state: FurnaceState = Depends(furnace_state)):
+    """Trajectory of ``material`` at each of ``angles_deg`` down to a flat stock line (paper Table 7).
+
+    With the effect ``landing: surface`` the stream lands on the furnace's current burden
+    surface, descended to ``stock_line_m`` as the next dump would find it.
+    """
+    chain = chain_for(request, body.scene, ("trajectories",))
+    surface = None
+    if chain.scene.effects.landing == "surface":
+        check_stock_line(state.config.furnace, body.stock_line_m)
+        surface = state.surface(state.view.bed, body.stock_line_m)
+    run = chain.trajectories(body.material, [math.radians(a) for a in body.angles_deg], body.stock_line_m, surface)
+    request.app.state.metrics.observe_stages(run.diagnostics)
+    return {"material": body.material, "stock_line_m": body.stock_line_m,
+            "results": present.trajectory_results(run, with_points=body.points),
+            "diagnostics": present.diagnostics(run.diagnostics)}

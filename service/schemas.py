@@ -1,0 +1,306 @@
+"""Request and answer models of the REST service.
+
+Requests carry units in their field names (``stock_line_m``, ``angle_deg``, ``batch_mass_kg``),
+forbid unknown fields (a misspelt field must never be silently ignored by a control system) and
+accept finite numbers only. Ranges that do not depend on the furnace are checked here; the rest
+(the stock line against the furnace's geometry, materials of the furnace file) by the model.
+Answers are separate models; their floats are finite or ``null`` (see :mod:`service.present`).
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated, Any, Literal
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+
+from model.correction import GEAR_STATUS_NAMES
+from model.scene import LANDINGS, OUTPUTS, PRESETS
+from model.trajectory import ATTENUATION_MODELS, ROTATION_TERMS, STATUS_NAMES
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+ChuteAngle = Annotated[float, Field(ge=0.0, le=90.0, allow_inf_nan=False, description="[deg] from the vertical")]
+StockLine = Annotated[float, Field(allow_inf_nan=False, description="[m] below the zero stock line; "
+                                                                     "the furnace's range is checked by the model")]
+MAX_GEARS = 32
+MAX_ANGLES = 1000
+MAX_BATCH_MASS_KG = 1.0e6
+DUMP_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
+MATRIX_EXAMPLE = {
+    "ore": [{"gear": 9, "angle_deg": 42.0, "rings": 3}, {"gear": 8, "angle_deg": 40.0, "rings": 3},
+            {"gear": 7, "angle_deg": 38.0, "rings": 3}, {"gear": 6, "angle_deg": 35.0, "rings": 3},
+            {"gear": 5, "angle_deg": 31.0, "rings": 2}],
+    "coke": [{"gear": 9, "angle_deg": 41.0, "rings": 3}, {"gear": 8, "angle_deg": 39.0, "rings": 3},
+             {"gear": 7, "angle_deg": 37.0, "rings": 3}, {"gear": 6, "angle_deg": 34.0, "rings": 3},
+             {"gear": 5, "angle_deg": 30.0, "rings": 2}, {"gear": 4, "angle_deg": 25.0, "rings": 2}],
+}
+
+
+def names(table) -> Any:
+    """A ``Literal`` of a model dispatch table's keys, so the valid names have one source."""
+    return Literal[tuple(table)]
+
+
+class RequestModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class GearRow(RequestModel):
+    """One gear of a charging matrix."""
+
+    gear: int = Field(ge=0, le=99, description="The gear's label (9 is the outermost in the paper).")
+    angle_deg: ChuteAngle
+    rings: int = Field(ge=1, le=100, description="Chute revolutions at this gear.")
+
+
+def _distinct_gears(rows: list[GearRow]) -> list[GearRow]:
+    numbers = [row.gear for row in rows]
+    if len(set(numbers)) != len(numbers):
+        raise ValueError(f"repeats a gear number: {numbers}")
+    return rows
+
+
+Gears = Annotated[list[GearRow], Field(min_length=1, max_length=MAX_GEARS), AfterValidator(_distinct_gears)]
+
+
+class Matrix(RequestModel):
+    """Gears per material; a material left out is charged with the furnace file's gears."""
+
+    ore: Gears | None = None
+    coke: Gears | None = None
+
+    @model_validator(mode="after")
+    def _not_empty(self):
+        if not self.rows():
+            raise ValueError("must name at least one material: ore, coke")
+        return self
+
+    def rows(self) -> dict[str, list[GearRow]]:
+        return {m: rows for m, rows in (("coke", self.coke), ("ore", self.ore)) if rows is not None}
+
+
+class EffectsRequest(RequestModel):
+    """Effects to override (SPEC 11); unset ones keep the preset's."""
+
+    initial_velocity: bool | None = None
+    attenuation: names(ATTENUATION_MODELS) | None = None
+    constant_k: float | None = Field(None, gt=0.0, le=1.0, allow_inf_nan=False)
+    chute_rotation: names(ROTATION_TERMS) | None = None
+    coriolis: bool | None = None
+    landing: names(LANDINGS) | None = None
+
+    def overrides(self) -> dict[str, Any]:
+        return self.model_dump(exclude_none=True)
+
+
+class TrajectoryScene(RequestModel):
+    preset: names(PRESETS) = "improved"
+    effects: EffectsRequest = Field(default_factory=EffectsRequest)
+
+
+class CorrectionScene(TrajectoryScene):
+    outputs: list[names(OUTPUTS)] = Field(["angles"], min_length=1, max_length=len(OUTPUTS))
+
+
+class TrajectoryRequest(RequestModel):
+    material: str = Field(min_length=1, max_length=64, description="A material of the furnace file.")
+    stock_line_m: StockLine
+    angles_deg: list[ChuteAngle] = Field(min_length=1, max_length=MAX_ANGLES)
+    points: bool = Field(False, description="Include the points of each trajectory.")
+    scene: TrajectoryScene = Field(default_factory=TrajectoryScene)
+
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"material": "sinter", "stock_line_m": 2.0, "angles_deg": [20, 25, 30, 35, 40, 45]}]})
+
+
+class CorrectionRequest(RequestModel):
+    stock_line_m: StockLine
+    reference_stock_line_m: StockLine | None = Field(None, description="The furnace file's when omitted.")
+    matrix: Matrix
+    scene: CorrectionScene = Field(default_factory=CorrectionScene)
+
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"stock_line_m": 3.0, "matrix": MATRIX_EXAMPLE, "scene": {"outputs": ["angles", "ratio_profile"]}}]})
+
+
+class DumpRequest(RequestModel):
+    dump_id: str = Field(pattern=DUMP_ID_PATTERN, description="Unique per dump; a retry reuses it.")
+    material: Literal["ore", "coke"]
+    stock_line_m: StockLine
+    batch_mass_kg: float = Field(gt=0.0, le=MAX_BATCH_MASS_KG, allow_inf_nan=False)
+    matrix: Gears
+    measured_at: datetime | None = Field(None, description="When the stock line was measured (ISO 8601).")
+
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"dump_id": "2026-12-12T08:00:00Z-coke", "material": "coke", "stock_line_m": 1.6,
+         "batch_mass_kg": 8800.0, "matrix": MATRIX_EXAMPLE["coke"], "measured_at": "2026-12-12T08:00:00Z"}]})
+
+    def canonical(self) -> dict[str, Any]:
+        """The body as logged and compared for retries: validated, defaults filled, sorted."""
+        return self.model_dump(mode="json")
+
+
+class AnswerModel(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+class GearAnswer(AnswerModel):
+    material: str
+    gear: int
+    rings: int
+    angle_deg: float
+    corrected_angle_deg: float | None = Field(description="null where the stream cannot reach the burden")
+    falling_point_m: float | None
+    reference_falling_point_m: float | None
+    target_falling_point_m: float | None
+    wall_collision: bool
+    collision_depth_m: float | None
+    attenuation_extrapolated: bool
+    residual_m: float | None
+    status: names(GEAR_STATUS_NAMES)
+
+
+class Points(AnswerModel):
+    r_m: list[float | None]
+    z_m: list[float | None]
+
+
+class TrajectoryResult(AnswerModel):
+    angle_deg: float
+    falling_point_m: float | None
+    wall_collision: bool
+    collision_depth_m: float | None
+    status: names(STATUS_NAMES)
+    points: Points | None = None
+
+
+class GearPath(AnswerModel):
+    material: str
+    gear: int
+    r_m: list[float | None]
+    z_m: list[float | None]
+
+
+class Stage(AnswerModel):
+    name: str
+    seconds: float | None
+    tolerances: dict[str, float | None]
+    residuals: dict[str, float | None]
+
+
+class DiagnosticsAnswer(AnswerModel):
+    models: dict[str, Any]
+    stages: list[Stage]
+
+
+class RatioProfile(AnswerModel):
+    r_m: list[float | None]
+    r_over_R: list[float | None]
+    ore_fraction: list[float | None]
+    ore_to_coke: list[float | None]
+
+
+class TrajectoryAnswer(AnswerModel):
+    material: str
+    stock_line_m: float
+    results: list[TrajectoryResult]
+    diagnostics: DiagnosticsAnswer
+
+
+class CorrectionAnswer(AnswerModel):
+    stock_line_m: float
+    reference_stock_line_m: float
+    gears: list[GearAnswer]
+    trajectories: list[GearPath] | None = None
+    profile: Any = None
+    ratio_profile: RatioProfile | None = None
+    layers: Any = None
+    diagnostics: DiagnosticsAnswer
+
+
+class DumpAnswer(AnswerModel):
+    dump_id: str
+    seq: int = Field(description="Position in the dump log.")
+    material: str
+    stock_line_m: float
+    batch_mass_kg: float
+    measured_at: str | None
+    logged_at: str
+    gears: list[GearAnswer]
+    ratio_profile: RatioProfile | None = Field(description="After an ore dump laid on coke; else null.")
+    diagnostics: DiagnosticsAnswer
+
+
+class DumpSummary(AnswerModel):
+    seq: int
+    dump_id: str
+    material: str
+    stock_line_m: float
+    batch_mass_kg: float
+    measured_at: str | None
+    logged_at: str
+
+
+class DumpList(AnswerModel):
+    dumps: list[DumpSummary]
+    next_before: int | None = Field(description="Pass as `before` for the next (older) page; null at the end.")
+
+
+class DumpDetail(AnswerModel):
+    seq: int
+    dump_id: str
+    logged_at: str
+    request: dict[str, Any]
+    answer: DumpAnswer
+
+
+class Surface(AnswerModel):
+    r_m: list[float | None]
+    z_m: list[float | None]
+
+
+class StateAnswer(AnswerModel):
+    dumps_logged: int
+    last_seq: int
+    last_dump_id: str | None
+    state_key: str
+    surface: Surface
+    layers: Any = None
+
+
+class HealthAnswer(AnswerModel):
+    status: Literal["ok"]
+
+
+class ReadyAnswer(AnswerModel):
+    status: Literal["ready", "not_ready"]
+    database: str
+    revision: str | None
+    head: str
+    dumps_logged: int | None
+
+
+class ErrorItem(BaseModel):
+    field: str = Field(description="The request field concerned, as a dotted path ('body' for the whole body).")
+    reason: str
+    type: str
+    loc: list[str | int] | None = None
+    valid: list[str] | None = Field(None, description="The valid names, where a name was not known.")
+
+
+class ErrorAnswer(BaseModel):
+    detail: list[ErrorItem]
+    request_id: str | None = None
+
+
+class FurnaceAnswer(AnswerModel):
+    name: str
+    source: str = Field(description="The furnace file, or 'default' for the paper's furnace.")
+    state_key: str = Field(description="Fingerprint of furnace, dump scene and model version.")
+    geometry: dict[str, float]
+    chute: dict[str, float]
+    feeder: dict[str, float]
+    charging: dict[str, Any]
+    layers: dict[str, float]
+    materials: dict[str, dict[str, Any]]
+    stock_line_range_m: list[float] = Field(description="Stock lines must lie in (low, high].")

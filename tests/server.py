@@ -1,0 +1,143 @@
+"""A real ``burden serve`` subprocess for tests: free port, fresh SQLite file, ready when /readyz is.
+
+Usage::
+
+    from tests.server import running_server
+
+    def test_something(tmp_path):
+        with running_server(tmp_path, api_key="secret", snapshot_every=5) as server:
+            httpx.get(f"{server.url}/healthz")
+            server.kill9()        # SIGKILL, as a power cut would
+            server.restart()      # same database (and port when free), waits for /readyz again
+
+Keyword arguments become ``BURDEN_<NAME>`` variables (``api_key="k"`` is ``BURDEN_API_KEY=k``;
+dicts are passed as JSON). The server's stdout and stderr (JSON log lines) are appended to
+``server.log_path``; :meth:`Server.log_lines` parses them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+
+READY_TIMEOUT_S = 60.0
+STOP_TIMEOUT_S = 15.0
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def burden_command() -> list[str]:
+    """The installed ``burden`` script next to this interpreter, else the same entry point via ``-c``."""
+    script = Path(sys.executable).with_name("burden")
+    if script.exists():
+        return [str(script)]
+    return [sys.executable, "-c", "from service.cli import main; main()"]
+
+
+def environment(settings: dict) -> dict[str, str]:
+    """``os.environ`` without any ``BURDEN_*`` variable, plus ``settings`` as ``BURDEN_*``."""
+    env = {k: v for k, v in os.environ.items() if not k.upper().startswith("BURDEN_")}
+    for name, value in settings.items():
+        env[f"BURDEN_{name.upper()}"] = json.dumps(value) if isinstance(value, (dict, list)) else str(value)
+    return env
+
+
+@dataclass
+class Server:
+    """One ``burden serve`` process on ``url``, logging to ``log_path``, with its database at ``db_path``."""
+
+    db_path: Path
+    log_path: Path
+    settings: dict = field(default_factory=dict)
+    port: int = 0
+    process: subprocess.Popen | None = None
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def start(self):
+        """Start the process and wait until /readyz answers 200 (retries on a port taken meanwhile)."""
+        for _ in range(3):
+            self.port = self.port or free_port()
+            command = burden_command() + ["serve", "--host", "127.0.0.1", "--port", str(self.port),
+                                          "--db", str(self.db_path)]
+            with open(self.log_path, "ab") as log:
+                self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
+                                                env=environment(self.settings))
+            if self.wait_ready():
+                return self
+            self.process.kill()
+            self.process.wait()
+            self.port = 0
+        raise RuntimeError(f"burden serve did not become ready; see {self.log_path}:\n{self.log_path.read_text()}")
+
+    def wait_ready(self, timeout: float = READY_TIMEOUT_S) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                return False
+            with contextlib.suppress(httpx.HTTPError):
+                if httpx.get(f"{self.url}/readyz", timeout=2.0).status_code == 200:
+                    return True
+            time.sleep(0.05)
+        return False
+
+    def stop(self):
+        """SIGTERM (graceful shutdown), then SIGKILL if it does not exit in time."""
+        if self.process is None or self.process.poll() is not None:
+            return
+        self.process.send_signal(signal.SIGTERM)
+        try:
+            self.process.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.kill9()
+
+    def kill9(self):
+        """SIGKILL: no shutdown code runs, as in a crash or a power cut of the process."""
+        if self.process is not None and self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+
+    def restart(self):
+        """Stop (if running) and start again on the same database, and the same port if it is free."""
+        self.stop()
+        return self.start()
+
+    def log_lines(self) -> list[dict]:
+        """The JSON log lines written so far (other lines are skipped)."""
+        lines = []
+        for text in self.log_path.read_text(errors="replace").splitlines():
+            with contextlib.suppress(json.JSONDecodeError):
+                value = json.loads(text)
+                if isinstance(value, dict):
+                    lines.append(value)
+        return lines
+
+
+@contextlib.contextmanager
+def running_server(tmp_path: Path, **settings) -> Iterator[Server]:
+    """A started :class:`Server` with a fresh SQLite file under ``tmp_path``; stopped on exit."""
+    tmp_path = Path(tmp_path)
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    server = Server(db_path=tmp_path / "burden.db", log_path=tmp_path / "burden-serve.log", settings=settings)
+    server.start()
+    try:
+        yield server
+    finally:
+        server.stop()

@@ -1,0 +1,124 @@
+"""The dump log in-process: 201 after commit, retries, conflicts, pages, details, plots, API key."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+
+import pytest
+
+from service.config import Settings
+from tests.service.api_bodies import charge_bodies, dump_body
+from tests.service.conftest import make_client
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def logged_rows(settings: Settings) -> list[tuple]:
+    """The log read straight from the SQLite file, as an operator would with sqlite3."""
+    with sqlite3.connect(settings.db) as connection:
+        return connection.execute("SELECT seq, dump_id, request_json, answer_json FROM dumps ORDER BY seq").fetchall()
+
+
+def test_a_dump_is_committed_before_it_is_answered(client, api_settings):
+    answer = client.post("/v1/dumps", json=dump_body("c-1", "coke", 2.5))
+    assert answer.status_code == 201, answer.text
+    assert answer.headers["X-Idempotent-Replay"] == "false"
+    body = answer.json()
+    assert (body["dump_id"], body["seq"], body["material"]) == ("c-1", 1, "coke")
+    assert [g["gear"] for g in body["gears"]] == [9, 8, 7, 6, 5, 4]
+    assert all(g["corrected_angle_deg"] < g["angle_deg"] for g in body["gears"])  # 2.5 m is below 1.4 m
+    assert body["ratio_profile"] is None  # coke on the initial bed: no ore on coke yet
+    [(seq, dump_id, request, stored)] = logged_rows(api_settings)
+    assert (seq, dump_id) == (1, "c-1")
+    assert json.loads(stored) == body
+    assert json.loads(request)["stock_line_m"] == 2.5
+
+
+def test_the_ratio_profile_follows_each_ore_dump(client):
+    answers = [client.post("/v1/dumps", json=b).json() for b in charge_bodies("r", 2)]
+    assert [a["ratio_profile"] is not None for a in answers] == [False, True, False, True]
+    ratio = answers[1]["ratio_profile"]
+    assert len(ratio["r_m"]) == len(ratio["ore_fraction"]) == len(ratio["ore_to_coke"]) == len(ratio["r_over_R"])
+    assert all(f is None or 0.0 <= f <= 1.0 for f in ratio["ore_fraction"])
+    assert [s["name"] for s in answers[1]["diagnostics"]["stages"]] == ["correction", "charge", "ratio", "layers"]
+
+
+def test_a_retry_gets_the_stored_answer_and_logs_nothing(client, api_settings):
+    body = dump_body("once", "ore", 2.0, measured_at="2026-12-12T08:00:00Z")
+    first = client.post("/v1/dumps", json=body)
+    reordered = json.dumps(dict(reversed(list(body.items()))), indent=3)  # same body, other spelling
+    retry = client.post("/v1/dumps", content=reordered, headers={"content-type": "application/json"})
+    assert retry.status_code == 201
+    assert retry.headers["X-Idempotent-Replay"] == "true"
+    assert retry.content == first.content
+    assert len(logged_rows(api_settings)) == 1
+    assert 'burden_dump_retries_total 1.0' in client.get("/metrics").text
+
+
+def test_the_same_dump_id_with_another_body_is_a_409_with_the_reason(client, api_settings):
+    client.post("/v1/dumps", json=dump_body("x", "coke", 2.0))
+    answer = client.post("/v1/dumps", json=dump_body("x", "coke", 2.1, batch_mass_kg=9000.0))
+    assert answer.status_code == 409
+    item = answer.json()["detail"][0]
+    assert item["field"] == "dump_id" and item["differing"] == ["batch_mass_kg", "stock_line_m"]
+    assert "batch_mass_kg, stock_line_m" in item["reason"]
+    assert len(logged_rows(api_settings)) == 1
+
+
+def test_the_list_is_newest_first_and_pages_with_next_before(client):
+    for body in charge_bodies("p", 3):
+        assert client.post("/v1/dumps", json=body).status_code == 201
+    page = client.get("/v1/dumps", params={"limit": 4}).json()
+    assert [d["seq"] for d in page["dumps"]] == [6, 5, 4, 3]
+    rest = client.get("/v1/dumps", params={"limit": 4, "before": page["next_before"]}).json()
+    assert [d["seq"] for d in rest["dumps"]] == [2, 1] and rest["next_before"] is None
+    assert page["dumps"][0]["dump_id"] == "p-2-ore"
+    assert set(page["dumps"][0]) >= {"seq", "dump_id", "material", "stock_line_m", "batch_mass_kg", "logged_at"}
+
+
+def test_one_dump_gives_its_request_and_answer(client):
+    posted = client.post("/v1/dumps", json=dump_body("one", "coke", 1.8)).json()
+    detail = client.get("/v1/dumps/one").json()
+    assert detail["answer"] == posted
+    assert detail["request"] == {**dump_body("one", "coke", 1.8), "measured_at": None}
+    missing = client.get("/v1/dumps/none-such")
+    assert missing.status_code == 404 and missing.json()["detail"][0]["type"] == "not_found"
+    assert client.get("/v1/dumps/none-such/plot.png").status_code == 404
+
+
+def test_the_plot_is_a_png_drawn_from_the_log(client):
+    for body in charge_bodies("g", 1):
+        client.post("/v1/dumps", json=body)
+    answer = client.get("/v1/dumps/g-0-ore/plot.png")
+    assert answer.status_code == 200 and answer.headers["content-type"] == "image/png"
+    assert answer.content.startswith(PNG_MAGIC) and len(answer.content) > 10_000
+
+
+def test_the_plot_replays_the_dump_it_draws(client, api_settings):
+    """The plot's chain is recomputed from the log; it must find the angles that were answered."""
+    from service.db import Database
+    from service.schemas import DumpRequest
+
+    for body in charge_bodies("q", 2):
+        client.post("/v1/dumps", json=body)
+    state, db = client.app.state.furnace_state, Database(api_settings.database_url())
+    result = state.replay_for_plot(db, "q-1-coke")
+    stored = client.get("/v1/dumps/q-1-coke").json()["answer"]["gears"]
+    assert [g.corrected_angle for g in result.angles] == pytest.approx(
+        [g["corrected_angle_deg"] * 3.141592653589793 / 180 for g in stored], rel=1e-12)
+    assert result.trajectories is not None and result.layers is not None
+    assert DumpRequest.model_validate(client.get("/v1/dumps/q-1-coke").json()["request"])
+    db.dispose()
+
+
+def test_with_an_api_key_a_dump_needs_it(tmp_path):
+    settings = Settings(db=str(tmp_path / "k.db"), api_key="plant-key-123")
+    with make_client(settings) as client:
+        body = dump_body("k", "coke")
+        for headers in ({}, {"X-API-Key": "wrong"}, {"X-API-Key": "plant-key-1234"}):
+            refused = client.post("/v1/dumps", json=body, headers=headers)
+            assert refused.status_code == 401 and refused.json()["detail"][0]["field"] == "X-API-Key"
+        assert client.post("/v1/dumps", json=body, headers={"X-API-Key": "plant-key-123"}).status_code == 201
+        assert client.get("/v1/dumps/k").status_code == 200  # reading needs no key
+        assert client.post("/v1/corrections", json={"stock_line_m": 2.0, "matrix": {"ore": body["matrix"]}}).status_code == 200

@@ -1,0 +1,196 @@
+"""Bad input gets 422 with the field and the reason, never a 500, and never echoes a non-finite value.
+
+FastAPI's default 422 echoes the submitted value; a NaN or an infinity then fails to serialise
+and the client gets a 500. These tests send JSON ``NaN``, ``Infinity``, ``-Infinity`` and
+``1e999`` (which parses as infinity) in every float field of every request.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import pytest
+
+from service.schemas import MATRIX_EXAMPLE
+from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body
+
+NON_FINITE = ["NaN", "Infinity", "-Infinity", "1e999", "-1e999"]
+SENTINEL = "__value__"
+DUMP = dump_body("bad-1", "ore")
+WITH_EFFECTS = {"scene": {"effects": {"attenuation": "constant", "constant_k": 0.8}}}
+
+FLOAT_FIELDS = [
+    ("/v1/trajectories", {**TRAJECTORY, **WITH_EFFECTS}, "stock_line_m"),
+    ("/v1/trajectories", {**TRAJECTORY, **WITH_EFFECTS}, "angles_deg[2]"),
+    ("/v1/trajectories", {**TRAJECTORY, **WITH_EFFECTS}, "scene.effects.constant_k"),
+    ("/v1/corrections", {**CORRECTION, "reference_stock_line_m": 1.4, **WITH_EFFECTS}, "stock_line_m"),
+    ("/v1/corrections", {**CORRECTION, "reference_stock_line_m": 1.4, **WITH_EFFECTS}, "reference_stock_line_m"),
+    ("/v1/corrections", {**CORRECTION, **WITH_EFFECTS}, "matrix.ore[0].angle_deg"),
+    ("/v1/corrections", {**CORRECTION, **WITH_EFFECTS}, "matrix.coke[5].angle_deg"),
+    ("/v1/corrections", {**CORRECTION, **WITH_EFFECTS}, "scene.effects.constant_k"),
+    ("/v1/dumps", DUMP, "stock_line_m"),
+    ("/v1/dumps", DUMP, "batch_mass_kg"),
+    ("/v1/dumps", DUMP, "matrix[1].angle_deg"),
+]
+OTHER_FIELDS = [  # non-finite numbers where no float belongs
+    ("/v1/dumps", DUMP, "dump_id"), ("/v1/dumps", DUMP, "material"), ("/v1/dumps", DUMP, "matrix[0].rings"),
+    ("/v1/dumps", DUMP, "matrix[0].gear"), ("/v1/trajectories", TRAJECTORY, "material"),
+]
+
+
+def parse_path(path: str) -> list:
+    keys = []
+    for part in path.replace("]", "").split("."):
+        name, *indices = part.split("[")
+        keys += [name] + [int(i) for i in indices]
+    return keys
+
+
+def with_value(body: dict, path: str, value) -> dict:
+    body = copy.deepcopy(body)
+    *parents, last = parse_path(path)
+    node = body
+    for key in parents:
+        node = node.setdefault(key, {}) if isinstance(node, dict) else node[key]
+    node[last] = value
+    return body
+
+
+def raw(body: dict, path: str, token: str) -> bytes:
+    """``body`` as JSON text with ``token`` written verbatim at ``path``."""
+    return json.dumps(with_value(body, path, SENTINEL)).replace(f'"{SENTINEL}"', token).encode()
+
+
+def strict_json(text: str):
+    def refuse(constant):
+        raise AssertionError(f"the answer holds {constant}")
+
+    return json.loads(text, parse_constant=refuse)
+
+
+def post_raw(client, path: str, content: bytes):
+    return client.post(path, content=content, headers={"content-type": "application/json"})
+
+
+def assert_refused(answer, field: str, status: int = 422) -> dict:
+    assert answer.status_code == status, answer.text
+    body = strict_json(answer.text)
+    items = [i for i in body["detail"] if i["field"] == field]
+    assert items, f"{field} not named in {body['detail']}"
+    assert all("input" not in i for i in body["detail"])
+    assert all(i["reason"] for i in body["detail"])
+    return items[0]
+
+
+@pytest.mark.parametrize("token", NON_FINITE)
+@pytest.mark.parametrize("path, body, field", FLOAT_FIELDS + OTHER_FIELDS, ids=lambda v: v if isinstance(v, str) else "")
+def test_non_finite_numbers_are_refused_with_the_field(shared_client, path, body, field, token):
+    item = assert_refused(post_raw(shared_client, path, raw(body, field, token)), field)
+    if (path, body, field) in FLOAT_FIELDS:
+        assert item["type"] == "finite_number"
+    assert shared_client.get("/v1/dumps").json()["dumps"] == []
+
+
+@pytest.mark.parametrize("path, body, field, value, kind", [
+    ("/v1/trajectories", TRAJECTORY, "angles_deg[0]", 91, "less_than_equal"),
+    ("/v1/trajectories", TRAJECTORY, "angles_deg[0]", -0.5, "greater_than_equal"),
+    ("/v1/trajectories", TRAJECTORY, "angles_deg", [], "too_short"),
+    ("/v1/trajectories", TRAJECTORY, "stock_line_m", 99.0, "invalid_input"),
+    ("/v1/trajectories", TRAJECTORY, "stock_line_m", -3.0, "invalid_input"),
+    ("/v1/trajectories", TRAJECTORY, "stock_line_m", "2.0m", "float_parsing"),
+    ("/v1/trajectories", TRAJECTORY, "material", "sand", "unknown_name"),
+    ("/v1/trajectories", TRAJECTORY, "scene.preset", "newest", "literal_error"),
+    ("/v1/corrections", CORRECTION, "matrix.ore[0].angle_deg", 120, "less_than_equal"),
+    ("/v1/corrections", CORRECTION, "matrix.ore[0].rings", 0, "greater_than_equal"),
+    ("/v1/corrections", CORRECTION, "matrix.ore[0].rings", -2, "greater_than_equal"),
+    ("/v1/corrections", CORRECTION, "matrix.ore[0].rings", 101, "less_than_equal"),
+    ("/v1/corrections", CORRECTION, "matrix.ore[0].rings", 2.5, "int_from_float"),
+    ("/v1/corrections", CORRECTION, "matrix.ore[1].gear", 9, "value_error"),  # repeated: named on matrix.ore
+    ("/v1/corrections", CORRECTION, "matrix", {}, "value_error"),
+    ("/v1/corrections", CORRECTION, "matrix.ore", [], "too_short"),
+    ("/v1/corrections", CORRECTION, "reference_stock_line_m", 20.0, "invalid_input"),
+    ("/v1/corrections", CORRECTION, "scene.outputs", ["everything"], "literal_error"),
+    ("/v1/corrections", CORRECTION, "scene.outputs", [], "too_short"),
+    ("/v1/corrections", CORRECTION, "scene.effects.landing", "sideways", "literal_error"),
+    ("/v1/corrections", CORRECTION, "scene.effects.constant_k", 0, "greater_than"),
+    ("/v1/corrections", CORRECTION, "scene.effects.coriolis", "maybe", "bool_parsing"),
+    ("/v1/dumps", DUMP, "batch_mass_kg", 0, "greater_than"),
+    ("/v1/dumps", DUMP, "batch_mass_kg", -8800, "greater_than"),
+    ("/v1/dumps", DUMP, "batch_mass_kg", 1e7, "less_than_equal"),
+    ("/v1/dumps", DUMP, "matrix", [], "too_short"),
+    ("/v1/dumps", DUMP, "matrix[0].rings", 0, "greater_than_equal"),
+    ("/v1/dumps", DUMP, "matrix[0].angle_deg", 90.5, "less_than_equal"),
+    ("/v1/dumps", DUMP, "material", "sinter", "literal_error"),
+    ("/v1/dumps", DUMP, "dump_id", "a/b", "string_pattern_mismatch"),
+    ("/v1/dumps", DUMP, "dump_id", "", "string_pattern_mismatch"),
+    ("/v1/dumps", DUMP, "measured_at", "yesterday", "datetime_from_date_parsing"),
+    ("/v1/dumps", DUMP, "stock_line_m", 15.0, "invalid_input"),
+])
+def test_out_of_range_and_unknown_values_are_refused(shared_client, path, body, field, value, kind):
+    named = {"matrix.ore[1].gear": "matrix.ore", "scene.outputs": "scene.outputs[0]"}
+    if field == "scene.outputs" and not value:
+        named.pop(field)
+    item = assert_refused(shared_client.post(path, json=with_value(body, field, value)), named.get(field, field))
+    assert item["type"] == kind
+
+
+def test_an_unknown_material_lists_the_valid_ones(shared_client):
+    item = assert_refused(shared_client.post("/v1/trajectories", json={**TRAJECTORY, "material": "sand"}), "material")
+    assert set(item["valid"]) == {"coke", "ore", "pellet", "sinter"}
+
+
+def test_an_unknown_effect_lists_the_valid_ones(shared_client):
+    body = {**TRAJECTORY, "scene": {"effects": {"corriolis": True}}}
+    item = assert_refused(shared_client.post("/v1/trajectories", json=body), "scene.effects.corriolis")
+    assert item["type"] == "extra_forbidden" and "coriolis" in item["valid"]
+
+
+@pytest.mark.parametrize("path, body", [("/v1/trajectories", TRAJECTORY), ("/v1/corrections", CORRECTION),
+                                        ("/v1/dumps", DUMP)])
+def test_a_misspelt_field_is_never_ignored(shared_client, path, body):
+    misspelt = {**body, "stock_line": body["stock_line_m"]}
+    item = assert_refused(shared_client.post(path, json=misspelt), "stock_line")
+    assert item["type"] == "extra_forbidden" and "stock_line_m" in item["valid"]
+    nested = with_value(body, "matrix", {"ore": [{"gear": 9, "angle": 42, "rings": 3}]}) if path == "/v1/corrections" \
+        else with_value(body, "scene", {"effect": {}})
+    if path != "/v1/dumps":
+        answer = shared_client.post(path, json=nested)
+        assert answer.status_code == 422 and any(i["type"] == "extra_forbidden" for i in answer.json()["detail"])
+
+
+def test_a_stall_or_buried_tip_in_a_dump_is_a_422_naming_the_physics(shared_client):
+    item = assert_refused(shared_client.post("/v1/dumps", json=dump_body("d", "coke", -1.0)), "matrix.gear_9")
+    assert item["type"] == "physically_impossible" and "tip_buried" in item["reason"]
+    assert shared_client.get("/v1/dumps").json()["dumps"] == []
+
+
+@pytest.mark.parametrize("content", [b"{", b"[1, 2]", b"null", b'"text"', b"", b"\xff\xfe"])
+def test_bodies_that_are_not_objects_are_refused(shared_client, content):
+    answer = post_raw(shared_client, "/v1/dumps", content)
+    assert answer.status_code == 422
+    assert strict_json(answer.text)["detail"][0]["field"] == "body"
+
+
+def test_a_stock_line_out_of_the_furnace_keeps_the_models_message(shared_client):
+    answer = shared_client.post("/v1/trajectories", json={**TRAJECTORY, "stock_line_m": 99})
+    item = assert_refused(answer, "stock_line_m")
+    assert item["model_field"] == "stock_line" and "between the chute's suspension point" in item["reason"]
+
+
+def test_the_limit_of_the_dump_list_is_checked(shared_client):
+    assert assert_refused(shared_client.get("/v1/dumps", params={"limit": 0}), "limit")
+    assert assert_refused(shared_client.get("/v1/dumps", params={"limit": 10_000}), "limit")
+    assert assert_refused(shared_client.get("/v1/dumps", params={"before": "x"}), "before")
+
+
+def test_rejected_inputs_are_counted(client):
+    client.post("/v1/trajectories", json={**TRAJECTORY, "stock_line_m": 99})
+    metrics = client.get("/metrics").text
+    assert 'burden_inputs_rejected_total{reason="invalid_input",route="/v1/trajectories"} 1.0' in metrics
+
+
+def test_matrix_example_is_the_furnace_files():
+    """The documented example is the paper's Sect. 3.4 matrix (SPEC 9)."""
+    assert [g["angle_deg"] for g in MATRIX_EXAMPLE["ore"]] == [42, 40, 38, 35, 31]
+    assert [g["rings"] for g in MATRIX_EXAMPLE["coke"]] == [3, 3, 3, 3, 2, 2]

@@ -1,0 +1,43 @@
+"""Settings of the service: BURDEN_* variables, database URLs, bad settings refused at start."""
+
+from __future__ import annotations
+
+import pytest
+
+from model.errors import UnknownName
+from service.app import create_app
+from service.config import Settings, unknown_variables
+
+
+def test_every_setting_comes_from_a_burden_variable(monkeypatch, tmp_path):
+    monkeypatch.setenv("BURDEN_DB", str(tmp_path / "x.db"))
+    monkeypatch.setenv("BURDEN_API_KEY", "s3cret")
+    monkeypatch.setenv("BURDEN_MAX_BODY_BYTES", "4096")
+    monkeypatch.setenv("BURDEN_SNAPSHOT_EVERY", "7")
+    monkeypatch.setenv("BURDEN_DUMP_EFFECTS", '{"landing": "surface"}')
+    s = Settings()
+    assert s.db == str(tmp_path / "x.db")
+    assert s.api_key.get_secret_value() == "s3cret"
+    assert "s3cret" not in repr(s)
+    assert (s.max_body_bytes, s.snapshot_every, s.dump_effects) == (4096, 7, {"landing": "surface"})
+
+
+def test_a_path_becomes_a_sqlite_url_and_a_url_is_kept(tmp_path):
+    assert Settings(db=str(tmp_path / "a.db")).database_url() == f"sqlite:///{tmp_path / 'a.db'}"
+    url = "postgresql+psycopg://burden@db.plant/burden"
+    assert Settings(db=url).database_url() == url
+
+
+def test_misspelt_variables_are_named():
+    env = {"BURDEN_API_KEYY": "x", "BURDEN_DB": "a.db", "PATH": "/bin"}
+    assert unknown_variables(env) == ["BURDEN_API_KEYY"]
+
+
+def test_limits_are_checked():
+    with pytest.raises(ValueError):
+        Settings(max_body_bytes=0)
+
+
+def test_a_bad_dump_scene_fails_at_start_with_the_models_message(tmp_path):
+    with pytest.raises(UnknownName, match="valid values are"):
+        create_app(Settings(db=str(tmp_path / "a.db"), dump_effects={"landing": "sideways"}))
