@@ -52,9 +52,11 @@ class ChargingMatrix:
         for material, gears in self.gears.items():
             check_gears(gears, f"matrix.{material}")
         missing = [m for m in self.sequence if m not in self.gears]
-        if missing or len(set(self.sequence)) != len(self.sequence):
+        unlisted = [m for m in self.gears if m not in self.sequence]
+        if missing or unlisted or len(set(self.sequence)) != len(self.sequence):
             raise InvalidInput("matrix.sequence", f"must list each material of the matrix once; "
-                                                  f"not in the matrix: {', '.join(missing) or 'none'}")
+                                                  f"not in the matrix: {', '.join(missing) or 'none'}; "
+                                                  f"not in the sequence: {', '.join(unlisted) or 'none'}")
 
     def rows(self):
         """``(material, gear)`` pairs in charging order."""

@@ -480,10 +480,17 @@ def _aim_at_surface(chain: BurdenChain, material: str, gears, corrected):
     furnace, effects = chain.config.furnace, chain.scene.effects
     stream = Stream.of(chain.config.material(material), furnace, effects)
     angles = np.repeat([a.corrected_angle for a in corrected], [g.rings for g in gears])
+    numbers = np.repeat([g.number for g in gears], [g.rings for g in gears])
 
     def aim(ring, surface):
         landing = landing_models.BurdenSurface(*boundary_points(furnace, grid_nodes(surface.size - 1), surface))
         t = solve_trajectories(furnace, stream, angles[ring], landing, effects, chain.scene.numerics.ode_rtol)
+        if not t.moving:
+            tip_depth = float(t.launch.depth)
+            raise PhysicallyImpossible(
+                f"matrix.{material}.gear_{numbers[ring]}",
+                f"ring {ring + 1} of the batch: {t.status[0]}; the burden surface under the chute tip is at "
+                f"{float(landing.depth_at(t.launch.radius)):.2f} m, the tip at {tip_depth:.2f} m")
         return float(t.falling_point)
 
     return aim

@@ -140,7 +140,16 @@ def test_profile_numerics_out_of_range_are_refused_when_the_scene_is_built(numer
 
 
 def test_a_batch_of_a_material_the_matrix_does_not_charge_is_refused():
-    matrix = ChargingMatrix(CONFIG.matrix.gears, ("ore",))
+    matrix = ChargingMatrix({"ore": CONFIG.matrix.gears["ore"]}, ("ore",))
     with pytest.raises(UnknownName) as caught:
         chain("profile").run(2.0, matrix=matrix, batches=[("coke", 8800.0)])
     assert caught.value.field == "batches[0].material" and "ore" in caught.value.reason
+
+
+def test_surface_landing_at_the_specified_stock_line_buries_the_chute_tip():
+    """At 1.4 m the heaps landing on the rising surface pile up over the chute tip (docs/profile.md)."""
+    chain = BurdenChain(default_furnace(), Scene.build(effects={"landing": "surface"}, outputs=("profile",),
+                                                       numerics={"warmup_charges": 0}))
+    with pytest.raises(PhysicallyImpossible, match="tip_buried; the burden surface under the chute tip") as caught:
+        chain.run(1.4)
+    assert caught.value.field.startswith("matrix.")

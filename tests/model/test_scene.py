@@ -71,3 +71,11 @@ def test_trajectory_points_start_on_the_chute_and_end_on_the_stock_line():
     assert run.depth[0, -1] == pytest.approx(2.0)
     assert run.radius[0, 1] == pytest.approx(run.trajectories.launch.radius[0])  # the chute tip
     assert np.all(np.diff(run.depth[0]) > 0)
+
+
+def test_a_matrix_material_missing_from_the_sequence_is_refused():
+    from model.charging import ChargingMatrix, Gear
+
+    gear = (Gear(9, np.radians(40.0), 3),)
+    with pytest.raises(InvalidInput, match="not in the sequence: ore"):
+        ChargingMatrix({"coke": gear, "ore": gear}, ("coke",))
