@@ -9,10 +9,11 @@ a plant-wide installation) is used as it is. Alembic owns the schema (``service/
 from __future__ import annotations
 
 from collections.abc import Iterator
+from datetime import UTC, datetime
 from functools import lru_cache
-from datetime import datetime, timezone
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 from alembic import command
 from alembic.config import Config
@@ -32,7 +33,7 @@ class DumpRecord(Base):
     """One acknowledged dump: the canonical request, the answer given, in log order (``seq``)."""
 
     __tablename__ = "dumps"
-    __table_args__ = {"sqlite_autoincrement": True}
+    __table_args__: ClassVar[dict] = {"sqlite_autoincrement": True}
 
     seq: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
     dump_id: Mapped[str] = mapped_column(String(128), unique=True, nullable=False)
@@ -58,7 +59,7 @@ class SnapshotRecord(Base):
 
 
 def utc_now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="microseconds")
+    return datetime.now(UTC).isoformat(timespec="microseconds")
 
 
 def make_engine(url: str, busy_timeout_ms: int = 30_000) -> Engine:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from pydantic import ValidationError
@@ -15,10 +15,10 @@ from .app import app
 
 @app.command()
 def serve(
-    host: Annotated[Optional[str], typer.Option("--host", help="Address to listen on [BURDEN_HOST, 127.0.0.1].")] = None,
-    port: Annotated[Optional[int], typer.Option("--port", help="Port [BURDEN_PORT, 8000].")] = None,
-    db: Annotated[Optional[str], typer.Option("--db", help="SQLite file or SQLAlchemy URL [BURDEN_DB, burden.db].")] = None,
-    furnace: Annotated[Optional[Path], typer.Option("--furnace", help="Furnace TOML file [BURDEN_FURNACE_FILE].")] = None,
+    host: Annotated[str | None, typer.Option("--host", help="Address to listen on [BURDEN_HOST, 127.0.0.1].")] = None,
+    port: Annotated[int | None, typer.Option("--port", help="Port [BURDEN_PORT, 8000].")] = None,
+    db: Annotated[str | None, typer.Option("--db", help="SQLite file or SQLAlchemy URL [BURDEN_DB, burden.db].")] = None,
+    furnace: Annotated[Path | None, typer.Option("--furnace", help="Furnace TOML file [BURDEN_FURNACE_FILE].")] = None,
 ):
     """Serve the REST API; every setting can also come from a BURDEN_* variable (see docs/service.md)."""
     import uvicorn

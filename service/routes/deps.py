@@ -1,15 +1,19 @@
-"""Dependencies shared by the routers: the app's state, its database and the API key check."""
+"""Dependencies shared by the routers: the app's state, its database and the API key check.
+
+The trivial ones are ``async`` so that FastAPI does not hand them to the thread pool."""
 
 from __future__ import annotations
 
 import hmac
+from typing import Annotated
 
-from fastapi import Request, Security
+from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader
+from sqlalchemy.orm import Session
 
 from model import BurdenChain, Scene
 
-from ..db import Database
+from ..db import Database, read_session
 from ..errors import ApiError
 from ..schemas import ErrorAnswer, TrajectoryScene
 from ..state import FurnaceState
@@ -31,15 +35,20 @@ def refusals(*codes: int) -> dict:
     return {code: {"model": ErrorAnswer, "description": REFUSALS[code]} for code in codes}
 
 
-def furnace_state(request: Request) -> FurnaceState:
+async def furnace_state(request: Request) -> FurnaceState:
     return request.app.state.furnace_state
 
 
-def database(request: Request) -> Database:
+async def database(request: Request) -> Database:
     return request.app.state.db
 
 
-def require_api_key(request: Request, key: str | None = Security(api_key_header)):
+State = Annotated[FurnaceState, Depends(furnace_state)]
+Db = Annotated[Database, Depends(database)]
+ReadSession = Annotated[Session, Depends(read_session)]
+
+
+async def require_api_key(request: Request, key: Annotated[str | None, Security(api_key_header)]):
     """With an API key configured, refuse a request without it (compared in constant time)."""
     expected = request.app.state.settings.api_key
     if expected is None:

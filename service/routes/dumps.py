@@ -3,19 +3,19 @@
 from __future__ import annotations
 
 import json
+from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Query, Request, Response
 from sqlalchemy import select
-from sqlalchemy.orm import Session
 
-from ..db import Database, DumpRecord, read_session
+from ..db import DumpRecord
 from ..errors import ApiError
 from ..schemas import DUMP_ID_PATTERN, DumpAnswer, DumpDetail, DumpList, DumpRequest
-from ..state import FurnaceState, not_found
-from .deps import database, furnace_state, refusals, require_api_key
+from ..state import not_found
+from .deps import Db, ReadSession, State, refusals, require_api_key
 
 router = APIRouter(tags=["dumps"])
-DumpId = Path(pattern=DUMP_ID_PATTERN, description="The dump_id the dump was logged with.")
+DumpId = Annotated[str, Path(pattern=DUMP_ID_PATTERN, description="The dump_id the dump was logged with.")]
 RETRY_HEADER = "X-Idempotent-Replay"
 
 
@@ -23,8 +23,7 @@ RETRY_HEADER = "X-Idempotent-Replay"
              responses={**refusals(401, 409, 413, 422),
                         201: {"description": "Logged (or, for a retry, the answer stored when it was logged; "
                                              f"then `{RETRY_HEADER}: true`)."}})
-def post_dump(body: DumpRequest, response: Response, state: FurnaceState = Depends(furnace_state),
-              db: Database = Depends(database)):
+def post_dump(body: DumpRequest, response: Response, state: State, db: Db):
     """Correct the gears for the measured stock line, lay the batch on the furnace's burden, log it.
 
     The dump and its answer are committed to the log before the answer is sent. A retry with the
@@ -38,9 +37,9 @@ def post_dump(body: DumpRequest, response: Response, state: FurnaceState = Depen
 
 
 @router.get("/v1/dumps", response_model=DumpList, responses=refusals(422))
-def list_dumps(request: Request, session: Session = Depends(read_session),
-               limit: int = Query(50, ge=1, description="Dumps per page (at most BURDEN_MAX_PAGE)."),
-               before: int | None = Query(None, ge=1, description="Only dumps logged before this `seq`.")):
+def list_dumps(request: Request, session: ReadSession,
+               limit: Annotated[int, Query(ge=1, description="Dumps per page (at most BURDEN_MAX_PAGE).")] = 50,
+               before: Annotated[int | None, Query(ge=1, description="Only dumps logged before this `seq`.")] = None):
     """The logged dumps, newest first; follow ``next_before`` for older pages."""
     largest = request.app.state.settings.max_page
     if limit > largest:
@@ -55,7 +54,7 @@ def list_dumps(request: Request, session: Session = Depends(read_session),
 
 
 @router.get("/v1/dumps/{dump_id}", response_model=DumpDetail, responses=refusals(404, 422))
-def get_dump(dump_id: str = DumpId, session: Session = Depends(read_session)):
+def get_dump(dump_id: DumpId, session: ReadSession):
     """The logged request (as validated) and the answer it was given."""
     row = session.scalar(select(DumpRecord).where(DumpRecord.dump_id == dump_id))
     if row is None:
@@ -67,7 +66,7 @@ def get_dump(dump_id: str = DumpId, session: Session = Depends(read_session)):
 @router.get("/v1/dumps/{dump_id}/plot.png", response_class=Response, responses={
     **refusals(404, 422), 200: {"content": {"image/png": {}}, "description": "The burden profile with the "
                                 "trajectories and layers, and the ore/coke ratio beside it."}})
-def plot_dump(dump_id: str = DumpId, state: FurnaceState = Depends(furnace_state), db: Database = Depends(database)):
+def plot_dump(dump_id: DumpId, state: State, db: Db):
     """The dump drawn again from the log: profile, trajectories, layers and ratio."""
     from ..plots import charge_figure, png_bytes  # matplotlib is loaded only when a plot is asked for
 

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter
 
 from ..schemas import StateAnswer
-from ..state import FurnaceState
-from .deps import furnace_state
+from .deps import State
 
 router = APIRouter(tags=["state"])
 
 
 @router.get("/v1/state", response_model=StateAnswer)
-def current_state(state: FurnaceState = Depends(furnace_state)):
+def current_state(state: State):
     """The burden surface and layers after the last logged dump (rebuilt from the log at start)."""
     return state.describe()

@@ -4,21 +4,20 @@ from __future__ import annotations
 
 import math
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Request
 
 from model.correction import check_stock_line
 
 from .. import present
 from ..schemas import TrajectoryAnswer, TrajectoryRequest
-from ..state import FurnaceState
-from .deps import chain_for, furnace_state, refusals
+from .deps import State, chain_for, refusals
 
 router = APIRouter(tags=["model"])
 
 
 @router.post("/v1/trajectories", response_model=TrajectoryAnswer, response_model_exclude_unset=True,
              responses=refusals(413, 422))
-def trajectories(body: TrajectoryRequest, request: Request, state: FurnaceState = Depends(furnace_state)):
+def trajectories(body: TrajectoryRequest, request: Request, state: State):
     """Trajectory of ``material`` at each of ``angles_deg`` down to a flat stock line (paper Table 7).
 
     With the effect ``landing: surface`` the stream lands on the furnace's current burden

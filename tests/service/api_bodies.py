@@ -1,6 +1,8 @@
-"""Request bodies shared by the REST service tests."""
+"""Request bodies and answer checks shared by the REST service tests."""
 
 from __future__ import annotations
+
+import json
 
 from service.schemas import MATRIX_EXAMPLE
 
@@ -24,3 +26,11 @@ def charge_bodies(prefix: str, charges: int, stock_lines=(1.6, 2.2, 1.9)) -> lis
 
 TRAJECTORY = {"material": "sinter", "stock_line_m": 2.0, "angles_deg": [20, 25, 30, 35, 40, 45]}
 CORRECTION = {"stock_line_m": 3.0, "matrix": MATRIX_EXAMPLE}
+
+
+def strict_json(text: str):
+    """``text`` parsed as JSON proper: a NaN or an infinity in it fails the test."""
+    def refuse(constant):
+        raise AssertionError(f"the answer holds {constant}")
+
+    return json.loads(text, parse_constant=refuse)

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import uuid
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from service.config import Settings
-from tests.service.api_bodies import charge_bodies, dump_body
+from tests.service.api_bodies import charge_bodies, dump_body, strict_json
 from tests.service.conftest import make_client
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -122,3 +125,32 @@ def test_with_an_api_key_a_dump_needs_it(tmp_path):
         assert client.post("/v1/dumps", json=body, headers={"X-API-Key": "plant-key-123"}).status_code == 201
         assert client.get("/v1/dumps/k").status_code == 200  # reading needs no key
         assert client.post("/v1/corrections", json={"stock_line_m": 2.0, "matrix": {"ore": body["matrix"]}}).status_code == 200
+
+
+ANGLES = st.one_of(st.floats(20.0, 50.0), st.floats(0.0, 90.0))  # mostly where a chute works, but anywhere
+GEAR_ROWS = st.lists(st.tuples(st.integers(0, 99), ANGLES, st.integers(1, 100)),
+                     min_size=1, max_size=4, unique_by=lambda row: row[0])
+DUMPS = st.fixed_dictionaries({
+    "material": st.sampled_from(["ore", "coke"]),
+    "stock_line_m": st.floats(-2.8, 14.0),
+    "batch_mass_kg": st.floats(1e-3, 1e6),
+    "matrix": GEAR_ROWS.map(lambda rows: [{"gear": g, "angle_deg": a, "rings": r} for g, a, r in rows]),
+})
+
+
+@given(body=DUMPS)
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+def test_any_valid_dump_is_logged_or_refused_for_its_physics(shared_client, body):
+    """Over the whole valid input box: 201 with finite numbers, or 422 naming the physics or the range."""
+    body = {**body, "dump_id": f"prop-{uuid.uuid4().hex}"}
+    logged = shared_client.get("/v1/state").json()["dumps_logged"]
+    answer = shared_client.post("/v1/dumps", json=body)
+    strict_json(answer.text)
+    if answer.status_code == 201:
+        assert (answer.json()["ratio_profile"] is None) if body["material"] == "coke" else True
+        assert shared_client.get("/v1/state").json()["dumps_logged"] == logged + 1
+        assert shared_client.post("/v1/dumps", json=body).content == answer.content
+    else:
+        assert answer.status_code == 422, answer.text
+        assert answer.json()["detail"][0]["type"] in ("physically_impossible", "invalid_input")
+        assert shared_client.get("/v1/state").json()["dumps_logged"] == logged

@@ -13,7 +13,7 @@ import json
 import pytest
 
 from service.schemas import MATRIX_EXAMPLE
-from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body
+from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body, strict_json
 
 NON_FINITE = ["NaN", "Infinity", "-Infinity", "1e999", "-1e999"]
 SENTINEL = "__value__"
@@ -60,13 +60,6 @@ def with_value(body: dict, path: str, value) -> dict:
 def raw(body: dict, path: str, token: str) -> bytes:
     """``body`` as JSON text with ``token`` written verbatim at ``path``."""
     return json.dumps(with_value(body, path, SENTINEL)).replace(f'"{SENTINEL}"', token).encode()
-
-
-def strict_json(text: str):
-    def refuse(constant):
-        raise AssertionError(f"the answer holds {constant}")
-
-    return json.loads(text, parse_constant=refuse)
 
 
 def post_raw(client, path: str, content: bytes):

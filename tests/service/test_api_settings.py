@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from importlib import resources
+
 import pytest
 
-from model.errors import UnknownName
+from model.errors import InvalidInput, UnknownName
 from service.app import create_app
 from service.config import Settings, unknown_variables
+from service.logs import MASK, masking
+from tests.service.conftest import make_client
 
 
 def test_every_setting_comes_from_a_burden_variable(monkeypatch, tmp_path):
@@ -41,3 +45,25 @@ def test_limits_are_checked():
 def test_a_bad_dump_scene_fails_at_start_with_the_models_message(tmp_path):
     with pytest.raises(UnknownName, match="valid values are"):
         create_app(Settings(db=str(tmp_path / "a.db"), dump_effects={"landing": "sideways"}))
+
+
+def test_the_furnace_file_setting_is_used(tmp_path):
+    text = resources.files("model.data").joinpath("furnace_1080.toml").read_text()
+    custom = tmp_path / "furnace.toml"
+    custom.write_text(text.replace("speed_rpm = 8.0", "speed_rpm = 10.0"))
+    with make_client(Settings(db=str(tmp_path / "f.db"), furnace_file=custom)) as client:
+        furnace = client.get("/v1/furnace").json()
+    assert furnace["source"] == str(custom) and furnace["chute"]["speed_rpm"] == pytest.approx(10.0)
+
+
+def test_a_bad_furnace_file_fails_at_start_naming_the_key(tmp_path):
+    bad = tmp_path / "bad.toml"
+    text = resources.files("model.data").joinpath("furnace_1080.toml").read_text()
+    bad.write_text(text.replace("throat_diameter_m = 6.0", 'throat_diameter_m = "six"'))
+    with pytest.raises(InvalidInput, match="geometry.throat_diameter_m"):
+        create_app(Settings(db=str(tmp_path / "a.db"), furnace_file=bad))
+
+
+def test_the_log_masks_the_api_key():
+    event = masking(["s3cret"])(None, "info", {"event": "x", "header": "key=s3cret;", "n": 3})
+    assert event == {"event": "x", "header": f"key={MASK};", "n": 3}
