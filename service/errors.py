@@ -34,7 +34,7 @@ DUMP_FIELDS = [(re.compile(r"^matrix\.(ore|coke)"), "matrix")]
 
 
 class ApiError(Exception):
-    """A refusal raised by a route: 401, 404, 409."""
+    """A refusal raised by a route or the dump log (401, 404, 409, or a 422 on a setting's limit)."""
 
     def __init__(self, status_code: int, field: str, reason: str, type_: str, **extra):
         super().__init__(f"{field}: {reason}")
@@ -45,12 +45,13 @@ def request_id(request: Request) -> str | None:
     return getattr(request.state, "request_id", None)
 
 
-def error_answer(request: Request, status_code: int, items: list[dict], reason: str) -> JSONResponse:
+def error_answer(request: Request, status_code: int, items: list[dict], kind: str) -> JSONResponse:
+    """The error answer; counts rejected inputs and notes the refusal for the request's log line."""
     if status_code in (409, 413, 422):
         route = getattr(request.scope.get("route"), "path", "unmatched")
         for item in items:
             request.app.state.metrics.rejected.labels(route, item["type"]).inc()
-    request.state.refused = {"reason": reason, "fields": [item["field"] for item in items]}
+    request.state.refused = {"reason": kind, "fields": [item["field"] for item in items]}
     return JSONResponse({"detail": items, "request_id": request_id(request)}, status_code=status_code)
 
 

@@ -119,8 +119,8 @@ class FurnaceState:
             except IntegrityError:  # the same dump_id committed by another process meanwhile
                 return self._stored(db, request.dump_id, body, digest), True
             self.view = StateView(result.bed, seq, request.dump_id, view.dumps_logged + 1)
+            self.metrics.dumps_in_log.set(self.view.dumps_logged)
         self.metrics.dumps.labels(request.material).inc()
-        self.metrics.dumps_in_log.set(self.view.dumps_logged)
         self.metrics.observe_stages(result.diagnostics)
         return answer, False
 

@@ -187,3 +187,14 @@ def test_matrix_example_is_the_furnace_files():
     """The documented example is the paper's Sect. 3.4 matrix (SPEC 9)."""
     assert [g["angle_deg"] for g in MATRIX_EXAMPLE["ore"]] == [42, 40, 38, 35, 31]
     assert [g["rings"] for g in MATRIX_EXAMPLE["coke"]] == [3, 3, 3, 3, 2, 2]
+
+
+def test_a_body_over_the_limit_is_a_413_declared_or_chunked(shared_client):
+    limit = shared_client.app.state.settings.max_body_bytes
+    big = b" " * (limit + 1)
+    chunked = shared_client.post("/v1/dumps", content=iter([big[:1000], big[1000:]]),
+                                 headers={"content-type": "application/json"})
+    declared = post_raw(shared_client, "/v1/dumps", big)
+    for answer in (chunked, declared):
+        assert answer.status_code == 413 and answer.json()["detail"][0]["type"] == "body_too_large"
+    assert post_raw(shared_client, "/v1/dumps", b" " * (limit - 2) + b"{}").status_code == 422

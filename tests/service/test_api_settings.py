@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import subprocess
 from importlib import resources
 
 import pytest
+from typer.testing import CliRunner
 
 from model.errors import InvalidInput, UnknownName
 from service.app import create_app
+from service.cli import app as cli
 from service.config import Settings, unknown_variables
 from service.logs import MASK, masking
+from tests.server import burden_command, environment
 from tests.service.conftest import make_client
 
 
@@ -67,3 +71,12 @@ def test_a_bad_furnace_file_fails_at_start_naming_the_key(tmp_path):
 def test_the_log_masks_the_api_key():
     event = masking(["s3cret"])(None, "info", {"event": "x", "header": "key=s3cret;", "n": 3})
     assert event == {"event": "x", "header": f"key={MASK};", "n": 3}
+
+
+def test_burden_serve_refuses_a_bad_setting_with_status_2(tmp_path):
+    env = environment({"db": str(tmp_path / "x.db"), "dump_effects": {"landing": "sideways"}})
+    done = subprocess.run(burden_command() + ["serve", "--port", "1"], env=env, capture_output=True, text=True,
+                          timeout=60, check=False)
+    assert done.returncode == 2 and "scene.effects.landing" in done.stderr and "stock_line" in done.stderr
+    port = CliRunner().invoke(cli, ["serve", "--port", "70000"])
+    assert port.exit_code == 2 and "BURDEN_PORT" in port.output
