@@ -124,13 +124,98 @@ def trajectory_models(quick: bool) -> list[Point]:
     return points
 
 
+ONLINE_STOCK_LINE = 3.0
+"""The stock line [m] of the profile studies: a low stock line, where the correction matters."""
+COMMON_RADII = np.linspace(0.0, 1.0, 201)
+"""Fractional radii [-] on which profiles of different grids are compared."""
+
+
+def _chain(cells: int = 120, tolerance: float = 1e-6, landing: str = "stock_line"):
+    from model import BurdenChain, Scene
+
+    return BurdenChain(default_furnace(), Scene.build(effects={"landing": landing}, outputs=("ratio_profile", "profile"),
+                                                      numerics={"grid_cells": cells, "volume_tolerance": tolerance}))
+
+
+def _warm_bed(chain, stock_line: float):
+    """The bed after the warm-up charges: the state an online charge lands on."""
+    return chain.run(stock_line).bed
+
+
+def _ore_fraction(result) -> np.ndarray:
+    ratio = result.ratio_profile
+    return np.interp(COMMON_RADII, ratio.fractional_radius, ratio.ore_fraction)
+
+
+def _rms(a, b) -> float:
+    return float(np.sqrt(np.mean(np.square(a - b))))
+
+
+def _charge_study(knob: str, settings: dict, reference: str, quick: bool) -> list[Point]:
+    """Time one charge with the ratio on each setting's own warmed bed; compare the ore fraction."""
+    beds = {name: _warm_bed(chain, ONLINE_STOCK_LINE) for name, chain in settings.items()}
+
+    def charge(name):
+        return settings[name].run(ONLINE_STOCK_LINE, bed=beds[name])
+
+    exact = _ore_fraction(charge(reference))
+    timings = time_calls({name: (lambda n=name: charge(n)) for name in settings}, rounds=_rounds(quick))
+    return [Point(knob, name, f"RMS ore fraction vs {reference}, {ONLINE_STOCK_LINE:g} m stock line",
+                  _rms(_ore_fraction(charge(name)), exact), "-", timings[name], name == reference)
+            for name in settings]
+
+
+def grid_cells(quick: bool) -> list[Point]:
+    """Radial cells of the profile model (one charge with the ratio, at the online tolerance)."""
+    cells = (30, 60, 120, 240, 1920) if quick else (15, 30, 60, 120, 240, 480, 960, 1920)
+    settings = {f"{n} cells": _chain(cells=n) for n in cells}
+    return _charge_study("grid cells", settings, f"{cells[-1]} cells", quick)
+
+
+def volume_tolerance(quick: bool) -> list[Point]:
+    """``eps`` of Eq. 4, relative to the ring volume."""
+    tolerances = (1e-1, 1e-3, 1e-6, 1e-12) if quick else (1e-1, 1e-2, 1e-3, 1e-4, 1e-6, 1e-9, 1e-12)
+    settings = {f"eps {t:g}": _chain(tolerance=t) for t in tolerances}
+    return _charge_study("volume tolerance", settings, f"eps {tolerances[-1]:g}", quick)
+
+
+def landing(quick: bool) -> list[Point]:
+    """The paper's flat stock line against landing on the current surface, on the same bed.
+
+    The paper puts the flat assumption's error at about 6 %; this measures ours: how far the
+    ring falling points of one charge move when each ring lands on the surface the rings before
+    it left, and what that does to the ore fraction.
+    """
+    points = []
+    for stock_line in ((3.0,) if quick else (2.0, 3.0, 4.0)):
+        flat, surface = _chain(), _chain(landing="surface")
+        bed = _warm_bed(flat, stock_line)
+        runs = {"stock_line": lambda: flat.run(stock_line, bed=bed), "surface": lambda: surface.run(stock_line, bed=bed)}
+        timings = time_calls(runs, rounds=_rounds(quick))
+        results = {name: run() for name, run in runs.items()}
+        rings = {name: np.array([r.falling_point for b in res.profile.batches for r in b.rings])
+                 for name, res in results.items()}
+        moved = np.abs(rings["stock_line"] / rings["surface"] - 1.0) * 100.0
+        fraction = _rms(_ore_fraction(results["stock_line"]), _ore_fraction(results["surface"]))
+        for name in runs:
+            reference = name == "surface"
+            points.append(Point("landing", f"{name}, {stock_line:g} m", "mean |L_flat/L_surface - 1| over the rings",
+                                0.0 if reference else float(np.mean(moved)), "%", timings[name], reference))
+            points.append(Point("landing", f"{name}, {stock_line:g} m", "RMS ore fraction vs surface landing",
+                                0.0 if reference else fraction, "-", timings[name], reference))
+    return points
+
+
 def _per_call(timing: Timing, calls: int) -> Timing:
     return Timing(*(v / calls for v in (timing.median, timing.q1, timing.q3, timing.minimum)), timing.runs)
 
 
 STUDIES: dict[str, Callable[[bool], list[Point]]] = {
+    "grid cells": grid_cells,
+    "volume tolerance": volume_tolerance,
     "root search": root_search,
     "chute motion": chute_motion,
     "trajectory model": trajectory_models,
+    "landing": landing,
 }
 """Knob studies by name; each returns its points, reference included."""
