@@ -16,7 +16,7 @@ import pytest
 
 from service.cli.replay import summary
 from service.replay import Replayer, Report, read_trace, service_matrices
-from tests.server import running_server
+from service.bench.server import running_server
 
 REPORT = pytest.StashKey[Report]()
 TRACES = Path(__file__).resolve().parents[2] / "deploy" / "traces"

@@ -6,7 +6,7 @@ import re
 import subprocess
 from pathlib import Path
 
-from tests.server import running_server
+from service.bench.server import running_server
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "service.md"
 DOCUMENTED_URL = "http://127.0.0.1:8000"

@@ -1,4 +1,4 @@
-"""Every endpoint over real HTTP against a ``burden serve`` subprocess (tests/server.py)."""
+"""Every endpoint over real HTTP against a ``burden serve`` subprocess (service/bench/server.py)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 import httpx
 import pytest
 
-from tests.server import running_server
+from service.bench.server import running_server
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, charge_bodies, dump_body
 
 API_KEY = "k3y-for-the-test-0123456789"

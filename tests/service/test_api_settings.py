@@ -13,7 +13,7 @@ from service.app import create_app
 from service.cli import app as cli
 from service.config import Settings, unknown_variables
 from service.logs import MASK, masking
-from tests.server import burden_command, environment
+from service.bench.server import burden_command, environment
 from tests.service.conftest import make_client
 
 

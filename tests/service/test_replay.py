@@ -18,7 +18,7 @@ from service.cli import app
 from service.config import Settings
 from service.replay import ACCEPTED, TRANSPORT, Replayer, furnace_matrices, read_trace, service_matrices
 from service.replay_plot import replay_figure
-from tests.server import free_port, running_server
+from service.bench.server import free_port, running_server
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # Starlette's notice that its TestClient will move to httpx2

@@ -1,8 +1,9 @@
-"""A real ``burden serve`` subprocess for tests: free port, fresh SQLite file, ready when /readyz is.
+"""A real ``burden serve`` subprocess: free port, fresh SQLite file, ready when /readyz is.
 
-Usage::
+``burden bench speed`` measures the service through it, and the tests use it to test over real
+HTTP. Usage::
 
-    from tests.server import running_server
+    from service.bench.server import running_server
 
     def test_something(tmp_path):
         with running_server(tmp_path, api_key="secret", snapshot_every=5) as server:
