@@ -42,7 +42,9 @@ class RootSearch:
         ``bisection`` is the paper's dichotomy (Fig. 11); ``illinois`` is regula falsi with the
         Illinois modification, which needs far fewer falling-point evaluations.
     tolerance : float [rad]
-        Stop when the last step in angle is below this.
+        Stop when the error estimate is below this: for ``illinois`` the secant estimate of the
+        distance to the root (``|L - L'|`` over the bracket's slope), for ``bisection`` the
+        bracket's width.
     max_iterations : int
         The paper's ND.
     grid_step : float [rad]
@@ -50,7 +52,7 @@ class RootSearch:
     """
 
     method: str = "illinois"
-    tolerance: float = np.radians(1e-4)
+    tolerance: float = np.radians(1e-5)
     max_iterations: int = 60
     grid_step: float = np.radians(1.0)
 
@@ -285,7 +287,7 @@ def _solve(branch: _Branch, target, search: RootSearch, falling_point):
     f_lo = np.where(on_grid, values[rows, lo_index], values[rows, branch.end]) - target
     f_hi = np.where(on_grid, values[rows, hi_index], branch.peak_value) - target
 
-    step = choose(ROOT_METHODS, search.method, "numerics.root_method")
+    step, error_estimate = choose(ROOT_METHODS, search.method, "numerics.root_method")
     angle, f_angle = hi, f_hi
     active = reachable & (f_lo < 0) & (f_hi > 0)
     last_side = np.zeros(rows.size)
@@ -302,9 +304,9 @@ def _solve(branch: _Branch, target, search: RootSearch, falling_point):
         lo, f_lo = np.where(left, trial, lo), np.where(left, f_trial, f_lo)
         hi, f_hi = np.where(right, trial, hi), np.where(right, f_trial, f_hi)
         last_side = np.where(left, -1.0, np.where(right, 1.0, last_side))
-        moved = np.abs(trial - angle)
         angle, f_angle = np.where(active, trial, angle), np.where(active, f_trial, f_angle)
-        active = active & (moved >= search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
+        error = error_estimate(lo, hi, f_lo, f_hi, f_trial)
+        active = active & ~(error < search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
 
     first = np.take_along_axis(values, branch.start[:, None], 1)[:, 0]
     nearest = np.where(target < first, grid[branch.start], branch.peak)
@@ -319,12 +321,23 @@ def _illinois(lo, hi, f_lo, f_hi):
     return np.where(np.isfinite(trial) & (trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
 
 
+def _secant_distance(lo, hi, f_lo, f_hi, f_trial):
+    """Distance to the root [rad] estimated from the last residual and the bracket's slope."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.abs(f_trial) * (hi - lo) / np.abs(f_hi - f_lo)
+
+
 def _bisection(lo, hi, f_lo, f_hi):
     return 0.5 * (lo + hi)
 
 
-ROOT_METHODS = {"illinois": _illinois, "bisection": _bisection}
-"""Bracketing step rules: each maps a bracket ``[lo, hi]`` and its end values to a trial angle."""
+def _bracket_width(lo, hi, f_lo, f_hi, f_trial):
+    return hi - lo
+
+
+ROOT_METHODS = {"illinois": (_illinois, _secant_distance), "bisection": (_bisection, _bracket_width)}
+"""Bracketing methods: a step rule mapping a bracket ``[lo, hi]`` and its end values to a trial
+angle, and the error estimate [rad] that is compared with the tolerance."""
 
 
 def _split(t: Trajectories, n: int) -> tuple[Trajectories, Trajectories]:

@@ -15,8 +15,10 @@ from .furnace import Furnace
 
 FLIGHT_SAMPLES = 48
 """Samples along a flight used to bracket a crossing before it is refined by bisection."""
-BISECTION_STEPS = 40
-"""Bisection steps on a bracket of the flight time: refines it by a factor ``2**-40``."""
+CROSSING_STEPS = 60
+"""Iteration cap of the regula falsi that narrows a crossing's bracket; it stops far earlier."""
+TIME_TOLERANCE = 1e-10
+"""Width of the final bracket of a crossing, relative to the flight time [-]."""
 
 
 @dataclass(frozen=True)
@@ -62,7 +64,7 @@ class FlatStockLine:
     depth: float
 
     def depth_at(self, radius):
-        return np.broadcast_to(np.float64(self.depth), np.shape(radius))
+        return np.zeros(np.shape(radius)) + self.depth
 
 
 @dataclass(frozen=True)
@@ -93,8 +95,13 @@ def land(furnace: Furnace, launch: Launch, landing) -> Arrival:
     g = furnace.gravity
     t_free = _free_landing_time(launch, landing, g)
     r_free, z_free = launch.position(t_free, g)
-    t_wall, hits_wall = _wall_time(furnace, launch, t_free, r_free)
-    hits_wall = hits_wall & (t_wall < t_free)
+    # The wall is nowhere narrower than the throat: a flight ending inside it never touched it.
+    maybe = r_free >= furnace.throat_radius
+    if not np.any(maybe):
+        no = np.zeros(np.shape(r_free), dtype=bool)
+        return Arrival(t_free, r_free, r_free, z_free, no, np.full(np.shape(r_free), np.nan))
+    t_wall, hits_wall = _wall_time(furnace, launch, np.where(maybe, t_free, 0.0))
+    hits_wall = hits_wall & maybe & (t_wall < t_free)
     wall_depth = launch.position(t_wall, g)[1]
     end_depth = np.where(hits_wall, _depth_at_wall(landing, wall_depth), z_free)
     return Arrival(
@@ -120,31 +127,28 @@ def _free_landing_time(launch: Launch, landing, gravity):
     return np.where(found, t_cross, t_hi)
 
 
-def _wall_time(furnace: Furnace, launch: Launch, t_free, r_free):
-    """First time the flight reaches the wall before ``t_free``; flights that end inside the
-    throat radius cannot have reached it, since the wall is nowhere narrower than the throat."""
-    maybe = np.asarray(r_free >= furnace.throat_radius)
-    if not maybe.any():
-        return np.zeros_like(np.asarray(t_free, dtype=float)), maybe
+def _wall_time(furnace: Furnace, launch: Launch, t_end):
+    """First time each flight reaches the wall before ``t_end`` [s]."""
 
     def beyond_wall(t):
         r, z = (launch.expanded() if np.ndim(t) > np.ndim(launch.radius) else launch).position(t, furnace.gravity)
         return r - furnace.wall_radius(z)
 
-    return first_crossing(beyond_wall, np.where(maybe, t_free, 0.0))
+    return first_crossing(beyond_wall, t_end)
 
 
 def _depth_at_wall(landing, wall_depth):
     if isinstance(landing, FlatStockLine):
-        return np.broadcast_to(np.float64(landing.depth), np.shape(wall_depth))
+        return landing.depth_at(wall_depth)
     return np.maximum(landing.depth[-1], wall_depth)
 
 
-def first_crossing(gap, t_hi, samples=FLIGHT_SAMPLES, steps=BISECTION_STEPS):
+def first_crossing(gap, t_hi, samples=FLIGHT_SAMPLES, steps=CROSSING_STEPS):
     """First ``t`` in ``(0, t_hi]`` where ``gap(t)`` turns non-negative, per flight.
 
     ``gap`` takes times shaped like ``t_hi`` or with one more trailing axis. The flight is
-    sampled at ``samples`` points, and the first bracketing interval is bisected ``steps`` times.
+    sampled at ``samples`` points; the first bracketing interval is then narrowed by regula falsi
+    with the Illinois rule until it is below :data:`TIME_TOLERANCE` of the flight time.
 
     Returns
     -------
@@ -154,15 +158,32 @@ def first_crossing(gap, t_hi, samples=FLIGHT_SAMPLES, steps=BISECTION_STEPS):
     """
     t_hi = np.asarray(t_hi, dtype=float)
     grid = t_hi[..., None] * np.linspace(0.0, 1.0, samples)
-    inside = gap(grid) >= 0
+    values = gap(grid)
+    inside = values >= 0
     found = inside.any(axis=-1)
     first = np.argmax(inside, axis=-1)
-    lo = np.take_along_axis(grid, np.maximum(first - 1, 0)[..., None], -1)[..., 0]
+    below = np.maximum(first - 1, 0)[..., None]
+    lo = np.take_along_axis(grid, below, -1)[..., 0]
     hi = np.take_along_axis(grid, first[..., None], -1)[..., 0]
-    lo = np.where(first == 0, hi, lo)
+    g_lo = np.take_along_axis(values, below, -1)[..., 0]
+    g_hi = np.take_along_axis(values, first[..., None], -1)[..., 0]
+    active = found & (first > 0)
+    tolerance = TIME_TOLERANCE * np.maximum(t_hi, 1e-12)
+    last = np.zeros_like(lo)
     for _ in range(steps):
-        mid = 0.5 * (lo + hi)
-        ahead = gap(mid) >= 0
-        hi = np.where(ahead, mid, hi)
-        lo = np.where(ahead, lo, mid)
+        active = active & (hi - lo > tolerance)
+        if not active.any():
+            break
+        with np.errstate(invalid="ignore", divide="ignore"):
+            trial = hi - g_hi * (hi - lo) / (g_hi - g_lo)
+        trial = np.where(np.isfinite(trial) & (trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
+        value = gap(trial)
+        ahead = active & (value >= 0)
+        behind = active & (value < 0)
+        # Illinois: when one end is kept twice running, halve its value so the other end moves.
+        g_lo = np.where(ahead & (last > 0), 0.5 * g_lo, g_lo)
+        g_hi = np.where(behind & (last < 0), 0.5 * g_hi, g_hi)
+        hi, g_hi = np.where(ahead, trial, hi), np.where(ahead, value, g_hi)
+        lo, g_lo = np.where(behind, trial, lo), np.where(behind, value, g_lo)
+        last = np.where(ahead, 1.0, np.where(behind, -1.0, last))
     return np.where(found, hi, t_hi), found

@@ -72,7 +72,7 @@ class Numerics:
     """
 
     root_method: str = "illinois"
-    angle_tolerance: float = np.radians(1e-4)
+    angle_tolerance: float = np.radians(1e-5)
     max_iterations: int = 60
     angle_grid_step: float = np.radians(1.0)
     ode_rtol: float = 1e-8
@@ -348,7 +348,7 @@ class BurdenChain:
         return landing_models.FlatStockLine(stock_line)
 
     def _flight_tolerances(self) -> dict[str, float]:
-        tolerances = {"flight_bisection_steps": float(landing_models.BISECTION_STEPS)}
+        tolerances = {"flight_crossing_time_tolerance": landing_models.TIME_TOLERANCE}
         if self.scene.effects.coriolis:
             tolerances["ode_rtol"] = self.scene.numerics.ode_rtol
         return tolerances

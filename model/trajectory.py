@@ -99,9 +99,10 @@ class Stream:
 
     def distinct(self) -> tuple[Stream, np.ndarray]:
         """The distinct entries, and for each entry the index of its distinct one."""
-        table = np.column_stack([np.atleast_1d(v) for v in vars(self).values()])
-        unique, inverse = np.unique(table, axis=0, return_inverse=True)
-        return Stream(*unique.T), inverse.ravel()
+        rows = list(zip(*(np.atleast_1d(v).tolist() for v in vars(self).values())))
+        first: dict[tuple, int] = {}
+        inverse = np.array([first.setdefault(row, len(first)) for row in rows])
+        return Stream(*np.array(list(first)).T), inverse
 
     def expanded(self) -> Stream:
         """With a trailing axis, to broadcast each entry against a grid of angles."""
@@ -189,7 +190,7 @@ def stalls_on_chute(speed_after_impact, chute_angle, friction, effective_length,
     """True where ``v^2`` reaches zero anywhere on the chute, not only at the tip.
 
     Along the chute ``v^2(s) = v1^2 + 2 A s + B s^2`` (the integrand of Eq. 2), so the minimum
-    over ``0 <= s <= l_beta`` is at an end or at ``s = -A/B``.
+    over ``0 < s <= l_beta`` is at the tip or at ``s = -A/B``, where it is ``v1^2 - A^2/B``.
     """
     a, b = _speed_profile(np.sin(chute_angle), np.cos(chute_angle), friction, rotation_speed, gravity, rotation)
     return _stalls(np.square(speed_after_impact), a, b, effective_length)
@@ -202,11 +203,10 @@ def _speed_profile(sin_alpha, cos_alpha, friction, rotation_speed, gravity, rota
 
 
 def _stalls(v1_squared, a, b, effective_length):
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        s_min = np.clip(np.where(b > 0, -a / b, 0.0), 0.0, effective_length)
-    w_min = v1_squared + 2.0 * a * s_min + b * s_min**2
-    w_tip = v1_squared + 2.0 * a * effective_length + b * effective_length**2
-    return np.minimum(w_min, w_tip) <= 0.0
+    at_tip = v1_squared + (2.0 * a + b * effective_length) * effective_length <= 0.0
+    # An interior minimum needs B > 0 and 0 < -A/B < l_beta; there v^2 <= 0 is v1^2 B <= A^2.
+    inside = (b > 0) & (a < 0) & (-a < b * effective_length) & (v1_squared * b <= a * a)
+    return at_tip | inside
 
 
 @dataclass(frozen=True)
@@ -373,11 +373,10 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=No
     stalled = s.stalled
     buried = landing.depth_at(s.tip_radius) <= s.tip_depth
     contact = s.contact
-    status = np.select(
-        [buried, contact & (s.attenuation <= 0), contact & stalled, ~contact],
-        [TIP_BURIED, ATTENUATION_NONPOSITIVE, STALLED, NO_CHUTE_CONTACT],
-        OK,
-    )
+    status = np.where(buried, TIP_BURIED,
+                      np.where(~contact, NO_CHUTE_CONTACT,
+                               np.where(s.attenuation <= 0, ATTENUATION_NONPOSITIVE,
+                                        np.where(stalled, STALLED, OK))))
     moving = (status == OK) | (status == NO_CHUTE_CONTACT)
     v2 = np.where(contact & moving, np.sqrt(np.maximum(s.tip_speed_squared, 0.0)), np.nan)
     launch = _launch(furnace.chute, s, moving, v2, stream.initial_velocity)

@@ -80,8 +80,8 @@ def test_bisection_and_illinois_agree(config, matrix):
     illinois = correct_angles(config.furnace, stream, nominal, 3.0, 1.4)
     bisection = correct_angles(config.furnace, stream, nominal, 3.0, 1.4, search=RootSearch(method="bisection"))
     assert bisection.corrected_angle == pytest.approx(illinois.corrected_angle, abs=2 * RootSearch().tolerance)
-    # bisection halves a 1 deg grid bracket down to 1e-4 deg: ceil(log2(1e4)) = 14 steps
-    assert bisection.iterations == 14
+    # bisection halves a 1 deg grid bracket down to 1e-5 deg: ceil(log2(1e5)) = 17 steps
+    assert bisection.iterations == 17
     assert illinois.iterations < bisection.iterations
 
 
