@@ -18,8 +18,9 @@ import numpy as np
 from .effects import Effects
 from .errors import InvalidInput, choose
 from .furnace import Furnace
-from .landing import FlatStockLine, Launch
-from .trajectory import OK, STATUS_NAMES, Stream, Trajectories, free_falling_point, solve_trajectories
+from .landing import FlatStockLine
+from .trajectory import (NO_CHUTE_CONTACT, OK, STATUS_NAMES, Stream, Trajectories, free_falling_point,
+                         solve_trajectories)
 
 GEAR_STATUS_NAMES = STATUS_NAMES + ("unreachable", "nominal_past_peak")
 """Gear statuses: the trajectory statuses, plus
@@ -52,7 +53,7 @@ class RootSearch:
     """
 
     method: str = "illinois"
-    tolerance: float = np.radians(1e-5)
+    tolerance: float = np.radians(1e-4)
     max_iterations: int = 60
     grid_step: float = np.radians(1.0)
 
@@ -83,8 +84,9 @@ class Corrections:
         Index into :data:`GEAR_STATUS_NAMES`.
     residual : ndarray [m]
         ``|L(alpha') - L'|`` reached by the search (0 where it did not run).
-    reference : Trajectories
-        At the nominal angles and the reference stock line.
+    reference_status_code : ndarray of int
+        The trajectory status (:data:`model.trajectory.STATUS_NAMES`) at the nominal angles and
+        the reference stock line.
     corrected : Trajectories
         At the corrected angles (the nominal one where there is none) and the measured stock line.
     iterations : int
@@ -100,7 +102,7 @@ class Corrections:
     target_falling_point: np.ndarray
     status_code: np.ndarray
     residual: np.ndarray
-    reference: Trajectories
+    reference_status_code: np.ndarray
     corrected: Trajectories
     iterations: int
     converged: bool
@@ -161,47 +163,65 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
     stream = stream.broadcast(nominal.size)
 
-    def falling_point(angle, depth):
-        return free_falling_point(furnace, stream, angle, depth, effects, ode_rtol)
-
-    step = np.radians(0.01)
-    probe = falling_point(np.stack([nominal, np.minimum(nominal + step, np.pi / 2)]), reference_stock_line)
-    reference, past_peak = probe[0], probe[1] < probe[0]
+    reference, past_peak, grid, on_grid = _reference_and_grid(furnace, stream, nominal, stock_line,
+                                                              reference_stock_line, effects, search, ode_rtol)
     target = target_falling_point(reference, stock_line, reference_stock_line, furnace.stack_angle)
-
-    grid = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, search.grid_step)
-    distinct, which = stream.distinct()
-    on_grid = free_falling_point(furnace, distinct.expanded(), grid, stock_line, effects, ode_rtol)[which]
     branch = _rising_branch(grid, on_grid)
     branch = _refine_peaks(branch, target > branch.peak_value, lambda rows, angles: free_falling_point(
         furnace, stream.take(rows).expanded(), angles, stock_line, effects, ode_rtol))
-    angle, residual, iterations, converged = _solve(branch, target, search,
-                                                    lambda a: falling_point(a, stock_line))
+    angle, residual, iterations, converged = _solve(branch, target, search, lambda a: free_falling_point(
+        furnace, stream, a, stock_line, effects, ode_rtol, checked=False))
 
     has_reference = np.isfinite(reference)
+    flat = Effects(**{**vars(effects), "landing": "stock_line"})
+    reference_status = _reference_status(furnace, stream, nominal, reference, reference_stock_line, flat, ode_rtol)
     angle = np.where(has_reference & np.isfinite(angle), angle, nominal)
-    both = solve_trajectories(furnace, stream.tile(2), np.concatenate([nominal, angle]),
-                              FlatStockLine(np.repeat([reference_stock_line, stock_line], nominal.size)),
-                              Effects(**{**vars(effects), "landing": "stock_line"}), ode_rtol)
-    ref_traj, new_traj = _split(both, nominal.size)
-    reachable = (new_traj.status_code == OK) & (ref_traj.status_code == OK)
-    status = np.where(ref_traj.status_code != OK, ref_traj.status_code,
+    new_traj = solve_trajectories(furnace, stream, angle, FlatStockLine(stock_line), flat, ode_rtol)
+    reachable = (new_traj.status_code == OK) & (reference_status == OK)
+    status = np.where(reference_status != OK, reference_status,
                       np.where(new_traj.status_code != OK, new_traj.status_code,
                                np.where(branch.unreachable(target), UNREACHABLE,
                                         np.where(past_peak, NOMINAL_PAST_PEAK, OK))))
     return Corrections(
         nominal_angle=nominal,
         corrected_angle=np.where(reachable, angle, np.nan),
-        reference_falling_point=ref_traj.free_falling_point,
+        reference_falling_point=reference,
         target_falling_point=np.where(has_reference, target, np.nan),
         status_code=status,
         residual=np.where(reachable, residual, np.nan),
-        reference=ref_traj,
+        reference_status_code=reference_status,
         corrected=new_traj,
         iterations=iterations,
         converged=converged,
         search=search,
     )
+
+
+def _reference_status(furnace, stream, nominal, reference, reference_stock_line, effects, ode_rtol):
+    """The trajectory status at each nominal angle and the reference stock line. A finite
+    falling point means the stream got there; only the others need a full solve for the reason."""
+    status = np.where(nominal <= furnace.chute.contact_angle, NO_CHUTE_CONTACT, OK)
+    missing = np.isnan(reference)
+    if missing.any():
+        status[missing] = solve_trajectories(furnace, stream.take(missing), nominal[missing],
+                                             FlatStockLine(reference_stock_line), effects, ode_rtol).status_code
+    return status
+
+
+def _reference_and_grid(furnace, stream, nominal, stock_line, reference_stock_line, effects, search, ode_rtol):
+    """In one evaluation: the falling points at the nominal angles and a step past them at the
+    reference stock line (past the peak when the step lowers it), and on the bracketing grid of
+    angles at the measured stock line, once per distinct stream."""
+    n = nominal.size
+    grid = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, search.grid_step)
+    distinct, which = stream.distinct()
+    angles = np.concatenate([nominal, np.minimum(nominal + np.radians(0.01), np.pi / 2),
+                             np.tile(grid, len(distinct.friction))])
+    depths = np.concatenate([np.full(2 * n, reference_stock_line), np.full(angles.size - 2 * n, stock_line)])
+    values = free_falling_point(furnace, Stream.join([stream, stream, distinct.repeat(grid.size)]), angles, depths,
+                                effects, ode_rtol)
+    reference = values[:n]
+    return reference, values[n:2 * n] < reference, grid, values[2 * n:].reshape(-1, grid.size)[which]
 
 
 def check_stock_line(furnace: Furnace, depth: float, name: str = "stock_line"):
@@ -338,15 +358,3 @@ def _bracket_width(lo, hi, f_lo, f_hi, f_trial):
 ROOT_METHODS = {"illinois": (_illinois, _secant_distance), "bisection": (_bisection, _bracket_width)}
 """Bracketing methods: a step rule mapping a bracket ``[lo, hi]`` and its end values to a trial
 angle, and the error estimate [rad] that is compared with the tolerance."""
-
-
-def _split(t: Trajectories, n: int) -> tuple[Trajectories, Trajectories]:
-    """The first ``n`` entries of ``t`` and the rest."""
-
-    def part(sl):
-        def cut(x):
-            return Launch(*(v[sl] for v in vars(x).values())) if isinstance(x, Launch) else x[sl]
-
-        return Trajectories(**{k: cut(x) for k, x in vars(t).items()})
-
-    return part(slice(0, n)), part(slice(n, None))

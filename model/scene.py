@@ -72,7 +72,7 @@ class Numerics:
     """
 
     root_method: str = "illinois"
-    angle_tolerance: float = np.radians(1e-5)
+    angle_tolerance: float = np.radians(1e-4)
     max_iterations: int = 60
     angle_grid_step: float = np.radians(1.0)
     ode_rtol: float = 1e-8
@@ -276,6 +276,15 @@ class BurdenChain:
     def __init__(self, config: FurnaceConfig, scene: Scene | None = None):
         self.config = config
         self.scene = scene or Scene()
+        self._streams: dict[tuple[str, ...], Stream] = {}
+
+    def stream(self, materials: Sequence[str]) -> Stream:
+        """The stream of each named material under this scene's effects (kept: they never change)."""
+        key = tuple(materials)
+        if key not in self._streams:
+            self._streams[key] = Stream.of([self.config.material(m) for m in key], self.config.furnace,
+                                           self.scene.effects)
+        return self._streams[key]
 
     def trajectories(self, material: str, chute_angle, stock_line: float, surface=None) -> TrajectoryRun:
         """Trajectories of ``material`` at ``chute_angle`` [rad] down to ``stock_line`` [m].
@@ -355,15 +364,14 @@ class BurdenChain:
 
     def _stage_correction(self, state: _RunState):
         rows = state.matrix.rows()
-        materials = [self.config.material(m) for m, _ in rows]
-        stream = Stream.of(materials, self.config.furnace, self.scene.effects)
+        stream = self.stream([m for m, _ in rows])
         nominal = np.array([g.chute_angle for _, g in rows])
         search = self.scene.numerics.root_search()
         result = correct_angles(self.config.furnace, stream, nominal, state.stock_line,
                                 state.reference_stock_line, self.scene.effects, search,
                                 self.scene.numerics.ode_rtol)
         state.corrections = result
-        state.angles = tuple(_gear_angle(m, g, result, i) for i, (m, g) in enumerate(rows))
+        state.angles = _gear_angles(rows, result)
         residual = float(np.nanmax(result.residual)) if np.isfinite(result.residual).any() else 0.0
         tolerances = {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
                       "angle_grid_step_rad": search.grid_step, **self._flight_tolerances()}
@@ -527,23 +535,13 @@ class _RunState:
     bed_after: object | None = None
 
 
-def _gear_angle(material: str, gear: Gear, c, i: int) -> GearAngle:
+def _gear_angles(rows, c) -> tuple[GearAngle, ...]:
+    """One :class:`GearAngle` per ``(material, gear)`` row of a correction."""
     new = c.corrected
-    return GearAngle(
-        material=material,
-        gear=gear.number,
-        rings=gear.rings,
-        chute_angle=float(c.nominal_angle[i]),
-        corrected_angle=float(c.corrected_angle[i]),
-        falling_point=float(new.falling_point[i]),
-        reference_falling_point=float(c.reference_falling_point[i]),
-        target_falling_point=float(c.target_falling_point[i]),
-        wall_collision=bool(new.wall_collision[i]),
-        collision_depth=float(new.collision_depth[i]),
-        attenuation_extrapolated=bool(new.attenuation_extrapolated[i]),
-        residual=float(c.residual[i]),
-        status=GEAR_STATUS_NAMES[c.status_code[i]],
-    )
+    columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), new.falling_point.tolist(),
+                  c.reference_falling_point.tolist(), c.target_falling_point.tolist(), new.wall_collision.tolist(),
+                  new.collision_depth.tolist(), new.attenuation_extrapolated.tolist(), c.residual.tolist(), c.status)
+    return tuple(GearAngle(material, gear.number, gear.rings, *values) for (material, gear), values in zip(rows, columns))
 
 
 def matrix_from_rows(gears: Mapping[str, Sequence[tuple[int, float, int]]],

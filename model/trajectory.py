@@ -112,6 +112,16 @@ class Stream:
         """The entries at ``rows``."""
         return self._map(lambda v: v[rows])
 
+    def repeat(self, reps: int) -> Stream:
+        """Each entry repeated ``reps`` times in place."""
+        return self._map(lambda v: np.repeat(v, reps))
+
+    @staticmethod
+    def join(streams: Sequence[Stream]) -> Stream:
+        """The entries of ``streams`` end to end."""
+        return Stream(*(np.concatenate([np.atleast_1d(v) for v in values])
+                        for values in zip(*(vars(s).values() for s in streams))))
+
     def tile(self, reps: int) -> Stream:
         """The entries repeated ``reps`` times end to end."""
         return self._map(lambda v: np.tile(v, reps))
@@ -292,11 +302,16 @@ class _Slide:
     omega: float
 
 
-def _slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_rtol: float) -> _Slide:
-    """Eqs. 1-2 for every stream: impact, attenuation and sliding to the tip."""
+def _slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_rtol: float,
+           checked: bool = True) -> _Slide:
+    """Eqs. 1-2 for every stream: impact, attenuation and sliding to the tip.
+
+    ``checked=False`` skips the range check of the angles and the stall test (``stalled`` is
+    then None): for root searches inside a bracket already known to be valid.
+    """
     chute, g = furnace.chute, furnace.gravity
     alpha = np.asarray(chute_angle, dtype=float) + 0.0 * stream.friction
-    if not (alpha.min() >= 0 and alpha.max() <= np.pi / 2):  # NaN fails both
+    if checked and not (alpha.min() >= 0 and alpha.max() <= np.pi / 2):  # NaN fails both
         raise InvalidInput("chute_angle", "must lie in [0, 90] deg")
     omega = 0.0 if effects.chute_rotation == "off" else chute.rotation_speed
     sin_a, cos_a = np.sin(alpha), np.cos(alpha)
@@ -314,12 +329,12 @@ def _slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_
         a, b = _speed_profile(sin_a, cos_a, mu, omega, g, effects.chute_rotation)
         v1_squared = np.square(v1)
         w_tip = v1_squared + 2.0 * a * l_beta + b * np.square(l_beta)  # Eq. 2
-        stalled = _stalls(v1_squared, a, b, l_beta)
+        stalled = _stalls(v1_squared, a, b, l_beta) if checked else None
     return _Slide(alpha, sin_a, cos_a, contact, l_beta, v_b, k, v1, w_tip, stalled, r_tip, z_tip, omega)
 
 
 def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line,
-                       effects: Effects = Effects(), ode_rtol: float = 1e-8):
+                       effects: Effects = Effects(), ode_rtol: float = 1e-8, checked: bool = True):
     """Radius [m] where the free trajectory meets a flat stock line (Eq. 3), ignoring the wall.
 
     The lean path of the correction's root search: NaN where the stream stalls on the chute, where
@@ -333,15 +348,21 @@ def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line
     stock_line : float or ndarray [m]
     effects : Effects
     ode_rtol : float [-]
+    checked : bool
+        ``False`` for angles known to meet the chute, slide and fly (inside a bracket of valid
+        angles): the statuses are then not looked at, which saves a third of the time.
     """
-    s = _slide(furnace, stream, chute_angle, effects, ode_rtol)
-    with np.errstate(invalid="ignore"):
-        v2 = np.sqrt(np.where((s.attenuation > 0) & ~s.stalled, s.tip_speed_squared, np.nan))
-    drop = np.where(stock_line > s.tip_depth, stock_line - s.tip_depth, np.nan)
+    s = _slide(furnace, stream, chute_angle, effects, ode_rtol, checked)
+    if checked:
+        with np.errstate(invalid="ignore"):
+            v2 = np.sqrt(np.where((s.attenuation > 0) & ~s.stalled, s.tip_speed_squared, np.nan))
+        drop = np.where(stock_line > s.tip_depth, stock_line - s.tip_depth, np.nan)
+    else:
+        v2, drop = np.sqrt(s.tip_speed_squared), stock_line - s.tip_depth
     v_z = v2 * s.cos_alpha
     t = 2.0 * drop / (v_z + np.sqrt(v_z**2 + 2.0 * furnace.gravity * drop))
     radius = np.hypot(s.tip_radius + v2 * s.sin_alpha * t, s.omega * s.tip_radius * t)
-    return np.where(s.contact, radius, np.where(np.isnan(drop), np.nan, 0.0))
+    return np.where(s.contact, radius, np.where(np.isnan(drop), np.nan, 0.0)) if checked else radius
 
 
 def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=None,

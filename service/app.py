@@ -65,6 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(title="burden", version=metadata.version("burden"), description=DESCRIPTION, lifespan=lifespan)
     app.state.settings, app.state.config, app.state.metrics = settings, config, metrics
+    app.state.chains = {}
     errors.install(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(RequestLog, metrics=metrics)  # added last: outermost, so it sees every answer

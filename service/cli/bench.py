@@ -40,3 +40,21 @@ def accuracy(
         from ..bench.figures import accuracy_figure
 
         accuracy_figure(points).savefig(plot, dpi=120)
+
+
+@bench.command()
+def speed(
+    quick: Annotated[bool, typer.Option("--quick", help="Fewer rounds, and 1,000 dumps instead of 10,000.")] = False,
+    json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the targets and timings here.")] = None,
+):
+    """The speed and memory targets: medians of interleaved runs, against a real burden serve."""
+    import json
+
+    from ..bench import speed as speed_bench
+    from ..present import plain
+
+    targets, timings, sizes = speed_bench.run(quick)
+    typer.echo(speed_bench.table(targets, timings))
+    if json_path:
+        json_path.write_text(json.dumps({"targets": [dict(plain(t), met=t.met) for t in targets],
+                                         "timings_s": plain(timings), "resident_mib": plain(sizes)}, indent=2))

@@ -57,6 +57,21 @@ async def require_api_key(request: Request, key: Annotated[str | None, Security(
         raise ApiError(401, "X-API-Key", "missing or wrong API key", "unauthorized")
 
 
+KEPT_CHAINS = 64
+"""Scenes whose chains are kept (``constant_k`` is a float, so scenes are not a finite set)."""
+
+
 def chain_for(request: Request, scene: TrajectoryScene, outputs=("angles",)) -> BurdenChain:
-    """A chain on the app's furnace for a request's scene (validated by the model)."""
-    return BurdenChain(request.app.state.config, Scene.build(scene.preset, scene.effects.overrides(), outputs))
+    """A chain on the app's furnace for a request's scene (validated by the model).
+
+    Chains are kept per scene, so a scene's validation and its streams are paid once, not on
+    every request; past :data:`KEPT_CHAINS` scenes the cache starts afresh.
+    """
+    overrides = scene.effects.overrides()
+    key = (scene.preset, tuple(sorted(overrides.items())), tuple(outputs))
+    chains = request.app.state.chains
+    if key not in chains:
+        if len(chains) >= KEPT_CHAINS:
+            chains.clear()
+        chains[key] = BurdenChain(request.app.state.config, Scene.build(scene.preset, overrides, outputs))
+    return chains[key]

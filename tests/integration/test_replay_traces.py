@@ -10,7 +10,7 @@ import pytest
 from service.replay import ACCEPTED, read_trace
 
 ANGLE_TOLERANCE_DEG = 1e-3
-"""A hundred times the root search's default tolerance (1e-5 deg)."""
+"""Ten times the root search's default tolerance (1e-4 deg)."""
 DISTINCT_STOCK_LINES_M = 1e-3
 """Two dumps whose stock lines differ by less than a stock rod's resolution are not compared."""
 

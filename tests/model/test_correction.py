@@ -80,8 +80,8 @@ def test_bisection_and_illinois_agree(config, matrix):
     illinois = correct_angles(config.furnace, stream, nominal, 3.0, 1.4)
     bisection = correct_angles(config.furnace, stream, nominal, 3.0, 1.4, search=RootSearch(method="bisection"))
     assert bisection.corrected_angle == pytest.approx(illinois.corrected_angle, abs=2 * RootSearch().tolerance)
-    # bisection halves a 1 deg grid bracket down to 1e-5 deg: ceil(log2(1e5)) = 17 steps
-    assert bisection.iterations == 17
+    # bisection halves a 1 deg grid bracket down to 1e-4 deg: ceil(log2(1e4)) = 14 steps
+    assert bisection.iterations == 14
     assert illinois.iterations < bisection.iterations
 
 
@@ -110,7 +110,7 @@ def test_a_nominal_angle_past_the_peak_is_flagged(config):
     c = correct_angles(config.furnace, sinter, np.radians([61.0]), 1.4, 1.4)
     assert c.status == ["nominal_past_peak"]
     assert c.corrected_angle[0] < math.radians(57.0)
-    assert c.corrected.falling_point[0] == pytest.approx(c.reference.falling_point[0], abs=1e-5)
+    assert c.corrected.free_falling_point[0] == pytest.approx(c.reference_falling_point[0], abs=1e-5)
 
 
 def test_a_stalling_nominal_angle_has_no_correction(config):

@@ -24,7 +24,7 @@ def test_angles_alone_run_only_the_correction():
     assert result.trajectories is None and result.ratio_profile is None and result.profile is None
     stage = result.diagnostics.stages[0]
     assert stage.seconds > 0
-    assert stage.tolerances["angle_tolerance_rad"] == pytest.approx(np.radians(1e-5))
+    assert stage.tolerances["angle_tolerance_rad"] == pytest.approx(np.radians(1e-4))
     assert stage.residuals["max_falling_point_residual_m"] < 1e-5
 
 
