@@ -105,7 +105,12 @@ def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
 
 @dataclass(frozen=True)
 class Ring:
-    """One ring as laid: where it fell and the heap it made.
+    """One heap as laid: where it fell, and the chute revolutions it stands for.
+
+    Consecutive revolutions at one gear with a falling point fixed in advance (the flat stock
+    line's) lay nested heaps: same apex radius, same slopes, each apex higher than the last, so
+    ``max(f, h_1, ..., h_n) = max(f, h_n)``. They are laid as one heap of ``n`` ring volumes,
+    which is exact.
 
     Attributes
     ----------
@@ -114,11 +119,14 @@ class Ring:
     falling_point : float [m]
         The heap's apex radius.
     apex_depth : float [m]
+        After the last of its revolutions.
     volume : float [m^3]
-        ``V_r``.
+        ``rings * V_r``.
     residual : float [-]
-        ``|V_laid - V_r| / V_r`` reached by the apex search.
+        ``|V_laid - volume| / volume`` reached by the apex search.
     iterations : int
+    rings : int
+        Chute revolutions laid by this heap.
     """
 
     gear: int
@@ -128,6 +136,7 @@ class Ring:
     volume: float
     residual: float
     iterations: int
+    rings: int = 1
 
 
 @dataclass(frozen=True)
@@ -174,8 +183,10 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     angles : ndarray [rad]
         The chute angle of each gear (the corrected angles).
     mass : float [kg]
-    aim : callable ``(ring_index, surface_volume_coordinate) -> float``
-        The falling point [m] of a ring, given the surface it lands on (``W`` [m^3] on the grid).
+    aim : ndarray [m] or callable ``(ring_index, surface_volume_coordinate) -> float``
+        Each ring's falling point, fixed in advance (then the revolutions of a gear are laid as
+        one nested heap, see :class:`Ring`), or found from the surface it lands on (``W``
+        [m^3] on the grid).
     stock_line : float [m]
         Read at the stock rod; the bed descends to it first.
     memory_depth : float [m]
@@ -189,20 +200,31 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     numbers = np.repeat([g.number for g in gears], [g.rings for g in gears])
     top, depth = bed.top, furnace.depth_of_volume(bed.top)
     rings = []
-    for i, alpha in enumerate(chute_angles):
-        falling_point = float(aim(i, top))
+    for first, count in _heaps(numbers, chute_angles, aim):
+        falling_point = float(aim(first, top) if callable(aim) else aim[first])
+        alpha = chute_angles[first]
         if not np.isfinite(falling_point):
-            raise PhysicallyImpossible(f"matrix.{material.name}.gear_{numbers[i]}",
-                                       f"ring {i + 1} of the batch reaches no burden surface")
-        heap = lay_heap(furnace, top, depth, per_ring, falling_point, material.repose.inner,
+            raise PhysicallyImpossible(f"matrix.{material.name}.gear_{numbers[first]}",
+                                       f"ring {first + 1} of the batch reaches no burden surface")
+        heap = lay_heap(furnace, top, depth, count * per_ring, falling_point, material.repose.inner,
                         float(material.repose.outer(alpha)), tolerance)
         top, depth = heap.volume_coordinate, heap.depth
-        rings.append(Ring(int(numbers[i]), float(alpha), falling_point, heap.apex_depth, per_ring,
-                          heap.residual, heap.iterations))
+        rings.append(Ring(int(numbers[first]), float(alpha), falling_point, heap.apex_depth, count * per_ring,
+                          heap.residual, heap.iterations, count))
     laid = float(volume_between(bed.top, top, bed.cells))
     record = BatchRecord(material.name, material.kind, float(mass), float(mass) / material.bulk_density,
                          laid, tuple(rings), descent)
     return trim(bed.with_layer(top, material.name, material.kind), furnace, memory_depth), record
+
+
+def _heaps(numbers, chute_angles, aim):
+    """``(first ring, rings)`` of each heap: runs of rings at one gear, angle and fixed falling
+    point; every ring on its own when the falling point depends on the surface."""
+    if callable(aim):
+        return [(i, 1) for i in range(len(numbers))]
+    keys = list(zip(numbers.tolist(), np.asarray(chute_angles).tolist(), np.asarray(aim, float).tolist()))
+    starts = [i for i in range(len(keys)) if i == 0 or keys[i] != keys[i - 1]]
+    return [(s, e - s) for s, e in zip(starts, starts[1:] + [len(keys)])]
 
 
 @dataclass(frozen=True)

@@ -163,13 +163,14 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
     stream = stream.broadcast(nominal.size)
 
-    reference, past_peak, grid, on_grid = _reference_and_grid(furnace, stream, nominal, stock_line,
-                                                              reference_stock_line, effects, search, ode_rtol)
+    reference, past_peak, grid, on_grid, which = _reference_and_grid(furnace, stream, nominal, stock_line,
+                                                                     reference_stock_line, effects, search, ode_rtol)
     target = target_falling_point(reference, stock_line, reference_stock_line, furnace.stack_angle)
-    branch = _rising_branch(grid, on_grid)
+    branch = _rising_branch(grid, on_grid).take(which)
+    unreachable = branch.unreachable(target)
     branch = _refine_peaks(branch, target > branch.peak_value, lambda rows, angles: free_falling_point(
         furnace, stream.take(rows).expanded(), angles, stock_line, effects, ode_rtol))
-    angle, residual, iterations, converged = _solve(branch, target, search, lambda a: free_falling_point(
+    angle, residual, iterations, converged = _solve(branch, target, ~unreachable, search, lambda a: free_falling_point(
         furnace, stream, a, stock_line, effects, ode_rtol, checked=False))
 
     has_reference = np.isfinite(reference)
@@ -180,7 +181,7 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     reachable = (new_traj.status_code == OK) & (reference_status == OK)
     status = np.where(reference_status != OK, reference_status,
                       np.where(new_traj.status_code != OK, new_traj.status_code,
-                               np.where(branch.unreachable(target), UNREACHABLE,
+                               np.where(unreachable, UNREACHABLE,
                                         np.where(past_peak, NOMINAL_PAST_PEAK, OK))))
     return Corrections(
         nominal_angle=nominal,
@@ -211,7 +212,7 @@ def _reference_status(furnace, stream, nominal, reference, reference_stock_line,
 def _reference_and_grid(furnace, stream, nominal, stock_line, reference_stock_line, effects, search, ode_rtol):
     """In one evaluation: the falling points at the nominal angles and a step past them at the
     reference stock line (past the peak when the step lowers it), and on the bracketing grid of
-    angles at the measured stock line, once per distinct stream."""
+    angles at the measured stock line, once per distinct stream (row ``which[i]`` for gear ``i``)."""
     n = nominal.size
     grid = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, search.grid_step)
     distinct, which = stream.distinct()
@@ -221,7 +222,7 @@ def _reference_and_grid(furnace, stream, nominal, stock_line, reference_stock_li
     values = free_falling_point(furnace, Stream.join([stream, stream, distinct.repeat(grid.size)]), angles, depths,
                                 effects, ode_rtol)
     reference = values[:n]
-    return reference, values[n:2 * n] < reference, grid, values[2 * n:].reshape(-1, grid.size)[which]
+    return reference, values[n:2 * n] < reference, grid, values[2 * n:].reshape(-1, grid.size), which
 
 
 def check_stock_line(furnace: Furnace, depth: float, name: str = "stock_line"):
@@ -234,18 +235,23 @@ def check_stock_line(furnace: Furnace, depth: float, name: str = "stock_line"):
 
 @dataclass(frozen=True)
 class _Branch:
-    """The rising branch of ``L(alpha)`` per gear: from ``low`` to its peak at ``peak``."""
+    """The rising branch of ``L(alpha)`` per row: from grid index ``start`` to ``end``, where
+    ``peak`` (refined between grid points when needed) tops it."""
 
     grid: np.ndarray
     values: np.ndarray
     start: np.ndarray
     end: np.ndarray
+    start_value: np.ndarray
     peak: np.ndarray
     peak_value: np.ndarray
 
+    def take(self, rows) -> _Branch:
+        return _Branch(self.grid, self.values[rows], self.start[rows], self.end[rows], self.start_value[rows],
+                       self.peak[rows], self.peak_value[rows])
+
     def unreachable(self, target):
-        low = np.take_along_axis(self.values, self.start[:, None], 1)[:, 0]
-        return ~((target >= low) & (target <= self.peak_value))
+        return ~((target >= self.start_value) & (target <= self.peak_value))
 
 
 def _rising_branch(grid, values) -> _Branch:
@@ -259,7 +265,7 @@ def _rising_branch(grid, values) -> _Branch:
     stops = ~rises & (index >= start[:, None])
     end = np.where(stops.any(axis=1), np.argmax(stops, axis=1), n - 1)
     rows = np.arange(values.shape[0])
-    return _Branch(grid, values, start, end, grid[end], values[rows, end])
+    return _Branch(grid, values, start, end, values[rows, start], grid[end], values[rows, end])
 
 
 def _refine_peaks(branch: _Branch, wanted, falling_point) -> _Branch:
@@ -283,10 +289,10 @@ def _refine_peaks(branch: _Branch, wanted, falling_point) -> _Branch:
         peak[rows] = np.where(better, candidate, peak[rows])
         value[rows] = np.where(better, stencil[:, 1], value[rows])
         centre, (y0, y1, y2) = candidate, stencil.T
-    return _Branch(branch.grid, branch.values, branch.start, branch.end, peak, value)
+    return _Branch(branch.grid, branch.values, branch.start, branch.end, branch.start_value, peak, value)
 
 
-def _solve(branch: _Branch, target, search: RootSearch, falling_point):
+def _solve(branch: _Branch, target, reachable, search: RootSearch, falling_point):
     """Bracket each reachable target on the grid, then refine it with the chosen method.
 
     Returns the angles [rad], the residuals ``|L - L'|`` [m], the iterations used and whether
@@ -298,7 +304,6 @@ def _solve(branch: _Branch, target, search: RootSearch, falling_point):
     in_branch = (index >= branch.start[:, None]) & (index <= branch.end[:, None])
     with np.errstate(invalid="ignore"):
         above = in_branch & (values >= target[:, None])
-    reachable = ~branch.unreachable(target)
     on_grid = above.any(axis=1)
     hi_index = np.where(on_grid, np.argmax(above, axis=1), branch.end)
     lo_index = np.maximum(hi_index - 1, branch.start)
@@ -328,8 +333,7 @@ def _solve(branch: _Branch, target, search: RootSearch, falling_point):
         error = error_estimate(lo, hi, f_lo, f_hi, f_trial)
         active = active & ~(error < search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
 
-    first = np.take_along_axis(values, branch.start[:, None], 1)[:, 0]
-    nearest = np.where(target < first, grid[branch.start], branch.peak)
+    nearest = np.where(target < branch.start_value, grid[branch.start], branch.peak)
     angle = np.where(reachable, angle, nearest)
     residual = np.where(reachable, np.abs(f_angle), 0.0)
     return angle, residual, iterations, not active.any()

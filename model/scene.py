@@ -276,6 +276,7 @@ class BurdenChain:
     def __init__(self, config: FurnaceConfig, scene: Scene | None = None):
         self.config = config
         self.scene = scene or Scene()
+        self._search = self.scene.numerics.root_search()
         self._streams: dict[tuple[str, ...], Stream] = {}
 
     def stream(self, materials: Sequence[str]) -> Stream:
@@ -366,7 +367,7 @@ class BurdenChain:
         rows = state.matrix.rows()
         stream = self.stream([m for m, _ in rows])
         nominal = np.array([g.chute_angle for _, g in rows])
-        search = self.scene.numerics.root_search()
+        search = self._search
         result = correct_angles(self.config.furnace, stream, nominal, state.stock_line,
                                 state.reference_stock_line, self.scene.effects, search,
                                 self.scene.numerics.ode_rtol)
@@ -479,8 +480,7 @@ class BurdenChain:
 
 def _aim_at_stock_line(chain: BurdenChain, material: str, gears, corrected):
     """Every ring lands where the correction stage's trajectory met the flat stock line."""
-    points = np.repeat([a.falling_point for a in corrected], [g.rings for g in gears])
-    return lambda ring, surface: points[ring]
+    return np.repeat([a.falling_point for a in corrected], [g.rings for g in gears])
 
 
 def _aim_at_surface(chain: BurdenChain, material: str, gears, corrected):

@@ -124,6 +124,7 @@ def ring(r) -> dict:
         "volume_m3": finite(r.volume),
         "volume_residual": finite(r.residual),
         "iterations": r.iterations,
+        "rings": r.rings,
     }
 
 

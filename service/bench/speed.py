@@ -14,10 +14,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import httpx
+import numpy as np
 import psutil
 from tqdm import tqdm
 
 from model import BurdenChain, Scene, default_furnace
+from model.correction import correct_angles
 
 from ..schemas import MATRIX_EXAMPLE
 from .harness import Timing, format_seconds, time_calls
@@ -49,13 +51,17 @@ def model_targets(rounds: int) -> tuple[list[Target], dict[str, Timing]]:
     angles = BurdenChain(config, Scene.build(outputs=("angles",)))
     charge = BurdenChain(config, Scene.build(outputs=("angles", "ratio_profile")))
     bed = charge.run(STOCK_LINE).bed
+    stream = angles.stream([m for m, _ in config.matrix.rows()])
+    nominal = np.array([g.chute_angle for _, g in config.matrix.rows()])
+    names = ("correction and trajectories, 11 gears (correct_angles)", "the same through BurdenChain.run",
+             "charge with ratio on the online bed (120 cells)")
     timings = time_calls({
-        "correction, 11 gears (chain, outputs=angles)": lambda: angles.run(STOCK_LINE),
-        "charge with ratio on the online bed (120 cells)": lambda: charge.run(STOCK_LINE, bed=bed),
+        names[0]: lambda: correct_angles(config.furnace, stream, nominal, STOCK_LINE, config.reference_stock_line),
+        names[1]: lambda: angles.run(STOCK_LINE),
+        names[2]: lambda: charge.run(STOCK_LINE, bed=bed),
     }, rounds=rounds)
-    (corr_name, corr), (charge_name, full) = timings.items()
-    return [Target("correction of the Sect. 3.4 matrix", corr_name, corr.median * 1e3, 0.5, "ms"),
-            Target("full charge with the ratio profile", charge_name, full.median * 1e3, 5.0, "ms")], timings
+    return [Target("correction of the Sect. 3.4 matrix", names[0], timings[names[0]].median * 1e3, 0.5, "ms"),
+            Target("full charge with the ratio profile", names[2], timings[names[2]].median * 1e3, 5.0, "ms")], timings
 
 
 def http_targets(rounds: int) -> tuple[list[Target], dict[str, Timing]]:

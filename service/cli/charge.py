@@ -83,7 +83,7 @@ def _print_tables(chain, result, preset):
     typer.echo("  r [m] " + " ".join(f"{p.surface.radius[i]:6.2f}" for i in rows))
     typer.echo("  z [m] " + " ".join(f"{p.surface.depth[i]:6.2f}" for i in rows))
     for b in p.batches:
-        typer.echo(f"  {b.material}: {b.mass:,.0f} kg = {b.volume:.3f} m^3 in {len(b.rings)} rings, laid "
+        typer.echo(f"  {b.material}: {b.mass:,.0f} kg = {b.volume:.3f} m^3 in {sum(r.rings for r in b.rings)} rings, laid "
                    f"{b.laid_volume:.3f} m^3; descended {b.descent.volume:.3f} m^3 first")
     r = result.ratio_profile
     if r is None:

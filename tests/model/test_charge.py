@@ -91,10 +91,26 @@ def test_both_batches_of_a_charge_are_charged_at_the_stock_line():
 def test_flat_landing_uses_the_corrected_falling_points():
     result = chain().run(3.0)
     ore = [a for a in result.angles if a.material == "ore"]
-    rings = result.profile.batches[1].rings
-    assert [r.falling_point for r in rings] == pytest.approx(np.repeat([a.falling_point for a in ore],
-                                                                      [a.rings for a in ore]))
-    assert rings[0].chute_angle == pytest.approx(ore[0].corrected_angle)
+    heaps = result.profile.batches[1].rings
+    # one nested heap per gear: its revolutions share the falling point and the slopes
+    assert [r.falling_point for r in heaps] == pytest.approx([a.falling_point for a in ore])
+    assert [r.rings for r in heaps] == [a.rings for a in ore]
+    assert [r.chute_angle for r in heaps] == pytest.approx([a.corrected_angle for a in ore])
+
+
+@pytest.mark.parametrize("bed", [flat_bed(FURNACE, 3.0, 120), rough_bed()], ids=["flat", "rough"])
+def test_nested_heaps_of_a_gear_are_laid_exactly_as_one(bed):
+    """max(f, h1, h2, h3) = max(f, h3) for heaps with one apex radius and one pair of slopes."""
+    gears = CONFIG.matrix.gears["ore"]
+    points = np.repeat([2.5, 2.3, 2.1, 1.8, 1.5], [g.rings for g in gears])
+    angles = [g.chute_angle for g in gears]
+    merged, merged_record = lay_batch(FURNACE, bed, ORE, gears, angles, 36000.0, points, 3.0, CONFIG.memory_depth)
+    ring_by_ring, record = lay_batch(FURNACE, bed, ORE, gears, angles, 36000.0, lambda i, top: points[i], 3.0,
+                                     CONFIG.memory_depth)
+    assert len(merged_record.rings) == 5 and len(record.rings) == 14
+    depth = FURNACE.depth_of_volume
+    assert np.max(np.abs(depth(merged.top) - depth(ring_by_ring.top))) < 1e-5
+    assert merged_record.laid_volume == pytest.approx(record.laid_volume, rel=1e-6)
 
 
 def test_surface_landing_follows_each_ring_to_the_current_surface():

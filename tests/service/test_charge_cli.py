@@ -35,7 +35,8 @@ def test_charge_json_carries_the_profile_ratio_and_layers():
     assert all(f is None or 0 <= f <= 1 for f in ratio["ore_fraction"])
     batches = data["profile"]["batches"]
     assert [b["material"] for b in batches] == ["coke", "ore"]
-    assert [len(b["rings"]) for b in batches] == [16, 14]
+    assert [sum(r["rings"] for r in b["rings"]) for b in batches] == [16, 14]
+    assert [len(b["rings"]) for b in batches] == [6, 5]  # one nested heap per gear
     assert batches[1]["laid_volume_m3"] == pytest.approx(20.0, rel=1e-6)
     assert [layer["kind"] for layer in data["layers"]["layers"]][-2:] == ["coke", "ore"]
     stages = [s["name"] for s in data["diagnostics"]["stages"]]
