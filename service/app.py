@@ -2,7 +2,8 @@
 
 One process serves one furnace: one engine, one in-memory burden state rebuilt from the dump log
 at start, sessions from a FastAPI dependency. CPU-heavy endpoints are plain ``def`` (they run in
-the thread pool); dumps are serialised by the state's lock.
+the thread pool), except that ``/v1/corrections`` runs scenes that take about a millisecond on
+the event loop (see ``routes/corrections.py``); dumps are serialised by the state's lock.
 """
 
 from __future__ import annotations

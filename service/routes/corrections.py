@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from fastapi import APIRouter, Request
+from starlette.concurrency import run_in_threadpool
 
 from model.scene import matrix_from_rows
 
@@ -23,9 +24,15 @@ def charging_matrix(config, matrix: Matrix):
     return matrix_from_rows(rows, config.matrix.sequence)
 
 
+INLINE_STAGES = frozenset({"correction", "trajectories"})
+"""Stages cheap enough to run on the event loop: without the Coriolis ODE they take about 1 ms,
+less than the hops to and from the thread pool cost on a 2-core machine (about 1.5 ms, measured:
+docs/service.md). Heavier scenes are handed to the thread pool."""
+
+
 @router.post("/v1/corrections", response_model=CorrectionAnswer, response_model_exclude_unset=True,
              responses=refusals(413, 422))
-def corrections(body: CorrectionRequest, request: Request):
+async def corrections(body: CorrectionRequest, request: Request):
     """Correct every gear's angle for ``stock_line_m`` (paper Sect. 3.4, Eq. 12).
 
     ``scene.outputs`` decides what else is computed, and nothing more runs: ``trajectories``
@@ -33,8 +40,15 @@ def corrections(body: CorrectionRequest, request: Request):
     charge of the whole matrix on a fresh bed after warm-up charges; the furnace's state is not
     touched). A gear that cannot be charged (stall, buried tip) has its status and null angles.
     """
-    config = request.app.state.config
     chain = chain_for(request, body.scene, tuple(body.scene.outputs))
+    if INLINE_STAGES.issuperset(chain.scene.stages) and not chain.scene.effects.coriolis:
+        return correct(body, request, chain)
+    return await run_in_threadpool(correct, body, request, chain)
+
+
+def correct(body: CorrectionRequest, request: Request, chain) -> dict:
+    """The answer to a corrections request."""
+    config = request.app.state.config
     result = chain.run(body.stock_line_m, body.reference_stock_line_m, charging_matrix(config, body.matrix))
     request.app.state.metrics.observe_stages(result.diagnostics)
     answer = {"stock_line_m": body.stock_line_m, "reference_stock_line_m": result.reference_stock_line,
