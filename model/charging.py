@@ -9,7 +9,7 @@ surface.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +57,14 @@ class ChargingMatrix:
             raise InvalidInput("matrix.sequence", f"must list each material of the matrix once; "
                                                   f"not in the matrix: {', '.join(missing) or 'none'}; "
                                                   f"not in the sequence: {', '.join(unlisted) or 'none'}")
+
+    def with_gears(self, rows: Mapping[str, Sequence[tuple[int, float, int]]]) -> ChargingMatrix:
+        """This matrix with the gears of each material in ``rows`` replaced by
+        ``(gear, angle [rad], rings)`` entries; a new material is charged last."""
+        gears = dict(self.gears)
+        for material, entries in rows.items():
+            gears[material] = tuple(Gear(int(n), float(a), r) for n, a, r in entries)
+        return ChargingMatrix(gears, self.sequence + tuple(m for m in rows if m not in self.sequence))
 
     def rows(self):
         """``(material, gear)`` pairs in charging order."""

@@ -19,8 +19,15 @@ from .effects import Effects
 from .errors import InvalidInput, choose
 from .furnace import Furnace
 from .landing import FlatStockLine
-from .trajectory import (NO_CHUTE_CONTACT, OK, STATUS_NAMES, Stream, Trajectories, free_falling_point,
-                         solve_trajectories)
+from .trajectory import (
+    NO_CHUTE_CONTACT,
+    OK,
+    STATUS_NAMES,
+    Stream,
+    Trajectories,
+    free_falling_point,
+    solve_trajectories,
+)
 
 GEAR_STATUS_NAMES = STATUS_NAMES + ("unreachable", "nominal_past_peak")
 """Gear statuses: the trajectory statuses, plus

@@ -14,16 +14,23 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from . import landing as landing_models
-from .charging import ChargeProfile, ChargingMatrix, Gear, check_gears, lay_batch
-from .correction import GEAR_STATUS_NAMES, RootSearch, check_stock_line, correct_angles
+from .charging import ChargeProfile, ChargingMatrix, Gear, lay_batch
+from .correction import RootSearch, check_stock_line, correct_angles
 from .descent import boundary_points, descend_to_stock_line, flat_bed, layer_structure
 from .effects import Effects
 from .errors import InvalidInput, PhysicallyImpossible, UnknownName, choose
 from .furnace_file import FurnaceConfig
 from .profile import MAX_HEAP_ITERATIONS, grid_nodes
 from .ratio import top_charge_ratio
-from .trajectory import (ATTENUATION_MODELS, ROTATION_TERMS, STATUS_NAMES, Stream, Trajectories,
-                         solve_trajectories, trajectory_points)
+from .trajectory import (
+    ATTENUATION_MODELS,
+    ROTATION_TERMS,
+    STATUS_NAMES,
+    Stream,
+    Trajectories,
+    solve_trajectories,
+    trajectory_points,
+)
 
 PRESETS = {
     "original": Effects(initial_velocity=False, attenuation="constant", constant_k=0.8, chute_rotation="paper"),
@@ -544,17 +551,5 @@ def _gear_angles(rows, c) -> tuple[GearAngle, ...]:
     return tuple(GearAngle(material, gear.number, gear.rings, *values) for (material, gear), values in zip(rows, columns))
 
 
-def matrix_from_rows(gears: Mapping[str, Sequence[tuple[int, float, int]]],
-                     sequence: Sequence[str] | None = None) -> ChargingMatrix:
-    """A matrix from ``{material: [(gear, angle [rad], rings), ...]}``, in the given order."""
-    table = {m: tuple(Gear(int(n), float(a), r) for n, a, r in rows) for m, rows in gears.items()}
-    for m, rows in table.items():
-        check_gears(rows, f"matrix.{m}")
-    order = tuple(sequence) if sequence else tuple(m for m in ("coke", "ore") if m in table) + tuple(
-        m for m in table if m not in ("coke", "ore"))
-    return ChargingMatrix(table, order)
-
-
-__all__ = ["BurdenChain", "ChainResult", "Diagnostics", "GearAngle", "LANDINGS", "Numerics", "OUTPUTS",
-           "PRESETS", "STAGES", "STATUS_NAMES", "Scene", "StageRecord", "TrajectoryPath", "TrajectoryRun",
-           "matrix_from_rows"]
+__all__ = ["LANDINGS", "OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "BurdenChain", "ChainResult", "Diagnostics",
+           "GearAngle", "Numerics", "Scene", "StageRecord", "TrajectoryPath", "TrajectoryRun"]

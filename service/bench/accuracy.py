@@ -190,7 +190,8 @@ def landing(quick: bool) -> list[Point]:
     for stock_line in ((3.0,) if quick else (2.0, 3.0, 4.0)):
         flat, surface = _chain(), _chain(landing="surface")
         bed = _warm_bed(flat, stock_line)
-        runs = {"stock_line": lambda: flat.run(stock_line, bed=bed), "surface": lambda: surface.run(stock_line, bed=bed)}
+        runs = {name: (lambda c=c, h=stock_line, b=bed: c.run(h, bed=b))
+                for name, c in (("stock_line", flat), ("surface", surface))}
         timings = time_calls(runs, rounds=_rounds(quick))
         results = {name: run() for name, run in runs.items()}
         rings = {name: np.array([r.falling_point for b in res.profile.batches for r in b.rings])

@@ -12,8 +12,16 @@ from model.errors import BurdenError
 
 from .. import present
 from .app import app
-from .options import (EffectOption, FurnaceOption, JsonOption, PresetOption, fail, make_chain,
-                      matrix_option, parse_angles)
+from .options import (
+    EffectOption,
+    FurnaceOption,
+    JsonOption,
+    PresetOption,
+    fail,
+    make_chain,
+    matrix_option,
+    parse_angles,
+)
 
 
 def _number(value, digits=3, width=8) -> str:

@@ -12,7 +12,6 @@ import typer
 
 from model import BurdenChain, FurnaceConfig, Scene, default_furnace, load_furnace
 from model.errors import BurdenError
-from model.scene import matrix_from_rows
 
 FurnaceOption = Annotated[Optional[Path], typer.Option("--furnace", help="Furnace TOML file; the paper's 1080 m^3 furnace by default.")]
 PresetOption = Annotated[str, typer.Option("--preset", help="Trajectory model: improved (default) or original.")]
@@ -76,11 +75,8 @@ def parse_matrix_rows(text: str, field: str) -> list[tuple[int, float, int]]:
 
 def matrix_option(config: FurnaceConfig, ore: str | None, coke: str | None):
     """The furnace file's matrix, with ``--ore`` / ``--coke`` replacing a material's gears."""
-    rows = {m: [(g.number, g.chute_angle, g.rings) for g in gears] for m, gears in config.matrix.gears.items()}
-    for name, text in (("ore", ore), ("coke", coke)):
-        if text is not None:
-            rows[name] = parse_matrix_rows(text, f"--{name}")
-    return matrix_from_rows(rows, config.matrix.sequence)
+    return config.matrix.with_gears({name: parse_matrix_rows(text, f"--{name}")
+                                     for name, text in (("ore", ore), ("coke", coke)) if text is not None})
 
 
 def fail(exc: BurdenError):

@@ -7,8 +7,6 @@ import math
 from fastapi import APIRouter, Request
 from starlette.concurrency import run_in_threadpool
 
-from model.scene import matrix_from_rows
-
 from .. import present
 from ..schemas import CorrectionAnswer, CorrectionRequest, Matrix
 from .deps import chain_for, refusals
@@ -18,10 +16,8 @@ router = APIRouter(tags=["model"])
 
 def charging_matrix(config, matrix: Matrix):
     """The furnace file's matrix with the request's materials replacing its gears (as ``burden correct``)."""
-    rows = {m: [(g.number, g.chute_angle, g.rings) for g in gears] for m, gears in config.matrix.gears.items()}
-    for material, gears in matrix.rows().items():
-        rows[material] = [(g.gear, math.radians(g.angle_deg), g.rings) for g in gears]
-    return matrix_from_rows(rows, config.matrix.sequence)
+    return config.matrix.with_gears({m: [(g.gear, math.radians(g.angle_deg), g.rings) for g in gears]
+                                     for m, gears in matrix.rows().items()})
 
 
 INLINE_STAGES = frozenset({"correction", "trajectories"})

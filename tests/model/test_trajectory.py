@@ -13,8 +13,15 @@ from model import default_furnace
 from model.effects import Effects
 from model.furnace import Chute
 from model.landing import FlatStockLine, Launch
-from model.trajectory import (Stream, free_falling_point, impact_speed, solve_trajectories,
-                              speed_after_impact, stalls_on_chute, tip_speed_squared)
+from model.trajectory import (
+    Stream,
+    free_falling_point,
+    impact_speed,
+    solve_trajectories,
+    speed_after_impact,
+    stalls_on_chute,
+    tip_speed_squared,
+)
 
 A30 = math.radians(30)
 OMEGA = 0.8377580409572781  # 8 rpm

@@ -10,10 +10,10 @@ from typer.testing import CliRunner
 
 from model.errors import InvalidInput, UnknownName
 from service.app import create_app
+from service.bench.server import burden_command, environment
 from service.cli import app as cli
 from service.config import Settings, unknown_variables
 from service.logs import MASK, masking
-from service.bench.server import burden_command, environment
 from tests.service.conftest import make_client
 
 

@@ -14,11 +14,11 @@ from typer.testing import CliRunner
 from model import default_furnace
 from model.errors import InvalidInput
 from service.app import create_app
+from service.bench.server import free_port, running_server
 from service.cli import app
 from service.config import Settings
 from service.replay import ACCEPTED, TRANSPORT, Replayer, furnace_matrices, read_trace, service_matrices
 from service.replay_plot import replay_figure
-from service.bench.server import free_port, running_server
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # Starlette's notice that its TestClient will move to httpx2
