@@ -194,7 +194,8 @@ def landing(quick: bool) -> list[Point]:
                 for name, c in (("stock_line", flat), ("surface", surface))}
         timings = time_calls(runs, rounds=_rounds(quick))
         results = {name: run() for name, run in runs.items()}
-        rings = {name: np.array([r.falling_point for b in res.profile.batches for r in b.rings])
+        rings = {name: np.repeat([r.falling_point for b in res.profile.batches for r in b.rings],
+                                 [r.rings for b in res.profile.batches for r in b.rings])
                  for name, res in results.items()}
         moved = np.abs(rings["stock_line"] / rings["surface"] - 1.0) * 100.0
         fraction = _rms(_ore_fraction(results["stock_line"]), _ore_fraction(results["surface"]))

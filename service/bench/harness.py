@@ -45,7 +45,7 @@ def _timing(samples: list[float]) -> Timing:
 
 
 def time_calls(functions: Mapping[str, Callable[[], object]], rounds: int = 15, warmup: int = 2,
-               min_seconds: float = 0.002) -> dict[str, Timing]:
+               min_seconds: float = 0.02) -> dict[str, Timing]:
     """Time each function, interleaved: every round runs each one once (or a batch of calls, so
     that a round lasts at least ``min_seconds``). Returns seconds per call."""
     batch = {}

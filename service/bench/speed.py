@@ -55,11 +55,13 @@ def model_targets(rounds: int) -> tuple[list[Target], dict[str, Timing]]:
     nominal = np.array([g.chute_angle for _, g in config.matrix.rows()])
     names = ("correction and trajectories, 11 gears (correct_angles)", "the same through BurdenChain.run",
              "charge with ratio on the online bed (120 cells)")
+    # The two corrections are compared, so they are interleaved; the charge, ten times longer and
+    # with ten times the memory traffic, is timed on its own so that it does not evict their data.
     timings = time_calls({
         names[0]: lambda: correct_angles(config.furnace, stream, nominal, STOCK_LINE, config.reference_stock_line),
         names[1]: lambda: angles.run(STOCK_LINE),
-        names[2]: lambda: charge.run(STOCK_LINE, bed=bed),
     }, rounds=rounds)
+    timings.update(time_calls({names[2]: lambda: charge.run(STOCK_LINE, bed=bed)}, rounds=rounds))
     return [Target("correction of the Sect. 3.4 matrix", names[0], timings[names[0]].median * 1e3, 0.5, "ms"),
             Target("full charge with the ratio profile", names[2], timings[names[2]].median * 1e3, 5.0, "ms")], timings
 

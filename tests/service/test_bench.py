@@ -27,6 +27,24 @@ def test_coriolis_ode_reference_is_converged():
     assert e["closed form, no Coriolis (Eq. 2)"] > 1e3 * e["Coriolis ODE, rtol 1e-06"]
 
 
+def test_grid_reference_is_converged():
+    e = errors("grid cells")
+    assert e["1920 cells"] == 0.0
+    assert e["240 cells"] < 0.2 * e["30 cells"]
+    assert e["120 cells"] < e["60 cells"] < e["30 cells"]
+
+
+def test_volume_tolerance_reference_is_converged():
+    e = errors("volume tolerance")
+    assert e["eps 1e-06"] < 1e-3 * e["eps 0.1"]
+
+
+def test_landing_study_measures_the_flat_assumption():
+    points = STUDIES["landing"](True)
+    moved = [p.error for p in points if p.setting.startswith("stock_line") and p.unit == "%"]
+    assert len(moved) == 1 and 1.0 < moved[0] < 50.0
+
+
 def test_the_improved_model_is_closer_to_the_dem_than_the_original():
     points = STUDIES["trajectory model"](True)
     table_7 = {p.setting: p.error for p in points if "Table 7" in p.error_name}
