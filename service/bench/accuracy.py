@@ -41,6 +41,8 @@ class Point:
     unit: str
     timing: Timing
     reference: bool = False
+    series: str = ""
+    """Settings of one knob that form one curve (one solver, one stock line); the knob's name when empty."""
 
 
 def _rounds(quick: bool) -> int:
@@ -76,7 +78,8 @@ def root_search(quick: bool) -> list[Point]:
     for name, search in settings.items():
         error = max(np.max(np.abs(a - b)) for a, b in zip(run(search), exact))
         points.append(Point("root search", name, "max |angle - converged| over 11 gears at 3 and 4 m",
-                            math.degrees(error), "deg", _per_call(timings[name], 2), search is reference))
+                            math.degrees(error), "deg", _per_call(timings[name], 2), search is reference,
+                            search.method))
     return points
 
 
@@ -98,7 +101,8 @@ def chute_motion(quick: bool) -> list[Point]:
     settings["Coriolis ODE, rtol 1e-12 (reference)"] = lambda: solve(coriolis, 1e-12)
     timings = time_calls(settings, rounds=_rounds(quick))
     return [Point("chute motion", name, "max |L - Coriolis ODE at rtol 1e-12| (sinter, Table 7 angles, 2 m)",
-                  float(np.max(np.abs(fn() - exact))), "m", timings[name], "reference" in name)
+                  float(np.max(np.abs(fn() - exact))), "m", timings[name], "reference" in name,
+                  name.split(",")[0])
             for name, fn in settings.items()]
 
 
@@ -116,11 +120,11 @@ def trajectory_models(quick: bool) -> list[Point]:
     for preset, effects in PRESETS.items():
         relative = np.max(np.abs(solve("sinter", effects).falling_point / TABLE_7_DEM - 1.0)) * 100.0
         points.append(Point("trajectory model", preset, "max |L/L_DEM - 1|, Table 7", float(relative), "%",
-                            timings[preset]))
+                            timings[preset], series="Table 7"))
         speeds = max(np.max(np.abs(solve(m, effects).impact_speed / np.array(dem) - 1.0))
                      for m, dem in TABLES_3_5_DEM.items())
         points.append(Point("trajectory model", preset, "max |v_b/v_b,DEM - 1|, Tables 3-5", float(speeds) * 100.0,
-                            "%", timings[preset]))
+                            "%", timings[preset], series="Tables 3-5"))
     return points
 
 
@@ -202,9 +206,11 @@ def landing(quick: bool) -> list[Point]:
         for name in runs:
             reference = name == "surface"
             points.append(Point("landing", f"{name}, {stock_line:g} m", "mean |L_flat/L_surface - 1| over the rings",
-                                0.0 if reference else float(np.mean(moved)), "%", timings[name], reference))
+                                0.0 if reference else float(np.mean(moved)), "%", timings[name], reference,
+                                f"flat stock line at {stock_line:g} m"))
             points.append(Point("landing", f"{name}, {stock_line:g} m", "RMS ore fraction vs surface landing",
-                                0.0 if reference else fraction, "-", timings[name], reference))
+                                0.0 if reference else fraction, "-", timings[name], reference,
+                                f"flat stock line at {stock_line:g} m"))
     return points
 
 
