@@ -8,7 +8,8 @@ from pathlib import Path
 
 from service.bench.server import running_server
 
-DOCS = Path(__file__).resolve().parents[2] / "docs" / "service.md"
+ROOT = Path(__file__).resolve().parents[2]
+DOCS = ROOT / "docs" / "service.md"
 DOCUMENTED_URL = "http://127.0.0.1:8000"
 
 
@@ -17,6 +18,11 @@ def curl_commands() -> list[str]:
     section = DOCS.read_text().split("\n## curl\n", 1)[1].split("\n## ", 1)[0]
     blocks = re.findall(r"```sh\n(.*?)```", section, flags=re.DOTALL)
     return [block.strip() for block in blocks if block.strip().startswith("curl ")]
+
+
+def test_the_readme_shows_the_same_commands():
+    blocks = re.findall(r"```sh\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.DOTALL)
+    assert [b.strip() for b in blocks if b.strip().startswith("curl ")] == curl_commands()
 
 
 def test_the_curl_section_covers_every_endpoint():
