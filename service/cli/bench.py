@@ -10,7 +10,8 @@ from tqdm import tqdm
 
 from .app import app
 
-bench = typer.Typer(help="Benchmarks: what accuracy costs in time, and the speed targets.", no_args_is_help=True)
+bench = typer.Typer(help="Benchmarks: what accuracy costs in time, and the speed targets.", no_args_is_help=True,
+                    rich_markup_mode=None)
 app.add_typer(bench, name="bench")
 
 

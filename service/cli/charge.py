@@ -13,7 +13,19 @@ from model.errors import BurdenError
 
 from .. import present
 from .app import app
-from .options import EffectOption, FurnaceOption, JsonOption, PresetOption, fail, make_chain, matrix_option
+from .options import (
+    CokeOption,
+    EffectOption,
+    FurnaceOption,
+    JsonOption,
+    OreOption,
+    PresetOption,
+    ReferenceOption,
+    StockLineOption,
+    fail,
+    make_chain,
+    matrix_option,
+)
 
 OUTPUTS = ("angles", "trajectories", "profile", "ratio_profile", "layers")
 SAMPLES = 13
@@ -25,10 +37,10 @@ def _cell(value, digits=3, width=7) -> str:
 
 @app.command()
 def charge(
-    stock_line: Annotated[float, typer.Option("--stock-line", help="Measured stock line depth [m].")],
-    reference: Annotated[Optional[float], typer.Option("--reference", help="Specified stock line [m]; the furnace file's by default.")] = None,
-    ore: Annotated[Optional[str], typer.Option("--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")] = None,
-    coke: Annotated[Optional[str], typer.Option("--coke", help="Coke matrix, same notation.")] = None,
+    stock_line: StockLineOption,
+    reference: ReferenceOption = None,
+    ore: OreOption = None,
+    coke: CokeOption = None,
     ore_mass: Annotated[Optional[float], typer.Option("--ore-mass", help="Ore batch mass [kg]; the furnace file's by default.")] = None,
     coke_mass: Annotated[Optional[float], typer.Option("--coke-mass", help="Coke batch mass [kg]; the furnace file's by default.")] = None,
     cells: Annotated[Optional[int], typer.Option("--cells", help="Radial grid cells of the profile model.")] = None,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -13,10 +13,14 @@ from model.errors import BurdenError
 from .. import present
 from .app import app
 from .options import (
+    CokeOption,
     EffectOption,
     FurnaceOption,
     JsonOption,
+    OreOption,
     PresetOption,
+    ReferenceOption,
+    StockLineOption,
     fail,
     make_chain,
     matrix_option,
@@ -62,10 +66,10 @@ def trajectory(
 
 @app.command()
 def correct(
-    stock_line: Annotated[float, typer.Option("--stock-line", help="Measured stock line depth [m].")],
-    reference: Annotated[Optional[float], typer.Option("--reference", help="Specified stock line [m]; the furnace file's by default.")] = None,
-    ore: Annotated[Optional[str], typer.Option("--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")] = None,
-    coke: Annotated[Optional[str], typer.Option("--coke", help="Coke matrix, same notation.")] = None,
+    stock_line: StockLineOption,
+    reference: ReferenceOption = None,
+    ore: OreOption = None,
+    coke: CokeOption = None,
     preset: PresetOption = "improved",
     effect: EffectOption = None,
     furnace: FurnaceOption = None,

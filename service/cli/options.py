@@ -17,6 +17,10 @@ FurnaceOption = Annotated[Optional[Path], typer.Option("--furnace", help="Furnac
 PresetOption = Annotated[str, typer.Option("--preset", help="Trajectory model: improved (default) or original.")]
 EffectOption = Annotated[Optional[list[str]], typer.Option("--effect", help="Override an effect, e.g. coriolis=true, landing=surface, chute_rotation=physical. Repeatable.")]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
+StockLineOption = Annotated[float, typer.Option("--stock-line", help="Measured stock line depth [m].")]
+ReferenceOption = Annotated[Optional[float], typer.Option("--reference", help="Specified stock line [m]; the furnace file's by default.")]
+OreOption = Annotated[Optional[str], typer.Option("--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")]
+CokeOption = Annotated[Optional[str], typer.Option("--coke", help="Coke matrix, same notation.")]
 
 
 def load_config(path: Path | None) -> FurnaceConfig:

@@ -84,3 +84,11 @@ def test_the_console_script_runs():
     done = subprocess.run([str(burden), "correct", "--stock-line", "3.0"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     assert "ore" in done.stdout and "coke" in done.stdout
+
+
+@pytest.mark.parametrize("command", [[], ["trajectory"], ["correct"], ["charge"], ["serve"], ["replay"],
+                                     ["bench"], ["bench", "accuracy"], ["bench", "speed"]])
+def test_every_help_text_renders(command):
+    out = run(*command, "--help")
+    assert out.exit_code == 0, out.output
+    assert "Usage" in out.output
