@@ -70,9 +70,6 @@ class ChargingMatrix:
         """``(material, gear)`` pairs in charging order."""
         return [(m, g) for m in self.sequence for g in self.gears[m]]
 
-    def total_rings(self, material: str) -> int:
-        return sum(g.rings for g in self.gears[material])
-
 
 def check_gears(gears, field: str):
     """Refuse an empty gear list, repeated gear numbers, bad ring counts or angles."""

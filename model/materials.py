@@ -156,9 +156,12 @@ def attenuation_coefficient(material: Material, chute_angle):
 
 def is_extrapolated(material: Material, chute_angle):
     """True where ``chute_angle`` [rad] lies outside the attenuation fit's range."""
-    lo, hi = material.attenuation.fit_range
-    alpha = np.asarray(chute_angle, dtype=float)
-    return (alpha < lo - 1e-12) | (alpha > hi + 1e-12)
+    return outside_fit(np.asarray(chute_angle, dtype=float), *material.attenuation.fit_range)
+
+
+def outside_fit(chute_angle, low, high):
+    """True where ``chute_angle`` [rad] lies outside ``[low, high]`` [rad], beyond rounding."""
+    return (chute_angle < low - 1e-12) | (chute_angle > high + 1e-12)
 
 
 def blend(

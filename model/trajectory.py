@@ -16,7 +16,7 @@ from .effects import Effects
 from .errors import InvalidInput, choose
 from .furnace import Chute, Furnace, chute_geometry
 from .landing import FlatStockLine, Launch, land
-from .materials import Material, initial_velocity
+from .materials import Material, initial_velocity, outside_fit
 
 STATUS_NAMES = ("ok", "no_chute_contact", "tip_buried", "attenuation_nonpositive", "stalled")
 """Trajectory statuses, indexed by :attr:`Trajectories.status_code`.
@@ -132,7 +132,7 @@ class Stream:
 
     def extrapolated(self, chute_angle):
         """True where ``chute_angle`` lies outside the attenuation fit."""
-        return (chute_angle < self.fit_low - 1e-12) | (chute_angle > self.fit_high + 1e-12)
+        return outside_fit(chute_angle, self.fit_low, self.fit_high)
 
 
 def impact_speed(initial_velocity, chute_angle, chute: Chute, gravity=9.81):
