@@ -16,7 +16,7 @@ RUN groupadd --system --gid 10001 burden \
  && useradd --system --uid 10001 --gid burden --home-dir /var/lib/burden --no-create-home \
         --shell /usr/sbin/nologin burden
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md LICENSE ./
 COPY model model
 COPY service service
 
@@ -29,7 +29,7 @@ ENV BURDEN_URL=http://burden:8000
 CMD ["pytest", "-q", "tests/integration"]
 
 FROM base AS runtime
-RUN pip install --no-cache-dir . \
+RUN pip install --no-cache-dir ".[service]" \
  && mkdir -p /var/lib/burden \
  && chown burden:burden /var/lib/burden
 COPY deploy/healthcheck.py /usr/local/lib/burden/healthcheck.py

@@ -3,7 +3,7 @@
 A matrix such as ``O(42,40,38,35,31 / 3,3,3,3,2)`` lists, for one material, the chute angle of
 each gear (superscripts) and how many chute revolutions, hence rings, are charged at it
 (subscripts). The gears are charged in the order listed. A batch is laid ring by ring, each
-ring a heap of the profile model (:mod:`model.profile`) at its falling point on the current
+ring a heap of the profile model (:mod:`burden.model.profile`) at its falling point on the current
 surface.
 """
 
@@ -157,7 +157,7 @@ class BatchRecord:
     laid_volume : float [m^3]
         Sum of the heaps' volumes on the grid.
     rings : tuple of Ring
-    descent : model.descent.Descent
+    descent : burden.model.descent.Descent
         How the bed descended before the batch.
     """
 
@@ -195,7 +195,7 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     stock_line : float [m]
         Read at the stock rod; the bed descends to it first.
     memory_depth : float [m]
-        Layers wholly below it are summarised (:func:`model.descent.trim`).
+        Layers wholly below it are summarised (:func:`burden.model.descent.trim`).
     tolerance : float [-]
         Relative volume tolerance of each heap (Eq. 4).
     """
@@ -239,9 +239,9 @@ class ChargeProfile:
     Attributes
     ----------
     stock_line : float [m]
-    surface_before : model.landing.BurdenSurface
+    surface_before : burden.model.landing.BurdenSurface
         The burden surface before the charge, before any descent.
-    surface : model.landing.BurdenSurface
+    surface : burden.model.landing.BurdenSurface
         The burden surface after the charge.
     batches : tuple of BatchRecord
         In charging order, each with its rings.

@@ -92,7 +92,7 @@ class Corrections:
     residual : ndarray [m]
         ``|L(alpha') - L'|`` reached by the search (0 where it did not run).
     reference_status_code : ndarray of int
-        The trajectory status (:data:`model.trajectory.STATUS_NAMES`) at the nominal angles and
+        The trajectory status (:data:`burden.model.trajectory.STATUS_NAMES`) at the nominal angles and
         the reference stock line.
     corrected : Trajectories
         At the corrected angles (the nominal one where there is none) and the measured stock line.

@@ -3,7 +3,7 @@
 Uniform descent (Nishio and Ariyama): the whole bed moves down; in the throat straight down, in
 the widening stack with every point keeping its fractional radius ``rho = r/r_w(z)``, so that
 the volume between any two layer boundaries is conserved. With each boundary stored as the
-volume coordinate ``W(rho) = Furnace.volume_above(z)`` (see :mod:`model.profile`), a descent by
+volume coordinate ``W(rho) = Furnace.volume_above(z)`` (see :mod:`burden.model.profile`), a descent by
 the volume ``dV`` is ``W -> W + dV`` on every boundary: exact and lossless.
 
 :class:`BurdenBed` is the burden state: a base boundary and the top boundary of each layer
@@ -32,7 +32,7 @@ class BurdenBed:
     ----------
     base : ndarray [m^3]
         ``W`` of the lowest boundary kept, on the ``cells + 1`` nodes of
-        :func:`model.profile.grid_nodes`.
+        :func:`burden.model.profile.grid_nodes`.
     tops : ndarray [m^3], shape ``(layers, cells + 1)``
         ``W`` of the top of each layer, oldest first; each lies on or above the one below.
     materials : tuple of str

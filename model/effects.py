@@ -1,7 +1,7 @@
 """The physical effects a scene may switch on or off (SPEC 11).
 
 Each field names a sub-model; the functions that use a field dispatch it through a table whose
-error lists the valid names (see :func:`model.errors.choose`).
+error lists the valid names (see :func:`burden.model.errors.choose`).
 """
 
 from __future__ import annotations

@@ -53,7 +53,7 @@ class FurnaceConfig:
 
 def default_furnace() -> FurnaceConfig:
     """The paper's 1080 m^3 furnace (SPEC 9)."""
-    return load_furnace(resources.files("model.data").joinpath(DEFAULT_FURNACE))
+    return load_furnace(resources.files("burden.model.data").joinpath(DEFAULT_FURNACE))
 
 
 def load_furnace(path) -> FurnaceConfig:

@@ -80,7 +80,7 @@ class BurdenSurface:
 
 @dataclass(frozen=True)
 class Arrival:
-    """Where each flight ends. See :class:`model.trajectory.Trajectories` for the fields."""
+    """Where each flight ends. See :class:`burden.model.trajectory.Trajectories` for the fields."""
 
     time: np.ndarray
     radius: np.ndarray

@@ -114,7 +114,7 @@ def initial_velocity(material: Material, throttle_opening, pipe_diameter):
 
     Examples
     --------
-    >>> from model import default_furnace
+    >>> from burden.model import default_furnace
     >>> sinter = default_furnace().material("sinter")
     >>> round(float(initial_velocity(sinter, np.radians(45), 0.6)), 5)  # Eq. 6
     2.11965
@@ -146,7 +146,7 @@ def attenuation_coefficient(material: Material, chute_angle):
 
     Examples
     --------
-    >>> from model import default_furnace
+    >>> from burden.model import default_furnace
     >>> round(float(attenuation_coefficient(default_furnace().material("sinter"), np.radians(30))), 3)  # Eq. 10
     0.593
     """

@@ -5,7 +5,7 @@ the volume coordinate ``W = Furnace.volume_above(z)`` of the surface on each ray
 ``rho``. The map ``(r, theta, z) -> (rho^2, theta, W)`` has the constant Jacobian ``1/(2 pi)``, so
 the volume between two surfaces is exactly ``integral (W_1 - W_2) d(rho^2)``; the grid integrates
 it with the trapezoidal rule in ``rho^2`` (:func:`grid_weights`). The same coordinates make the
-uniform descent of :mod:`model.descent` exact.
+uniform descent of :mod:`burden.model.descent` exact.
 
 A heap has its apex over the falling point ``r_f`` at depth ``z_a`` and slopes down at
 ``phi_in`` toward the axis and ``phi_out`` toward the wall:

@@ -184,7 +184,7 @@ class GearAngle:
     residual : float [m]
         ``|L(alpha') - L'|`` reached by the search.
     status : str
-        One of :data:`model.correction.GEAR_STATUS_NAMES`.
+        One of :data:`burden.model.correction.GEAR_STATUS_NAMES`.
     """
 
     material: str
@@ -242,7 +242,7 @@ class ChainResult:
         Every gear of the matrix, in charging order.
     trajectories : tuple of TrajectoryPath or None
     profile, ratio_profile, layers : or None
-        From the profile model (``model.profile``, ``model.ratio``, ``model.descent``).
+        From the profile model (``burden.model.profile``, ``burden.model.ratio``, ``burden.model.descent``).
     bed : or None
         The burden state after the charge, when a charge was laid.
     diagnostics : Diagnostics
@@ -297,7 +297,7 @@ class BurdenChain:
     def trajectories(self, material: str, chute_angle, stock_line: float, surface=None) -> TrajectoryRun:
         """Trajectories of ``material`` at ``chute_angle`` [rad] down to ``stock_line`` [m].
 
-        ``surface`` (a :class:`model.landing.BurdenSurface`) is used with ``landing: surface``;
+        ``surface`` (a :class:`burden.model.landing.BurdenSurface`) is used with ``landing: surface``;
         without it the surface is the flat stock line.
         """
         started = time.perf_counter()

@@ -16,7 +16,7 @@ import structlog
 from fastapi import FastAPI
 from sqlalchemy.engine import make_url
 
-from model import Scene, default_furnace, load_furnace
+from burden.model import Scene, default_furnace, load_furnace
 
 from . import config as settings_module
 from . import errors

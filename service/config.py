@@ -1,7 +1,7 @@
 """Settings of ``burden serve``: pydantic-settings, read from ``BURDEN_*`` environment variables.
 
 One :class:`Settings` object is made per process (:func:`settings`); tests build their own and
-hand them to :func:`service.app.create_app`.
+hand them to :func:`burden.service.app.create_app`.
 """
 
 from __future__ import annotations

@@ -118,7 +118,7 @@ class Database:
 
 def alembic_config() -> Config:
     """Alembic's configuration, found inside the installed package."""
-    root = Path(str(resources.files("service")))
+    root = Path(str(resources.files("burden.service")))
     config = Config(str(root / "alembic.ini"))
     config.set_main_option("script_location", str(root / "migrations"))
     return config

@@ -1,6 +1,6 @@
 """One error path from every refusal to an HTTP answer.
 
-Every error answer has the shape of :class:`service.schemas.ErrorAnswer`: a list of
+Every error answer has the shape of :class:`burden.service.schemas.ErrorAnswer`: a list of
 ``{field, reason, type}`` and the request id. The submitted value is never echoed: it may be a
 NaN or an infinity, which JSON cannot carry (FastAPI's default 422 echoes it and then fails).
 """
@@ -18,7 +18,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from starlette.exceptions import HTTPException
 
-from model.errors import BurdenError, UnknownName
+from burden.model.errors import BurdenError, UnknownName
 
 log = structlog.get_logger("burden.service")
 

@@ -13,9 +13,9 @@ import io
 import numpy as np
 from matplotlib.figure import Figure
 
-from model import BurdenChain, FurnaceConfig, Scene
-from model.descent import layer_structure
-from model.errors import InvalidInput
+from burden.model import BurdenChain, FurnaceConfig, Scene
+from burden.model.descent import layer_structure
+from burden.model.errors import InvalidInput
 
 COLOURS = {"ore": "#b5562b", "coke": "#3b3b3b"}
 SHADES = {"ore": ("#c9774f", "#e0a27f"), "coke": ("#5e5e5e", "#8c8c8c")}
@@ -26,7 +26,7 @@ def charge_figure(result, config: FurnaceConfig) -> Figure:
 
     Parameters
     ----------
-    result : model.scene.ChainResult
+    result : burden.model.scene.ChainResult
         A run whose scene laid a charge (``profile``, ``ratio_profile`` or ``layers`` output);
         a single batch (one dump) is enough.
     config : FurnaceConfig

@@ -12,7 +12,7 @@ from dataclasses import asdict, is_dataclass
 
 import numpy as np
 
-from model.scene import Diagnostics, GearAngle, TrajectoryRun
+from burden.model.scene import Diagnostics, GearAngle, TrajectoryRun
 
 
 def finite(value) -> float | None:
@@ -111,7 +111,7 @@ def plain(value):
 
 
 def surface(s) -> dict:
-    """A burden surface or boundary (:class:`model.landing.BurdenSurface`) as radii and depths."""
+    """A burden surface or boundary (:class:`burden.model.landing.BurdenSurface`) as radii and depths."""
     return {"r_m": finite_list(s.radius), "z_m": finite_list(s.depth)}
 
 
@@ -129,7 +129,7 @@ def ring(r) -> dict:
 
 
 def batch(b) -> dict:
-    """One batch as charged (:class:`model.charging.BatchRecord`)."""
+    """One batch as charged (:class:`burden.model.charging.BatchRecord`)."""
     d = b.descent
     return {
         "material": b.material,
@@ -144,7 +144,7 @@ def batch(b) -> dict:
 
 
 def profile(p) -> dict:
-    """The burden profile of a charge (:class:`model.charging.ChargeProfile`)."""
+    """The burden profile of a charge (:class:`burden.model.charging.ChargeProfile`)."""
     return {
         "stock_line_m": finite(p.stock_line),
         "surface_before": surface(p.surface_before),
@@ -157,7 +157,7 @@ def profile(p) -> dict:
 
 
 def ratio_profile(r) -> dict:
-    """The radial ore/coke profile of a charge (:class:`model.ratio.RatioProfile`); null where undefined."""
+    """The radial ore/coke profile of a charge (:class:`burden.model.ratio.RatioProfile`); null where undefined."""
     return {
         "r_m": finite_list(r.radius),
         "r_over_R": finite_list(r.r_over_R),
@@ -173,7 +173,7 @@ def ratio_profile(r) -> dict:
 
 
 def layers(s) -> dict:
-    """The layers kept in the furnace (:class:`model.descent.LayerStructure`), oldest first."""
+    """The layers kept in the furnace (:class:`burden.model.descent.LayerStructure`), oldest first."""
     return {
         "layers": [{"material": m, "kind": k, "volume_m3": finite(v)}
                    for m, k, v in zip(s.materials, s.kinds, s.volume)],

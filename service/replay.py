@@ -22,7 +22,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from model.errors import BurdenError, InvalidInput
+from burden.model.errors import BurdenError, InvalidInput
 
 from . import present
 from .cli.options import parse_matrix_rows

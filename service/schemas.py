@@ -4,7 +4,7 @@ Requests carry units in their field names (``stock_line_m``, ``angle_deg``, ``ba
 forbid unknown fields (a misspelt field must never be silently ignored by a control system) and
 accept finite numbers only. Ranges that do not depend on the furnace are checked here; the rest
 (the stock line against the furnace's geometry, materials of the furnace file) by the model.
-Answers are separate models; their floats are finite or ``null`` (see :mod:`service.present`).
+Answers are separate models; their floats are finite or ``null`` (see :mod:`burden.service.present`).
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
-from model.correction import GEAR_STATUS_NAMES
-from model.scene import LANDINGS, OUTPUTS, PRESETS
-from model.trajectory import ATTENUATION_MODELS, ROTATION_TERMS, STATUS_NAMES
+from burden.model.correction import GEAR_STATUS_NAMES
+from burden.model.scene import LANDINGS, OUTPUTS, PRESETS
+from burden.model.trajectory import ATTENUATION_MODELS, ROTATION_TERMS, STATUS_NAMES
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 ChuteAngle = Annotated[float, Field(ge=0.0, le=90.0, allow_inf_nan=False, description="[deg] from the vertical")]

@@ -20,12 +20,12 @@ import structlog
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 
-from model.charging import ChargingMatrix, Gear
-from model.descent import BurdenBed, descend_to_stock_line, flat_bed, layer_structure
-from model.errors import BurdenError
-from model.furnace_file import FurnaceConfig
-from model.landing import BurdenSurface
-from model.scene import OUTPUTS, BurdenChain, ChainResult, Scene
+from burden.model.charging import ChargingMatrix, Gear
+from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed, layer_structure
+from burden.model.errors import BurdenError
+from burden.model.furnace_file import FurnaceConfig
+from burden.model.landing import BurdenSurface
+from burden.model.scene import OUTPUTS, BurdenChain, ChainResult, Scene
 
 from . import present
 from .db import Database, DumpRecord, SnapshotRecord, utc_now

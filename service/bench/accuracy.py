@@ -12,12 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from model import default_furnace
-from model.correction import RootSearch, correct_angles
-from model.effects import Effects
-from model.landing import FlatStockLine
-from model.scene import PRESETS
-from model.trajectory import Stream, solve_trajectories
+from burden.model import default_furnace
+from burden.model.correction import RootSearch, correct_angles
+from burden.model.effects import Effects
+from burden.model.landing import FlatStockLine
+from burden.model.scene import PRESETS
+from burden.model.trajectory import Stream, solve_trajectories
 
 from .harness import Timing, time_calls
 
@@ -135,7 +135,7 @@ COMMON_RADII = np.linspace(0.0, 1.0, 201)
 
 
 def _chain(cells: int = 120, tolerance: float = 1e-6, landing: str = "stock_line"):
-    from model import BurdenChain, Scene
+    from burden.model import BurdenChain, Scene
 
     return BurdenChain(default_furnace(), Scene.build(effects={"landing": landing}, outputs=("ratio_profile", "profile"),
                                                       numerics={"grid_cells": cells, "volume_tolerance": tolerance}))

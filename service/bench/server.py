@@ -3,7 +3,7 @@
 ``burden bench speed`` measures the service through it, and the tests use it to test over real
 HTTP. Usage::
 
-    from service.bench.server import running_server
+    from burden.service.bench.server import running_server
 
     def test_something(tmp_path):
         with running_server(tmp_path, api_key="secret", snapshot_every=5) as server:
@@ -47,7 +47,7 @@ def burden_command() -> list[str]:
     script = Path(sys.executable).with_name("burden")
     if script.exists():
         return [str(script)]
-    return [sys.executable, "-c", "from service.cli import main; main()"]
+    return [sys.executable, "-c", "from burden.service.cli import main; main()"]
 
 
 def environment(settings: dict) -> dict[str, str]:

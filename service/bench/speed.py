@@ -18,8 +18,8 @@ import numpy as np
 import psutil
 from tqdm import tqdm
 
-from model import BurdenChain, Scene, default_furnace
-from model.correction import correct_angles
+from burden.model import BurdenChain, Scene, default_furnace
+from burden.model.correction import correct_angles
 
 from ..schemas import MATRIX_EXAMPLE
 from .harness import Timing, format_seconds, time_calls

@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import numpy as np
 import typer
 
-from model.errors import BurdenError
+from burden.model.errors import BurdenError
 
 from .. import present
 from .app import app

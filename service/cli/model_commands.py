@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from model.errors import BurdenError
+from burden.model.errors import BurdenError
 
 from .. import present
 from .app import app

@@ -10,8 +10,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from model import BurdenChain, FurnaceConfig, Scene, default_furnace, load_furnace
-from model.errors import BurdenError
+from burden.model import BurdenChain, FurnaceConfig, Scene, default_furnace, load_furnace
+from burden.model.errors import BurdenError
 
 FurnaceOption = Annotated[Optional[Path], typer.Option("--furnace", help="Furnace TOML file; the paper's 1080 m^3 furnace by default.")]
 PresetOption = Annotated[str, typer.Option("--preset", help="Trajectory model: improved (default) or original.")]

@@ -11,7 +11,7 @@ import httpx
 import typer
 from tqdm import tqdm
 
-from model.errors import BurdenError
+from burden.model.errors import BurdenError
 
 from .. import replay as engine
 from .app import app

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 from pydantic import ValidationError
 
-from model.errors import BurdenError
+from burden.model.errors import BurdenError
 
 from .app import app
 

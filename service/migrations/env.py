@@ -1,10 +1,10 @@
-"""Alembic environment: migrates the connection handed over by ``service.db.Database.upgrade``,
+"""Alembic environment: migrates the connection handed over by ``burden.service.db.Database.upgrade``,
 or the database named by ``BURDEN_DB`` when run from the ``alembic`` command."""
 
 from alembic import context
 
-from service.config import Settings
-from service.db import Base, Database
+from burden.service.config import Settings
+from burden.service.db import Base, Database
 
 
 def run_migrations(connection):

@@ -11,7 +11,7 @@ from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader
 from sqlalchemy.orm import Session
 
-from model import BurdenChain, Scene
+from burden.model import BurdenChain, Scene
 
 from ..db import Database, read_session
 from ..errors import ApiError

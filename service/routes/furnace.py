@@ -6,8 +6,8 @@ import math
 
 from fastapi import APIRouter, Request
 
-from model.furnace_file import FurnaceConfig
-from model.materials import Material
+from burden.model.furnace_file import FurnaceConfig
+from burden.model.materials import Material
 
 from ..schemas import FurnaceAnswer
 

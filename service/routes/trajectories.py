@@ -6,7 +6,7 @@ import math
 
 from fastapi import APIRouter, Request
 
-from model.correction import check_stock_line
+from burden.model.correction import check_stock_line
 
 from .. import present
 from ..schemas import TrajectoryAnswer, TrajectoryRequest

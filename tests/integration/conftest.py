@@ -14,9 +14,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from service.bench.server import running_server
-from service.cli.replay import summary
-from service.replay import Replayer, Report, read_trace, service_matrices
+from burden.service.bench.server import running_server
+from burden.service.cli.replay import summary
+from burden.service.replay import Replayer, Report, read_trace, service_matrices
 
 REPORT = pytest.StashKey[Report]()
 TRACES = Path(__file__).resolve().parents[2] / "deploy" / "traces"

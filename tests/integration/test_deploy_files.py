@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import yaml  # comes with schemathesis, a dev dependency
 
-from service.bench.server import READY_TIMEOUT_S, STOP_TIMEOUT_S, burden_command, environment, free_port
+from burden.service.bench.server import READY_TIMEOUT_S, STOP_TIMEOUT_S, burden_command, environment, free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
@@ -78,7 +78,7 @@ def test_the_project_is_installed_from_its_own_files():
     stages = dockerfile_stages()
     copied = {args.split()[0] for args in instruction(stages["base"], "COPY")}
     assert {"pyproject.toml", "model", "service"} <= copied
-    assert instruction(stages["runtime"], "RUN")[0].startswith("pip install --no-cache-dir . ")
+    assert instruction(stages["runtime"], "RUN")[0].startswith('pip install --no-cache-dir ".[service]" ')
 
 
 def test_the_service_runs_as_a_non_root_user_with_its_database_on_a_volume():

@@ -7,7 +7,7 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from service.replay import ACCEPTED, read_trace
+from burden.service.replay import ACCEPTED, read_trace
 
 ANGLE_TOLERANCE_DEG = 1e-3
 """Ten times the root search's default tolerance (1e-4 deg)."""

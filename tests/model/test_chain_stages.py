@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from model import BurdenChain, Scene, default_furnace
-from model.charging import ChargingMatrix, Gear
-from model.descent import BurdenBed, flat_bed
-from model.errors import InvalidInput, PhysicallyImpossible, UnknownName
+from burden.model import BurdenChain, Scene, default_furnace
+from burden.model.charging import ChargingMatrix, Gear
+from burden.model.descent import BurdenBed, flat_bed
+from burden.model.errors import InvalidInput, PhysicallyImpossible, UnknownName
 
 CONFIG = default_furnace()
 FURNACE = CONFIG.furnace

@@ -5,11 +5,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from model import BurdenChain, Scene, default_furnace
-from model.charging import ChargingMatrix, Gear, lay_batch, ring_volume
-from model.descent import BurdenBed, descend_to_stock_line, flat_bed
-from model.errors import InvalidInput, PhysicallyImpossible
-from model.profile import volume_between
+from burden.model import BurdenChain, Scene, default_furnace
+from burden.model.charging import ChargingMatrix, Gear, lay_batch, ring_volume
+from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed
+from burden.model.errors import InvalidInput, PhysicallyImpossible
+from burden.model.profile import volume_between
 
 CONFIG = default_furnace()
 FURNACE = CONFIG.furnace

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from model import default_furnace
-from model.correction import RootSearch, correct_angles, target_falling_point
-from model.effects import Effects
-from model.errors import InvalidInput, UnknownName
-from model.trajectory import Stream, free_falling_point
+from burden.model import default_furnace
+from burden.model.correction import RootSearch, correct_angles, target_falling_point
+from burden.model.effects import Effects
+from burden.model.errors import InvalidInput, UnknownName
+from burden.model.trajectory import Stream, free_falling_point
 
 COT_83 = 0.1227845609029046
 

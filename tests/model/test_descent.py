@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from model import default_furnace
-from model.descent import (
+from burden.model import default_furnace
+from burden.model.descent import (
     BurdenBed,
     descend,
     descend_to_stock_line,
@@ -17,8 +17,8 @@ from model.descent import (
     total_volume,
     trim,
 )
-from model.errors import InvalidInput
-from model.profile import grid_nodes, lay_heap, volume_between
+from burden.model.errors import InvalidInput
+from burden.model.profile import grid_nodes, lay_heap, volume_between
 
 CONFIG = default_furnace()
 FURNACE = CONFIG.furnace

@@ -6,12 +6,12 @@ from importlib import resources
 
 import pytest
 
-from model import BurdenChain, Scene, default_furnace, load_furnace
-from model.errors import BurdenError, InvalidInput
+from burden.model import BurdenChain, Scene, default_furnace, load_furnace
+from burden.model.errors import BurdenError, InvalidInput
 
 
 def default_text():
-    return resources.files("model.data").joinpath("furnace_1080.toml").read_text()
+    return resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text()
 
 
 def test_the_default_furnace_is_spec_9():

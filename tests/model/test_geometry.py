@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from model.errors import InvalidInput
-from model.furnace import Chute, Furnace, effective_length, tip_position
+from burden.model.errors import InvalidInput
+from burden.model.furnace import Chute, Furnace, effective_length, tip_position
 
 COT_83 = 0.1227845609029046  # 1/tan(83 deg)
 

@@ -6,11 +6,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from model import default_furnace
-from model.effects import Effects
-from model.furnace import Chute
-from model.landing import FlatStockLine
-from model.trajectory import STATUS_NAMES, Stream, solve_trajectories
+from burden.model import default_furnace
+from burden.model.effects import Effects
+from burden.model.furnace import Chute
+from burden.model.landing import FlatStockLine
+from burden.model.trajectory import STATUS_NAMES, Stream, solve_trajectories
 
 FIELDS = ("impact_speed", "attenuation", "speed_after_impact", "tip_speed", "fall_time", "falling_point",
           "free_falling_point", "landing_depth")

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from model import default_furnace
-from model.errors import InvalidInput
-from model.materials import attenuation_coefficient, blend, initial_velocity, is_extrapolated
+from burden.model import default_furnace
+from burden.model.errors import InvalidInput
+from burden.model.materials import attenuation_coefficient, blend, initial_velocity, is_extrapolated
 
 FEEDER = (math.radians(45.0), 0.6)  # throttle 45 deg, pipe 600 mm (SPEC 9)
 

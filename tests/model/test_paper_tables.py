@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from model import BurdenChain, Scene, default_furnace
+from burden.model import BurdenChain, Scene, default_furnace
 
 ANGLES = np.radians([20, 25, 30, 35, 40, 45])
 IMPROVED = [0.82, 1.22, 1.62, 2.02, 2.39, 2.75]

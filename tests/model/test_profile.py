@@ -6,10 +6,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy.optimize import brentq
 
-from model import default_furnace
-from model.errors import InvalidInput, PhysicallyImpossible
-from model.furnace import Furnace
-from model.profile import grid_nodes, grid_weights, heap_depth, lay_heap, volume_between
+from burden.model import default_furnace
+from burden.model.errors import InvalidInput, PhysicallyImpossible
+from burden.model.furnace import Furnace
+from burden.model.profile import grid_nodes, grid_weights, heap_depth, lay_heap, volume_between
 
 FURNACE = default_furnace().furnace
 R, HH = FURNACE.throat_radius, FURNACE.throat_height

@@ -6,11 +6,11 @@ import numpy as np
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from model import default_furnace
-from model.correction import RootSearch, correct_angles
-from model.effects import Effects
-from model.landing import FlatStockLine
-from model.trajectory import Stream, solve_trajectories
+from burden.model import default_furnace
+from burden.model.correction import RootSearch, correct_angles
+from burden.model.effects import Effects
+from burden.model.landing import FlatStockLine
+from burden.model.trajectory import Stream, solve_trajectories
 
 CONFIG = default_furnace()
 FURNACE = CONFIG.furnace

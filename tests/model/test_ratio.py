@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from model import BurdenChain, Scene, default_furnace
-from model.descent import flat_bed
-from model.errors import InvalidInput
-from model.ratio import charge_ratio, layer_thickness, ore_fraction, ore_to_coke, top_charge_ratio
+from burden.model import BurdenChain, Scene, default_furnace
+from burden.model.descent import flat_bed
+from burden.model.errors import InvalidInput
+from burden.model.ratio import charge_ratio, layer_thickness, ore_fraction, ore_to_coke, top_charge_ratio
 
 CONFIG = default_furnace()
 FURNACE = CONFIG.furnace

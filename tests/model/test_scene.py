@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from model import BurdenChain, Scene, default_furnace
-from model.errors import InvalidInput, UnknownName
+from burden.model import BurdenChain, Scene, default_furnace
+from burden.model.errors import InvalidInput, UnknownName
 
 
 @pytest.mark.parametrize("outputs, stages", [
@@ -74,7 +74,7 @@ def test_trajectory_points_start_on_the_chute_and_end_on_the_stock_line():
 
 
 def test_a_matrix_material_missing_from_the_sequence_is_refused():
-    from model.charging import ChargingMatrix, Gear
+    from burden.model.charging import ChargingMatrix, Gear
 
     gear = (Gear(9, np.radians(40.0), 3),)
     with pytest.raises(InvalidInput, match="not in the sequence: ore"):

@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from model import default_furnace
-from model.effects import Effects
-from model.furnace import Chute
-from model.landing import FlatStockLine, Launch
-from model.trajectory import (
+from burden.model import default_furnace
+from burden.model.effects import Effects
+from burden.model.furnace import Chute
+from burden.model.landing import FlatStockLine, Launch
+from burden.model.trajectory import (
     Stream,
     free_falling_point,
     impact_speed,

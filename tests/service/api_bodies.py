@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from service.schemas import MATRIX_EXAMPLE
+from burden.service.schemas import MATRIX_EXAMPLE
 
 BATCH_KG = {"ore": 36000.0, "coke": 8800.0}
 

@@ -10,8 +10,8 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # Starlette's notice that its TestClient will move to httpx2
     from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.config import Settings
+from burden.service.app import create_app
+from burden.service.config import Settings
 
 
 def make_client(settings: Settings) -> TestClient:

@@ -9,7 +9,7 @@ from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from sqlalchemy import event, text
 
-from service.db import Base, Database, DumpRecord, alembic_config, head_revision
+from burden.service.db import Base, Database, DumpRecord, alembic_config, head_revision
 
 
 def database(tmp_path) -> Database:

@@ -6,7 +6,7 @@ import re
 import subprocess
 from pathlib import Path
 
-from service.bench.server import running_server
+from burden.service.bench.server import running_server
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs" / "service.md"

@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from service.config import Settings
+from burden.service.config import Settings
 from tests.service.api_bodies import charge_bodies, dump_body, strict_json
 from tests.service.conftest import make_client
 
@@ -100,8 +100,8 @@ def test_the_plot_is_a_png_drawn_from_the_log(client):
 
 def test_the_plot_replays_the_dump_it_draws(client, api_settings):
     """The plot's chain is recomputed from the log; it must find the angles that were answered."""
-    from service.db import Database
-    from service.schemas import DumpRequest
+    from burden.service.db import Database
+    from burden.service.schemas import DumpRequest
 
     for body in charge_bodies("q", 2):
         client.post("/v1/dumps", json=body)

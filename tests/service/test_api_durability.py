@@ -9,7 +9,7 @@ import time
 
 import httpx
 
-from service.bench.server import running_server
+from burden.service.bench.server import running_server
 from tests.service.api_bodies import charge_bodies, dump_body
 
 CLIENTS = 4

@@ -7,7 +7,7 @@ import json
 import httpx
 import pytest
 
-from service.bench.server import running_server
+from burden.service.bench.server import running_server
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, charge_bodies, dump_body
 
 API_KEY = "k3y-for-the-test-0123456789"

@@ -12,7 +12,7 @@ import json
 
 import pytest
 
-from service.schemas import MATRIX_EXAMPLE
+from burden.service.schemas import MATRIX_EXAMPLE
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body, strict_json
 
 NON_FINITE = ["NaN", "Infinity", "-Infinity", "1e999", "-1e999"]

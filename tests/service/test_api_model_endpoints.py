@@ -7,7 +7,7 @@ import json
 import pytest
 from typer.testing import CliRunner
 
-from service.cli import app as cli
+from burden.service.cli import app as cli
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body
 
 TABLE_7_IMPROVED = [0.82, 1.22, 1.62, 2.02, 2.39, 2.75]  # paper Table 7, sinter at a 2 m stock line

@@ -8,7 +8,7 @@ from importlib import resources
 import pytest
 from alembic import command
 
-from service.db import alembic_config
+from burden.service.db import alembic_config
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body
 
 
@@ -84,7 +84,7 @@ def test_the_documented_examples_are_accepted(client, path, body):
 
 
 def test_the_furnace_in_use_has_the_furnace_files_values(client):
-    toml = tomllib.loads(resources.files("model.data").joinpath("furnace_1080.toml").read_text())
+    toml = tomllib.loads(resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text())
     furnace = client.get("/v1/furnace").json()
     assert furnace["name"] == toml["name"] and furnace["source"] == "default"
     for table in ("geometry", "chute", "feeder"):

@@ -14,8 +14,8 @@ from schemathesis.specs.openapi.checks import (
     status_code_conformance,
 )
 
-from service.app import create_app
-from service.config import Settings
+from burden.service.app import create_app
+from burden.service.config import Settings
 
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
 DATABASE = tempfile.TemporaryDirectory(prefix="burden-fuzz-")  # removed when the test process ends

@@ -8,12 +8,12 @@ from importlib import resources
 import pytest
 from typer.testing import CliRunner
 
-from model.errors import InvalidInput, UnknownName
-from service.app import create_app
-from service.bench.server import burden_command, environment
-from service.cli import app as cli
-from service.config import Settings, unknown_variables
-from service.logs import MASK, masking
+from burden.model.errors import InvalidInput, UnknownName
+from burden.service.app import create_app
+from burden.service.bench.server import burden_command, environment
+from burden.service.cli import app as cli
+from burden.service.config import Settings, unknown_variables
+from burden.service.logs import MASK, masking
 from tests.service.conftest import make_client
 
 
@@ -52,7 +52,7 @@ def test_a_bad_dump_scene_fails_at_start_with_the_models_message(tmp_path):
 
 
 def test_the_furnace_file_setting_is_used(tmp_path):
-    text = resources.files("model.data").joinpath("furnace_1080.toml").read_text()
+    text = resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text()
     custom = tmp_path / "furnace.toml"
     custom.write_text(text.replace("speed_rpm = 8.0", "speed_rpm = 10.0"))
     with make_client(Settings(db=str(tmp_path / "f.db"), furnace_file=custom)) as client:
@@ -62,7 +62,7 @@ def test_the_furnace_file_setting_is_used(tmp_path):
 
 def test_a_bad_furnace_file_fails_at_start_naming_the_key(tmp_path):
     bad = tmp_path / "bad.toml"
-    text = resources.files("model.data").joinpath("furnace_1080.toml").read_text()
+    text = resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text()
     bad.write_text(text.replace("throat_diameter_m = 6.0", 'throat_diameter_m = "six"'))
     with pytest.raises(InvalidInput, match="geometry.throat_diameter_m"):
         create_app(Settings(db=str(tmp_path / "a.db"), furnace_file=bad))

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import sqlite3
 
-from model import Scene, default_furnace
-from service.config import Settings
-from service.db import Database
-from service.metrics import Metrics
-from service.state import DUMP_OUTPUTS, FurnaceState
+from burden.model import Scene, default_furnace
+from burden.service.config import Settings
+from burden.service.db import Database
+from burden.service.metrics import Metrics
+from burden.service.state import DUMP_OUTPUTS, FurnaceState
 from tests.service.api_bodies import charge_bodies
 from tests.service.conftest import make_client
 

@@ -3,7 +3,7 @@ coarsest. Times are measured but never asserted (that is what ``burden bench`` i
 
 import pytest
 
-from service.bench.accuracy import STUDIES
+from burden.service.bench.accuracy import STUDIES
 
 
 def errors(knob):
@@ -55,7 +55,7 @@ def test_the_improved_model_is_closer_to_the_dem_than_the_original():
 def test_bench_accuracy_cli_writes_csv_and_plot(tmp_path):
     from typer.testing import CliRunner
 
-    from service.cli import app
+    from burden.service.cli import app
 
     out = CliRunner().invoke(app, ["bench", "accuracy", "--quick", "--only", "trajectory model",
                                    "--csv", str(tmp_path / "a.csv"), "--plot", str(tmp_path / "a.png")])

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from model import BurdenChain, Scene, default_furnace
-from model.charging import ChargingMatrix
-from model.descent import flat_bed
-from service import plots, present
-from service.cli import app
+from burden.model import BurdenChain, Scene, default_furnace
+from burden.model.charging import ChargingMatrix
+from burden.model.descent import flat_bed
+from burden.service import plots, present
+from burden.service.cli import app
 
 runner = CliRunner()
 PNG = b"\x89PNG\r\n\x1a\n"

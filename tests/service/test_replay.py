@@ -11,14 +11,14 @@ import httpx
 import pytest
 from typer.testing import CliRunner
 
-from model import default_furnace
-from model.errors import InvalidInput
-from service.app import create_app
-from service.bench.server import free_port, running_server
-from service.cli import app
-from service.config import Settings
-from service.replay import ACCEPTED, TRANSPORT, Replayer, furnace_matrices, read_trace, service_matrices
-from service.replay_plot import replay_figure
+from burden.model import default_furnace
+from burden.model.errors import InvalidInput
+from burden.service.app import create_app
+from burden.service.bench.server import free_port, running_server
+from burden.service.cli import app
+from burden.service.config import Settings
+from burden.service.replay import ACCEPTED, TRANSPORT, Replayer, furnace_matrices, read_trace, service_matrices
+from burden.service.replay_plot import replay_figure
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # Starlette's notice that its TestClient will move to httpx2
@@ -153,7 +153,7 @@ def test_burden_replay_exits_2_on_a_malformed_trace_or_an_unreachable_service(se
 
 def test_burden_replay_takes_the_matrices_of_a_furnace_file(served, tmp_path):
     furnace = tmp_path / "furnace.toml"
-    text = resources.files("model.data").joinpath("furnace_1080.toml").read_text()
+    text = resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text()
     furnace.write_text(text.replace("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 9, angle_deg = 43.5, rings = 3 }"))
     result = run(trace(tmp_path, "file", ["0,{p}-1,ore,1.4,36000"]), "--url", served.url, "--furnace", furnace)
     assert result.exit_code == 0, result.output

@@ -1,4 +1,4 @@
-"""Reading stock-line traces and judging answers (service.replay), without a server."""
+"""Reading stock-line traces and judging answers (burden.service.replay), without a server."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import math
 
 import pytest
 
-from model import default_furnace
-from model.errors import InvalidInput
-from service.replay import (
+from burden.model import default_furnace
+from burden.model.errors import InvalidInput
+from burden.service.replay import (
     ACCEPTED,
     INVALID_ANSWER,
     MISSING_VALUE,
