@@ -15,7 +15,6 @@ every stream is integrated over ``sigma`` in [0, 1] in one system.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 CHECKPOINTS = 33
 """Points along the chute where a stall (``w <= 0``) is looked for."""
@@ -45,6 +44,8 @@ def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_lengt
     stalled : ndarray of bool
         Where ``w`` reaches zero on the chute: the stream stops there.
     """
+    from scipy.integrate import solve_ivp  # about 1 s of import: only scenes with coriolis pay it
+
     shape = np.shape(chute_angle)
     alpha, v1, mu, l_beta = (np.ravel(np.broadcast_to(x, shape)).astype(float)
                              for x in (chute_angle, speed_after_impact, friction, effective_length))
