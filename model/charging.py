@@ -1,24 +1,30 @@
-"""Charging matrices: gears, their chute angles and ring counts (paper Sect. 3.4), and laying a batch.
+"""Charging: matrices, batches and their plans, laying a batch, warm-up charges (paper Sect. 3.4).
 
 A matrix such as ``O(42,40,38,35,31 / 3,3,3,3,2)`` lists, for one material, the chute angle of
 each gear (superscripts) and how many chute revolutions, hence rings, are charged at it
 (subscripts). The gears are charged in the order listed. A batch is laid ring by ring, each
 ring a heap of the profile model (:mod:`burden.model.profile`) at its falling point on the current
-surface.
+surface. A :class:`BatchPlan` says, before anything is laid, at which corrected angle each gear
+charges and where its rings aim (:data:`AIMS`, one way per landing of
+:data:`burden.model.effects.LANDINGS`); :func:`charge` lays plans one after the other and
+:func:`warm_up` lays them on a fresh bed until its surface is shaped by the same matrix.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from .descent import BurdenBed, Descent, descend_to_stock_line, trim
-from .errors import InvalidInput, PhysicallyImpossible
+from .descent import BurdenBed, Descent, boundary_points, descend_to_stock_line, flat_bed, trim
+from .effects import Effects
+from .errors import InvalidInput, PhysicallyImpossible, choose
 from .furnace import Furnace
+from .landing import BurdenSurface
 from .materials import Material
-from .profile import lay_heap, volume_between
+from .profile import grid_nodes, lay_heap, volume_between
+from .trajectory import Stream, solve_trajectories
 
 
 @dataclass(frozen=True)
@@ -58,13 +64,11 @@ class ChargingMatrix:
                                                   f"not in the matrix: {', '.join(missing) or 'none'}; "
                                                   f"not in the sequence: {', '.join(unlisted) or 'none'}")
 
-    def with_gears(self, rows: Mapping[str, Sequence[tuple[int, float, int]]]) -> ChargingMatrix:
-        """This matrix with the gears of each material in ``rows`` replaced by
-        ``(gear, angle [rad], rings)`` entries; a new material is charged last."""
-        gears = dict(self.gears)
-        for material, entries in rows.items():
-            gears[material] = tuple(Gear(int(n), float(a), r) for n, a, r in entries)
-        return ChargingMatrix(gears, self.sequence + tuple(m for m in rows if m not in self.sequence))
+    def with_gears(self, gears: Mapping[str, Sequence[Gear]]) -> ChargingMatrix:
+        """This matrix with the gears of each material in ``gears`` replaced; a new material is
+        charged last."""
+        replaced = {**self.gears, **{m: tuple(g) for m, g in gears.items()}}
+        return ChargingMatrix(replaced, self.sequence + tuple(m for m in gears if m not in self.sequence))
 
     def rows(self):
         """``(material, gear)`` pairs in charging order."""
@@ -251,8 +255,8 @@ class ChargeProfile:
     """
 
     stock_line: float
-    surface_before: object
-    surface: object
+    surface_before: BurdenSurface
+    surface: BurdenSurface
     batches: tuple[BatchRecord, ...]
     warmup_charges: int
     volume_tolerance: float
@@ -260,3 +264,154 @@ class ChargeProfile:
     @property
     def max_residual(self) -> float:
         return max(b.max_residual for b in self.batches)
+
+
+def charge_batches(matrix: ChargingMatrix, batch_mass: Mapping[str, float],
+                   batches: Sequence[tuple[str, float]] | None = None) -> list[tuple[str, float]]:
+    """The ``(material, mass [kg])`` batches of a charge: as given, or ``batch_mass`` in the
+    matrix's sequence. Refuses a material the matrix does not charge and a mass that is not
+    positive and finite."""
+    if batches is None:
+        missing = [m for m in matrix.sequence if m not in batch_mass]
+        if missing:
+            raise InvalidInput("batches", f"the furnace file gives no batch mass for {', '.join(missing)}")
+        return [(m, batch_mass[m]) for m in matrix.sequence]
+    if not batches:
+        raise InvalidInput("batches", "must hold at least one batch")
+    for i, (material, mass) in enumerate(batches):
+        choose(dict.fromkeys(matrix.sequence), material, f"batches[{i}].material")
+        if not (np.isfinite(mass) and mass > 0):
+            raise InvalidInput(f"batches[{i}].mass", f"must be a positive finite mass, got {mass!r}")
+    return list(batches)
+
+
+Aim = np.ndarray | Callable[[int, np.ndarray], float]
+"""Each ring's falling point [m] fixed in advance, or found from the surface it meets (see :func:`lay_batch`)."""
+
+
+def aim_at_stock_line(furnace: Furnace, material: Material, gears, angles, falling_points,
+                      effects: Effects, ode_rtol: float) -> Aim:
+    """Every ring lands where its gear's trajectory at the corrected angle met the flat stock line."""
+    return np.repeat(np.asarray(falling_points, dtype=float), [g.rings for g in gears])
+
+
+def aim_at_surface(furnace: Furnace, material: Material, gears, angles, falling_points,
+                   effects: Effects, ode_rtol: float) -> Aim:
+    """Each ring's trajectory is followed to the surface as the rings before it left it."""
+    stream = Stream.of(material, furnace, effects)
+    ring_angles_ = ring_angles(gears, angles)
+    numbers = np.repeat([g.number for g in gears], [g.rings for g in gears])
+
+    def aim(ring: int, surface) -> float:
+        landing = BurdenSurface(*boundary_points(furnace, grid_nodes(surface.size - 1), surface))
+        t = solve_trajectories(furnace, stream, ring_angles_[ring], landing, effects, ode_rtol)
+        if not t.moving:
+            raise PhysicallyImpossible(
+                f"matrix.{material.name}.gear_{numbers[ring]}",
+                f"ring {ring + 1} of the batch: {t.status[0]}; the burden surface under the chute tip is at "
+                f"{float(landing.depth_at(t.launch.radius)):.2f} m, the tip at {float(t.launch.depth):.2f} m")
+        return float(t.falling_point)
+
+    return aim
+
+
+AIMS = {"stock_line": aim_at_stock_line, "surface": aim_at_surface}
+"""How a charge finds each ring's falling point, by ``effects.landing``."""
+
+
+@dataclass(frozen=True)
+class BatchPlan:
+    """One batch ready to be laid.
+
+    Attributes
+    ----------
+    material : Material
+    gears : tuple of Gear
+        In charging order.
+    angles : ndarray [rad]
+        The corrected chute angle of each gear.
+    mass : float [kg]
+    aim : Aim
+        Where the rings land (:data:`AIMS`).
+    """
+
+    material: Material
+    gears: tuple[Gear, ...]
+    angles: np.ndarray
+    mass: float
+    aim: Aim
+
+
+def plan_batch(furnace: Furnace, material: Material, gears, angles, falling_points, statuses, mass: float,
+               stock_line: float, effects: Effects, ode_rtol: float) -> BatchPlan:
+    """The plan of one batch from its gears' corrections: the corrected ``angles`` [rad], the
+    ``falling_points`` [m] at the flat stock line and the gear ``statuses``.
+
+    Raises :class:`PhysicallyImpossible` for a gear without a corrected angle (it cannot reach
+    the burden at this ``stock_line`` [m]), naming the gear and its status.
+    """
+    angles = np.asarray(angles, dtype=float)
+    for gear, angle, status in zip(gears, angles, statuses):
+        if not np.isfinite(angle):
+            raise PhysicallyImpossible(f"matrix.{material.name}.gear_{gear.number}",
+                                       f"cannot be charged at a {stock_line:g} m stock line: {status}")
+    aim = choose(AIMS, effects.landing, "scene.effects.landing")(furnace, material, gears, angles, falling_points,
+                                                                 effects, ode_rtol)
+    return BatchPlan(material, tuple(gears), angles, float(mass), aim)
+
+
+def charge(furnace: Furnace, bed: BurdenBed, plans: Sequence[BatchPlan], stock_line: float, memory_depth: float,
+           tolerance: float) -> tuple[BurdenBed, tuple[BatchRecord, ...]]:
+    """Lay ``plans`` one after the other on ``bed`` at ``stock_line`` [m] (see :func:`lay_batch`)."""
+    records = []
+    for plan in plans:
+        bed, record = lay_batch(furnace, bed, plan.material, plan.gears, plan.angles, plan.mass, plan.aim,
+                                stock_line, memory_depth, tolerance)
+        records.append(record)
+    return bed, tuple(records)
+
+
+@dataclass(frozen=True)
+class WarmUp:
+    """A fresh bed after warm-up charges.
+
+    Attributes
+    ----------
+    bed : BurdenBed
+        The bed the reported charge is laid on.
+    charges : int
+    surface_change : float or None [m]
+        The largest change, across the radius, of the surface entering the next charge against
+        the surface entering the last warm-up charge; None without warm-up charges.
+    """
+
+    bed: BurdenBed
+    charges: int
+    surface_change: float | None
+
+
+def warm_up(furnace: Furnace, plans: Sequence[BatchPlan], stock_line: float, cells: int, charges: int,
+            memory_depth: float, tolerance: float) -> WarmUp:
+    """Lay ``charges`` charges of ``plans`` on a level bed at ``stock_line`` [m] of ``cells`` cells,
+    so that the charge laid next lies on a surface shaped by the same matrix (docs/profile.md,
+    "Charge, batches, dumps")."""
+    bed = flat_bed(furnace, stock_line, cells)
+    entering = None
+    for _ in range(charges):
+        entering = descend_to_stock_line(bed, furnace, stock_line)[0].top
+        bed = charge(furnace, bed, plans, stock_line, memory_depth, tolerance)[0]
+    if entering is None:
+        return WarmUp(bed, 0, None)
+    now = descend_to_stock_line(bed, furnace, stock_line)[0].top
+    change = furnace.depth_of_volume(now) - furnace.depth_of_volume(entering)
+    return WarmUp(bed, charges, float(np.max(np.abs(change))))
+
+
+def closing_kind(sequences: Sequence[Sequence[str]], materials: Mapping[str, Material]) -> str:
+    """The layer kind charged last in a charge: from the first sequence that charges both ore and
+    coke (the run's matrix, then the furnace file's); ore when none does."""
+    for sequence in sequences:
+        kinds = [materials[m].kind for m in sequence]
+        if {"ore", "coke"} <= set(kinds):
+            return kinds[-1]
+    return "ore"

@@ -1,36 +1,43 @@
-"""Scenes: which effects a computation includes and which outputs it needs (SPEC 11).
+"""Scenes: which effects a computation includes and which outputs it needs; the chain that runs them.
 
-:class:`BurdenChain` plays the part of pvlib's ``ModelChain``: it runs only the stages that the
-scene's outputs need, records which sub-models it used, how long each stage took and the
-tolerances and residuals reached, and returns a typed :class:`ChainResult`.
+:class:`BurdenChain` plays the part of pvlib's ``ModelChain``. Its stages are listed explicitly
+in :data:`STAGES`, each a callable with the stages it needs; :data:`OUTPUTS` names the stage that
+produces each output. A run executes only the stages the scene's outputs need, in the order of
+:data:`STAGES`, records how long each took with its tolerances and residuals, and returns a typed
+:class:`ChainResult`. docs/model.md, "Scenes: effects and outputs", says how to add an effect,
+an output or a material.
 """
 
 from __future__ import annotations
 
+import threading
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
 from . import landing as landing_models
-from .charging import ChargeProfile, ChargingMatrix, Gear, lay_batch
-from .correction import RootSearch, check_stock_line, correct_angles
-from .descent import boundary_points, descend_to_stock_line, flat_bed, layer_structure
+from .charging import (
+    BatchPlan,
+    ChargeProfile,
+    ChargingMatrix,
+    WarmUp,
+    charge,
+    charge_batches,
+    closing_kind,
+    plan_batch,
+    warm_up,
+)
+from .correction import Corrections, RootSearch, check_stock_line, correct_angles
+from .descent import BurdenBed, LayerStructure, layer_structure
 from .effects import Effects
-from .errors import InvalidInput, PhysicallyImpossible, UnknownName, choose
+from .errors import InvalidInput, UnknownName, choose
 from .furnace_file import FurnaceConfig
 from .profile import MAX_HEAP_ITERATIONS, grid_nodes
-from .ratio import top_charge_ratio
-from .trajectory import (
-    ATTENUATION_MODELS,
-    ROTATION_TERMS,
-    STATUS_NAMES,
-    Stream,
-    Trajectories,
-    solve_trajectories,
-    trajectory_points,
-)
+from .ratio import RatioProfile, top_charge_ratio
+from .trajectory import STATUS_NAMES, Stream, Trajectories, solve_trajectories, trajectory_points
 
 PRESETS = {
     "original": Effects(initial_velocity=False, attenuation="constant", constant_k=0.8, chute_rotation="paper"),
@@ -38,23 +45,13 @@ PRESETS = {
 }
 """The paper's two trajectory models (Table 7): without ``v0`` and with ``k = 0.8``, or Eqs. 5-11."""
 
-LANDINGS = {"stock_line": "flat stock line at the measured depth (the paper)",
-            "surface": "first crossing with the current burden surface"}
-
-OUTPUTS = ("angles", "trajectories", "profile", "ratio_profile", "layers")
-STAGES = ("correction", "trajectories", "charge", "ratio", "layers")
-STAGES_FOR_OUTPUT = {
-    "angles": ("correction",),
-    "trajectories": ("correction", "trajectories"),
-    "profile": ("correction", "charge"),
-    "ratio_profile": ("correction", "charge", "ratio"),
-    "layers": ("correction", "charge", "layers"),
-}
+WARM_BEDS_KEPT = 32
+"""Warmed-up beds a chain keeps (about 15 kB each at 120 cells), most recently used first."""
 
 
 @dataclass(frozen=True)
 class Numerics:
-    """Numerical settings: the knobs that trade accuracy for time.
+    """Numerical settings: the knobs that trade accuracy for time; checked when made.
 
     Parameters
     ----------
@@ -88,72 +85,24 @@ class Numerics:
     warmup_charges: int = 2
     min_coke_thickness: float = 0.01
 
-    def root_search(self) -> RootSearch:
-        return RootSearch(self.root_method, self.angle_tolerance, self.max_iterations, self.angle_grid_step)
-
-    def check_profile(self):
-        """Refuse profile-model settings out of range."""
+    def __post_init__(self):
+        self.root_search()
         grid_nodes(self.grid_cells)
-        if not (np.isfinite(self.volume_tolerance) and 0 < self.volume_tolerance <= 0.1):
+        if not (_is_number(self.volume_tolerance) and 0 < self.volume_tolerance <= 0.1):
             raise InvalidInput("numerics.volume_tolerance", "must lie in (0, 0.1]")
         if not (isinstance(self.warmup_charges, int) and 0 <= self.warmup_charges <= 20):
             raise InvalidInput("numerics.warmup_charges", "must be an integer in [0, 20]")
-        if not (np.isfinite(self.min_coke_thickness) and self.min_coke_thickness > 0):
+        if not (_is_number(self.min_coke_thickness) and self.min_coke_thickness > 0):
             raise InvalidInput("numerics.min_coke_thickness", "must be a positive thickness [m]")
+        if not (_is_number(self.ode_rtol) and 1e-14 <= self.ode_rtol <= 1e-2):
+            raise InvalidInput("numerics.ode_rtol", "must lie in [1e-14, 1e-2]")
+
+    def root_search(self) -> RootSearch:
+        return RootSearch(self.root_method, self.angle_tolerance, self.max_iterations, self.angle_grid_step)
 
 
-@dataclass(frozen=True)
-class Scene:
-    """A preset, the effects it overrides, the outputs asked for and the numerics."""
-
-    preset: str = "improved"
-    effects: Effects = field(default_factory=Effects)
-    outputs: tuple[str, ...] = ("angles",)
-    numerics: Numerics = field(default_factory=Numerics)
-
-    @classmethod
-    def build(cls, preset: str = "improved", effects: Mapping | None = None,
-              outputs: Iterable[str] = ("angles",), numerics: Mapping | None = None) -> Scene:
-        """A validated scene; every unknown name raises an error that lists the valid ones."""
-        base = choose(PRESETS, preset, "scene.preset")
-        effects = dict(effects or {})
-        valid_effects = {f.name for f in fields(Effects)}
-        for key in effects:
-            if key not in valid_effects:
-                raise UnknownName("scene.effects", key, valid_effects)
-        chosen = replace(base, **effects)
-        for key, table in (("attenuation", ATTENUATION_MODELS), ("chute_rotation", ROTATION_TERMS),
-                           ("landing", LANDINGS)):
-            choose(table, getattr(chosen, key), f"scene.effects.{key}")
-        for key in ("initial_velocity", "coriolis"):
-            if not isinstance(getattr(chosen, key), bool):
-                raise InvalidInput(f"scene.effects.{key}", "must be true or false")
-        if not 0 < chosen.constant_k <= 1:
-            raise InvalidInput("scene.effects.constant_k", "must lie in (0, 1]")
-        outputs = tuple(dict.fromkeys(outputs))
-        if not outputs:
-            raise InvalidInput("scene.outputs", f"must name at least one of {', '.join(OUTPUTS)}")
-        for name in outputs:
-            choose(STAGES_FOR_OUTPUT, name, "scene.outputs")
-        numerics = dict(numerics or {})
-        valid_numerics = {f.name for f in fields(Numerics)}
-        for key in numerics:
-            if key not in valid_numerics:
-                raise UnknownName("scene.numerics", key, valid_numerics)
-        settings = Numerics(**numerics)
-        settings.root_search()
-        settings.check_profile()
-        return cls(preset, chosen, outputs, settings)
-
-    @property
-    def stages(self) -> tuple[str, ...]:
-        """The stages the outputs need, in the order they run."""
-        needed = {s for name in self.outputs for s in STAGES_FOR_OUTPUT[name]}
-        return tuple(s for s in STAGES if s in needed)
-
-    def models(self) -> dict[str, object]:
-        """The sub-models this scene uses, by effect."""
-        return {"preset": self.preset, **vars(self.effects)}
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
 
 
 @dataclass(frozen=True)
@@ -224,9 +173,10 @@ class StageRecord:
 
 @dataclass(frozen=True)
 class Diagnostics:
-    """The models a chain used and the stages it ran, in order."""
+    """The models a chain used (the preset and every effect) and the stages it ran, in order."""
 
-    models: Mapping[str, object]
+    preset: str
+    effects: Effects
     stages: tuple[StageRecord, ...]
 
 
@@ -241,9 +191,11 @@ class ChainResult:
     angles : tuple of GearAngle
         Every gear of the matrix, in charging order.
     trajectories : tuple of TrajectoryPath or None
-    profile, ratio_profile, layers : or None
-        From the profile model (``burden.model.profile``, ``burden.model.ratio``, ``burden.model.descent``).
-    bed : or None
+    profile : burden.model.charging.ChargeProfile or None
+    ratio_profile : burden.model.ratio.RatioProfile or None
+        None also when the charge on top is not one of ore on coke (or coke on ore).
+    layers : burden.model.descent.LayerStructure or None
+    bed : burden.model.descent.BurdenBed or None
         The burden state after the charge, when a charge was laid.
     diagnostics : Diagnostics
     """
@@ -252,10 +204,10 @@ class ChainResult:
     reference_stock_line: float
     angles: tuple[GearAngle, ...]
     trajectories: tuple[TrajectoryPath, ...] | None
-    profile: object | None
-    ratio_profile: object | None
-    layers: object | None
-    bed: object | None
+    profile: ChargeProfile | None
+    ratio_profile: RatioProfile | None
+    layers: LayerStructure | None
+    bed: BurdenBed | None
     diagnostics: Diagnostics
 
 
@@ -271,8 +223,175 @@ class TrajectoryRun:
     diagnostics: Diagnostics
 
 
+@dataclass
+class RunState:
+    """What the stages of one run hand to each other; a stage fills its own fields."""
+
+    stock_line: float
+    reference_stock_line: float
+    matrix: ChargingMatrix
+    batches: Sequence[tuple[str, float]] | None
+    bed: BurdenBed | None
+    corrections: Corrections | None = None
+    angles: tuple[GearAngle, ...] = ()
+    paths: tuple[TrajectoryPath, ...] | None = None
+    profile: ChargeProfile | None = None
+    ratio: RatioProfile | None = None
+    layers: LayerStructure | None = None
+    bed_after: BurdenBed | None = None
+
+
+StageReport = tuple[dict[str, float], dict[str, float]]
+"""A stage's tolerances and residuals, by name with the unit in the name."""
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of the chain: ``run(chain, state)`` fills its fields of ``state`` and reports."""
+
+    name: str
+    needs: tuple[str, ...]
+    run: Callable[[BurdenChain, RunState], StageReport]
+
+
+def _correction(chain: BurdenChain, state: RunState) -> StageReport:
+    rows = state.matrix.rows()
+    search = chain.search
+    result = correct_angles(chain.config.furnace, chain.stream([m for m, _ in rows]),
+                            np.array([g.chute_angle for _, g in rows]), state.stock_line, state.reference_stock_line,
+                            chain.scene.effects, search, chain.scene.numerics.ode_rtol)
+    state.corrections = result
+    state.angles = _gear_angles(rows, result)
+    residual = float(np.nanmax(result.residual)) if np.isfinite(result.residual).any() else 0.0
+    tolerances = {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
+                  "angle_grid_step_rad": search.grid_step, **chain.flight_tolerances()}
+    return tolerances, {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
+                        "converged": float(result.converged)}
+
+
+def _trajectories(chain: BurdenChain, state: RunState) -> StageReport:
+    furnace = chain.config.furnace
+    radius, depth = trajectory_points(state.corrections.corrected, furnace.chute, furnace.gravity)
+    state.paths = tuple(TrajectoryPath(a.material, a.gear, radius[i], depth[i]) for i, a in enumerate(state.angles))
+    return chain.flight_tolerances(), {}
+
+
+def _charge(chain: BurdenChain, state: RunState) -> StageReport:
+    config, numerics = chain.config, chain.scene.numerics
+    plans = chain.plans(state)
+    warmed, reused = (WarmUp(state.bed, 0, None), False) if state.bed is not None else chain.warmed_bed(state, plans)
+    state.bed_after, records = charge(config.furnace, warmed.bed, plans, state.stock_line, config.memory_depth,
+                                      numerics.volume_tolerance)
+    if "profile" in chain.scene.outputs:
+        state.profile = ChargeProfile(state.stock_line, warmed.bed.surface(config.furnace),
+                                      state.bed_after.surface(config.furnace), records, warmed.charges,
+                                      numerics.volume_tolerance)
+    rings = [r for b in records for r in b.rings]
+    residuals = {
+        "max_volume_residual": max(r.residual for r in rings),
+        "charge_volume_residual_m3": abs(sum(b.laid_volume - b.volume for b in records)),
+        "max_heap_iterations": float(max(r.iterations for r in rings)),
+        "descent_m3": sum(b.descent.volume for b in records),
+        "stock_line_shortfall_m": max(b.descent.shortfall for b in records),
+    }
+    if warmed.surface_change is not None:
+        residuals["warmup_surface_change_m"] = warmed.surface_change
+        residuals["warmup_reused"] = float(reused)
+    tolerances = {"volume_tolerance": numerics.volume_tolerance, "grid_cells": float(warmed.bed.cells),
+                  "warmup_charges": float(warmed.charges), "heap_iteration_cap": float(MAX_HEAP_ITERATIONS)}
+    if chain.scene.effects.landing == "surface":
+        tolerances.update(chain.flight_tolerances())
+    return tolerances, residuals
+
+
+def _ratio(chain: BurdenChain, state: RunState) -> StageReport:
+    config, minimum = chain.config, chain.scene.numerics.min_coke_thickness
+    kind = closing_kind((state.matrix.sequence, config.matrix.sequence), config.materials)
+    state.ratio = top_charge_ratio(config.furnace, state.bed_after, kind, minimum)
+    residuals = {} if state.ratio is None else {
+        "undefined_ore_to_coke_points": float(np.count_nonzero(np.isnan(state.ratio.ore_to_coke)))}
+    return {"min_coke_thickness_m": minimum}, residuals
+
+
+def _layers(chain: BurdenChain, state: RunState) -> StageReport:
+    depth = chain.config.memory_depth
+    state.layers = layer_structure(state.bed_after, chain.config.furnace, depth)
+    return ({"memory_depth_m": depth},
+            {"layers_kept": float(len(state.layers.kinds)), "layers_dropped": float(state.layers.dropped_layers)})
+
+
+STAGES = (
+    Stage("correction", (), _correction),
+    Stage("trajectories", ("correction",), _trajectories),
+    Stage("charge", ("correction",), _charge),
+    Stage("ratio", ("charge",), _ratio),
+    Stage("layers", ("charge",), _layers),
+)
+"""The chain's stages in the order they run, each with the stages it needs."""
+
+OUTPUTS = {"angles": "correction", "trajectories": "trajectories", "profile": "charge",
+           "ratio_profile": "ratio", "layers": "layers"}
+"""Each output and the stage that produces it."""
+
+_STAGE_BY_NAME = {stage.name: stage for stage in STAGES}
+
+
+def stages_for(outputs: Iterable[str]) -> tuple[Stage, ...]:
+    """The stages ``outputs`` need, with the stages those need, in the order of :data:`STAGES`."""
+    needed, pending = set(), [OUTPUTS[o] for o in outputs]
+    while pending:
+        name = pending.pop()
+        if name not in needed:
+            needed.add(name)
+            pending.extend(_STAGE_BY_NAME[name].needs)
+    return tuple(stage for stage in STAGES if stage.name in needed)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A preset, the effects it overrides, the outputs asked for and the numerics."""
+
+    preset: str = "improved"
+    effects: Effects = field(default_factory=Effects)
+    outputs: tuple[str, ...] = ("angles",)
+    numerics: Numerics = field(default_factory=Numerics)
+
+    @classmethod
+    def build(cls, preset: str = "improved", effects: Mapping | None = None,
+              outputs: Iterable[str] = ("angles",), numerics: Mapping | None = None) -> Scene:
+        """A validated scene; every unknown name raises an error that lists the valid ones."""
+        base = choose(PRESETS, preset, "scene.preset")
+        outputs = tuple(dict.fromkeys(outputs))
+        if not outputs:
+            raise InvalidInput("scene.outputs", f"must name at least one of {', '.join(OUTPUTS)}")
+        for name in outputs:
+            choose(OUTPUTS, name, "scene.outputs")
+        return cls(preset, replace(base, **_known(effects, Effects, "scene.effects")), outputs,
+                   Numerics(**_known(numerics, Numerics, "scene.numerics")))
+
+    @property
+    def stages(self) -> tuple[str, ...]:
+        """The names of the stages the outputs need, in the order they run."""
+        return tuple(stage.name for stage in stages_for(self.outputs))
+
+
+def _known(values: Mapping | None, kind, path: str) -> dict:
+    """``values`` as keyword arguments of the dataclass ``kind``; an unknown key lists the known ones."""
+    values = dict(values or {})
+    valid = {f.name for f in fields(kind)}
+    for key in values:
+        if key not in valid:
+            raise UnknownName(path, key, valid)
+    return values
+
+
 class BurdenChain:
     """Runs a scene on a furnace: only the stages that the scene's outputs need.
+
+    A chain keeps what never changes for its scene (the stream of each material) and, within
+    :data:`WARM_BEDS_KEPT` entries, the warmed-up bed of each what-if (stock line, reference,
+    matrix, batches), which a repeated what-if charges on again instead of warming up anew.
+    It can be shared between threads.
 
     Parameters
     ----------
@@ -283,8 +402,11 @@ class BurdenChain:
     def __init__(self, config: FurnaceConfig, scene: Scene | None = None):
         self.config = config
         self.scene = scene or Scene()
-        self._search = self.scene.numerics.root_search()
+        self.search = self.scene.numerics.root_search()
+        self._stages = stages_for(self.scene.outputs)
         self._streams: dict[tuple[str, ...], Stream] = {}
+        self._warm_beds: OrderedDict[tuple, WarmUp] = OrderedDict()
+        self._lock = threading.Lock()
 
     def stream(self, materials: Sequence[str]) -> Stream:
         """The stream of each named material under this scene's effects (kept: they never change)."""
@@ -294,11 +416,14 @@ class BurdenChain:
                                            self.scene.effects)
         return self._streams[key]
 
+    def diagnostics(self, records: Sequence[StageRecord]) -> Diagnostics:
+        return Diagnostics(self.scene.preset, self.scene.effects, tuple(records))
+
     def trajectories(self, material: str, chute_angle, stock_line: float, surface=None) -> TrajectoryRun:
         """Trajectories of ``material`` at ``chute_angle`` [rad] down to ``stock_line`` [m].
 
-        ``surface`` (a :class:`burden.model.landing.BurdenSurface`) is used with ``landing: surface``;
-        without it the surface is the flat stock line.
+        ``surface`` (a :class:`burden.model.landing.BurdenSurface`) is used with
+        ``landing: surface``; without it the surface is the flat stock line.
         """
         started = time.perf_counter()
         furnace = self.config.furnace
@@ -307,17 +432,17 @@ class BurdenChain:
         if angles.size == 0:
             raise InvalidInput("angles", "must hold at least one angle")
         stream = Stream.of(self.config.material(material), furnace, self.scene.effects)
-        landing = self._landing(stock_line, surface)
+        landing = surface if self.scene.effects.landing == "surface" and surface is not None else \
+            landing_models.FlatStockLine(stock_line)
         result = solve_trajectories(furnace, stream, angles, landing, self.scene.effects,
                                     self.scene.numerics.ode_rtol)
         radius, depth = trajectory_points(result, furnace.chute, furnace.gravity)
-        record = StageRecord("trajectories", time.perf_counter() - started, self._flight_tolerances())
-        return TrajectoryRun(material, stock_line, result, radius, depth,
-                             Diagnostics(self.scene.models(), (record,)))
+        record = StageRecord("trajectories", time.perf_counter() - started, self.flight_tolerances())
+        return TrajectoryRun(material, stock_line, result, radius, depth, self.diagnostics((record,)))
 
     def run(self, stock_line: float, reference_stock_line: float | None = None,
             matrix: ChargingMatrix | None = None, batches: Sequence[tuple[str, float]] | None = None,
-            bed=None) -> ChainResult:
+            bed: BurdenBed | None = None) -> ChainResult:
         """Correct the matrix for ``stock_line`` [m] and compute what the outputs need.
 
         Parameters
@@ -331,218 +456,64 @@ class BurdenChain:
         batches : sequence of (material, mass [kg]), optional
             What to charge, in order; the furnace file's batches in the matrix's sequence when
             omitted. Used by the charge stage only.
-        bed : optional
+        bed : BurdenBed, optional
             The burden state to charge onto; without it a fresh bed is charged
             ``numerics.warmup_charges`` times first.
         """
-        check_stock_line(self.config.furnace, stock_line)
+        furnace = self.config.furnace
+        check_stock_line(furnace, stock_line)
         reference = self.config.reference_stock_line if reference_stock_line is None else reference_stock_line
-        check_stock_line(self.config.furnace, reference, "reference_stock_line")
+        check_stock_line(furnace, reference, "reference_stock_line")
         matrix = matrix or self.config.matrix
         for material in matrix.gears:
             self.config.material(material)
-        state = _RunState(stock_line, reference, matrix, batches, bed)
+        state = RunState(stock_line, reference, matrix, batches, bed)
         records = []
-        for stage in self.scene.stages:
+        for stage in self._stages:
             started = time.perf_counter()
-            tolerances, residuals = getattr(self, f"_stage_{stage}")(state)
-            records.append(StageRecord(stage, time.perf_counter() - started, tolerances, residuals))
-        return ChainResult(
-            stock_line=stock_line,
-            reference_stock_line=reference,
-            angles=state.angles,
-            trajectories=state.paths,
-            profile=state.profile,
-            ratio_profile=state.ratio,
-            layers=state.layers,
-            bed=state.bed_after,
-            diagnostics=Diagnostics(self.scene.models(), tuple(records)),
-        )
+            tolerances, residuals = stage.run(self, state)
+            records.append(StageRecord(stage.name, time.perf_counter() - started, tolerances, residuals))
+        return ChainResult(stock_line, reference, state.angles, state.paths, state.profile, state.ratio,
+                           state.layers, state.bed_after, self.diagnostics(records))
 
-    def _landing(self, stock_line, surface):
-        if self.scene.effects.landing == "surface" and surface is not None:
-            return surface
-        return landing_models.FlatStockLine(stock_line)
-
-    def _flight_tolerances(self) -> dict[str, float]:
+    def flight_tolerances(self) -> dict[str, float]:
         tolerances = {"flight_crossing_time_tolerance": landing_models.TIME_TOLERANCE}
         if self.scene.effects.coriolis:
             tolerances["ode_rtol"] = self.scene.numerics.ode_rtol
         return tolerances
 
-    def _stage_correction(self, state: _RunState):
-        rows = state.matrix.rows()
-        stream = self.stream([m for m, _ in rows])
-        nominal = np.array([g.chute_angle for _, g in rows])
-        search = self._search
-        result = correct_angles(self.config.furnace, stream, nominal, state.stock_line,
-                                state.reference_stock_line, self.scene.effects, search,
-                                self.scene.numerics.ode_rtol)
-        state.corrections = result
-        state.angles = _gear_angles(rows, result)
-        residual = float(np.nanmax(result.residual)) if np.isfinite(result.residual).any() else 0.0
-        tolerances = {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
-                      "angle_grid_step_rad": search.grid_step, **self._flight_tolerances()}
-        return tolerances, {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
-                            "converged": float(result.converged)}
+    def plans(self, state: RunState) -> list[BatchPlan]:
+        """The plan of every batch of the run, from the correction stage's gears."""
+        config, effects = self.config, self.scene.effects
+        plans = []
+        for material, mass in charge_batches(state.matrix, config.batch_mass, state.batches):
+            corrected = [a for a in state.angles if a.material == material]
+            plans.append(plan_batch(config.furnace, config.material(material), state.matrix.gears[material],
+                                    [a.corrected_angle for a in corrected], [a.falling_point for a in corrected],
+                                    [a.status for a in corrected], mass, state.stock_line, effects,
+                                    self.scene.numerics.ode_rtol))
+        return plans
 
-    def _stage_trajectories(self, state: _RunState):
-        furnace = self.config.furnace
-        radius, depth = trajectory_points(state.corrections.corrected, furnace.chute, furnace.gravity)
-        state.paths = tuple(TrajectoryPath(a.material, a.gear, radius[i], depth[i])
-                            for i, a in enumerate(state.angles))
-        return self._flight_tolerances(), {}
-
-    def _stage_charge(self, state: _RunState):
-        furnace, numerics = self.config.furnace, self.scene.numerics
-        plans = [self._batch_plan(state, material, mass) for material, mass in self._batches(state)]
-        bed, warmups = state.bed, 0
-        if bed is None:
-            bed, warmups = flat_bed(furnace, state.stock_line, numerics.grid_cells), numerics.warmup_charges
-        warmed = None
-        for _ in range(warmups):
-            warmed = descend_to_stock_line(bed, furnace, state.stock_line)[0].top
-            bed = self._charge(bed, state, plans)[0]
-        before = bed
-        state.bed_after, records = self._charge(bed, state, plans)
-        if "profile" in self.scene.outputs:
-            state.profile = ChargeProfile(state.stock_line, before.surface(furnace), state.bed_after.surface(furnace),
-                                          records, warmups, numerics.volume_tolerance)
-        rings = [r for b in records for r in b.rings]
-        residuals = {
-            "max_volume_residual": max(r.residual for r in rings),
-            "charge_volume_residual_m3": abs(sum(b.laid_volume - b.volume for b in records)),
-            "max_heap_iterations": float(max(r.iterations for r in rings)),
-            "descent_m3": sum(b.descent.volume for b in records),
-            "stock_line_shortfall_m": max(b.descent.shortfall for b in records),
-        }
-        if warmed is not None:
-            entering = descend_to_stock_line(before, furnace, state.stock_line)[0].top
-            change = furnace.depth_of_volume(entering) - furnace.depth_of_volume(warmed)
-            residuals["warmup_surface_change_m"] = float(np.max(np.abs(change)))
-        tolerances = {"volume_tolerance": numerics.volume_tolerance, "grid_cells": float(bed.cells),
-                      "warmup_charges": float(warmups), "heap_iteration_cap": float(MAX_HEAP_ITERATIONS)}
-        if self.scene.effects.landing == "surface":
-            tolerances.update(self._flight_tolerances())
-        return tolerances, residuals
-
-    def _stage_ratio(self, state: _RunState):
-        minimum = self.scene.numerics.min_coke_thickness
-        state.ratio = top_charge_ratio(self.config.furnace, state.bed_after, self._closing_kind(state.matrix),
-                                       minimum)
-        residuals = {} if state.ratio is None else {
-            "undefined_ore_to_coke_points": float(np.count_nonzero(np.isnan(state.ratio.ore_to_coke)))}
-        return {"min_coke_thickness_m": minimum}, residuals
-
-    def _stage_layers(self, state: _RunState):
-        state.layers = layer_structure(state.bed_after, self.config.furnace, self.config.memory_depth)
-        return ({"memory_depth_m": self.config.memory_depth},
-                {"layers_kept": float(len(state.layers.kinds)), "layers_dropped": float(state.layers.dropped_layers)})
-
-    def _batches(self, state: _RunState) -> list[tuple[str, float]]:
-        """The batches to charge: as given, or the furnace file's in the matrix's sequence."""
-        if state.batches is None:
-            missing = [m for m in state.matrix.sequence if m not in self.config.batch_mass]
-            if missing:
-                raise InvalidInput("batches", f"the furnace file gives no batch mass for {', '.join(missing)}")
-            return [(m, self.config.batch_mass[m]) for m in state.matrix.sequence]
-        if not state.batches:
-            raise InvalidInput("batches", "must hold at least one batch")
-        for i, (material, mass) in enumerate(state.batches):
-            choose(dict.fromkeys(state.matrix.sequence), material, f"batches[{i}].material")
-            if not (np.isfinite(mass) and mass > 0):
-                raise InvalidInput(f"batches[{i}].mass", f"must be a positive finite mass, got {mass!r}")
-        return list(state.batches)
-
-    def _batch_plan(self, state: _RunState, material: str, mass: float) -> _BatchPlan:
-        """The corrected angles of ``material``'s gears and where their rings are aimed."""
-        gears = state.matrix.gears[material]
-        corrected = [a for a in state.angles if a.material == material]
-        for a in corrected:
-            if not np.isfinite(a.corrected_angle):
-                raise PhysicallyImpossible(f"matrix.{material}.gear_{a.gear}",
-                                           f"cannot be charged at a {state.stock_line:g} m stock line: {a.status}")
-        angles = np.array([a.corrected_angle for a in corrected])
-        aim = choose(AIMS, self.scene.effects.landing, "scene.effects.landing")(self, material, gears, corrected)
-        return _BatchPlan(self.config.material(material), gears, angles, mass, aim)
-
-    def _charge(self, bed, state: _RunState, plans):
-        records = []
-        for plan in plans:
-            bed, record = lay_batch(self.config.furnace, bed, plan.material, plan.gears, plan.angles, plan.mass,
-                                    plan.aim, state.stock_line, self.config.memory_depth,
-                                    self.scene.numerics.volume_tolerance)
-            records.append(record)
-        return bed, tuple(records)
-
-    def _closing_kind(self, matrix: ChargingMatrix) -> str:
-        """The kind charged last in a charge: from the run's matrix when it holds ore and coke,
-        else from the furnace file's."""
-        for sequence in (matrix.sequence, self.config.matrix.sequence):
-            kinds = [self.config.material(m).kind for m in sequence]
-            if {"ore", "coke"} <= set(kinds):
-                return kinds[-1]
-        return "ore"
+    def warmed_bed(self, state: RunState, plans: Sequence[BatchPlan]) -> tuple[WarmUp, bool]:
+        """A fresh bed warmed up by ``numerics.warmup_charges`` charges of ``plans``, and whether it
+        was kept from an earlier run of the same what-if."""
+        key = (state.stock_line, state.reference_stock_line, tuple(state.matrix.rows()),
+               tuple((p.material.name, p.mass) for p in plans))
+        with self._lock:
+            if key in self._warm_beds:
+                self._warm_beds.move_to_end(key)
+                return self._warm_beds[key], True
+        numerics = self.scene.numerics
+        warmed = warm_up(self.config.furnace, plans, state.stock_line, numerics.grid_cells,
+                         numerics.warmup_charges, self.config.memory_depth, numerics.volume_tolerance)
+        with self._lock:
+            self._warm_beds[key] = warmed
+            while len(self._warm_beds) > WARM_BEDS_KEPT:
+                self._warm_beds.popitem(last=False)
+        return warmed, False
 
 
-def _aim_at_stock_line(chain: BurdenChain, material: str, gears, corrected):
-    """Every ring lands where the correction stage's trajectory met the flat stock line."""
-    return np.repeat([a.falling_point for a in corrected], [g.rings for g in gears])
-
-
-def _aim_at_surface(chain: BurdenChain, material: str, gears, corrected):
-    """Each ring's trajectory is followed to the surface as the rings before it left it."""
-    furnace, effects = chain.config.furnace, chain.scene.effects
-    stream = Stream.of(chain.config.material(material), furnace, effects)
-    angles = np.repeat([a.corrected_angle for a in corrected], [g.rings for g in gears])
-    numbers = np.repeat([g.number for g in gears], [g.rings for g in gears])
-
-    def aim(ring, surface):
-        landing = landing_models.BurdenSurface(*boundary_points(furnace, grid_nodes(surface.size - 1), surface))
-        t = solve_trajectories(furnace, stream, angles[ring], landing, effects, chain.scene.numerics.ode_rtol)
-        if not t.moving:
-            tip_depth = float(t.launch.depth)
-            raise PhysicallyImpossible(
-                f"matrix.{material}.gear_{numbers[ring]}",
-                f"ring {ring + 1} of the batch: {t.status[0]}; the burden surface under the chute tip is at "
-                f"{float(landing.depth_at(t.launch.radius)):.2f} m, the tip at {tip_depth:.2f} m")
-        return float(t.falling_point)
-
-    return aim
-
-
-AIMS = {"stock_line": _aim_at_stock_line, "surface": _aim_at_surface}
-"""How a charge finds each ring's falling point, by ``effects.landing``."""
-
-
-@dataclass(frozen=True)
-class _BatchPlan:
-    material: object
-    gears: tuple[Gear, ...]
-    angles: np.ndarray
-    mass: float
-    aim: object
-
-
-@dataclass
-class _RunState:
-    """What the stages of one run hand to each other."""
-
-    stock_line: float
-    reference_stock_line: float
-    matrix: ChargingMatrix
-    batches: Sequence[tuple[str, float]] | None
-    bed: object | None
-    corrections: object | None = None
-    angles: tuple[GearAngle, ...] = ()
-    paths: tuple[TrajectoryPath, ...] | None = None
-    profile: object | None = None
-    ratio: object | None = None
-    layers: object | None = None
-    bed_after: object | None = None
-
-
-def _gear_angles(rows, c) -> tuple[GearAngle, ...]:
+def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
     """One :class:`GearAngle` per ``(material, gear)`` row of a correction."""
     new = c.corrected
     columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), new.falling_point.tolist(),
@@ -551,5 +522,5 @@ def _gear_angles(rows, c) -> tuple[GearAngle, ...]:
     return tuple(GearAngle(material, gear.number, gear.rings, *values) for (material, gear), values in zip(rows, columns))
 
 
-__all__ = ["LANDINGS", "OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "BurdenChain", "ChainResult", "Diagnostics",
-           "GearAngle", "Numerics", "Scene", "StageRecord", "TrajectoryPath", "TrajectoryRun"]
+__all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "BurdenChain", "ChainResult", "Diagnostics", "GearAngle",
+           "Numerics", "RunState", "Scene", "Stage", "StageRecord", "TrajectoryPath", "TrajectoryRun", "stages_for"]

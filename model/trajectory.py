@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import chute_ode
-from .effects import Effects
+from .effects import ATTENUATION_MODELS, ROTATION_TERMS, Effects
 from .errors import InvalidInput, choose
 from .furnace import Chute, Furnace, chute_geometry
 from .landing import FlatStockLine, Launch, land
@@ -29,28 +29,6 @@ STATUS_NAMES = ("ok", "no_chute_contact", "tip_buried", "attenuation_nonpositive
 """
 OK, NO_CHUTE_CONTACT, TIP_BURIED, ATTENUATION_NONPOSITIVE, STALLED = range(len(STATUS_NAMES))
 MOVING = (OK, NO_CHUTE_CONTACT)
-
-
-def _dem_linear(material: Material, effects: Effects):
-    fit = material.attenuation
-    return fit.intercept, fit.per_degree * 180.0 / np.pi, fit.fit_range
-
-
-def _constant(material: Material, effects: Effects):
-    if not 0 < effects.constant_k <= 1:
-        raise InvalidInput("effects.constant_k", "must lie in (0, 1]")
-    return effects.constant_k, 0.0, (-np.inf, np.inf)
-
-
-ATTENUATION_MODELS = {"dem_linear": _dem_linear, "constant": _constant}
-"""Attenuation sub-models: each gives ``k = intercept + per_radian*alpha`` and its fit range."""
-
-ROTATION_TERMS = {
-    "paper": lambda sin_a, cos_a, mu: sin_a**2 - sin_a * cos_a,
-    "physical": lambda sin_a, cos_a, mu: sin_a**2 + mu * sin_a * cos_a,
-    "off": lambda sin_a, cos_a, mu: 0.0 * sin_a,
-}
-"""Angular factor ``f(alpha)`` of the rotation term ``C = Omega^2 l_beta^2 f(alpha)`` of Eq. 2."""
 
 
 @dataclass(frozen=True)

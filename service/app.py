@@ -19,14 +19,13 @@ from sqlalchemy.engine import make_url
 from burden.model import Scene, default_furnace, load_furnace
 
 from . import config as settings_module
-from . import errors
+from . import errors, present
 from .body_limit import BodyLimit
 from .config import Settings, unknown_variables
 from .db import Database
 from .logs import RequestLog
 from .metrics import Metrics
 from .routes import ROUTERS
-from .routes.furnace import furnace_document
 from .state import DUMP_OUTPUTS, FurnaceState
 
 log = structlog.get_logger("burden.service")
@@ -55,7 +54,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await anyio.to_thread.run_sync(db.upgrade)
         await anyio.to_thread.run_sync(state.rebuild, db)
         app.state.db, app.state.furnace_state = db, state
-        app.state.furnace_document = furnace_document(config, str(settings.furnace_file or "default"), state.key)
+        app.state.furnace_document = present.furnace_answer(config, str(settings.furnace_file or "default"), state.key)
         log.info("started", furnace=config.name, database=_redacted(db.url), dumps_logged=state.view.dumps_logged,
                  api_key=settings.api_key is not None)
         try:

@@ -9,6 +9,7 @@ a plant-wide installation) is used as it is. Alembic owns the schema (``service/
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from functools import lru_cache
 from importlib import resources
@@ -19,10 +20,12 @@ from alembic import command
 from alembic.config import Config
 from alembic.script import ScriptDirectory
 from fastapi import Request
-from sqlalchemy import Engine, Float, ForeignKey, Integer, String, Text, create_engine, event, inspect, text
+from sqlalchemy import Engine, Float, ForeignKey, Integer, String, Text, create_engine, event, func, inspect, select, text
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
 BEGIN_OPTION = "burden_begin"
+REPLAY_BATCH = 500
+"""Logged requests read per round trip while the state is rebuilt (memory stays flat)."""
 
 
 class Base(DeclarativeBase):
@@ -128,6 +131,54 @@ def alembic_config() -> Config:
 def head_revision() -> str:
     """The newest revision the code knows."""
     return ScriptDirectory.from_config(alembic_config()).get_current_head()
+
+
+@dataclass(frozen=True)
+class LogExtent:
+    """How many dumps the log holds and which is the last."""
+
+    count: int
+    last_seq: int
+    last_dump_id: str | None
+
+
+def find_dump(session: Session, dump_id: str) -> DumpRecord | None:
+    return session.scalar(select(DumpRecord).where(DumpRecord.dump_id == dump_id))
+
+
+def log_extent(session: Session) -> LogExtent:
+    count = session.scalar(select(func.count()).select_from(DumpRecord)) or 0
+    last = session.execute(select(DumpRecord.seq, DumpRecord.dump_id).order_by(DumpRecord.seq.desc()).limit(1)).first()
+    return LogExtent(count, last.seq if last else 0, last.dump_id if last else None)
+
+
+SUMMARY_COLUMNS = (DumpRecord.seq, DumpRecord.dump_id, DumpRecord.material, DumpRecord.stock_line_m,
+                   DumpRecord.batch_mass_kg, DumpRecord.measured_at, DumpRecord.logged_at)
+
+
+def dump_page(session: Session, limit: int, before: int | None) -> tuple[list[dict], int | None]:
+    """Up to ``limit`` dump summaries logged before ``seq`` ``before``, newest first, and the
+    ``before`` of the next (older) page, None at the end."""
+    query = select(*SUMMARY_COLUMNS)
+    if before is not None:
+        query = query.where(DumpRecord.seq < before)
+    rows = session.execute(query.order_by(DumpRecord.seq.desc()).limit(limit + 1)).mappings().all()
+    page = [dict(r) for r in rows[:limit]]
+    return page, page[-1]["seq"] if len(rows) > limit else None
+
+
+def latest_snapshot(session: Session, state_key: str, before_seq: int) -> SnapshotRecord | None:
+    """The newest snapshot under ``state_key`` taken before dump ``before_seq``."""
+    return session.scalar(select(SnapshotRecord).where(SnapshotRecord.state_key == state_key,
+                                                       SnapshotRecord.seq < before_seq)
+                          .order_by(SnapshotRecord.seq.desc()).limit(1))
+
+
+def logged_requests(session: Session, after_seq: int, before_seq: int):
+    """``(seq, request_json)`` of the dumps logged between the two, in log order, streamed."""
+    return session.execute(select(DumpRecord.seq, DumpRecord.request_json)
+                           .where(DumpRecord.seq > after_seq, DumpRecord.seq < before_seq)
+                           .order_by(DumpRecord.seq).execution_options(yield_per=REPLAY_BATCH))
 
 
 def read_session(request: Request) -> Iterator[Session]:

@@ -1,8 +1,12 @@
 """One error path from every refusal to an HTTP answer.
 
-Every error answer has the shape of :class:`burden.service.schemas.ErrorAnswer`: a list of
+Every error answer has the shape of :class:`burden.service.answers.ErrorAnswer`: a list of
 ``{field, reason, type}`` and the request id. The submitted value is never echoed: it may be a
 NaN or an infinity, which JSON cannot carry (FastAPI's default 422 echoes it and then fails).
+
+Domain errors (the model's :class:`~burden.model.errors.BurdenError` and the dump log's
+:class:`LogConflict` and :class:`NotInLog`) carry no HTTP status: :data:`STATUS_OF` maps each
+kind to one here, so routes and the state only raise them.
 """
 
 from __future__ import annotations
@@ -33,8 +37,24 @@ DUMP_FIELDS = [(re.compile(r"^matrix\.(ore|coke)"), "matrix")]
 """A dump's matrix is one material's gear list."""
 
 
+class LogConflict(BurdenError):
+    """A ``dump_id`` the log holds with another body; ``differing`` names the fields that differ."""
+
+    def __init__(self, field: str, reason: str, differing: list[str]):
+        self.differing = differing
+        super().__init__(field, reason)
+
+
+class NotInLog(BurdenError):
+    """A dump the log does not hold."""
+
+
+STATUS_OF = {LogConflict: (409, "conflict"), NotInLog: (404, "not_found")}
+"""HTTP status and error type of the domain errors that are not a 422."""
+
+
 class ApiError(Exception):
-    """A refusal raised by a route or the dump log (401, 404, 409, or a 422 on a setting's limit)."""
+    """A refusal of the HTTP layer itself (401, or a 422 on a setting's limit)."""
 
     def __init__(self, status_code: int, field: str, reason: str, type_: str, **extra):
         super().__init__(f"{field}: {reason}")
@@ -118,12 +138,15 @@ async def validation_failed(request: Request, exc: RequestValidationError) -> JS
     return error_answer(request, 422, items, "invalid request")
 
 
-async def model_refused(request: Request, exc: BurdenError) -> JSONResponse:
-    item = {"field": request_field(exc.field, request.url.path), "reason": exc.reason,
-            "type": re.sub(r"(?<!^)(?=[A-Z])", "_", type(exc).__name__).lower(), "model_field": exc.field}
+async def domain_refused(request: Request, exc: BurdenError) -> JSONResponse:
+    status, kind = STATUS_OF.get(type(exc), (422, re.sub(r"(?<!^)(?=[A-Z])", "_", type(exc).__name__).lower()))
+    item = {"field": request_field(exc.field, request.url.path), "reason": exc.reason, "type": kind,
+            "model_field": exc.field}
     if isinstance(exc, UnknownName):
         item["valid"] = list(exc.valid)
-    return error_answer(request, 422, [item], "refused by the model")
+    if isinstance(exc, LogConflict):
+        item["differing"] = exc.differing
+    return error_answer(request, status, [item], kind if status != 422 else "refused by the model")
 
 
 async def api_refused(request: Request, exc: ApiError) -> JSONResponse:
@@ -152,7 +175,7 @@ async def internal_error(request: Request, exc: Exception) -> JSONResponse:
 
 def install(app: FastAPI):
     app.add_exception_handler(RequestValidationError, validation_failed)
-    app.add_exception_handler(BurdenError, model_refused)
+    app.add_exception_handler(BurdenError, domain_refused)
     app.add_exception_handler(ApiError, api_refused)
     app.add_exception_handler(HTTPException, http_refused)
     app.add_exception_handler(Exception, internal_error)

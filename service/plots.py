@@ -97,8 +97,8 @@ def _trajectory_points(config, result):
         for path in result.trajectories:
             by_material.setdefault(path.material, []).append((path.radius, path.depth))
         return [(m, [p[0] for p in paths], [p[1] for p in paths]) for m, paths in by_material.items()]
-    models = dict(result.diagnostics.models)
-    chain = BurdenChain(config, Scene.build(models.pop("preset"), models, ("trajectories",)))
+    d = result.diagnostics
+    chain = BurdenChain(config, Scene(d.preset, d.effects, ("trajectories",)))
     points = []
     for material in dict.fromkeys(a.material for a in result.angles):
         angles = [a.corrected_angle for a in result.angles if a.material == material]

@@ -25,7 +25,7 @@ import numpy as np
 from burden.model.errors import BurdenError, InvalidInput
 
 from . import present
-from .cli.options import parse_matrix_rows
+from .matrix import parse_notation, to_rows
 
 REQUEST_COLUMNS = ("dump_id", "material", "stock_line_m", "batch_mass_kg")
 TIME_COLUMNS = ("time_s", "time")
@@ -172,20 +172,10 @@ def _matrix(value: str, problems: list) -> list[dict] | None:
     if not value:
         return None
     try:
-        return matrix_rows(parse_matrix_rows(value, "matrix"))
+        return to_rows(parse_notation(value, "matrix"))
     except BurdenError as exc:
         problems.append((UNPARSEABLE, str(exc)))
         return None
-
-
-def matrix_rows(rows: Iterable[tuple[int, float, int]]) -> list[dict]:
-    """``(gear, angle [rad], rings)`` as the request's ``[{gear, angle_deg, rings}]``."""
-    return [_gear_row(g, math.degrees(a), r) for g, a, r in rows]
-
-
-def _gear_row(gear, angle_deg: float, rings) -> dict:
-    # Rounded so that degrees -> radians -> degrees gives back the recorded value exactly.
-    return {"gear": int(gear), "angle_deg": round(angle_deg, 9), "rings": int(rings)}
 
 
 def _since(row: TraceRow, start: float) -> TraceRow:
@@ -196,8 +186,7 @@ def _since(row: TraceRow, start: float) -> TraceRow:
 
 def furnace_matrices(config) -> dict[str, list[dict]]:
     """The request matrix per material of a :class:`model.FurnaceConfig`."""
-    return {m: matrix_rows((g.number, g.chute_angle, g.rings) for g in gears)
-            for m, gears in config.matrix.gears.items()}
+    return {m: to_rows(gears) for m, gears in config.matrix.gears.items()}
 
 
 def service_matrices(client: httpx.Client) -> dict[str, list[dict]]:
@@ -206,7 +195,7 @@ def service_matrices(client: httpx.Client) -> dict[str, list[dict]]:
         response = client.get("/v1/furnace")
         response.raise_for_status()
         charging = response.json()["charging"]
-        return {m: [_gear_row(g["gear"], g["angle_deg"], g["rings"]) for g in charging[m]]
+        return {m: [{k: g[k] for k in ("gear", "angle_deg", "rings")} for g in charging["gears"][m]]
                 for m in charging["sequence"]}
     except (httpx.HTTPError, ValueError, KeyError, TypeError) as exc:
         raise InvalidInput("--url", f"cannot read the furnace's matrices from {client.base_url}: {exc}") from None
@@ -410,4 +399,4 @@ class Report:
 
 
 __all__ = ["Outcome", "Replayer", "Report", "Trace", "TraceRow", "check_answer", "dump_body", "furnace_matrices",
-           "matrix_rows", "non_finite_paths", "read_trace", "refusal_reason", "service_matrices"]
+           "non_finite_paths", "read_trace", "refusal_reason", "service_matrices"]

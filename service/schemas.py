@@ -4,7 +4,7 @@ Requests carry units in their field names (``stock_line_m``, ``angle_deg``, ``ba
 forbid unknown fields (a misspelt field must never be silently ignored by a control system) and
 accept finite numbers only. Ranges that do not depend on the furnace are checked here; the rest
 (the stock line against the furnace's geometry, materials of the furnace file) by the model.
-Answers are separate models; their floats are finite or ``null`` (see :mod:`burden.service.present`).
+Answers are :mod:`burden.service.answers`.
 """
 
 from __future__ import annotations
@@ -14,9 +14,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
-from burden.model.correction import GEAR_STATUS_NAMES
-from burden.model.scene import LANDINGS, OUTPUTS, PRESETS
-from burden.model.trajectory import ATTENUATION_MODELS, ROTATION_TERMS, STATUS_NAMES
+from burden.model.effects import ATTENUATION_MODELS, CONSTANT_K_RANGE, LANDINGS, ROTATION_TERMS
+from burden.model.scene import OUTPUTS, PRESETS
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 ChuteAngle = Annotated[float, Field(ge=0.0, le=90.0, allow_inf_nan=False, description="[deg] from the vertical")]
@@ -80,11 +79,11 @@ class Matrix(RequestModel):
 
 
 class EffectsRequest(RequestModel):
-    """Effects to override (SPEC 11); unset ones keep the preset's."""
+    """Effects to override (docs/model.md, "Scenes: effects and outputs"); unset ones keep the preset's."""
 
     initial_velocity: bool | None = None
     attenuation: names(ATTENUATION_MODELS) | None = None
-    constant_k: float | None = Field(None, gt=0.0, le=1.0, allow_inf_nan=False)
+    constant_k: float | None = Field(None, gt=CONSTANT_K_RANGE[0], le=CONSTANT_K_RANGE[1], allow_inf_nan=False)
     chute_rotation: names(ROTATION_TERMS) | None = None
     coriolis: bool | None = None
     landing: names(LANDINGS) | None = None
@@ -138,169 +137,3 @@ class DumpRequest(RequestModel):
     def canonical(self) -> dict[str, Any]:
         """The body as logged and compared for retries: validated, defaults filled, sorted."""
         return self.model_dump(mode="json")
-
-
-class AnswerModel(BaseModel):
-    model_config = ConfigDict(extra="allow")
-
-
-class GearAnswer(AnswerModel):
-    material: str
-    gear: int
-    rings: int
-    angle_deg: float
-    corrected_angle_deg: float | None = Field(description="null where the stream cannot reach the burden")
-    falling_point_m: float | None
-    reference_falling_point_m: float | None
-    target_falling_point_m: float | None
-    wall_collision: bool
-    collision_depth_m: float | None
-    attenuation_extrapolated: bool
-    residual_m: float | None
-    status: names(GEAR_STATUS_NAMES)
-
-
-class Points(AnswerModel):
-    r_m: list[float | None]
-    z_m: list[float | None]
-
-
-class TrajectoryResult(AnswerModel):
-    angle_deg: float
-    falling_point_m: float | None
-    wall_collision: bool
-    collision_depth_m: float | None
-    status: names(STATUS_NAMES)
-    points: Points | None = None
-
-
-class GearPath(AnswerModel):
-    material: str
-    gear: int
-    r_m: list[float | None]
-    z_m: list[float | None]
-
-
-class Stage(AnswerModel):
-    name: str
-    seconds: float | None
-    tolerances: dict[str, float | None]
-    residuals: dict[str, float | None]
-
-
-class DiagnosticsAnswer(AnswerModel):
-    models: dict[str, Any]
-    stages: list[Stage]
-
-
-class RatioProfile(AnswerModel):
-    r_m: list[float | None]
-    r_over_R: list[float | None]
-    ore_fraction: list[float | None]
-    ore_to_coke: list[float | None]
-
-
-class TrajectoryAnswer(AnswerModel):
-    material: str
-    stock_line_m: float
-    results: list[TrajectoryResult]
-    diagnostics: DiagnosticsAnswer
-
-
-class CorrectionAnswer(AnswerModel):
-    stock_line_m: float
-    reference_stock_line_m: float
-    gears: list[GearAnswer]
-    trajectories: list[GearPath] | None = None
-    profile: Any = None
-    ratio_profile: RatioProfile | None = None
-    layers: Any = None
-    diagnostics: DiagnosticsAnswer
-
-
-class DumpAnswer(AnswerModel):
-    dump_id: str
-    seq: int = Field(description="Position in the dump log.")
-    material: str
-    stock_line_m: float
-    batch_mass_kg: float
-    measured_at: str | None
-    logged_at: str
-    gears: list[GearAnswer]
-    ratio_profile: RatioProfile | None = Field(description="After an ore dump laid on coke; else null.")
-    diagnostics: DiagnosticsAnswer
-
-
-class DumpSummary(AnswerModel):
-    seq: int
-    dump_id: str
-    material: str
-    stock_line_m: float
-    batch_mass_kg: float
-    measured_at: str | None
-    logged_at: str
-
-
-class DumpList(AnswerModel):
-    dumps: list[DumpSummary]
-    next_before: int | None = Field(description="Pass as `before` for the next (older) page; null at the end.")
-
-
-class DumpDetail(AnswerModel):
-    seq: int
-    dump_id: str
-    logged_at: str
-    request: dict[str, Any]
-    answer: DumpAnswer
-
-
-class Surface(AnswerModel):
-    r_m: list[float | None]
-    z_m: list[float | None]
-
-
-class StateAnswer(AnswerModel):
-    dumps_logged: int
-    last_seq: int
-    last_dump_id: str | None
-    state_key: str
-    surface: Surface
-    layers: Any = None
-
-
-class HealthAnswer(AnswerModel):
-    status: Literal["ok"]
-
-
-class ReadyAnswer(AnswerModel):
-    status: Literal["ready", "not_ready"]
-    database: str
-    revision: str | None
-    head: str
-    dumps_logged: int | None
-
-
-class ErrorItem(BaseModel):
-    field: str = Field(description="The request field concerned, as a dotted path ('body' for the whole body).")
-    reason: str
-    type: str
-    loc: list[str | int] | None = None
-    valid: list[str] | None = Field(None, description="The valid names, where a name was not known.")
-
-
-class ErrorAnswer(BaseModel):
-    detail: list[ErrorItem]
-    request_id: str | None = None
-
-
-class FurnaceAnswer(AnswerModel):
-    name: str
-    source: str = Field(description="The furnace file, or 'default' for the paper's furnace.")
-    state_key: str = Field(description="Fingerprint of furnace, dump scene and model version.")
-    geometry: dict[str, float]
-    chute: dict[str, float]
-    feeder: dict[str, float]
-    charging: dict[str, Any]
-    layers: dict[str, float]
-    materials: dict[str, dict[str, Any]]
-    stock_line_range_m: list[float] = Field(description="Stock lines must lie in (low, high].")

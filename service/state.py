@@ -4,38 +4,40 @@ The log is the source of truth. A dump is computed on the current bed, committed
 its answer in one write transaction, and only then swapped in as the new state and answered.
 At start the state is rebuilt by replaying the logged requests in log order through the same
 chain (deterministic); a snapshot of the bed every ``snapshot_every`` dumps shortens the replay.
-Nothing per dump is kept in memory: the state is one immutable bed and a few counters.
+Nothing per dump is kept in memory: the state is one immutable bed and a few counters. The
+queries are :mod:`burden.service.db`'s, the answers :mod:`burden.service.present`'s; refusals
+are domain errors that :mod:`burden.service.errors` turns into HTTP answers.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 import threading
 from dataclasses import dataclass, replace
 from importlib import metadata
 
 import structlog
-from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 
-from burden.model.charging import ChargingMatrix, Gear
-from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed, layer_structure
+from burden.model.charging import ChargingMatrix
+from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed
 from burden.model.errors import BurdenError
 from burden.model.furnace_file import FurnaceConfig
 from burden.model.landing import BurdenSurface
 from burden.model.scene import OUTPUTS, BurdenChain, ChainResult, Scene
 
+from . import db as log_db
 from . import present
+from .answers import DumpAnswer, DumpSummary, StateAnswer
 from .db import Database, DumpRecord, SnapshotRecord, utc_now
-from .errors import ApiError
+from .errors import LogConflict, NotInLog
+from .matrix import to_gears
 from .metrics import Metrics
 from .schemas import DumpRequest
 
 DUMP_OUTPUTS = ("angles", "ratio_profile", "layers")
 """What a dump computes: the corrected gears, the ratio after an ore dump, the layers."""
-REPLAY_BATCH = 500
 
 log = structlog.get_logger("burden.service")
 
@@ -81,7 +83,7 @@ class FurnaceState:
     def __init__(self, config: FurnaceConfig, scene: Scene, snapshot_every: int, metrics: Metrics):
         self.config = config
         self.chain = BurdenChain(config, replace(scene, outputs=DUMP_OUTPUTS))
-        self.plot_chain = BurdenChain(config, replace(scene, outputs=OUTPUTS))
+        self.plot_chain = BurdenChain(config, replace(scene, outputs=tuple(OUTPUTS)))
         self.key = state_key(config, self.chain.scene)
         self.snapshot_every = snapshot_every
         self.metrics = metrics
@@ -94,17 +96,16 @@ class FurnaceState:
 
     def run(self, request: DumpRequest, bed: BurdenBed, chain: BurdenChain | None = None) -> ChainResult:
         """One dump on ``bed``: its gears corrected for its stock line, its batch laid."""
-        gears = tuple(Gear(row.gear, math.radians(row.angle_deg), row.rings) for row in request.matrix)
-        matrix = ChargingMatrix({request.material: gears}, (request.material,))
+        matrix = ChargingMatrix({request.material: to_gears(request.matrix)}, (request.material,))
         return (chain or self.chain).run(request.stock_line_m, matrix=matrix,
                                          batches=[(request.material, request.batch_mass_kg)], bed=bed)
 
-    def record(self, db: Database, request: DumpRequest) -> tuple[dict, bool]:
+    def record(self, db: Database, request: DumpRequest) -> tuple[DumpAnswer | dict, bool]:
         """Log ``request`` and answer it, or answer a retry from the log.
 
-        Returns the answer and whether it is a retry's stored one. Raises :class:`ApiError` (409)
-        for a known ``dump_id`` with another body, and the model's error for an impossible dump;
-        neither logs anything.
+        Returns the answer (a retry's as stored) and whether it is a retry. Raises
+        :class:`LogConflict` for a known ``dump_id`` with another body, and the model's error for
+        an impossible dump; neither logs anything.
         """
         body = request.canonical()
         digest = hashlib.sha256(canonical_json(body).encode()).hexdigest()
@@ -126,14 +127,14 @@ class FurnaceState:
 
     def _stored(self, db: Database, dump_id: str, body: dict, digest: str) -> dict | None:
         with db.read_session() as session:
-            row = session.scalar(select(DumpRecord).where(DumpRecord.dump_id == dump_id))
+            row = log_db.find_dump(session, dump_id)
         if row is None:
             return None
         if row.request_sha256 != digest:
             logged = json.loads(row.request_json)
             differing = sorted(k for k in set(logged) | set(body) if logged.get(k) != body.get(k))
-            raise ApiError(409, "dump_id", f"dump {dump_id!r} was logged with another body; differing fields: "
-                                           f"{', '.join(differing)}", "conflict", differing=differing)
+            raise LogConflict("dump_id", f"dump {dump_id!r} was logged with another body; differing fields: "
+                                         f"{', '.join(differing)}", differing)
         self.metrics.retries.inc()
         return json.loads(row.answer_json)
 
@@ -145,8 +146,10 @@ class FurnaceState:
                              answer_json="")
             session.add(row)
             session.flush()
-            answer = dump_answer(row, result)
-            row.answer_json = canonical_json(answer, sort_keys=False)  # a retry's answer reads the same
+            summary = DumpSummary.model_validate(row, from_attributes=True)
+            answer = present.dump_answer(summary, result)
+            # sort_keys=False: a retry's answer reads the same as the first
+            row.answer_json = canonical_json(answer.model_dump(mode="json", exclude_unset=True), sort_keys=False)
             if self.snapshot_every and row.seq % self.snapshot_every == 0:
                 session.add(self._snapshot(row.seq, result.bed))
         return answer, row.seq
@@ -157,33 +160,26 @@ class FurnaceState:
     def rebuild(self, db: Database) -> int:
         """Replay the log (from the newest usable snapshot) into the state; returns dumps replayed."""
         with db.read_session() as session:
-            count = session.scalar(select(func.count()).select_from(DumpRecord)) or 0
-            last = session.execute(select(DumpRecord.seq, DumpRecord.dump_id).order_by(DumpRecord.seq.desc())
-                                   .limit(1)).first()
-        bed, start, replayed = self.bed_before(db, (last.seq + 1) if last else 1)
-        self.view = StateView(bed, last.seq if last else 0, last.dump_id if last else None, count)
+            extent = log_db.log_extent(session)
+        bed, start, replayed = self.bed_before(db, extent.last_seq + 1)
+        self.view = StateView(bed, extent.last_seq, extent.last_dump_id, extent.count)
         self.metrics.replayed.set(replayed)
-        self.metrics.dumps_in_log.set(count)
+        self.metrics.dumps_in_log.set(extent.count)
         if self.snapshot_every and replayed >= self.snapshot_every:
             with db.write_session() as session, session.begin():
-                session.merge(self._snapshot(last.seq, bed))
-        log.info("state_rebuilt", dumps_logged=count, replayed=replayed, from_seq=start, state_key=self.key)
+                session.merge(self._snapshot(extent.last_seq, bed))
+        log.info("state_rebuilt", dumps_logged=extent.count, replayed=replayed, from_seq=start, state_key=self.key)
         return replayed
 
     def bed_before(self, db: Database, seq: int) -> tuple[BurdenBed, int, int]:
         """The bed just before dump ``seq``, the seq of the snapshot it was replayed from (0: none)
         and how many dumps were replayed."""
         with db.read_session() as session:
-            snapshot = session.scalar(select(SnapshotRecord).where(SnapshotRecord.state_key == self.key,
-                                                                   SnapshotRecord.seq < seq)
-                                      .order_by(SnapshotRecord.seq.desc()).limit(1))
+            snapshot = log_db.latest_snapshot(session, self.key, seq)
             bed = BurdenBed.from_dict(json.loads(snapshot.bed_json)) if snapshot else self.initial_bed()
             start = snapshot.seq if snapshot else 0
-            rows = session.execute(select(DumpRecord.seq, DumpRecord.request_json)
-                                   .where(DumpRecord.seq > start, DumpRecord.seq < seq)
-                                   .order_by(DumpRecord.seq).execution_options(yield_per=REPLAY_BATCH))
             replayed = failures = 0
-            for row in rows:
+            for row in log_db.logged_requests(session, start, seq):
                 replayed += 1
                 try:
                     bed = self.run(DumpRequest.model_validate_json(row.request_json), bed).bed
@@ -197,9 +193,9 @@ class FurnaceState:
     def replay_for_plot(self, db: Database, dump_id: str) -> ChainResult:
         """Dump ``dump_id`` computed again on the bed it was laid on, with every output."""
         with db.read_session() as session:
-            row = session.scalar(select(DumpRecord).where(DumpRecord.dump_id == dump_id))
+            row = log_db.find_dump(session, dump_id)
         if row is None:
-            raise not_found(dump_id)
+            raise not_in_log(dump_id)
         bed = self.bed_before(db, row.seq)[0]
         return self.run(DumpRequest.model_validate_json(row.request_json), bed, self.plot_chain)
 
@@ -207,30 +203,12 @@ class FurnaceState:
         """The current burden surface descended to ``stock_line`` [m], as the next dump would meet it."""
         return descend_to_stock_line(bed, self.config.furnace, stock_line)[0].surface(self.config.furnace)
 
-    def describe(self) -> dict:
+    def describe(self) -> StateAnswer:
         """The current state for GET /v1/state."""
         view = self.view
-        layers = layer_structure(view.bed, self.config.furnace, self.config.memory_depth)
-        return {"dumps_logged": view.dumps_logged, "last_seq": view.last_seq, "last_dump_id": view.last_dump_id,
-                "state_key": self.key, "surface": present.surface(view.bed.surface(self.config.furnace)),
-                "layers": present.layers(layers)}
+        return present.state_answer(view.bed, self.config, view.dumps_logged, view.last_seq, view.last_dump_id,
+                                    self.key)
 
 
-def not_found(dump_id: str) -> ApiError:
-    return ApiError(404, "dump_id", f"no dump {dump_id!r} in the log", "not_found")
-
-
-def dump_answer(row: DumpRecord, result: ChainResult) -> dict:
-    """The answer to a logged dump (stored with it, and given again to a retry)."""
-    return {
-        "dump_id": row.dump_id,
-        "seq": row.seq,
-        "material": row.material,
-        "stock_line_m": row.stock_line_m,
-        "batch_mass_kg": row.batch_mass_kg,
-        "measured_at": row.measured_at,
-        "logged_at": row.logged_at,
-        "gears": [present.gear_angle(g) for g in result.angles],
-        "ratio_profile": None if result.ratio_profile is None else present.ratio_profile(result.ratio_profile),
-        "diagnostics": present.diagnostics(result.diagnostics),
-    }
+def not_in_log(dump_id: str) -> NotInLog:
+    return NotInLog("dump_id", f"no dump {dump_id!r} in the log")

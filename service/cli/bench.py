@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from tqdm import tqdm
 
 from .app import app
 
@@ -23,6 +22,8 @@ def accuracy(
     only: Annotated[Optional[list[str]], typer.Option("--only", help="Run only these knobs (repeatable).")] = None,
 ):
     """Error against a converged reference (or the paper's DEM) and median time, knob by knob."""
+    from tqdm import tqdm
+
     from ..bench.accuracy import STUDIES
     from ..bench.report import accuracy_table, write_csv
 

@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Optional
 
-import numpy as np
 import typer
 
 from burden.model.errors import BurdenError
 
-from .. import present
 from .app import app
 from .options import (
     CokeOption,
@@ -25,9 +22,9 @@ from .options import (
     fail,
     make_chain,
     matrix_option,
+    print_json,
 )
 
-OUTPUTS = ("angles", "trajectories", "profile", "ratio_profile", "layers")
 SAMPLES = 13
 
 
@@ -52,9 +49,13 @@ def charge(
     as_json: JsonOption = False,
 ):
     """Burden profile, radial ore/coke ratio and layers of a charge at a stock line (paper Figs. 12-13)."""
+    from burden.model.scene import OUTPUTS
+
+    from .. import present
+
     numerics = {k: v for k, v in (("grid_cells", cells), ("warmup_charges", warmup)) if v is not None}
     try:
-        chain = make_chain(furnace, preset, effect, OUTPUTS, numerics)
+        chain = make_chain(furnace, preset, effect, tuple(OUTPUTS), numerics)
         matrix = matrix_option(chain.config, ore, coke)
         masses = {**chain.config.batch_mass, **{m: v for m, v in (("ore", ore_mass), ("coke", coke_mass))
                                                 if v is not None}}
@@ -66,30 +67,25 @@ def charge(
             plot.write_bytes(plots.png_bytes(plots.charge_figure(result, chain.config)))
     except BurdenError as exc:
         fail(exc)
+    answer = present.correction_answer(result, chain.scene.outputs)
     if as_json:
-        typer.echo(json.dumps({
-            "stock_line_m": stock_line,
-            "reference_stock_line_m": result.reference_stock_line,
-            "gears": [present.gear_angle(g) for g in result.angles],
-            "profile": present.profile(result.profile),
-            "ratio_profile": present.ratio_profile(result.ratio_profile) if result.ratio_profile else None,
-            "layers": present.layers(result.layers),
-            "diagnostics": present.diagnostics(result.diagnostics),
-        }, indent=2, allow_nan=False))
+        print_json(answer)
         return
-    _print_tables(chain, result, preset)
+    _print_tables(chain, result, answer, preset)
     if plot is not None:
         typer.echo(f"plot written to {plot}")
 
 
-def _print_tables(chain, result, preset):
+def _print_tables(chain, result, answer, preset):
+    import numpy as np
+
     p = result.profile
     typer.echo(f"charge at a {result.stock_line:g} m stock line (reference {result.reference_stock_line:g} m), "
                f"{preset} model, {chain.config.name}; {p.warmup_charges} warm-up charges before it")
     typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corr.':>7} {'L [m]':>7} {'rings':>5}")
-    for g in map(present.gear_angle, result.angles):
-        typer.echo(f"{g['material']:>8} {g['gear']:4d} {g['angle_deg']:7.2f} {_cell(g['corrected_angle_deg'], 2)} "
-                   f"{_cell(g['falling_point_m'])} {g['rings']:5d}  {g['status']}")
+    for g in answer.gears:
+        typer.echo(f"{g.material:>8} {g.gear:4d} {g.angle_deg:7.2f} {_cell(g.corrected_angle_deg, 2)} "
+                   f"{_cell(g.falling_point_m)} {g.rings:5d}  {g.status}")
     typer.echo("\nburden profile: surface depth z [m] after the charge")
     rows = np.linspace(0, len(p.surface.radius) - 1, SAMPLES).round().astype(int)
     typer.echo("  r [m] " + " ".join(f"{p.surface.radius[i]:6.2f}" for i in rows))
@@ -101,14 +97,14 @@ def _print_tables(chain, result, preset):
     if r is None:
         typer.echo("\nno ore layer lies on coke on top: no ore/coke ratio")
     else:
-        ratio = present.ratio_profile(r)
+        ratio = answer.ratio_profile
         typer.echo(f"\nradial ore/coke ratio ({r.ore_material} on {r.coke_material}; ore/coke is '-' where the "
                    f"coke is thinner than {r.min_coke_thickness * 1000:g} mm)")
         typer.echo(f"{'r [m]':>7} {'r/R':>6} {'t_o [m]':>7} {'t_c [m]':>7} {'ore fr.':>7} {'ore/coke':>8}")
         for i in rows:
-            typer.echo(f"{ratio['r_m'][i]:7.3f} {ratio['r_over_R'][i]:6.3f} {ratio['ore_thickness_m'][i]:7.3f} "
-                       f"{ratio['coke_thickness_m'][i]:7.3f} {_cell(ratio['ore_fraction'][i])} "
-                       f"{_cell(ratio['ore_to_coke'][i], 3, 8)}")
+            typer.echo(f"{ratio.r_m[i]:7.3f} {ratio.r_over_R[i]:6.3f} {ratio.ore_thickness_m[i]:7.3f} "
+                       f"{ratio.coke_thickness_m[i]:7.3f} {_cell(ratio.ore_fraction[i])} "
+                       f"{_cell(ratio.ore_to_coke[i], 3, 8)}")
     s = result.layers
     typer.echo(f"\nlayers kept above the memory depth {s.memory_depth:g} m, newest first "
                f"({s.dropped_layers} older layers summarised)")

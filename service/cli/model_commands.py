@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from typing import Annotated
 
@@ -10,7 +9,6 @@ import typer
 
 from burden.model.errors import BurdenError
 
-from .. import present
 from .app import app
 from .options import (
     CokeOption,
@@ -24,7 +22,7 @@ from .options import (
     fail,
     make_chain,
     matrix_option,
-    parse_angles,
+    print_json,
 )
 
 
@@ -44,24 +42,26 @@ def trajectory(
     as_json: JsonOption = False,
 ):
     """Falling points of one material at several chute angles (paper Table 7 by default)."""
+    from .. import present
+    from ..matrix import parse_angles
+
     try:
         chain = make_chain(furnace, preset, effect, ("trajectories",))
         run = chain.trajectories(material, parse_angles(angles), stock_line)
     except BurdenError as exc:
         fail(exc)
-    rows = present.trajectory_results(run, with_points=points)
+    answer = present.trajectory_answer(run, with_points=points)
     if as_json:
-        typer.echo(json.dumps({"material": material, "stock_line_m": stock_line, "results": rows,
-                               "diagnostics": present.diagnostics(run.diagnostics)}, indent=2))
+        print_json(answer)
         return
     typer.echo(f"{material} at a {stock_line:g} m stock line, {preset} model, {chain.config.name}")
     typer.echo(f"{'angle':>7} {'v_b':>7} {'k':>6} {'v1':>7} {'v2':>7} {'L [m]':>7}  status")
-    for r in rows:
-        note = r["status"] + (" wall collision at %.2f m" % r["collision_depth_m"] if r["wall_collision"] else "")
-        note += " (k extrapolated)" if r["attenuation_extrapolated"] else ""
-        typer.echo(f"{r['angle_deg']:7.2f} {_number(r['impact_speed_m_s'], 2, 7)} "
-                   f"{_number(r['attenuation'], 3, 6)} {_number(r['speed_after_impact_m_s'], 2, 7)} "
-                   f"{_number(r['tip_speed_m_s'], 2, 7)} {_number(r['falling_point_m'], 3, 7)}  {note}")
+    for r in answer.results:
+        note = r.status + (" wall collision at %.2f m" % r.collision_depth_m if r.wall_collision else "")
+        note += " (k extrapolated)" if r.attenuation_extrapolated else ""
+        typer.echo(f"{r.angle_deg:7.2f} {_number(r.impact_speed_m_s, 2, 7)} {_number(r.attenuation, 3, 6)} "
+                   f"{_number(r.speed_after_impact_m_s, 2, 7)} {_number(r.tip_speed_m_s, 2, 7)} "
+                   f"{_number(r.falling_point_m, 3, 7)}  {note}")
 
 
 @app.command()
@@ -76,25 +76,26 @@ def correct(
     as_json: JsonOption = False,
 ):
     """Corrected chute angles per gear for a measured stock line (paper Sect. 3.4, Eq. 12)."""
+    from .. import present
+
     try:
         chain = make_chain(furnace, preset, effect, ("angles",))
         result = chain.run(stock_line, reference, matrix_option(chain.config, ore, coke))
     except BurdenError as exc:
         fail(exc)
-    rows = [present.gear_angle(g) for g in result.angles]
+    answer = present.correction_answer(result, chain.scene.outputs)
     if as_json:
-        typer.echo(json.dumps({"stock_line_m": stock_line, "reference_stock_line_m": result.reference_stock_line,
-                               "gears": rows, "diagnostics": present.diagnostics(result.diagnostics)}, indent=2))
+        print_json(answer)
         return
     shift = stock_line - result.reference_stock_line
     typer.echo(f"stock line {stock_line:g} m, reference {result.reference_stock_line:g} m "
                f"(H_d = {shift:+.3f} m), {preset} model")
     typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corrected':>9} {'L_ref':>7} {'target':>7} {'L':>7}  status")
-    for r in rows:
-        note = r["status"] + (" wall collision" if r["wall_collision"] else "")
-        typer.echo(f"{r['material']:>8} {r['gear']:4d} {r['angle_deg']:7.2f} {_number(r['corrected_angle_deg'], 2, 9)} "
-                   f"{_number(r['reference_falling_point_m'], 3, 7)} {_number(r['target_falling_point_m'], 3, 7)} "
-                   f"{_number(r['falling_point_m'], 3, 7)}  {note}")
+    for g in answer.gears:
+        note = g.status + (" wall collision" if g.wall_collision else "")
+        typer.echo(f"{g.material:>8} {g.gear:4d} {g.angle_deg:7.2f} {_number(g.corrected_angle_deg, 2, 9)} "
+                   f"{_number(g.reference_falling_point_m, 3, 7)} {_number(g.target_falling_point_m, 3, 7)} "
+                   f"{_number(g.falling_point_m, 3, 7)}  {note}")
     stage = result.diagnostics.stages[0]
     typer.echo(f"root search: {int(stage.residuals['iterations'])} iterations, tolerance "
                f"{math.degrees(stage.tolerances['angle_tolerance_rad']):.1e} deg, max residual "

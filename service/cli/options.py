@@ -1,17 +1,24 @@
-"""Options shared by the ``burden`` commands, and their conversion to model objects (degrees in,
-radians out)."""
+"""Options shared by the ``burden`` commands, and their conversion to model objects.
+
+Only typer and the standard library are imported here: ``burden --help`` must not pay for
+numpy, pydantic or the web stack. Commands import what they need when they run.
+"""
 
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 
-from burden.model import BurdenChain, FurnaceConfig, Scene, default_furnace, load_furnace
 from burden.model.errors import BurdenError
+
+if TYPE_CHECKING:
+    from pydantic import BaseModel
+
+    from burden.model import BurdenChain, FurnaceConfig
+    from burden.model.charging import ChargingMatrix
 
 FurnaceOption = Annotated[Optional[Path], typer.Option("--furnace", help="Furnace TOML file; the paper's 1080 m^3 furnace by default.")]
 PresetOption = Annotated[str, typer.Option("--preset", help="Trajectory model: improved (default) or original.")]
@@ -24,6 +31,8 @@ CokeOption = Annotated[Optional[str], typer.Option("--coke", help="Coke matrix, 
 
 
 def load_config(path: Path | None) -> FurnaceConfig:
+    from burden.model import default_furnace, load_furnace
+
     return default_furnace() if path is None else load_furnace(path)
 
 
@@ -43,44 +52,22 @@ def parse_effects(items: list[str] | None) -> dict:
 
 def make_chain(furnace: Path | None, preset: str, effects: list[str] | None, outputs=("angles",),
                numerics: dict | None = None) -> BurdenChain:
-    config = load_config(furnace)
-    return BurdenChain(config, Scene.build(preset, parse_effects(effects), outputs, numerics))
+    from burden.model import BurdenChain, Scene
+
+    return BurdenChain(load_config(furnace), Scene.build(preset, parse_effects(effects), outputs, numerics))
 
 
-def parse_angles(text: str, field: str = "--angles") -> list[float]:
-    """Comma-separated degrees, as radians."""
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise BurdenError(field, f"expected comma-separated numbers of degrees, got {text!r}") from None
-    if not values or not all(math.isfinite(v) for v in values):
-        raise BurdenError(field, "expected at least one finite angle in degrees")
-    return [math.radians(v) for v in values]
-
-
-def parse_matrix_rows(text: str, field: str) -> list[tuple[int, float, int]]:
-    """The paper's notation ``angles/rings[/gears]``, e.g. ``42,40,38,35,31/3,3,3,3,2``.
-
-    Gears are numbered down from 9 (the paper's outermost gear) unless a third part names them.
-    """
-    parts = text.split("/")
-    if len(parts) not in (2, 3):
-        raise BurdenError(field, "expected angles/rings[/gears], e.g. 42,40,38/3,3,2")
-    angles = parse_angles(parts[0], field)
-    try:
-        rings = [int(v) for v in parts[1].split(",")]
-        gears = [int(v) for v in parts[2].split(",")] if len(parts) == 3 else list(range(9, 9 - len(angles), -1))
-    except ValueError:
-        raise BurdenError(field, "rings and gears must be integers") from None
-    if not len(angles) == len(rings) == len(gears):
-        raise BurdenError(field, f"{len(angles)} angles, {len(rings)} ring counts and {len(gears)} gears")
-    return list(zip(gears, angles, rings))
-
-
-def matrix_option(config: FurnaceConfig, ore: str | None, coke: str | None):
+def matrix_option(config: FurnaceConfig, ore: str | None, coke: str | None) -> ChargingMatrix:
     """The furnace file's matrix, with ``--ore`` / ``--coke`` replacing a material's gears."""
-    return config.matrix.with_gears({name: parse_matrix_rows(text, f"--{name}")
+    from ..matrix import parse_notation
+
+    return config.matrix.with_gears({name: parse_notation(text, f"--{name}")
                                      for name, text in (("ore", ore), ("coke", coke)) if text is not None})
+
+
+def print_json(answer: BaseModel):
+    """An answer model as the service sends it."""
+    typer.echo(answer.model_dump_json(indent=2, exclude_unset=True))
 
 
 def fail(exc: BurdenError):

@@ -5,17 +5,17 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import TYPE_CHECKING, Annotated, Optional
 
-import httpx
 import typer
-from tqdm import tqdm
 
 from burden.model.errors import BurdenError
 
-from .. import replay as engine
 from .app import app
 from .options import fail, load_config
+
+if TYPE_CHECKING:
+    from ..replay import Report
 
 LONG_TRACE_ROWS = 50
 """A progress bar is drawn from this many rows on, and only on a terminal."""
@@ -37,6 +37,11 @@ def replay(
 
     Rows without a matrix use the service's own (GET /v1/furnace), or the matrix of --furnace.
     """
+    import httpx
+    from tqdm import tqdm
+
+    from .. import replay as engine
+
     try:
         loaded = [engine.read_trace(path) for path in traces]
         with httpx.Client(base_url=url, timeout=timeout) as client:
@@ -57,8 +62,10 @@ def replay(
     raise typer.Exit(0 if result.ok else 1)
 
 
-def summary(report: engine.Report) -> str:
+def summary(report: Report) -> str:
     """The replay in a few lines: counts, errors by kind, latency, corrected angles, rows with errors."""
+    from .. import replay as engine
+
     unexpected = sum(not o.expected for o in report.outcomes)
     not_accepted = len(report.outcomes) - len(report.accepted)
     lines = [(f"replayed {len(report.traces)} trace(s), {len(report.outcomes)} rows: {len(report.accepted)} accepted, "

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from pydantic import ValidationError
 
 from burden.model.errors import BurdenError
 
@@ -22,6 +21,7 @@ def serve(
 ):
     """Serve the REST API; every setting can also come from a BURDEN_* variable (see docs/service.md)."""
     import uvicorn
+    from pydantic import ValidationError
 
     from ..app import create_app
     from ..config import Settings

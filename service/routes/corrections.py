@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
-
 from fastapi import APIRouter, Request
 from starlette.concurrency import run_in_threadpool
 
 from .. import present
-from ..schemas import CorrectionAnswer, CorrectionRequest, Matrix
+from ..answers import CorrectionAnswer
+from ..matrix import to_gears
+from ..schemas import CorrectionRequest, Matrix
 from .deps import chain_for, refusals
 
 router = APIRouter(tags=["model"])
@@ -16,8 +16,7 @@ router = APIRouter(tags=["model"])
 
 def charging_matrix(config, matrix: Matrix):
     """The furnace file's matrix with the request's materials replacing its gears (as ``burden correct``)."""
-    return config.matrix.with_gears({m: [(g.gear, math.radians(g.angle_deg), g.rings) for g in gears]
-                                     for m, gears in matrix.rows().items()})
+    return config.matrix.with_gears({m: to_gears(rows) for m, rows in matrix.rows().items()})
 
 
 INLINE_STAGES = frozenset({"correction", "trajectories"})
@@ -42,19 +41,9 @@ async def corrections(body: CorrectionRequest, request: Request):
     return await run_in_threadpool(correct, body, request, chain)
 
 
-def correct(body: CorrectionRequest, request: Request, chain) -> dict:
+def correct(body: CorrectionRequest, request: Request, chain) -> CorrectionAnswer:
     """The answer to a corrections request."""
     config = request.app.state.config
     result = chain.run(body.stock_line_m, body.reference_stock_line_m, charging_matrix(config, body.matrix))
     request.app.state.metrics.observe_stages(result.diagnostics)
-    answer = {"stock_line_m": body.stock_line_m, "reference_stock_line_m": result.reference_stock_line,
-              "gears": [present.gear_angle(g) for g in result.angles],
-              "diagnostics": present.diagnostics(result.diagnostics)}
-    if result.trajectories is not None:
-        answer["trajectories"] = [{"material": p.material, "gear": p.gear, "r_m": present.finite_list(p.radius),
-                                   "z_m": present.finite_list(p.depth)} for p in result.trajectories]
-    for name in ("profile", "ratio_profile", "layers"):
-        value = getattr(result, name)
-        if name in body.scene.outputs and value is not None:
-            answer[name] = getattr(present, name)(value)
-    return answer
+    return present.correction_answer(result, chain.scene.outputs)

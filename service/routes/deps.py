@@ -15,7 +15,8 @@ from burden.model import BurdenChain, Scene
 
 from ..db import Database, read_session
 from ..errors import ApiError
-from ..schemas import ErrorAnswer, TrajectoryScene
+from ..answers import ErrorAnswer
+from ..schemas import TrajectoryScene
 from ..state import FurnaceState
 
 api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False,

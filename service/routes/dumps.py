@@ -6,12 +6,12 @@ import json
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Query, Request, Response
-from sqlalchemy import select
 
-from ..db import DumpRecord
+from .. import db as log_db
+from ..answers import DumpAnswer, DumpDetail, DumpList
 from ..errors import ApiError
-from ..schemas import DUMP_ID_PATTERN, DumpAnswer, DumpDetail, DumpList, DumpRequest
-from ..state import not_found
+from ..schemas import DUMP_ID_PATTERN, DumpRequest
+from ..state import not_in_log
 from .deps import Db, ReadSession, State, refusals, require_api_key
 
 router = APIRouter(tags=["dumps"])
@@ -19,7 +19,8 @@ DumpId = Annotated[str, Path(pattern=DUMP_ID_PATTERN, description="The dump_id t
 RETRY_HEADER = "X-Idempotent-Replay"
 
 
-@router.post("/v1/dumps", status_code=201, response_model=DumpAnswer, dependencies=[Depends(require_api_key)],
+@router.post("/v1/dumps", status_code=201, response_model=DumpAnswer, response_model_exclude_unset=True,
+             dependencies=[Depends(require_api_key)],
              responses={**refusals(401, 409, 413, 422),
                         201: {"description": "Logged (or, for a retry, the answer stored when it was logged; "
                                              f"then `{RETRY_HEADER}: true`)."}})
@@ -44,21 +45,17 @@ def list_dumps(request: Request, session: ReadSession,
     largest = request.app.state.settings.max_page
     if limit > largest:
         raise ApiError(422, "limit", f"must be at most {largest} (BURDEN_MAX_PAGE)", "less_than_equal")
-    query = select(DumpRecord.seq, DumpRecord.dump_id, DumpRecord.material, DumpRecord.stock_line_m,
-                   DumpRecord.batch_mass_kg, DumpRecord.measured_at, DumpRecord.logged_at)
-    if before is not None:
-        query = query.where(DumpRecord.seq < before)
-    rows = session.execute(query.order_by(DumpRecord.seq.desc()).limit(limit + 1)).mappings().all()
-    dumps = [dict(r) for r in rows[:limit]]
-    return {"dumps": dumps, "next_before": dumps[-1]["seq"] if len(rows) > limit else None}
+    dumps, next_before = log_db.dump_page(session, limit, before)
+    return {"dumps": dumps, "next_before": next_before}
 
 
-@router.get("/v1/dumps/{dump_id}", response_model=DumpDetail, responses=refusals(404, 422))
+@router.get("/v1/dumps/{dump_id}", response_model=DumpDetail, response_model_exclude_unset=True,
+            responses=refusals(404, 422))
 def get_dump(dump_id: DumpId, session: ReadSession):
     """The logged request (as validated) and the answer it was given."""
-    row = session.scalar(select(DumpRecord).where(DumpRecord.dump_id == dump_id))
+    row = log_db.find_dump(session, dump_id)
     if row is None:
-        raise not_found(dump_id)
+        raise not_in_log(dump_id)
     return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
             "request": json.loads(row.request_json), "answer": json.loads(row.answer_json)}
 

@@ -8,7 +8,7 @@ from sqlalchemy.exc import SQLAlchemyError
 
 from ..db import head_revision
 from ..metrics import CONTENT_TYPE
-from ..schemas import HealthAnswer, ReadyAnswer
+from ..answers import HealthAnswer, ReadyAnswer
 
 router = APIRouter(tags=["operations"])
 

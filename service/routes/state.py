@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from ..schemas import StateAnswer
+from ..answers import StateAnswer
 from .deps import State
 
 router = APIRouter(tags=["state"])

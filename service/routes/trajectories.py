@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import math
-
+import numpy as np
 from fastapi import APIRouter, Request
 
 from burden.model.correction import check_stock_line
 
 from .. import present
-from ..schemas import TrajectoryAnswer, TrajectoryRequest
+from ..answers import TrajectoryAnswer
+from ..schemas import TrajectoryRequest
 from .deps import State, chain_for, refusals
 
 router = APIRouter(tags=["model"])
@@ -28,8 +28,6 @@ def trajectories(body: TrajectoryRequest, request: Request, state: State):
     if chain.scene.effects.landing == "surface":
         check_stock_line(state.config.furnace, body.stock_line_m)
         surface = state.surface(state.view.bed, body.stock_line_m)
-    run = chain.trajectories(body.material, [math.radians(a) for a in body.angles_deg], body.stock_line_m, surface)
+    run = chain.trajectories(body.material, np.radians(body.angles_deg), body.stock_line_m, surface)
     request.app.state.metrics.observe_stages(run.diagnostics)
-    return {"material": body.material, "stock_line_m": body.stock_line_m,
-            "results": present.trajectory_results(run, with_points=body.points),
-            "diagnostics": present.diagnostics(run.diagnostics)}
+    return present.trajectory_answer(run, with_points=body.points)

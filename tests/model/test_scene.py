@@ -35,9 +35,11 @@ def test_the_original_preset_is_the_papers_original_model():
 
 
 def test_effects_override_the_preset_and_are_recorded():
-    scene = Scene.build("original", {"chute_rotation": "physical", "coriolis": True})
-    models = scene.models()
-    assert models["preset"] == "original" and models["chute_rotation"] == "physical" and models["coriolis"]
+    scene = Scene.build("original", {"chute_rotation": "physical", "coriolis": True}, ("angles",))
+    diagnostics = BurdenChain(default_furnace(), scene).run(3.0).diagnostics
+    assert diagnostics.preset == "original"
+    assert diagnostics.effects.chute_rotation == "physical" and diagnostics.effects.coriolis
+    assert diagnostics.effects.attenuation == "constant"  # kept from the preset
 
 
 @pytest.mark.parametrize("kwargs, field, listed", [
@@ -57,7 +59,9 @@ def test_unknown_names_list_the_valid_ones(kwargs, field, listed):
 
 
 @pytest.mark.parametrize("kwargs", [{"outputs": []}, {"effects": {"coriolis": "yes"}},
-                                    {"effects": {"constant_k": 0.0}}])
+                                    {"effects": {"constant_k": 0.0}}, {"effects": {"constant_k": float("nan")}},
+                                    {"effects": {"constant_k": "abc"}}, {"effects": {"constant_k": True}},
+                                    {"numerics": {"ode_rtol": 0.5}}, {"numerics": {"warmup_charges": 1.5}}])
 def test_invalid_scene_values_are_refused(kwargs):
     with pytest.raises(InvalidInput):
         Scene.build(**kwargs)

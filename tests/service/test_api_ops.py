@@ -90,7 +90,7 @@ def test_the_furnace_in_use_has_the_furnace_files_values(client):
     for table in ("geometry", "chute", "feeder"):
         for key, value in toml[table].items():
             assert furnace[table][key] == pytest.approx(value), (table, key)
-    assert furnace["charging"]["ore"] == toml["charging"]["ore"]
+    assert furnace["charging"]["gears"]["ore"] == toml["charging"]["ore"]
     assert furnace["charging"]["batch_mass_kg"] == toml["charging"]["batch_mass_kg"]
     assert furnace["materials"]["sinter"]["attenuation"]["fit_range_deg"] == pytest.approx([20.0, 45.0])
     assert furnace["stock_line_range_m"] == pytest.approx([-2.85, 14.0])

@@ -60,7 +60,7 @@ def test_a_snapshot_rebuild_equals_a_rebuild_from_scratch(tmp_path):
     from_scratch.key = "no snapshot has this key"
     assert from_scratch.rebuild(db) == 10
     assert from_snapshot.view.bed.to_dict() == from_scratch.view.bed.to_dict()
-    assert from_snapshot.describe()["layers"] == live["layers"]
+    assert from_snapshot.describe().layers.model_dump(mode="json") == live["layers"]
     db.dispose()
 
 

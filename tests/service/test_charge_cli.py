@@ -98,8 +98,8 @@ def test_presenters_are_json_safe_with_nulls_where_undefined():
     r = result.ratio_profile
     bare = type(r)(**{**vars(r), "coke_thickness": np.where(np.arange(r.radius.size) < 3, 0.0, r.coke_thickness),
                       "ore_to_coke": np.where(np.arange(r.radius.size) < 3, np.nan, r.ore_to_coke)})
-    text = json.dumps({"ratio": present.ratio_profile(bare), "layers": present.layers(result.layers)},
-                      allow_nan=False)
+    text = json.dumps({"ratio": present.ratio_profile(bare).model_dump(mode="json"),
+                       "layers": present.layers(result.layers).model_dump(mode="json")}, allow_nan=False)
     data = json.loads(text)
     assert data["ratio"]["ore_to_coke"][:3] == [None, None, None]
     assert data["layers"]["layers"][-1]["material"] == "ore"

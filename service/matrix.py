@@ -1,0 +1,70 @@
+"""Charging-matrix rows between the wire and the model: degrees outside, radians inside.
+
+The one place where a gear row ``{gear, angle_deg, rings}`` (requests, answers, the furnace
+document, trace files) becomes the model's :class:`burden.model.charging.Gear` and back, and
+where the paper's matrix notation ``angles/rings[/gears]`` (the CLI's ``--ore``, a trace's
+``matrix`` column) is read.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+
+from burden.model.charging import Gear
+from burden.model.errors import InvalidInput
+
+ECHO_DIGITS = 9
+"""Angles [deg] given back are rounded to this many decimals: 30 stays 30, never 29.999999999999996."""
+PAPER_OUTER_GEAR = 9
+"""Without gear numbers, the notation numbers gears down from the paper's outermost, 9."""
+
+
+def to_gears(rows: Iterable) -> tuple[Gear, ...]:
+    """Wire rows (mappings, or objects with ``gear``, ``angle_deg`` and ``rings``) as the model's gears."""
+    gears = []
+    for row in rows:
+        get = row.get if isinstance(row, Mapping) else lambda name, row=row: getattr(row, name)
+        gears.append(Gear(int(get("gear")), math.radians(get("angle_deg")), int(get("rings"))))
+    return tuple(gears)
+
+
+def echo_degrees(angle: float) -> float:
+    """``angle`` [rad] in degrees as a person wrote it (see :data:`ECHO_DIGITS`)."""
+    return round(math.degrees(angle), ECHO_DIGITS)
+
+
+def to_rows(gears: Iterable[Gear]) -> list[dict]:
+    """The model's gears as wire rows, angles in degrees."""
+    return [{"gear": g.number, "angle_deg": echo_degrees(g.chute_angle), "rings": g.rings} for g in gears]
+
+
+def parse_angles(text: str, field: str = "--angles") -> list[float]:
+    """Comma-separated degrees, as radians."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InvalidInput(field, f"expected comma-separated numbers of degrees, got {text!r}") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise InvalidInput(field, "expected at least one finite angle in degrees")
+    return [math.radians(v) for v in values]
+
+
+def parse_notation(text: str, field: str) -> tuple[Gear, ...]:
+    """The paper's notation ``angles/rings[/gears]``, e.g. ``42,40,38,35,31/3,3,3,3,2``.
+
+    Gears are numbered down from :data:`PAPER_OUTER_GEAR` unless a third part names them.
+    """
+    parts = text.split("/")
+    if len(parts) not in (2, 3):
+        raise InvalidInput(field, "expected angles/rings[/gears], e.g. 42,40,38/3,3,2")
+    angles = parse_angles(parts[0], field)
+    try:
+        rings = [int(v) for v in parts[1].split(",")]
+        numbers = ([int(v) for v in parts[2].split(",")] if len(parts) == 3
+                   else list(range(PAPER_OUTER_GEAR, PAPER_OUTER_GEAR - len(angles), -1)))
+    except ValueError:
+        raise InvalidInput(field, "rings and gears must be integers") from None
+    if not len(angles) == len(rings) == len(numbers):
+        raise InvalidInput(field, f"{len(angles)} angles, {len(rings)} ring counts and {len(numbers)} gears")
+    return tuple(Gear(n, a, r) for n, a, r in zip(numbers, angles, rings))
