@@ -17,10 +17,10 @@ import pytest
 from burden.service.bench.server import running_server
 from burden.service.cli.replay import summary
 from burden.service.replay import Replayer, Report, read_trace, service_matrices
+from tests.log_pages import whole_log
 
 REPORT = pytest.StashKey[Report]()
 TRACES = Path(__file__).resolve().parents[2] / "deploy" / "traces"
-PAGE = 200
 
 
 @dataclass(frozen=True)
@@ -31,20 +31,6 @@ class Replayed:
     log_before: list[dict]
     log_after: list[dict]
     furnace: dict
-
-
-def dump_log(client: httpx.Client) -> list[dict]:
-    """Every logged dump, oldest first, read page by page through ``next_before``."""
-    dumps, before = [], None
-    while True:
-        params = {"limit": PAGE, **({"before": before} if before is not None else {})}
-        page = client.get("/v1/dumps", params=params)
-        page.raise_for_status()
-        data = page.json()
-        dumps += data["dumps"]
-        before = data["next_before"]
-        if before is None:
-            return dumps[::-1]
 
 
 @pytest.fixture(scope="session")
@@ -79,11 +65,11 @@ def client(service_url):
 @pytest.fixture(scope="session")
 def replayed(client, api_key, trace_files, pytestconfig) -> Replayed:
     """Every trace replayed into the one deployment."""
-    before = dump_log(client)
+    before = whole_log(client)
     report = Replayer(client, service_matrices(client), api_key=api_key).play([read_trace(p) for p in trace_files])
     pytestconfig.stash[REPORT] = report
     furnace = client.get("/v1/furnace").json()
-    return Replayed(report, before, dump_log(client), furnace)
+    return Replayed(report, before, whole_log(client), furnace)
 
 
 def pytest_terminal_summary(terminalreporter, config):

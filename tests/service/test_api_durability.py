@@ -5,26 +5,23 @@ from __future__ import annotations
 
 import itertools
 import threading
-import time
 
 import httpx
 
 from burden.service.bench.server import running_server
+from tests.log_pages import whole_log
 from tests.service.api_bodies import charge_bodies, dump_body
 
 CLIENTS = 4
-LOAD_SECONDS = 1.5
+ACKNOWLEDGED_BEFORE_KILL = 30
+"""The kill comes once this many dumps are acknowledged, whatever the machine's speed."""
+PATIENCE_S = 300
+"""How long the load may take to reach that count: only a hung server exceeds it."""
 
 
-def whole_log(url: str) -> list[dict]:
-    dumps, before = [], None
-    while True:
-        params = {"limit": 100, **({"before": before} if before else {})}
-        page = httpx.get(f"{url}/v1/dumps", params=params, timeout=30).json()
-        dumps += page["dumps"]
-        before = page["next_before"]
-        if before is None:
-            return dumps
+def logged_ids(url: str) -> list[str]:
+    with httpx.Client(base_url=url, timeout=30) as client:
+        return [d["dump_id"] for d in whole_log(client)]
 
 
 def test_after_a_restart_the_state_and_the_answers_are_the_ones_before(tmp_path):
@@ -46,6 +43,7 @@ class Load:
     def __init__(self, url: str):
         self.url, self.acknowledged, self.attempted, self.answers = url, [], [], []
         self.lock, self.ids = threading.Lock(), itertools.count()
+        self.enough = threading.Event()
         self.threads = [threading.Thread(target=self.post_until_gone) for _ in range(CLIENTS)]
 
     def body(self) -> dict:
@@ -66,6 +64,8 @@ class Load:
                     self.answers.append(answer.status_code)
                     if answer.status_code == 201:
                         self.acknowledged.append(body["dump_id"])
+                        if len(self.acknowledged) >= ACKNOWLEDGED_BEFORE_KILL:
+                            self.enough.set()
 
 
 def test_kill_9_under_concurrent_load_loses_and_duplicates_nothing(tmp_path):
@@ -73,15 +73,15 @@ def test_kill_9_under_concurrent_load_loses_and_duplicates_nothing(tmp_path):
         load = Load(server.url)
         for thread in load.threads:
             thread.start()
-        time.sleep(LOAD_SECONDS)
+        reached = load.enough.wait(PATIENCE_S)
         server.kill9()
         for thread in load.threads:
             thread.join()
+        assert reached, f"only {len(load.acknowledged)} dumps acknowledged in {PATIENCE_S} s"
         assert set(load.answers) == {201}, "every answered dump was acknowledged (no 'database is locked')"
-        assert len(load.acknowledged) > 20
 
         server.start()
-        logged = [d["dump_id"] for d in whole_log(server.url)]
+        logged = logged_ids(server.url)
         assert len(logged) == len(set(logged)), "no dump is logged twice"
         assert set(load.acknowledged) <= set(logged), "no acknowledged dump is lost"
         assert set(logged) <= {b["dump_id"] for b in load.attempted}
@@ -90,7 +90,7 @@ def test_kill_9_under_concurrent_load_loses_and_duplicates_nothing(tmp_path):
 
         for body in load.attempted:  # the level-2 system retries what it sent; nothing doubles
             assert httpx.post(f"{server.url}/v1/dumps", json=body, timeout=30).status_code == 201
-        relogged = [d["dump_id"] for d in whole_log(server.url)]
+        relogged = logged_ids(server.url)
         assert sorted(relogged) == sorted(b["dump_id"] for b in load.attempted)
         server.restart()
         assert httpx.get(f"{server.url}/v1/state").json()["dumps_logged"] == len(load.attempted)
