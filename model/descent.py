@@ -1,4 +1,4 @@
-"""Burden descending model: uniform descent through throat and stack, and the layers (Sect. 2.1.3; SPEC 7).
+"""Burden descending model: uniform descent through throat and stack, and the layers (paper Sect. 2.1.3).
 
 Uniform descent (Nishio and Ariyama): the whole bed moves down; in the throat straight down, in
 the widening stack with every point keeping its fractional radius ``rho = r/r_w(z)``, so that
@@ -157,7 +157,7 @@ def boundary_points(furnace: Furnace, rho, volume_coordinate):
 
 
 def descend(bed: BurdenBed, volume: float) -> BurdenBed:
-    """The bed after a uniform descent that makes room for ``volume`` [m^3] at the top (SPEC 7)."""
+    """The bed after a uniform descent that makes room for ``volume`` [m^3] at the top (Nishio and Ariyama's uniform descent, paper Sect. 2.1.3)."""
     if not (np.isfinite(volume) and volume >= 0):
         raise InvalidInput("descent_volume", f"must be a finite volume >= 0, got {volume!r}")
     if volume == 0:
@@ -196,7 +196,10 @@ class Descent:
 
 
 def descend_to_stock_line(bed: BurdenBed, furnace: Furnace, stock_line: float) -> tuple[BurdenBed, Descent]:
-    """Descend until the surface at the stock-rod radius is at ``stock_line`` [m] (SPEC 7).
+    """Descend until the surface at the stock-rod radius is at ``stock_line`` [m].
+
+    The bed descends between charges until the stock rod reads the stock line again (docs/profile.md,
+    "Descent": the paper corrects both batches of a charge for one stock line).
 
     The volume is exact: after ``W -> W + dV`` the ray through the rod's point at the stock
     line carries ``W(stock_line)``. A surface already below the stock line stays where it is.

@@ -52,7 +52,7 @@ class FurnaceConfig:
 
 
 def default_furnace() -> FurnaceConfig:
-    """The paper's 1080 m^3 furnace (SPEC 9)."""
+    """The paper's 1080 m^3 furnace (Table 6 and Sect. 3.4; docs/model.md, "The default furnace and its assumptions")."""
     return load_furnace(resources.files("burden.model.data").joinpath(DEFAULT_FURNACE))
 
 

@@ -1,4 +1,5 @@
-"""Radial ore/coke ratio of a charge (SPEC 8; the paper's Figs. 12d, 12f, 13b, 13d).
+"""Radial ore/coke ratio of a charge (the paper's Figs. 12d, 12f, 13b, 13d; docs/profile.md,
+"Ore/coke ratio").
 
 For one charge, its coke and its ore layer, the vertical thicknesses ``t_o(r)`` and ``t_c(r)``
 are read at the radii of the charge's top surface. The ore fraction ``t_o/(t_o + t_c)`` is
@@ -29,7 +30,7 @@ class RatioProfile:
     radius : ndarray [m]
         ``r``, the radii of the charge's top surface nodes, from the axis to the wall.
     r_over_R : ndarray [-]
-        ``r/R`` with ``R`` the throat radius (SPEC 8).
+        ``r/R`` with ``R`` the throat radius, the axis of the paper's figures.
     fractional_radius : ndarray [-]
         ``r/r_w(z)`` on the top surface.
     ore_thickness, coke_thickness : ndarray [m]
@@ -84,7 +85,7 @@ def layer_thickness(furnace: Furnace, bed: BurdenBed, layer: int, radius):
 
 def charge_ratio(furnace: Furnace, bed: BurdenBed, ore_layer: int, coke_layer: int,
                  min_coke_thickness: float) -> RatioProfile:
-    """The ore/coke profile of the charge made of two layers of ``bed`` (SPEC 8).
+    """The ore/coke profile of the charge made of two layers of ``bed`` (vertical thicknesses, as the paper's layer plots show them).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The chain runs only the stages the outputs need and reports each one (SPEC 11; issue 3)."""
+"""The chain runs only the stages the outputs need and reports each one (docs/model.md, "Scenes: effects and outputs")."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The burden descending model and the layer bed (Sect. 2.1.3; SPEC 7)."""
+"""The burden descending model and the layer bed (paper Sect. 2.1.3)."""
 
 import json
 

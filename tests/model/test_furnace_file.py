@@ -1,4 +1,4 @@
-"""The furnace file: the paper's furnace by default (SPEC 9), a plant's own from TOML."""
+"""The furnace file: the paper's furnace by default (Table 6), a plant's own from TOML."""
 
 import math
 import tomllib

@@ -1,4 +1,4 @@
-"""Furnace and chute geometry (SPEC 1-2) against hand-computed values."""
+"""Furnace and chute geometry (docs/model.md, "Coordinates and furnace geometry" and "Chute geometry") against hand-computed values."""
 
 import math
 
@@ -18,7 +18,7 @@ def test_wall_radius_is_the_throat_radius_down_to_the_throat_height():
 
 
 def test_wall_radius_widens_at_the_stack_angle():
-    # r_w = R + (z - H_h)/tan(beta_s) = 3 + 1.0 * 0.12278456 at z = 2.4 m (SPEC 1)
+    # r_w = R + (z - H_h)/tan(beta_s) = 3 + 1.0 * 0.12278456 at z = 2.4 m
     assert Furnace().wall_radius(2.4) == pytest.approx(3.0 + COT_83, rel=1e-12)
 
 
@@ -40,7 +40,7 @@ def test_depth_of_volume_inverts_volume_above(depth):
 
 
 def test_effective_length_at_30_deg():
-    # l_beta = l - e/tan(alpha) = 2.6 - 0.8/tan(30 deg) (SPEC 2)
+    # l_beta = l - e/tan(alpha) = 2.6 - 0.8/tan(30 deg), the reading that reproduces Table 7
     assert effective_length(Chute(), math.radians(30)) == pytest.approx(1.214359353944898, rel=1e-12)
 
 
@@ -51,7 +51,7 @@ def test_effective_length_changes_sign_at_atan_e_over_l():
 
 
 def test_tip_position_at_30_deg():
-    # r = l_beta sin(alpha); z = -(l + h2) + l cos(alpha) + e sin(alpha) (SPEC 2)
+    # r = l_beta sin(alpha); z = -(l + h2) + l cos(alpha) + e sin(alpha)
     radius, depth = tip_position(Chute(), math.radians(30))
     assert radius == pytest.approx(0.6071796769724489, rel=1e-12)
     assert depth == pytest.approx(-0.19833395016045946, rel=1e-12)

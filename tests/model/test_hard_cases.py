@@ -1,4 +1,4 @@
-"""The hard regimes of SPEC 4: every answer is finite or carries an explicit status, never a crash."""
+"""The hard regimes (docs/model.md, "Landing, wall and hard regimes"): every answer is finite or carries an explicit status, never a crash."""
 
 import math
 from dataclasses import replace
@@ -65,7 +65,7 @@ def test_high_angles_stall_on_the_chute():
     status = np.array(t.status)
     assert set(status) <= {"ok", "stalled", "attenuation_nonpositive"}
     first_stall = angles[np.argmax(status != "ok")]
-    assert 63.0 <= first_stall <= 66.0  # SPEC 4: above about 64 deg with mu = 0.52
+    assert 63.0 <= first_stall <= 66.0  # above about 64 deg with mu = 0.52
     assert np.all(status[angles >= first_stall] != "ok")
 
 

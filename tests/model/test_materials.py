@@ -8,7 +8,7 @@ from burden.model import default_furnace
 from burden.model.errors import InvalidInput
 from burden.model.materials import attenuation_coefficient, blend, initial_velocity, is_extrapolated
 
-FEEDER = (math.radians(45.0), 0.6)  # throttle 45 deg, pipe 600 mm (SPEC 9)
+FEEDER = (math.radians(45.0), 0.6)  # throttle 45 deg, pipe 600 mm (assumptions: the paper gives neither)
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +55,7 @@ def test_ore_blend_is_the_mass_weighted_mean_of_sinter_and_pellet(materials):
     assert k == pytest.approx((0.75 * 0.593 + 0.20 * 0.68) / 0.95, rel=1e-12)
     v0 = initial_velocity(ore, *FEEDER)
     assert v0 == pytest.approx((0.75 * 2.11965 + 0.20 * 2.2174) / 0.95, rel=1e-12)
-    assert ore.friction == 0.52  # the paper's sinter value (SPEC 3)
+    assert ore.friction == 0.52  # the paper's sinter value (Sect. 3.4)
 
 
 def test_extrapolation_outside_20_to_45_deg_is_flagged(materials):

@@ -1,4 +1,4 @@
-"""Acceptance: the paper's Table 7 and Tables 3-5 (SPEC 10)."""
+"""Acceptance: the paper's Table 7 and Tables 3-5 (docs/model.md, "Acceptance data")."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The radial ore/coke ratio of a charge (SPEC 8)."""
+"""The radial ore/coke ratio of a charge (paper Figs. 12d, 13b, 13d)."""
 
 import numpy as np
 import pytest
@@ -22,7 +22,7 @@ def level_charge(coke_top, ore_top, base=None, cells=30, order=("coke", "ore")):
 
 
 def test_ore_fraction_by_hand():
-    # SPEC 8: t_o/(t_o + t_c)
+    # the ore fraction t_o/(t_o + t_c)
     assert ore_fraction(np.array([0.3, 0.0, 0.5]), np.array([0.1, 0.4, 0.0])) == pytest.approx([0.75, 0.0, 1.0])
     assert np.isnan(ore_fraction(0.0, 0.0))
 

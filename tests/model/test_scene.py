@@ -1,4 +1,4 @@
-"""Scenes: presets, effects, outputs and the stages they run (SPEC 11)."""
+"""Scenes: presets, effects, outputs and the stages they run (docs/model.md, "Scenes: effects and outputs")."""
 
 import numpy as np
 import pytest

@@ -184,7 +184,7 @@ def test_rejected_inputs_are_counted(client):
 
 
 def test_matrix_example_is_the_furnace_files():
-    """The documented example is the paper's Sect. 3.4 matrix (SPEC 9)."""
+    """The documented example is the paper's Sect. 3.4 matrix (O and C of Sect. 3.4.2)."""
     assert [g["angle_deg"] for g in MATRIX_EXAMPLE["ore"]] == [42, 40, 38, 35, 31]
     assert [g["rings"] for g in MATRIX_EXAMPLE["coke"]] == [3, 3, 3, 3, 2, 2]
 
