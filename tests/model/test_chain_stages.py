@@ -153,3 +153,25 @@ def test_surface_landing_at_the_specified_stock_line_buries_the_chute_tip():
     with pytest.raises(PhysicallyImpossible, match="tip_buried; the burden surface under the chute tip") as caught:
         chain.run(1.4)
     assert caught.value.field.startswith("matrix.")
+
+
+def test_a_repeated_what_if_charges_on_the_kept_warm_bed_with_the_same_answer():
+    kept = chain("profile", "ratio_profile")
+    first, again = kept.run(3.0), kept.run(3.0)
+    fresh = chain("profile", "ratio_profile").run(3.0)
+    reused = [{s.name: s for s in r.diagnostics.stages}["charge"].residuals["warmup_reused"] for r in (first, again)]
+    assert reused == [0.0, 1.0]
+    for result in (again, fresh):
+        assert result.bed.to_dict() == first.bed.to_dict()
+        assert np.array_equal(result.ratio_profile.ore_fraction, first.ratio_profile.ore_fraction, equal_nan=True)
+    assert kept.run(3.1).diagnostics.stages[1].residuals["warmup_reused"] == 0.0  # another stock line
+
+
+def test_the_kept_warm_beds_are_bounded():
+    from burden.model.scene import WARM_BEDS_KEPT
+
+    c = chain("profile", grid_cells=8)
+    for i in range(WARM_BEDS_KEPT + 5):
+        c.run(2.0 + 0.01 * i)
+    assert len(c._warm_beds) == WARM_BEDS_KEPT
+    assert c.run(2.0).diagnostics.stages[1].residuals["warmup_reused"] == 0.0  # the oldest was dropped
