@@ -17,7 +17,7 @@ _EXPORTS = {
     "load_furnace": "furnace_file",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [*_EXPORTS]  # noqa: PLE0604  (listed once, in _EXPORTS: the names load lazily)
 
 
 def __getattr__(name: str):

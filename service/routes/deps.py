@@ -13,9 +13,9 @@ from sqlalchemy.orm import Session
 
 from burden.model import BurdenChain, Scene
 
+from ..answers import ErrorAnswer
 from ..db import Database, read_session
 from ..errors import ApiError
-from ..answers import ErrorAnswer
 from ..schemas import TrajectoryScene
 from ..state import FurnaceState
 

@@ -6,9 +6,9 @@ from fastapi import APIRouter, Request, Response
 from fastapi.responses import JSONResponse
 from sqlalchemy.exc import SQLAlchemyError
 
+from ..answers import HealthAnswer, ReadyAnswer
 from ..db import head_revision
 from ..metrics import CONTENT_TYPE
-from ..answers import HealthAnswer, ReadyAnswer
 
 router = APIRouter(tags=["operations"])
 

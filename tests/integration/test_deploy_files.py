@@ -16,7 +16,13 @@ from pathlib import Path
 import pytest
 import yaml  # comes with schemathesis, a dev dependency
 
-from burden.service.bench.server import READY_TIMEOUT_S, STOP_TIMEOUT_S, burden_command, environment, free_port
+from burden.service.bench.server import (
+    READY_TIMEOUT_S,
+    STOP_TIMEOUT_S,
+    burden_command,
+    environment,
+    free_port,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"

@@ -3,13 +3,11 @@
 import numpy as np
 import pytest
 
-from burden.model import BurdenChain, Scene, default_furnace
+from burden.model import BurdenChain, Scene
 from burden.model.charging import ChargingMatrix, Gear
 from burden.model.descent import BurdenBed, flat_bed
 from burden.model.errors import InvalidInput, PhysicallyImpossible, UnknownName
-
-CONFIG = default_furnace()
-FURNACE = CONFIG.furnace
+from tests.paper import CONFIG, FURNACE
 
 
 def chain(*outputs, **numerics):
@@ -148,7 +146,7 @@ def test_a_batch_of_a_material_the_matrix_does_not_charge_is_refused():
 
 def test_surface_landing_at_the_specified_stock_line_buries_the_chute_tip():
     """At 1.4 m the heaps landing on the rising surface pile up over the chute tip (docs/profile.md)."""
-    chain = BurdenChain(default_furnace(), Scene.build(effects={"landing": "surface"}, outputs=("profile",),
+    chain = BurdenChain(CONFIG, Scene.build(effects={"landing": "surface"}, outputs=("profile",),
                                                        numerics={"warmup_charges": 0}))
     with pytest.raises(PhysicallyImpossible, match="tip_buried; the burden surface under the chute tip") as caught:
         chain.run(1.4)

@@ -5,14 +5,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from burden.model import BurdenChain, Scene, default_furnace
+from burden.model import BurdenChain, Scene
 from burden.model.charging import ChargingMatrix, Gear, lay_batch, ring_volume
 from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed
 from burden.model.errors import InvalidInput, PhysicallyImpossible
 from burden.model.profile import volume_between
+from tests.paper import CONFIG, FURNACE
 
-CONFIG = default_furnace()
-FURNACE = CONFIG.furnace
 ORE, COKE = CONFIG.material("ore"), CONFIG.material("coke")
 ALL = ("angles", "profile", "ratio_profile", "layers")
 CHARGE_VOLUME = sum(CONFIG.batch_mass[m] / CONFIG.material(m).bulk_density for m in ("coke", "ore"))

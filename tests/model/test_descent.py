@@ -7,7 +7,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from burden.model import default_furnace
 from burden.model.descent import (
     BurdenBed,
     descend,
@@ -19,9 +18,8 @@ from burden.model.descent import (
 )
 from burden.model.errors import InvalidInput
 from burden.model.profile import grid_nodes, lay_heap, volume_between
+from tests.paper import CONFIG, FURNACE
 
-CONFIG = default_furnace()
-FURNACE = CONFIG.furnace
 R, C = FURNACE.throat_radius, FURNACE.wall_slope
 
 

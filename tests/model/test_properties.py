@@ -6,14 +6,12 @@ import numpy as np
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from burden.model import default_furnace
 from burden.model.correction import RootSearch, correct_angles
 from burden.model.effects import Effects
 from burden.model.landing import FlatStockLine
 from burden.model.trajectory import Stream, solve_trajectories
+from tests.paper import CONFIG, FURNACE
 
-CONFIG = default_furnace()
-FURNACE = CONFIG.furnace
 TOP, BOTTOM = FURNACE.chute.suspension_depth, FURNACE.bottom_depth
 
 materials = st.sampled_from(sorted(CONFIG.materials))

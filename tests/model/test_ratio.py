@@ -3,13 +3,11 @@
 import numpy as np
 import pytest
 
-from burden.model import BurdenChain, Scene, default_furnace
+from burden.model import BurdenChain, Scene
 from burden.model.descent import flat_bed
 from burden.model.errors import InvalidInput
 from burden.model.ratio import charge_ratio, layer_thickness, ore_fraction, ore_to_coke, top_charge_ratio
-
-CONFIG = default_furnace()
-FURNACE = CONFIG.furnace
+from tests.paper import CONFIG, FURNACE
 
 
 def level_charge(coke_top, ore_top, base=None, cells=30, order=("coke", "ore")):

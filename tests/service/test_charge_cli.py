@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from burden.model import BurdenChain, Scene, default_furnace
+from burden.model import BurdenChain, Scene
 from burden.model.charging import ChargingMatrix
 from burden.model.descent import flat_bed
 from burden.service import plots, present
 from burden.service.cli import app
+from tests.paper import CONFIG
 
 runner = CliRunner()
 PNG = b"\x89PNG\r\n\x1a\n"
-CONFIG = default_furnace()
 
 
 def run(*args):

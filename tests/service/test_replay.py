@@ -17,7 +17,14 @@ from burden.service.app import create_app
 from burden.service.bench.server import free_port, running_server
 from burden.service.cli import app
 from burden.service.config import Settings
-from burden.service.replay import ACCEPTED, TRANSPORT, Replayer, furnace_matrices, read_trace, service_matrices
+from burden.service.replay import (
+    ACCEPTED,
+    TRANSPORT,
+    Replayer,
+    furnace_matrices,
+    read_trace,
+    service_matrices,
+)
 from burden.service.replay_plot import replay_figure
 
 with warnings.catch_warnings():
