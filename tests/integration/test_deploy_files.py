@@ -1,12 +1,15 @@
-"""The deployment files cannot be built here (no Docker engine), so their key lines are checked as
-text and structure, and the commands they run are run outside the container."""
+"""The deployment files cannot be built here (no Docker engine, no podman), so their key lines are
+checked as text and structure, and the commands they run are run outside the container."""
 
 from __future__ import annotations
 
 import configparser
 import importlib.util
 import json
+import os
+import re
 import shlex
+import shutil
 import signal
 import subprocess
 import sys
@@ -57,6 +60,16 @@ def serve_options(argv: list[str]) -> dict[str, str]:
 
 def compose() -> dict:
     return yaml.safe_load((DEPLOY / "compose.yaml").read_text())
+
+
+def rig() -> str:
+    """deploy/rig.sh, continuation lines joined."""
+    return (DEPLOY / "rig.sh").read_text().replace("\\\n", " ")
+
+
+def rig_variables() -> dict[str, str]:
+    """The rig's plain ``name=value`` assignments (several may share a line)."""
+    return dict(re.findall(r"(?:^|\s)([a-z_]+)=([^\s$()]+)(?=\s|$)", rig(), re.MULTILINE))
 
 
 def unit() -> configparser.ConfigParser:
@@ -134,6 +147,63 @@ def test_compose_keeps_the_database_on_a_named_volume():
     assert mounts == {"burden-data": volume_path}
     assert "burden-data" in spec["volumes"]
     assert spec["services"]["burden"]["stop_signal"] == "SIGTERM"
+
+
+def test_the_podman_rig_builds_both_stages_from_the_python_image_argument():
+    text, stages = rig(), dockerfile_stages()
+    built = re.findall(r"^build (\S+) (\S+)$", text, re.MULTILINE)
+    assert sorted(target for target, _ in built) == sorted(set(stages) - {"base"})
+    (build,) = re.findall(r"^\s*podman build .*$", text, re.MULTILINE)
+    assert '-f "$root/deploy/Dockerfile"' in build and build.split()[-1] == '"$root"'
+    assert '--target "$1"' in build and '--build-arg PYTHON_IMAGE="$python_image"' in build
+    # Without the Docker image format the HEALTHCHECK is dropped and the rig would wait in vain.
+    assert "--format docker" in build
+    assert "--ignorefile \"$root/deploy/Dockerfile.dockerignore\"" in build
+    default = re.search(r"^ARG PYTHON_IMAGE=(\S+)$", (DEPLOY / "Dockerfile").read_text(), re.MULTILINE)[1]
+    assert "python_image=${PYTHON_IMAGE:-" + default + "}" in text
+
+
+def test_the_podman_rig_runs_the_integration_stage_against_the_service_by_name_and_port():
+    text, stages, names = rig(), dockerfile_stages(), rig_variables()
+    images = dict(re.findall(r"^build (\S+) (\S+)$", text, re.MULTILINE))
+    port = serve_options(exec_form(instruction(stages["runtime"], "CMD")[-1]))["--port"]
+    url = dict(e.split("=", 1) for e in instruction(stages["integration"], "ENV"))["BURDEN_URL"]
+    assert url == f"http://{names['service']}:{port}"
+    assert "BURDEN_URL" not in text.split("set -euo pipefail", 1)[1]   # the image's own URL is used
+    runs = re.findall(r"^podman run .*$", text, re.MULTILINE)
+    service = next(r for r in runs if r.endswith(images["runtime"] + " >/dev/null"))
+    integration = next(r for r in runs if images["integration"] in r)
+    for run in (service, integration):
+        assert '--network "$network"' in run and "api_key[@]" in run
+    assert '--name "$service"' in service
+    volume_path = exec_form(instruction(stages["runtime"], "VOLUME")[-1])[0]
+    assert f'--volume "$volume:{volume_path}"' in service
+    assert re.search(r'podman healthcheck run "\$service"', text)
+    assert "status=${PIPESTATUS[0]}" in text and text.rstrip().endswith('exit "$status"')
+
+
+def test_the_podman_rig_always_cleans_up_and_keeps_the_volume_only_when_asked():
+    text = rig()
+    assert "trap cleanup EXIT" in text
+    cleanup = text[text.index("cleanup() {"):text.index("\n}\n", text.index("cleanup() {"))]
+    assert "podman rm --force" in cleanup and 'podman network rm --force "$network"' in cleanup
+    assert re.search(r'if \$keep_volume; .*\n.*else podman volume rm --force "\$volume"', cleanup)
+    assert "--keep-volume) keep_volume=true" in text
+    assert text.index("trap cleanup EXIT") < text.index("podman build")
+
+
+def test_the_podman_rig_is_valid_bash_and_says_so_when_podman_is_missing(tmp_path):
+    script = DEPLOY / "rig.sh"
+    assert os.access(script, os.X_OK) and script.read_text().startswith("#!/usr/bin/env bash\n")
+    assert "set -euo pipefail" in script.read_text()
+    bash = shutil.which("bash")
+    assert subprocess.run([bash, "-n", str(script)], capture_output=True, text=True).stderr == ""
+    usage = subprocess.run([bash, str(script), "--help"], capture_output=True, text=True, timeout=30)
+    assert usage.returncode == 0 and "--keep-volume" in usage.stdout and "PYTHON_IMAGE" in usage.stdout
+    # A PATH with no podman on it (an empty directory): the script stops before doing anything.
+    missing = subprocess.run([bash, str(script)], capture_output=True, text=True, timeout=30,
+                             env={"PATH": str(tmp_path)})
+    assert missing.returncode == 2 and "podman is not installed" in missing.stderr
 
 
 def test_the_systemd_unit_runs_burden_serve_as_its_own_user_with_state_under_var_lib():
