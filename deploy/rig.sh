@@ -107,6 +107,6 @@ rig_ms=$(( $(ms) - start ))
 echo
 echo "rig: images built in $(seconds "$build_ms") (PYTHON_IMAGE=$python_image)"
 echo "rig: service healthy $(seconds "$healthy_ms") after start"
-grep -E '^replayed [0-9]+ trace' "$log" | sed 's/^/rig: /' || true
+grep -E '^(replayed [0-9]+ trace|latency over)' "$log" | sed 's/^/rig: /' || true
 echo "rig: integration tests: $(grep -E '[0-9]+ (passed|failed|error)' "$log" | tail -n 1 || echo 'no result'), exit status $status ($(seconds "$rig_ms") with the container)"
 exit "$status"
