@@ -2,6 +2,7 @@
 # The burden service (stage "runtime", the default) and the integration rig that replays the
 # stock-line traces against it (stage "integration"). Build from the repository root:
 #   docker build -f deploy/Dockerfile -t burden .
+# With podman, deploy/rig.sh builds both stages and runs the rig.
 # docs/deploy.md says why each line is the way it is.
 
 ARG PYTHON_IMAGE=python:3.11-slim
