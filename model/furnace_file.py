@@ -59,8 +59,11 @@ def default_furnace() -> FurnaceConfig:
 def load_furnace(path) -> FurnaceConfig:
     """Read a furnace file; raise :class:`InvalidInput` naming the key that is wrong."""
     try:
-        text = Path(path).read_text() if not hasattr(path, "read_text") else path.read_text()
+        text = Path(path).read_text(encoding="utf-8") if not hasattr(path, "read_text") else path.read_text()
         data = tomllib.loads(text)
+    except UnicodeDecodeError as exc:
+        raise InvalidInput("furnace_file", f"cannot read {path}: not UTF-8 text ({exc.reason} at byte "
+                                           f"{exc.start}); a furnace file is TOML, which is UTF-8") from None
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise InvalidInput("furnace_file", f"cannot read {path}: {exc}") from None
     return parse_furnace(data)

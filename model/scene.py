@@ -23,6 +23,7 @@ from .charging import (
     BatchPlan,
     ChargeProfile,
     ChargingMatrix,
+    Gear,
     WarmUp,
     charge,
     charge_batches,
@@ -221,6 +222,39 @@ class TrajectoryRun:
     radius: np.ndarray
     depth: np.ndarray
     diagnostics: Diagnostics
+
+
+@dataclass(frozen=True)
+class CorrectionTable:
+    """The corrected angle of every gear across many stock lines: a lookup table for a PLC.
+
+    Attributes
+    ----------
+    stock_lines : ndarray [m], shape ``(lines,)``
+    reference_stock_line : float [m]
+    materials : tuple of str
+        Of each gear (column), in charging order.
+    gears : tuple of Gear
+        Each column's gear, with its nominal angle.
+    corrected_angle : ndarray [rad], shape ``(lines, gears)``
+        NaN where the stream cannot reach the burden (see ``status``).
+    falling_point : ndarray [m], shape ``(lines, gears)``
+        At the corrected angle and the row's stock line.
+    status : tuple of tuple of str
+        One of :data:`burden.model.correction.GEAR_STATUS_NAMES` per line and gear.
+    """
+
+    stock_lines: np.ndarray
+    reference_stock_line: float
+    materials: tuple[str, ...]
+    gears: tuple[Gear, ...]
+    corrected_angle: np.ndarray
+    falling_point: np.ndarray
+    status: tuple[tuple[str, ...], ...]
+
+
+MAX_TABLE_LINES = 1000
+"""Stock lines one correction table may hold."""
 
 
 @dataclass
@@ -476,6 +510,28 @@ class BurdenChain:
         return ChainResult(stock_line, reference, state.angles, state.paths, state.profile, state.ratio,
                            state.layers, state.bed_after, self.diagnostics(records))
 
+    def correction_table(self, stock_lines, reference_stock_line: float | None = None,
+                         matrix: ChargingMatrix | None = None) -> CorrectionTable:
+        """Correct the matrix for each of ``stock_lines`` [m] (at most :data:`MAX_TABLE_LINES`)."""
+        furnace = self.config.furnace
+        lines = np.atleast_1d(np.asarray(stock_lines, dtype=float))
+        if not 1 <= lines.size <= MAX_TABLE_LINES or lines.ndim != 1:
+            raise InvalidInput("stock_lines", f"must hold 1 to {MAX_TABLE_LINES} stock lines")
+        for i, line in enumerate(lines):
+            check_stock_line(furnace, line, f"stock_lines[{i}]")
+        reference = self.config.reference_stock_line if reference_stock_line is None else reference_stock_line
+        check_stock_line(furnace, reference, "reference_stock_line")
+        matrix = matrix or self.config.matrix
+        rows = matrix.rows()
+        stream = self.stream([m for m, _ in rows])
+        nominal = np.array([g.chute_angle for _, g in rows])
+        results = [correct_angles(furnace, stream, nominal, line, reference, self.scene.effects, self.search,
+                                  self.scene.numerics.ode_rtol) for line in lines]
+        return CorrectionTable(lines, reference, tuple(m for m, _ in rows), tuple(g for _, g in rows),
+                               np.array([r.corrected_angle for r in results]),
+                               np.array([r.corrected.falling_point for r in results]),
+                               tuple(tuple(r.status) for r in results))
+
     def flight_tolerances(self) -> dict[str, float]:
         tolerances = {"flight_crossing_time_tolerance": landing_models.TIME_TOLERANCE}
         if self.scene.effects.coriolis:
@@ -522,5 +578,6 @@ def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
     return tuple(GearAngle(material, gear.number, gear.rings, *values) for (material, gear), values in zip(rows, columns))
 
 
-__all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "BurdenChain", "ChainResult", "Diagnostics", "GearAngle",
+__all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "BurdenChain", "ChainResult", "CorrectionTable",
+           "Diagnostics", "GearAngle",
            "Numerics", "RunState", "Scene", "Stage", "StageRecord", "TrajectoryPath", "TrajectoryRun", "stages_for"]

@@ -22,6 +22,7 @@ from .options import (
     fail,
     make_chain,
     matrix_option,
+    output_file,
     print_json,
 )
 
@@ -55,6 +56,7 @@ def charge(
 
     numerics = {k: v for k, v in (("grid_cells", cells), ("warmup_charges", warmup)) if v is not None}
     try:
+        output_file(plot, "--plot")
         chain = make_chain(furnace, preset, effect, tuple(OUTPUTS), numerics)
         matrix = matrix_option(chain.config, ore, coke)
         masses = {**chain.config.batch_mass, **{m: v for m, v in (("ore", ore_mass), ("coke", coke_mass))

@@ -65,6 +65,17 @@ def matrix_option(config: FurnaceConfig, ore: str | None, coke: str | None) -> C
                                      for name, text in (("ore", ore), ("coke", coke)) if text is not None})
 
 
+def output_file(path: Path | None, option: str) -> Path | None:
+    """``path`` if a file can be written there, checked before any work is done; else the error."""
+    if path is None:
+        return None
+    if path.is_dir():
+        raise BurdenError(option, f"{path} is a folder; give a file name")
+    if not path.parent.is_dir():
+        raise BurdenError(option, f"the folder {path.parent} does not exist")
+    return path
+
+
 def print_json(answer: BaseModel):
     """An answer model as the service sends it."""
     typer.echo(answer.model_dump_json(indent=2, exclude_unset=True))

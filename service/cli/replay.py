@@ -12,7 +12,7 @@ import typer
 from burden.model.errors import BurdenError
 
 from .app import app
-from .options import fail, load_config
+from .options import fail, load_config, output_file
 
 if TYPE_CHECKING:
     from ..replay import Report
@@ -43,6 +43,8 @@ def replay(
     from .. import replay as engine
 
     try:
+        output_file(report, "--report")
+        output_file(plot, "--plot")
         loaded = [engine.read_trace(path) for path in traces]
         with httpx.Client(base_url=url, timeout=timeout) as client:
             matrices = (engine.furnace_matrices(load_config(furnace)) if furnace

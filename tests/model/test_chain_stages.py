@@ -173,3 +173,22 @@ def test_the_kept_warm_beds_are_bounded():
         c.run(2.0 + 0.01 * i)
     assert len(c._warm_beds) == WARM_BEDS_KEPT
     assert c.run(2.0).diagnostics.stages[1].residuals["warmup_reused"] == 0.0  # the oldest was dropped
+
+
+def test_a_correction_table_row_equals_the_single_correction_at_its_stock_line():
+    c = chain("angles")
+    table = c.correction_table([1.4, 3.0, 4.0, 9.0])
+    assert table.corrected_angle.shape == (4, 11) and len(table.status) == 4
+    for row, line in enumerate(table.stock_lines):
+        single = c.run(line)
+        assert table.corrected_angle[row] == pytest.approx([a.corrected_angle for a in single.angles], abs=1e-12)
+        assert table.status[row] == tuple(a.status for a in single.angles)
+    assert table.corrected_angle[0] == pytest.approx([g.chute_angle for g in table.gears], abs=np.radians(1e-4))
+
+
+@pytest.mark.parametrize("lines, field", [([], "stock_lines"), ([3.0, 99.0], "stock_lines[1]"),
+                                          ([3.0] * 1001, "stock_lines")])
+def test_a_correction_table_refuses_bad_stock_lines(lines, field):
+    with pytest.raises(InvalidInput) as caught:
+        chain("angles").correction_table(lines)
+    assert caught.value.field == field

@@ -92,3 +92,16 @@ def test_every_help_text_renders(command):
     out = run(*command, "--help")
     assert out.exit_code == 0, out.output
     assert "Usage" in out.output
+
+
+@pytest.mark.parametrize("where", ["missing/charge.png", "."])
+def test_a_plot_that_cannot_be_written_is_refused_before_any_work(tmp_path, where):
+    done = run("charge", "--stock-line", "3.0", "--plot", str(tmp_path / where))
+    assert done.exit_code == 2 and "--plot" in done.output and "Traceback" not in done.output
+
+
+def test_a_furnace_file_that_is_not_utf8_is_refused(tmp_path):
+    path = tmp_path / "furnace.toml"
+    path.write_bytes(b'name = "caf\xe9"\n')
+    done = run("correct", "--stock-line", "3.0", "--furnace", str(path))
+    assert done.exit_code == 2 and "not UTF-8" in done.output
