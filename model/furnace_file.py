@@ -1,13 +1,18 @@
 """A plant's furnace described in a TOML file: geometry, chute, feeder, materials, charging.
 
 Units are part of the key names (``stack_angle_deg``, ``speed_rpm``); the loader converts them to
-SI. Every key is checked: an unknown or misspelt key is an error naming its path, never ignored.
+SI. Every key is checked, and every problem of a file is reported at once
+(:class:`FurnaceFileInvalid`): an unknown or misspelt key names the nearest known one, a missing
+key says so, and a number outside its plausible range (:mod:`burden.model.plausible`) gives the
+range and the likely unit slip.
 """
 
 from __future__ import annotations
 
+import difflib
+import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -15,11 +20,31 @@ from pathlib import Path
 import numpy as np
 
 from .charging import ChargingMatrix, Gear
-from .errors import InvalidInput, choose
+from .errors import BurdenError, InvalidInput, choose
 from .furnace import Chute, Feeder, Furnace
 from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngles, blend
+from .plausible import plausible_range
 
 DEFAULT_FURNACE = "furnace_1080.toml"
+FILE_KEYS = {
+    "throat_radius": "geometry.throat_diameter_m", "throat_height": "geometry.throat_height_m",
+    "stack_angle": "geometry.stack_angle_deg", "stack_height": "geometry.stack_height_m",
+    "stock_rod_radius": "geometry.stock_rod_radius_m", "gravity": "gravity_m_s2",
+    "chute.length": "chute.length_m", "chute.offset": "chute.offset_m",
+    "chute.tip_clearance": "chute.tip_clearance_m", "chute.valve_height": "chute.valve_height_m",
+    "chute.rotation_speed": "chute.speed_rpm", "feeder.throttle_opening": "feeder.throttle_opening_deg",
+    "feeder.pipe_diameter": "feeder.pipe_diameter_mm",
+}
+"""The furnace file's key of each field the geometry checks (they name the model's fields)."""
+
+
+class FurnaceFileInvalid(InvalidInput):
+    """Every problem of a furnace file; ``problems`` holds ``(key, reason)`` pairs."""
+
+    def __init__(self, problems: Sequence[tuple[str, str]]):
+        self.problems = tuple(problems)
+        listed = "; ".join(f"{key}: {reason}" for key, reason in self.problems)
+        super().__init__("furnace_file", f"{len(self.problems)} problem(s): {listed}")
 
 
 @dataclass(frozen=True)
@@ -34,9 +59,18 @@ class FurnaceConfig:
     matrix : ChargingMatrix
         The nominal charging matrix, set for ``reference_stock_line``.
     batch_mass : Mapping[str, float] [kg]
+        The nominal batch of each material charged.
     reference_stock_line : float [m]
     memory_depth : float [m]
         Layers wholly below this depth are summarised, so that memory stays bounded.
+    gears : tuple of int
+        The chute's gears, outermost first.
+    tilt_range : tuple of float [rad]
+        The chute's mechanical tilt range, from the vertical.
+    stock_line_range : tuple of float [m]
+        The furnace's plausible operating stock lines: corrections and charges outside are refused.
+    batch_mass_band : tuple of float [-]
+        A charged batch must lie within these multiples of the material's nominal batch.
     """
 
     name: str
@@ -46,18 +80,62 @@ class FurnaceConfig:
     batch_mass: Mapping[str, float]
     reference_stock_line: float
     memory_depth: float
+    gears: tuple[int, ...]
+    tilt_range: tuple[float, float]
+    stock_line_range: tuple[float, float]
+    batch_mass_band: tuple[float, float]
 
     def material(self, name: str) -> Material:
         return choose(self.materials, name, "material")
 
+    def check_matrix(self, matrix: ChargingMatrix):
+        """Refuse a material this furnace does not know, a gear it does not have and a nominal angle
+        outside the chute's tilt range, naming the row."""
+        low, high = self.tilt_range
+        for material, gears in matrix.gears.items():
+            self.material(material)
+            for i, gear in enumerate(gears):
+                if gear.number not in self.gears:
+                    raise InvalidInput(f"matrix.{material}[{i}].gear", f"gear {gear.number} is not one of this "
+                                                                       f"furnace's gears {list(self.gears)}")
+                if not low <= gear.chute_angle <= high:
+                    raise InvalidInput(f"matrix.{material}[{i}].angle",
+                                       f"{math.degrees(gear.chute_angle):g} deg lies outside the chute's tilt range "
+                                       f"{math.degrees(low):g}-{math.degrees(high):g} deg")
+
+    def check_operating_stock_line(self, depth: float, name: str = "stock_line"):
+        """Refuse a stock line [m] outside the furnace's plausible operating range, with the likely slip."""
+        low, high = self.stock_line_range
+        if low <= depth <= high:
+            return
+        reason = (f"{depth:g} m lies outside this furnace's operating stock lines {low:g}-{high:g} m (furnace file: "
+                  f"charging.stock_line_range_m)")
+        slip = next((depth / f for f in (10.0, 100.0, 1000.0) if low <= depth / f <= high), None)
+        raise InvalidInput(name, reason + (f"; did you mean {slip:g} m?" if slip is not None else ""))
+
+    def check_batch_mass(self, material: str, mass: float, name: str):
+        """Refuse a batch [kg] outside :attr:`batch_mass_band` times the nominal batch of ``material``."""
+        nominal = self.batch_mass.get(material)
+        if nominal is None:
+            return
+        low, high = (nominal * b for b in self.batch_mass_band)
+        if low <= mass <= high:
+            return
+        reason = (f"{mass:,.6g} kg of {material} lies outside {self.batch_mass_band[0]:g}-{self.batch_mass_band[1]:g} "
+                  f"times the furnace file's nominal {nominal:,.6g} kg batch ({low:,.6g}-{high:,.6g} kg)")
+        hint = "; did you mean t? The mass is in kg" if low <= mass * 1000 <= high else "; the mass is in kg"
+        raise InvalidInput(name, reason + hint)
+
 
 def default_furnace() -> FurnaceConfig:
-    """The paper's 1080 m^3 furnace (Table 6 and Sect. 3.4; docs/model.md, "The default furnace and its assumptions")."""
+    """The paper's 1080 m^3 furnace (Table 6 and Sect. 3.4; docs/model.md, "The default furnace and its
+    assumptions")."""
     return load_furnace(resources.files("burden.model.data").joinpath(DEFAULT_FURNACE))
 
 
 def load_furnace(path) -> FurnaceConfig:
-    """Read a furnace file; raise :class:`InvalidInput` naming the key that is wrong."""
+    """Read a furnace file; raise :class:`FurnaceFileInvalid` with every problem, or
+    :class:`InvalidInput` when it cannot be read at all."""
     try:
         text = Path(path).read_text(encoding="utf-8") if not hasattr(path, "read_text") else path.read_text()
         data = tomllib.loads(text)
@@ -70,98 +148,132 @@ def load_furnace(path) -> FurnaceConfig:
 
 
 def parse_furnace(data: Mapping) -> FurnaceConfig:
-    """Build a :class:`FurnaceConfig` from the parsed TOML tables."""
-    top = _Table(data, "")
+    """Build a :class:`FurnaceConfig` from the parsed TOML tables, or report every problem."""
+    problems: list[tuple[str, str]] = []
+    top = _Table(data, "", problems)
     geometry, chute, feeder = top.table("geometry"), top.table("chute"), top.table("feeder")
-    gravity = top.number("gravity_m_s2", 9.81)
-    furnace = Furnace(
-        throat_radius=geometry.number("throat_diameter_m") / 2.0,
-        throat_height=geometry.number("throat_height_m"),
-        stack_angle=np.radians(geometry.number("stack_angle_deg")),
-        stack_height=geometry.number("stack_height_m"),
-        stock_rod_radius=geometry.number("stock_rod_radius_m"),
-        gravity=gravity,
-        chute=Chute(
-            length=chute.number("length_m"),
-            offset=chute.number("offset_m"),
-            tip_clearance=chute.number("tip_clearance_m"),
-            valve_height=chute.number("valve_height_m"),
-            rotation_speed=2.0 * np.pi * chute.number("speed_rpm") / 60.0,
-        ),
-        feeder=Feeder(
-            throttle_opening=np.radians(feeder.number("throttle_opening_deg")),
-            pipe_diameter=feeder.number("pipe_diameter_mm") / 1000.0,
-        ),
-    )
+    values = {
+        "gravity": top.number("gravity_m_s2", 9.81),
+        "throat_radius": geometry.number("throat_diameter_m") / 2.0,
+        "throat_height": geometry.number("throat_height_m"),
+        "stack_angle": np.radians(geometry.number("stack_angle_deg")),
+        "stack_height": geometry.number("stack_height_m"),
+        "stock_rod_radius": geometry.number("stock_rod_radius_m"),
+        "chute": {"length": chute.number("length_m"), "offset": chute.number("offset_m"),
+                  "tip_clearance": chute.number("tip_clearance_m"), "valve_height": chute.number("valve_height_m"),
+                  "rotation_speed": 2.0 * np.pi * chute.number("speed_rpm") / 60.0},
+        "feeder": {"throttle_opening": np.radians(feeder.number("throttle_opening_deg")),
+                   "pipe_diameter": feeder.number("pipe_diameter_mm") / 1000.0},
+    }
+    gears = tuple(chute.integers("gears"))
+    tilt = tuple(np.radians(chute.numbers("tilt_range_deg", 2)))
     for table in (geometry, chute, feeder):
         table.done()
-    materials = _materials(top.table("materials"))
+    materials = _materials(top.table("materials"), problems)
     charging = top.table("charging")
-    sequence = tuple(charging.take("sequence", list))
-    gears = {m: _gears(charging.take(m, list), f"charging.{m}") for m in sequence}
+    sequence = tuple(charging.take("sequence", list) or ())
+    rows = {m: _gear_rows(charging.take(m, list) or [], f"charging.{m}", problems) for m in sequence}
     masses = charging.table("batch_mass_kg")
     batch_mass = {m: masses.number(m) for m in sequence}
     masses.done()
-    for m in sequence:
-        choose(materials, m, "charging.sequence")
-        if not batch_mass[m] > 0:
-            raise InvalidInput(f"charging.batch_mass_kg.{m}", "must be positive")
     reference = charging.number("reference_stock_line_m")
+    stock_lines = tuple(charging.numbers("stock_line_range_m", 2))
+    band = tuple(charging.numbers("batch_mass_band", 2))
     charging.done()
     layers = top.table("layers")
     memory_depth = layers.number("memory_depth_m")
     layers.done()
     name = top.take("name", str)
     top.done()
-    if not furnace.chute.suspension_depth < reference <= furnace.bottom_depth:
-        raise InvalidInput("charging.reference_stock_line_m", "must lie between the chute's "
-                                                              "suspension point and the stack bottom")
-    if not reference < memory_depth <= furnace.bottom_depth:
-        raise InvalidInput("layers.memory_depth_m", "must lie below the reference stock line and "
-                                                    "no deeper than the stack bottom")
-    return FurnaceConfig(name, furnace, materials, ChargingMatrix(gears, sequence), batch_mass,
-                         reference, memory_depth)
+    if problems:
+        raise FurnaceFileInvalid(problems)
+
+    def built(make: Callable, key_of=lambda field: field):
+        try:
+            return make()
+        except BurdenError as exc:
+            problems.append((key_of(exc.field), exc.reason))
+
+    furnace = built(lambda: Furnace(**{k: v for k, v in values.items() if k not in ("chute", "feeder")},
+                                    chute=Chute(**values["chute"]), feeder=Feeder(**values["feeder"])),
+                    lambda field: FILE_KEYS.get(field, field))
+    for m in sequence:
+        built(lambda m=m: choose(materials, m, "charging.sequence"))
+    matrix = built(lambda: ChargingMatrix(rows, sequence))
+    for key, (low, high) in (("charging.stock_line_range_m", stock_lines), ("charging.batch_mass_band", band),
+                             ("chute.tilt_range_deg", tilt)):
+        if not low < high:
+            problems.append((key, "must be [low, high] with low < high"))
+    if furnace is not None:
+        if not furnace.chute.suspension_depth < reference <= furnace.bottom_depth:
+            problems.append(("charging.reference_stock_line_m", "must lie between the chute's suspension point and "
+                                                                "the stack bottom"))
+        if not reference < memory_depth <= furnace.bottom_depth:
+            problems.append(("layers.memory_depth_m", "must lie below the reference stock line and no deeper than "
+                                                      "the stack bottom"))
+    if problems:
+        raise FurnaceFileInvalid(problems)
+    config = FurnaceConfig(name, furnace, materials, matrix, batch_mass, reference, memory_depth, gears, tilt,
+                           stock_lines, band)
+    built(lambda: config.check_matrix(matrix), lambda field: field.replace("matrix.", "charging.", 1))
+    if not stock_lines[0] <= reference <= stock_lines[1]:
+        problems.append(("charging.reference_stock_line_m", "must lie inside charging.stock_line_range_m"))
+    if problems:
+        raise FurnaceFileInvalid(problems)
+    return config
 
 
-def _materials(table: _Table) -> dict[str, Material]:
+def _materials(table: _Table, problems: list) -> dict[str, Material]:
     """Plain materials first, then blends of them."""
-    plain, blends = {}, {}
-    for name in list(table.keys()):
-        spec = table.table(name)
-        (blends if "blend" in spec.data else plain)[name] = spec
-    materials = {name: _material(name, spec) for name, spec in plain.items()}
-    for name, spec in blends.items():
-        parts_table = spec.table("blend")
-        parts = {choose(materials, part, f"{spec.path}.blend"): parts_table.number(part)
-                 for part in list(parts_table.keys())}
-        parts_table.done()
-        kind = spec.take("kind", str)
-        materials[name] = blend(name, parts, friction=spec.number("friction"),
-                                bulk_density=spec.number("bulk_density_kg_m3"), repose=_repose(spec))
-        if materials[name].kind != kind:
-            raise InvalidInput(f"{spec.path}.kind", f"the blend's parts are {materials[name].kind}")
-        spec.done()
+    specs = {name: table.table(name) for name in list(table.keys())}
     table.done()
+    materials, refused = {}, set()
+    for name, spec in sorted(specs.items(), key=lambda item: "blend" in item[1].data):
+        found = len(problems)
+        make = _blend(name, spec, materials) if "blend" in spec.data else _material(name, spec)
+        spec.done()
+        # A material with problems of its own, or a blend of one, would only repeat them when built.
+        if len(problems) > found or refused & set(spec.data.get("blend", {})):
+            refused.add(name)
+            continue
+        try:
+            materials[name] = make()
+        except BurdenError as exc:
+            problems.append((exc.field, exc.reason))
+            refused.add(name)
     return materials
 
 
-def _material(name: str, spec: _Table) -> Material:
+def _material(name: str, spec: _Table) -> Callable[[], Material]:
     v0, k = spec.table("initial_velocity"), spec.table("attenuation")
-    low, high = k.take("fit_range_deg", list)
-    material = Material(
-        name=name,
-        kind=spec.take("kind", str),
-        friction=spec.number("friction"),
+    low, high = k.numbers("fit_range_deg", 2)
+    parts = dict(
+        name=name, kind=spec.take("kind", str), friction=spec.number("friction"),
         bulk_density=spec.number("bulk_density_kg_m3"),
         initial_velocity=InitialVelocityFit(v0.number("intercept_m_s"), v0.number("per_opening_m_s_deg"),
                                             v0.number("per_diameter_m_s_mm")),
-        attenuation=AttenuationFit(k.number("intercept"), k.number("per_deg"),
-                                   (np.radians(float(low)), np.radians(float(high)))),
-        repose=_repose(spec),
-    )
-    for table in (v0, k, spec):
-        table.done()
-    return material
+        attenuation=AttenuationFit(k.number("intercept"), k.number("per_deg"), (np.radians(low), np.radians(high))),
+        repose=_repose(spec))
+    v0.done()
+    k.done()
+    return lambda: Material(**parts)
+
+
+def _blend(name: str, spec: _Table, materials: Mapping[str, Material]) -> Callable[[], Material]:
+    weights = spec.table("blend")
+    fractions = {part: weights.number(part) for part in list(weights.keys())}
+    weights.done()
+    kind = spec.take("kind", str)
+    friction, density, repose = spec.number("friction"), spec.number("bulk_density_kg_m3"), _repose(spec)
+
+    def make() -> Material:
+        parts = {choose(materials, part, f"{spec.path}.blend"): w for part, w in fractions.items()}
+        made = blend(name, parts, friction=friction, bulk_density=density, repose=repose)
+        if made.kind != kind:
+            raise InvalidInput(f"{spec.path}.kind", f"the blend's parts are {made.kind}")
+        return made
+
+    return make
 
 
 def _repose(spec: _Table) -> ReposeAngles:
@@ -172,54 +284,95 @@ def _repose(spec: _Table) -> ReposeAngles:
     return angles
 
 
-def _gears(rows: list, path: str) -> tuple[Gear, ...]:
+def _gear_rows(rows: list, path: str, problems: list) -> tuple[Gear, ...]:
     gears = []
     for i, row in enumerate(rows):
-        entry = _Table(row, f"{path}[{i}]")
-        gears.append(Gear(int(entry.number("gear")), np.radians(entry.number("angle_deg")),
-                          entry.take("rings", int)))
+        entry = _Table(row, f"{path}[{i}]", problems)
+        gears.append(Gear(entry.take("gear", int), np.radians(entry.number("angle_deg")), entry.take("rings", int)))
         entry.done()
     return tuple(gears)
 
 
-class _Table:
-    """A TOML table read key by key; :meth:`done` refuses keys nobody asked for."""
+_MISSING = object()
 
-    def __init__(self, data, path: str):
+
+class _Table:
+    """A TOML table read key by key. A problem (missing, wrong type, implausible, unknown key) is
+    added to ``problems`` and the read goes on with a placeholder, so that one pass finds them all."""
+
+    def __init__(self, data, path: str, problems: list):
+        self.path, self.seen, self.problems = path, set(), problems
         if not isinstance(data, Mapping):
-            raise InvalidInput(path or "furnace_file", "must be a table")
-        self.data, self.path, self.seen = data, path, set()
+            problems.append((path or "furnace_file", "must be a table"))
+            data = {}
+        self.data = data
 
     def keys(self):
         return self.data.keys()
 
-    def _key(self, key):
+    def _key(self, key) -> str:
         return f"{self.path}.{key}" if self.path else key
 
-    def take(self, key, kind, default=None):
+    def take(self, key, kind, default=_MISSING):
         self.seen.add(key)
         if key not in self.data:
-            if default is not None:
-                return default
-            raise InvalidInput(self._key(key), "is missing")
+            if default is _MISSING:
+                self.problems.append((self._key(key), "is missing"))
+                return None
+            return default
         value = self.data[key]
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, kind) or isinstance(value, bool):
-            raise InvalidInput(self._key(key), f"must be a {kind.__name__}, got {value!r}")
+            self.problems.append((self._key(key), f"must be a {kind.__name__}, got {value!r}"))
+            return None
         return value
 
-    def number(self, key, default=None) -> float:
-        value = self.take(key, float, default)
-        if not np.isfinite(value):
-            raise InvalidInput(self._key(key), "must be finite")
+    def number(self, key, default=_MISSING) -> float:
+        return self._plausible(self._key(key), self.take(key, float, default))
+
+    def _plausible(self, path: str, value) -> float:
+        if value is None:
+            return math.nan
+        if not math.isfinite(value):
+            self.problems.append((path, "must be finite"))
+            return math.nan
+        limits = plausible_range(path)
+        problem = limits.problem(value) if limits else None
+        if problem:
+            self.problems.append((path, problem))
         return value
+
+    def numbers(self, key, length: int) -> list[float]:
+        """A list of ``length`` numbers, each checked against the key's plausible range."""
+        values = self.take(key, list)
+        if values is None or len(values) != length:
+            if values is not None:
+                self.problems.append((self._key(key), f"must hold {length} numbers, got {values!r}"))
+            return [math.nan] * length
+        numbers = []
+        for value in values:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                self.problems.append((self._key(key), f"must hold numbers, got {value!r}"))
+                numbers.append(math.nan)
+            else:
+                numbers.append(self._plausible(self._key(key), float(value)))
+        return numbers
+
+    def integers(self, key) -> list[int]:
+        """A non-empty list of distinct integers."""
+        values = self.take(key, list) or []
+        if not values or any(isinstance(v, bool) or not isinstance(v, int) for v in values) \
+                or len(set(values)) != len(values):
+            self.problems.append((self._key(key), f"must be a non-empty list of distinct integers, got {values!r}"))
+            return []
+        return values
 
     def table(self, key) -> _Table:
-        self.seen.add(key)
-        return _Table(self.take(key, Mapping), self._key(key))
+        return _Table(self.take(key, Mapping) or {}, self._key(key), self.problems)
 
     def done(self):
-        unknown = sorted(set(self.data) - self.seen)
-        if unknown:
-            raise InvalidInput(self._key(unknown[0]), "is not a known key")
+        for key in sorted(set(self.data) - self.seen):
+            nearest = difflib.get_close_matches(key, sorted(self.seen), n=1, cutoff=0.6)
+            hint = f"; did you mean {nearest[0]!r}?" if nearest else f"; known keys: {', '.join(sorted(self.seen))}"
+            self.problems.append((self._key(key), "is not a known key" + hint))

@@ -494,13 +494,9 @@ class BurdenChain:
             The burden state to charge onto; without it a fresh bed is charged
             ``numerics.warmup_charges`` times first.
         """
-        furnace = self.config.furnace
-        check_stock_line(furnace, stock_line)
-        reference = self.config.reference_stock_line if reference_stock_line is None else reference_stock_line
-        check_stock_line(furnace, reference, "reference_stock_line")
-        matrix = matrix or self.config.matrix
-        for material in matrix.gears:
-            self.config.material(material)
+        reference, matrix = self._checked(stock_line, reference_stock_line, matrix)
+        for i, (material, mass) in enumerate(batches or ()):
+            self.config.check_batch_mass(material, mass, f"batches[{i}].mass")
         state = RunState(stock_line, reference, matrix, batches, bed)
         records = []
         for stage in self._stages:
@@ -517,11 +513,9 @@ class BurdenChain:
         lines = np.atleast_1d(np.asarray(stock_lines, dtype=float))
         if not 1 <= lines.size <= MAX_TABLE_LINES or lines.ndim != 1:
             raise InvalidInput("stock_lines", f"must hold 1 to {MAX_TABLE_LINES} stock lines")
-        for i, line in enumerate(lines):
-            check_stock_line(furnace, line, f"stock_lines[{i}]")
-        reference = self.config.reference_stock_line if reference_stock_line is None else reference_stock_line
-        check_stock_line(furnace, reference, "reference_stock_line")
-        matrix = matrix or self.config.matrix
+        for i, line in enumerate(lines[1:], 1):
+            self._checked(line, reference_stock_line, matrix, f"stock_lines[{i}]")
+        reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
         rows = matrix.rows()
         stream = self.stream([m for m, _ in rows])
         nominal = np.array([g.chute_angle for _, g in rows])
@@ -531,6 +525,20 @@ class BurdenChain:
                                np.array([r.corrected_angle for r in results]),
                                np.array([r.corrected.falling_point for r in results]),
                                tuple(tuple(r.status) for r in results))
+
+    def _checked(self, stock_line: float, reference_stock_line: float | None, matrix: ChargingMatrix | None,
+                 name: str = "stock_line") -> tuple[float, ChargingMatrix]:
+        """The reference stock line and the matrix of a correction (the furnace file's when omitted),
+        after refusing a stock line outside the furnace and its operating range, and a matrix the
+        furnace cannot charge."""
+        config = self.config
+        reference = config.reference_stock_line if reference_stock_line is None else reference_stock_line
+        matrix = matrix or config.matrix
+        for depth, field_name in ((stock_line, name), (reference, "reference_stock_line")):
+            check_stock_line(config.furnace, depth, field_name)
+            config.check_operating_stock_line(depth, field_name)
+        config.check_matrix(matrix)
+        return reference, matrix
 
     def flight_tolerances(self) -> dict[str, float]:
         tolerances = {"flight_crossing_time_tolerance": landing_models.TIME_TOLERANCE}

@@ -334,6 +334,8 @@ class ChuteAnswer(Answer):
     tip_clearance_m: Number
     valve_height_m: Number
     speed_rpm: Number
+    gears: list[int] = Field(description="The chute's gears, outermost first.")
+    tilt_range_deg: list[Number] = Field(description="The chute's mechanical tilt range, from the vertical.")
     contact_angle_deg: Number = Field(description="atan(e/l): below it the stream misses the chute.")
 
 
@@ -344,6 +346,9 @@ class FeederAnswer(Answer):
 
 class ChargingAnswer(Answer):
     reference_stock_line_m: Number
+    stock_line_range_m: list[Number] = Field(description="Operating stock lines: corrections and dumps outside "
+                                                         "are refused.")
+    batch_mass_band: list[Number] = Field(description="A batch must lie within these multiples of its nominal mass.")
     sequence: list[str]
     batch_mass_kg: dict[str, Number]
     gears: dict[str, list[GearRowAnswer]] = Field(description="The nominal matrix, per material.")
@@ -391,7 +396,9 @@ class FurnaceAnswer(Answer):
     charging: ChargingAnswer
     layers: LayerSettings
     materials: dict[str, MaterialAnswer]
-    stock_line_range_m: list[Number] = Field(description="Stock lines must lie in (low, high].")
+    geometric_stock_line_range_m: list[Number] = Field(
+        description="A trajectory's stock line must lie in (low, high]: from the chute's suspension point to the "
+                    "stack bottom. Corrections and dumps keep to charging.stock_line_range_m.")
 
 
 class ErrorItem(Answer):

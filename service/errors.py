@@ -33,8 +33,8 @@ MODEL_FIELDS = [
     (re.compile(r"^effects\."), "scene.effects."),
 ]
 """How the model names the fields of a request (``stock_line``) and how the request names them."""
-DUMP_FIELDS = [(re.compile(r"^matrix\.(ore|coke)"), "matrix")]
-"""A dump's matrix is one material's gear list."""
+DUMP_FIELDS = [(re.compile(r"^matrix\.(ore|coke)"), "matrix"), (re.compile(r"^batches\[0\]\.mass$"), "batch_mass_kg")]
+"""A dump's matrix is one material's gear list, and its one batch has the request's mass."""
 
 
 class LogConflict(BurdenError):

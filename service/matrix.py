@@ -9,24 +9,34 @@ where the paper's matrix notation ``angles/rings[/gears]`` (the CLI's ``--ore``,
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 
 from burden.model.charging import Gear
 from burden.model.errors import InvalidInput
 
 ECHO_DIGITS = 9
 """Angles [deg] given back are rounded to this many decimals: 30 stays 30, never 29.999999999999996."""
-PAPER_OUTER_GEAR = 9
-"""Without gear numbers, the notation numbers gears down from the paper's outermost, 9."""
+RADIANS_BELOW = 1.6
+"""A matrix whose every angle [deg] is below this (about 91.7 deg in radians) was typed in radians."""
 
 
-def to_gears(rows: Iterable) -> tuple[Gear, ...]:
+def check_degrees(angles_deg: Sequence[float], field: str):
+    """Refuse chute angles that are all below :data:`RADIANS_BELOW`: degrees are asked, radians likely."""
+    if angles_deg and all(abs(a) < RADIANS_BELOW for a in angles_deg):
+        first = angles_deg[0]
+        raise InvalidInput(field, f"every angle is below {RADIANS_BELOW:g} deg: angles are in degrees from the "
+                                  f"vertical, and these look like radians ({first:g} rad is "
+                                  f"{math.degrees(first):.1f} deg)")
+
+
+def to_gears(rows: Iterable, field: str = "matrix") -> tuple[Gear, ...]:
     """Wire rows (mappings, or objects with ``gear``, ``angle_deg`` and ``rings``) as the model's gears."""
-    gears = []
+    values = []
     for row in rows:
         get = row.get if isinstance(row, Mapping) else lambda name, row=row: getattr(row, name)
-        gears.append(Gear(int(get("gear")), math.radians(get("angle_deg")), int(get("rings"))))
-    return tuple(gears)
+        values.append((int(get("gear")), float(get("angle_deg")), int(get("rings"))))
+    check_degrees([a for _, a, _ in values], field)
+    return tuple(Gear(n, math.radians(a), r) for n, a, r in values)
 
 
 def echo_degrees(angle: float) -> float:
@@ -50,21 +60,24 @@ def parse_angles(text: str, field: str = "--angles") -> list[float]:
     return [math.radians(v) for v in values]
 
 
-def parse_notation(text: str, field: str) -> tuple[Gear, ...]:
+def parse_notation(text: str, field: str, gears: Sequence[int]) -> tuple[Gear, ...]:
     """The paper's notation ``angles/rings[/gears]``, e.g. ``42,40,38,35,31/3,3,3,3,2``.
 
-    Gears are numbered down from :data:`PAPER_OUTER_GEAR` unless a third part names them.
+    Without a third part the gears are the furnace's own, ``gears`` (outermost first), from the
+    outermost down.
     """
     parts = text.split("/")
     if len(parts) not in (2, 3):
         raise InvalidInput(field, "expected angles/rings[/gears], e.g. 42,40,38/3,3,2")
     angles = parse_angles(parts[0], field)
+    check_degrees([math.degrees(a) for a in angles], field)
     try:
         rings = [int(v) for v in parts[1].split(",")]
-        numbers = ([int(v) for v in parts[2].split(",")] if len(parts) == 3
-                   else list(range(PAPER_OUTER_GEAR, PAPER_OUTER_GEAR - len(angles), -1)))
+        numbers = [int(v) for v in parts[2].split(",")] if len(parts) == 3 else list(gears[:len(angles)])
     except ValueError:
         raise InvalidInput(field, "rings and gears must be integers") from None
+    if len(parts) == 2 and len(angles) > len(gears):
+        raise InvalidInput(field, f"{len(angles)} angles, but the furnace has {len(gears)} gears {list(gears)}")
     if not len(angles) == len(rings) == len(numbers):
         raise InvalidInput(field, f"{len(angles)} angles, {len(rings)} ring counts and {len(numbers)} gears")
     return tuple(Gear(n, a, r) for n, a, r in zip(numbers, angles, rings))

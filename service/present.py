@@ -22,7 +22,7 @@ from burden.model.ratio import RatioProfile
 from burden.model.scene import ChainResult, Diagnostics, GearAngle, StageRecord, TrajectoryRun
 
 from . import answers
-from .matrix import to_rows
+from .matrix import echo_degrees, to_rows
 
 
 def finite(value) -> float | None:
@@ -211,12 +211,15 @@ def furnace_answer(config: FurnaceConfig, source: str, state_key: str) -> answer
                                         stock_rod_radius_m=f.stock_rod_radius),
         chute=answers.ChuteAnswer(length_m=chute.length, offset_m=chute.offset, tip_clearance_m=chute.tip_clearance,
                                   valve_height_m=chute.valve_height, speed_rpm=chute.rotation_speed * 60 / (2 * math.pi),
+                                  gears=list(config.gears), tilt_range_deg=[echo_degrees(a) for a in config.tilt_range],
                                   contact_angle_deg=math.degrees(chute.contact_angle)),
         feeder=answers.FeederAnswer(throttle_opening_deg=math.degrees(feeder.throttle_opening),
                                     pipe_diameter_mm=feeder.pipe_diameter * 1000.0),
         charging=answers.ChargingAnswer(reference_stock_line_m=config.reference_stock_line,
+                                        stock_line_range_m=list(config.stock_line_range),
+                                        batch_mass_band=list(config.batch_mass_band),
                                         sequence=list(config.matrix.sequence), batch_mass_kg=dict(config.batch_mass),
                                         gears={m: to_rows(gears) for m, gears in config.matrix.gears.items()}),
         layers=answers.LayerSettings(memory_depth_m=config.memory_depth),
         materials={name: material(m) for name, m in config.materials.items()},
-        stock_line_range_m=[chute.suspension_depth, f.bottom_depth])
+        geometric_stock_line_range_m=[chute.suspension_depth, f.bottom_depth])

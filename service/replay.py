@@ -34,6 +34,8 @@ ACCEPTED, MISSING_VALUE, UNPARSEABLE = "accepted", "client:missing_value", "clie
 INVALID_ANSWER, UNCLEAR_REFUSAL, TRANSPORT = "invalid_answer", "unclear_refusal", "transport"
 PERCENTILES = (50, 95, 99)
 STOCK_LINE_BIN_M = 0.1
+PAPER_GEARS = (9, 8, 7, 6, 5, 4, 3, 2, 1)
+"""A trace's ``matrix`` without gear numbers numbers its gears from the paper's outermost, 9, down."""
 
 
 @dataclass(frozen=True)
@@ -172,7 +174,7 @@ def _matrix(value: str, problems: list) -> list[dict] | None:
     if not value:
         return None
     try:
-        return to_rows(parse_notation(value, "matrix"))
+        return to_rows(parse_notation(value, "matrix", PAPER_GEARS))
     except BurdenError as exc:
         problems.append((UNPARSEABLE, str(exc)))
         return None

@@ -105,7 +105,7 @@ def bad_rows() -> list[dict]:
         row(600, 4, "coke", "1.42", "", "client"),                  # hopper weight missing
         row(610, "", "coke", "1.42", "8800", "client"),             # no dump id
         row(620, 5, "coke", "1.4x", "8800", "client"),              # not a number
-        row(630, 6, "coke", "-1.5", "8800", "422"),                 # negative height: above the chute tip
+        row(630, 6, "coke", "-1.5", "8800", "422"),                 # above the operating range (and the tip)
         row(640, 7, "coke", "nan", "8800", "422"),                  # the rod's NaN, sent as JSON NaN
         row(650, 8, "coke", "1.40", "-8800", "422"),                # negative batch mass
         row(660, 9, "coke", "1.40", "0", "422"),                    # zero batch mass

@@ -61,7 +61,7 @@ def matrix_option(config: FurnaceConfig, ore: str | None, coke: str | None) -> C
     """The furnace file's matrix, with ``--ore`` / ``--coke`` replacing a material's gears."""
     from ..matrix import parse_notation
 
-    return config.matrix.with_gears({name: parse_notation(text, f"--{name}")
+    return config.matrix.with_gears({name: parse_notation(text, f"--{name}", config.gears)
                                      for name, text in (("ore", ore), ("coke", coke)) if text is not None})
 
 

@@ -16,7 +16,7 @@ router = APIRouter(tags=["model"])
 
 def charging_matrix(config, matrix: Matrix):
     """The furnace file's matrix with the request's materials replacing its gears (as ``burden correct``)."""
-    return config.matrix.with_gears({m: to_gears(rows) for m, rows in matrix.rows().items()})
+    return config.matrix.with_gears({m: to_gears(rows, f"matrix.{m}") for m, rows in matrix.rows().items()})
 
 
 INLINE_STAGES = frozenset({"correction", "trajectories"})

@@ -38,7 +38,7 @@ def test_the_good_traces_are_accepted_whole(replayed, trace_files):
 
 # What each bad row's refusal must name: the field, or the physics.
 REFUSALS = {
-    "bad-0006": ("http_422", "tip_buried"),        # -1.5 m: the surface is above the chute tip
+    "bad-0006": ("http_422", "operating stock lines"),  # -1.5 m: above the furnace's operating range
     "bad-0007": ("http_422", "stock_line_m"),      # NaN
     "bad-0008": ("http_422", "batch_mass_kg"),     # negative
     "bad-0009": ("http_422", "batch_mass_kg"),     # zero

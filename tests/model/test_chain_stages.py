@@ -177,7 +177,7 @@ def test_the_kept_warm_beds_are_bounded():
 
 def test_a_correction_table_row_equals_the_single_correction_at_its_stock_line():
     c = chain("angles")
-    table = c.correction_table([1.4, 3.0, 4.0, 9.0])
+    table = c.correction_table([1.4, 3.0, 4.0, 5.5])
     assert table.corrected_angle.shape == (4, 11) and len(table.status) == 4
     for row, line in enumerate(table.stock_lines):
         single = c.run(line)
@@ -186,7 +186,7 @@ def test_a_correction_table_row_equals_the_single_correction_at_its_stock_line()
     assert table.corrected_angle[0] == pytest.approx([g.chute_angle for g in table.gears], abs=np.radians(1e-4))
 
 
-@pytest.mark.parametrize("lines, field", [([], "stock_lines"), ([3.0, 99.0], "stock_lines[1]"),
+@pytest.mark.parametrize("lines, field", [([], "stock_lines"), ([3.0, 99.0], "stock_lines[1]"), ([12.0], "stock_lines[0]"),
                                           ([3.0] * 1001, "stock_lines")])
 def test_a_correction_table_refuses_bad_stock_lines(lines, field):
     with pytest.raises(InvalidInput) as caught:

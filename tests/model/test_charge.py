@@ -168,7 +168,7 @@ gear_lists = st.lists(st.tuples(angles, st.integers(1, 4)), min_size=1, max_size
 
 
 @settings(max_examples=25, deadline=None)
-@given(gear_lists, gear_lists, st.floats(2e3, 2e4), st.floats(1e4, 6e4), st.floats(0.8, 5.0),
+@given(gear_lists, gear_lists, st.floats(2.2e3, 3.52e4), st.floats(9e3, 6e4), st.floats(0.8, 5.0),
        st.sampled_from(["stock_line", "surface"]))
 def test_any_valid_charge_gives_finite_bounded_profiles(coke_rows, ore_rows, coke_mass, ore_mass, stock_line,
                                                          landing):

@@ -2,11 +2,13 @@
 
 import math
 import tomllib
+from pathlib import Path
 from importlib import resources
 
 import pytest
 
 from burden.model import BurdenChain, Scene, default_furnace, load_furnace
+from burden.model.furnace_file import FurnaceFileInvalid
 from burden.model.errors import BurdenError, InvalidInput
 
 
@@ -53,7 +55,7 @@ def test_a_furnace_file_may_add_a_material(tmp_path):
 
 
 @pytest.mark.parametrize("old, new, field", [
-    ("speed_rpm = 8.0", "sped_rpm = 8.0", "chute.speed_rpm"),  # reported missing first
+    ("speed_rpm = 8.0", "sped_rpm = 8.0", "chute.speed_rpm"),  # missing, and the misspelt key is unknown
     ("length_m = 2.6", "length_m = 2.6\ncolour = 1", "chute.colour"),
     ("offset_m = 0.8 ", "offset_m = 'wide' ", "chute.offset_m"),
     ("stack_height_m = 12.6", "stack_height_m = nan", "geometry.stack_height_m"),
@@ -61,16 +63,55 @@ def test_a_furnace_file_may_add_a_material(tmp_path):
     ("blend = { sinter = 0.75, pellet = 0.20 }", "blend = { sinter = 0.75, slag = 0.20 }", "materials.ore.blend"),
     ('sequence = ["coke", "ore"]', 'sequence = ["coke", "ore", "coal"]', "charging.coal"),
     ("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 9, angle_deg = 42.0, rings = 0 }", "matrix.ore[0].rings"),
+    ("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 12, angle_deg = 42.0, rings = 3 }", "charging.ore[0].gear"),
+    ("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 9, angle_deg = 62.0, rings = 3 }",
+     "charging.ore[0].angle"),
 ])
 def test_a_wrong_key_is_named(tmp_path, old, new, field):
     """Misspelt, extra, mistyped, non-finite, missing and dangling entries name their key."""
+    with pytest.raises(FurnaceFileInvalid) as caught:
+        load_furnace(edited(tmp_path, (old, new)))
+    assert field in [key for key, _ in caught.value.problems]
+
+
+def edited(tmp_path, *replacements) -> Path:
     text = default_text()
-    assert old in text
-    path = tmp_path / "bad.toml"
-    path.write_text(text.replace(old, new, 1))
-    with pytest.raises(BurdenError) as caught:
+    for old, new in replacements:
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = tmp_path / "furnace.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("old, new, key, hint", [
+    ("throat_diameter_m = 6.0", "throat_diameter_m = 9000", "geometry.throat_diameter_m",
+     "9000 m lies outside the plausible 2-15 m (throats of 100-5,500 m^3 furnaces): did you mean mm?"),
+    ("pipe_diameter_mm = 600.0", "pipe_diameter_mm = 0.6", "feeder.pipe_diameter_mm", "did you mean m? 0.6 m is 600 mm"),
+    ("stack_angle_deg = 83.0", "stack_angle_deg = 8", "geometry.stack_angle_deg",
+     "measured from the vertical? From the horizontal it is 82 deg"),
+    ("speed_rpm = 8.0", "speed_rpm = 0.84", "chute.speed_rpm", "did you mean rad/s?"),
+    ("batch_mass_kg = { ore = 36000.0, coke = 8800.0 }", "batch_mass_kg = { ore = 36.0, coke = 8800.0 }",
+     "charging.batch_mass_kg.ore", "did you mean t? 36 t is 36000 kg"),
+])
+def test_implausible_values_are_refused_with_the_range_and_the_likely_slip(tmp_path, old, new, key, hint):
+    with pytest.raises(FurnaceFileInvalid) as caught:
+        load_furnace(edited(tmp_path, (old, new)))
+    reasons = dict(caught.value.problems)
+    assert hint in reasons[key]
+
+
+def test_every_problem_of_a_file_is_reported_at_once_with_the_nearest_key(tmp_path):
+    path = edited(tmp_path, ("throat_diameter_m = 6.0", "throat_diameter_m = 9000"),
+                  ("pipe_diameter_mm = 600.0", "pipe_diamter_mm = 600.0"), ("friction = 0.36", "friction = -1"))
+    with pytest.raises(FurnaceFileInvalid) as caught:
         load_furnace(path)
-    assert caught.value.field == field
+    reasons = dict(caught.value.problems)
+    assert set(reasons) == {"geometry.throat_diameter_m", "feeder.pipe_diameter_mm", "feeder.pipe_diamter_mm",
+                            "materials.pellet.friction"}
+    assert reasons["feeder.pipe_diamter_mm"] == "is not a known key; did you mean 'pipe_diameter_mm'?"
+    assert reasons["feeder.pipe_diameter_mm"] == "is missing"
+    assert str(caught.value).startswith("furnace_file: 4 problem(s): ")
 
 
 def test_an_unreadable_file_is_an_error(tmp_path):

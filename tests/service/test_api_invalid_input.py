@@ -12,8 +12,11 @@ import json
 
 import pytest
 
+from burden.service.config import Settings
 from burden.service.schemas import MATRIX_EXAMPLE
+from tests.paper import WIDE_STOCK_LINES, furnace_file
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body, strict_json
+from tests.service.conftest import make_client
 
 NON_FINITE = ["NaN", "Infinity", "-Infinity", "1e999", "-1e999"]
 SENTINEL = "__value__"
@@ -152,10 +155,19 @@ def test_a_misspelt_field_is_never_ignored(shared_client, path, body):
         assert answer.status_code == 422 and any(i["type"] == "extra_forbidden" for i in answer.json()["detail"])
 
 
-def test_a_stall_or_buried_tip_in_a_dump_is_a_422_naming_the_physics(shared_client):
-    item = assert_refused(shared_client.post("/v1/dumps", json=dump_body("d", "coke", -1.0)), "matrix.gear_9")
-    assert item["type"] == "physically_impossible" and "tip_buried" in item["reason"]
-    assert shared_client.get("/v1/dumps").json()["dumps"] == []
+def test_a_stall_or_buried_tip_in_a_dump_is_a_422_naming_the_physics(tmp_path):
+    settings = Settings(db=str(tmp_path / "burden.db"),
+                        furnace_file=furnace_file(tmp_path / "furnace.toml", WIDE_STOCK_LINES))
+    with make_client(settings) as client:
+        item = assert_refused(client.post("/v1/dumps", json=dump_body("d", "coke", -1.0)), "matrix.gear_9")
+        assert item["type"] == "physically_impossible" and "tip_buried" in item["reason"]
+        assert client.get("/v1/dumps").json()["dumps"] == []
+
+
+def test_a_stock_line_outside_the_operating_range_is_refused_with_the_likely_slip(shared_client):
+    item = assert_refused(shared_client.post("/v1/dumps", json=dump_body("d", "coke", 12.0)), "stock_line_m")
+    assert "outside this furnace's operating stock lines 0-6 m" in item["reason"]
+    assert "did you mean 1.2 m?" in item["reason"]
 
 
 @pytest.mark.parametrize("content", [b"{", b"[1, 2]", b"null", b'"text"', b"", b"\xff\xfe"])

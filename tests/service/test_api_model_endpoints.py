@@ -8,7 +8,10 @@ import pytest
 from typer.testing import CliRunner
 
 from burden.service.cli import app as cli
+from burden.service.config import Settings
+from tests.paper import WIDE_STOCK_LINES, furnace_file
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body
+from tests.service.conftest import make_client
 
 TABLE_7_IMPROVED = [0.82, 1.22, 1.62, 2.02, 2.39, 2.75]  # paper Table 7, sinter at a 2 m stock line
 TABLE_7_ORIGINAL = [0.84, 1.26, 1.70, 2.15, 2.61, 3.07]
@@ -100,11 +103,14 @@ def test_corrected_angles_fall_as_the_stock_line_drops(client):
         assert g4["corrected_angle_deg"] < g3["corrected_angle_deg"] < g14["corrected_angle_deg"]
 
 
-def test_an_impossible_charge_is_a_422_naming_the_physics(client):
-    body = {**CORRECTION, "stock_line_m": -1.0, "scene": {"outputs": ["ratio_profile"]}}
-    answer = client.post("/v1/corrections", json=body)
-    assert answer.status_code == 422
-    item = answer.json()["detail"][0]
-    assert item["type"] == "physically_impossible" and "tip_buried" in item["reason"]
-    angles_only = client.post("/v1/corrections", json={**CORRECTION, "stock_line_m": -1.0}).json()
-    assert "tip_buried" in {g["status"] for g in angles_only["gears"]}
+def test_an_impossible_charge_is_a_422_naming_the_physics(tmp_path):
+    settings = Settings(db=str(tmp_path / "burden.db"),
+                        furnace_file=furnace_file(tmp_path / "furnace.toml", WIDE_STOCK_LINES))
+    with make_client(settings) as client:
+        body = {**CORRECTION, "stock_line_m": -1.0, "scene": {"outputs": ["ratio_profile"]}}
+        answer = client.post("/v1/corrections", json=body)
+        assert answer.status_code == 422
+        item = answer.json()["detail"][0]
+        assert item["type"] == "physically_impossible" and "tip_buried" in item["reason"]
+        angles_only = client.post("/v1/corrections", json={**CORRECTION, "stock_line_m": -1.0}).json()
+        assert "tip_buried" in {g["status"] for g in angles_only["gears"]}

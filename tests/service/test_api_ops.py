@@ -91,7 +91,9 @@ def test_the_furnace_in_use_has_the_furnace_files_values(client):
         for key, value in toml[table].items():
             assert furnace[table][key] == pytest.approx(value), (table, key)
     assert furnace["charging"]["gears"]["ore"] == toml["charging"]["ore"]
+    assert furnace["chute"]["gears"] == toml["chute"]["gears"]
     assert furnace["charging"]["batch_mass_kg"] == toml["charging"]["batch_mass_kg"]
     assert furnace["materials"]["sinter"]["attenuation"]["fit_range_deg"] == pytest.approx([20.0, 45.0])
-    assert furnace["stock_line_range_m"] == pytest.approx([-2.85, 14.0])
+    assert furnace["geometric_stock_line_range_m"] == pytest.approx([-2.85, 14.0])
+    assert furnace["charging"]["stock_line_range_m"] == toml["charging"]["stock_line_range_m"]
     assert furnace["state_key"] == client.get("/v1/state").json()["state_key"]

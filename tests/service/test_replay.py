@@ -146,7 +146,8 @@ def test_burden_replay_exits_1_when_an_answer_is_not_as_expected(served, tmp_pat
                  "--url", served.url)
     assert result.exit_code == 1
     assert "UNEXPECTED trace.csv:2 exit-1 (expect 422) accepted: " in result.output
-    assert "UNEXPECTED trace.csv:3 exit-2 (expect ok) http_422: matrix.gear_9: cannot be charged" in result.output
+    assert ("UNEXPECTED trace.csv:3 exit-2 (expect ok) http_422: stock_line_m: -1.5 m lies outside this furnace's "
+            "operating stock lines") in result.output
 
 
 def test_burden_replay_exits_2_on_a_malformed_trace_or_an_unreachable_service(served, tmp_path):
