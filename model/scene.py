@@ -10,6 +10,7 @@ an output or a material.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import OrderedDict
@@ -106,6 +107,29 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
 
 
+WARNINGS = {
+    "attenuation_extrapolated": "k(alpha) is used outside the chute angles its fit was made on (Eqs. 9-11)",
+    "at_tilt_limit": "the corrected angle would leave the chute's tilt range; it is held at the limit",
+    "wall_collision": "the stream hits the furnace wall before it lands",
+    "charged_twice": "a material charged twice in a row against the furnace's charging sequence",
+    "warmup_not_settled": "the warm-up charges have not settled the surface the reported charge lies on",
+}
+"""The warnings a run can give, by kind: the answer is still given, but an operator should look."""
+WARMUP_SETTLED_M = 0.01
+"""A warmed-up surface [m] that still moves more than this over the last warm-up charge has not settled."""
+
+
+@dataclass(frozen=True)
+class RunWarning:
+    """Something an operator should see in an answer: its kind (:data:`WARNINGS`), a sentence, and
+    the gear it concerns, if one."""
+
+    kind: str
+    message: str
+    material: str | None = None
+    gear: int | None = None
+
+
 @dataclass(frozen=True)
 class GearAngle:
     """The correction of one gear.
@@ -135,6 +159,8 @@ class GearAngle:
         ``|L(alpha') - L'|`` reached by the search.
     status : str
         One of :data:`burden.model.correction.GEAR_STATUS_NAMES`.
+    warnings : tuple of str
+        The kinds (:data:`WARNINGS`) that concern this gear.
     """
 
     material: str
@@ -150,6 +176,17 @@ class GearAngle:
     attenuation_extrapolated: bool
     residual: float
     status: str
+    warnings: tuple[str, ...] = ()
+
+    def warned(self) -> tuple[RunWarning, ...]:
+        """This gear's warnings as sentences."""
+        where = f"{self.material} gear {self.gear}"
+        said = {
+            "attenuation_extrapolated": f"{where}: k is extrapolated at {math.degrees(self.corrected_angle):.2f} deg",
+            "wall_collision": f"{where}: the stream hits the wall at {self.collision_depth:.2f} m depth",
+        }
+        return tuple(RunWarning(kind, said.get(kind, f"{where}: {WARNINGS[kind]}"), self.material, self.gear)
+                     for kind in self.warnings)
 
 
 @dataclass(frozen=True)
@@ -199,6 +236,8 @@ class ChainResult:
     bed : burden.model.descent.BurdenBed or None
         The burden state after the charge, when a charge was laid.
     diagnostics : Diagnostics
+    warnings : tuple of RunWarning
+        Every gear's, then the stages'.
     """
 
     stock_line: float
@@ -210,6 +249,7 @@ class ChainResult:
     layers: LayerStructure | None
     bed: BurdenBed | None
     diagnostics: Diagnostics
+    warnings: tuple[RunWarning, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -273,6 +313,7 @@ class RunState:
     ratio: RatioProfile | None = None
     layers: LayerStructure | None = None
     bed_after: BurdenBed | None = None
+    warnings: list[RunWarning] = field(default_factory=list)
 
 
 StageReport = tuple[dict[str, float], dict[str, float]]
@@ -296,6 +337,7 @@ def _correction(chain: BurdenChain, state: RunState) -> StageReport:
                             chain.scene.effects, search, chain.scene.numerics.ode_rtol)
     state.corrections = result
     state.angles = _gear_angles(rows, result)
+    state.warnings.extend(w for a in state.angles for w in a.warned())
     residual = float(np.nanmax(result.residual)) if np.isfinite(result.residual).any() else 0.0
     tolerances = {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
                   "angle_grid_step_rad": search.grid_step, **chain.flight_tolerances()}
@@ -331,6 +373,10 @@ def _charge(chain: BurdenChain, state: RunState) -> StageReport:
     if warmed.surface_change is not None:
         residuals["warmup_surface_change_m"] = warmed.surface_change
         residuals["warmup_reused"] = float(reused)
+        if warmed.surface_change > WARMUP_SETTLED_M:
+            state.warnings.append(RunWarning("warmup_not_settled", (
+                f"the surface under the reported charge still moved {warmed.surface_change * 1000:.0f} mm over the "
+                f"last of {warmed.charges} warm-up charges; more warmup_charges settle it")))
     tolerances = {"volume_tolerance": numerics.volume_tolerance, "grid_cells": float(warmed.bed.cells),
                   "warmup_charges": float(warmed.charges), "heap_iteration_cap": float(MAX_HEAP_ITERATIONS)}
     if chain.scene.effects.landing == "surface":
@@ -504,7 +550,7 @@ class BurdenChain:
             tolerances, residuals = stage.run(self, state)
             records.append(StageRecord(stage.name, time.perf_counter() - started, tolerances, residuals))
         return ChainResult(stock_line, reference, state.angles, state.paths, state.profile, state.ratio,
-                           state.layers, state.bed_after, self.diagnostics(records))
+                           state.layers, state.bed_after, self.diagnostics(records), tuple(state.warnings))
 
     def correction_table(self, stock_lines, reference_stock_line: float | None = None,
                          matrix: ChargingMatrix | None = None) -> CorrectionTable:
@@ -583,9 +629,15 @@ def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
     columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), new.falling_point.tolist(),
                   c.reference_falling_point.tolist(), c.target_falling_point.tolist(), new.wall_collision.tolist(),
                   new.collision_depth.tolist(), new.attenuation_extrapolated.tolist(), c.residual.tolist(), c.status)
-    return tuple(GearAngle(material, gear.number, gear.rings, *values) for (material, gear), values in zip(rows, columns))
+    return tuple(GearAngle(material, gear.number, gear.rings, *values, warnings=_gear_warnings(values))
+                 for (material, gear), values in zip(rows, columns))
 
 
-__all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "BurdenChain", "ChainResult", "CorrectionTable",
-           "Diagnostics", "GearAngle",
+def _gear_warnings(values) -> tuple[str, ...]:
+    _, _, _, _, _, collision, _, extrapolated, _, _ = values
+    return tuple(kind for kind, on in (("attenuation_extrapolated", extrapolated), ("wall_collision", collision)) if on)
+
+
+__all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "WARNINGS", "BurdenChain", "ChainResult", "CorrectionTable",
+           "Diagnostics", "GearAngle", "RunWarning",
            "Numerics", "RunState", "Scene", "Stage", "StageRecord", "TrajectoryPath", "TrajectoryRun", "stages_for"]

@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from burden.model.correction import GEAR_STATUS_NAMES
 from burden.model.effects import ATTENUATION_MODELS, LANDINGS, ROTATION_TERMS
 from burden.model.materials import LAYER_KINDS
-from burden.model.scene import PRESETS, STAGES
+from burden.model.scene import PRESETS, STAGES, WARNINGS
 from burden.model.trajectory import STATUS_NAMES
 
 from .schemas import names
@@ -45,6 +45,17 @@ class GearAnswer(Answer):
     attenuation_extrapolated: bool = Field(description="k used outside its fitted 20-45 deg (Eqs. 9-11).")
     residual_m: Nullable = Field(description="|L(alpha') - L'| reached by the root search.")
     status: names(GEAR_STATUS_NAMES)
+    warnings: list[names(WARNINGS)] = Field(description="What an operator should look at for this gear; the "
+                                                        "answer's warnings say it in words.")
+
+
+class WarningAnswer(Answer):
+    """Something an operator should see: the answer stands, but look at this."""
+
+    kind: names(WARNINGS)
+    message: str
+    material: str | None = Field(description="The gear's material, when a gear is concerned.")
+    gear: int | None = None
 
 
 class Points(Answer):
@@ -243,6 +254,7 @@ class CorrectionAnswer(Answer):
     profile: ProfileAnswer | None = None
     ratio_profile: RatioProfileAnswer | None = Field(None, description="null when no ore layer lies on coke.")
     layers: LayersAnswer | None = None
+    warnings: list[WarningAnswer]
     diagnostics: DiagnosticsAnswer
 
 
@@ -256,6 +268,7 @@ class DumpAnswer(Answer):
     logged_at: str
     gears: list[GearAnswer]
     ratio_profile: RatioProfileAnswer | None = Field(description="After an ore dump laid on coke; else null.")
+    warnings: list[WarningAnswer]
     diagnostics: DiagnosticsAnswer
 
 

@@ -9,6 +9,7 @@ model's radians by :mod:`burden.service.matrix`.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import asdict, is_dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ from burden.model.furnace_file import FurnaceConfig
 from burden.model.landing import BurdenSurface
 from burden.model.materials import Material
 from burden.model.ratio import RatioProfile
-from burden.model.scene import ChainResult, Diagnostics, GearAngle, StageRecord, TrajectoryRun
+from burden.model.scene import ChainResult, Diagnostics, GearAngle, RunWarning, StageRecord, TrajectoryRun
 
 from . import answers
 from .matrix import echo_degrees, to_rows
@@ -44,12 +45,16 @@ def finite_list(values) -> list[float | None]:
 
 def gear_angle(g: GearAngle) -> answers.GearAnswer:
     return answers.GearAnswer(
-        material=g.material, gear=g.gear, rings=g.rings, angle_deg=degrees(g.chute_angle),
+        material=g.material, gear=g.gear, rings=g.rings, angle_deg=echo_degrees(g.chute_angle),
         corrected_angle_deg=degrees(g.corrected_angle), falling_point_m=finite(g.falling_point),
         reference_falling_point_m=finite(g.reference_falling_point),
         target_falling_point_m=finite(g.target_falling_point), wall_collision=g.wall_collision,
         collision_depth_m=finite(g.collision_depth), attenuation_extrapolated=g.attenuation_extrapolated,
-        residual_m=finite(g.residual), status=g.status)
+        residual_m=finite(g.residual), status=g.status, warnings=list(g.warnings))
+
+
+def warnings(said: Iterable[RunWarning]) -> list[answers.WarningAnswer]:
+    return [answers.WarningAnswer(kind=w.kind, message=w.message, material=w.material, gear=w.gear) for w in said]
 
 
 def trajectory_answer(run: TrajectoryRun, with_points: bool = False) -> answers.TrajectoryAnswer:
@@ -57,7 +62,7 @@ def trajectory_answer(run: TrajectoryRun, with_points: bool = False) -> answers.
     results = []
     for i, status in enumerate(t.status):
         row = answers.TrajectoryResult(
-            angle_deg=degrees(t.chute_angle[i]), falling_point_m=finite(t.falling_point[i]),
+            angle_deg=echo_degrees(t.chute_angle[i]), falling_point_m=finite(t.falling_point[i]),
             wall_collision=bool(t.wall_collision[i]), collision_depth_m=finite(t.collision_depth[i]), status=status,
             free_falling_point_m=finite(t.free_falling_point[i]), landing_depth_m=finite(t.landing_depth[i]),
             impact_speed_m_s=finite(t.impact_speed[i]), attenuation=finite(t.attenuation[i]),
@@ -90,7 +95,7 @@ def correction_answer(result: ChainResult, outputs) -> answers.CorrectionAnswer:
     answer = answers.CorrectionAnswer(stock_line_m=result.stock_line,
                                       reference_stock_line_m=result.reference_stock_line,
                                       gears=[gear_angle(g) for g in result.angles],
-                                      diagnostics=diagnostics(result.diagnostics))
+                                      warnings=warnings(result.warnings), diagnostics=diagnostics(result.diagnostics))
     if "trajectories" in outputs:
         answer.trajectories = [answers.GearPath(material=p.material, gear=p.gear, r_m=finite_list(p.radius),
                                                 z_m=finite_list(p.depth)) for p in result.trajectories]
@@ -103,11 +108,12 @@ def correction_answer(result: ChainResult, outputs) -> answers.CorrectionAnswer:
     return answer
 
 
-def dump_answer(logged: answers.DumpSummary, result: ChainResult) -> answers.DumpAnswer:
-    """The answer to a logged dump (stored with it, and given again to a retry)."""
+def dump_answer(logged: answers.DumpSummary, result: ChainResult, said=()) -> answers.DumpAnswer:
+    """The answer to a logged dump (stored with it, and given again to a retry); ``said`` adds the
+    dump log's own warnings to the run's."""
     return answers.DumpAnswer(**logged.model_dump(), gears=[gear_angle(g) for g in result.angles],
                               ratio_profile=ratio_profile(result.ratio_profile),
-                              diagnostics=diagnostics(result.diagnostics))
+                              warnings=warnings((*result.warnings, *said)), diagnostics=diagnostics(result.diagnostics))
 
 
 def state_answer(bed: BurdenBed, config: FurnaceConfig, dumps_logged: int, last_seq: int,

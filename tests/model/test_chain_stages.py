@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from burden.model import BurdenChain, Scene
+from burden.model import BurdenChain, Scene, load_furnace
 from burden.model.charging import ChargingMatrix, Gear
 from burden.model.descent import BurdenBed, flat_bed
 from burden.model.errors import InvalidInput, PhysicallyImpossible, UnknownName
-from tests.paper import CONFIG, FURNACE
+from tests.paper import CONFIG, FURNACE, furnace_file
 
 
 def chain(*outputs, **numerics):
@@ -192,3 +192,22 @@ def test_a_correction_table_refuses_bad_stock_lines(lines, field):
     with pytest.raises(InvalidInput) as caught:
         chain("angles").correction_table(lines)
     assert caught.value.field == field
+
+
+def test_warnings_name_the_gear_and_say_what_to_look_at(tmp_path):
+    steep = load_furnace(furnace_file(tmp_path / "f.toml", ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 60.0]")))
+    wall = ChargingMatrix({"ore": (Gear(9, np.radians(56.0), 3),), "coke": CONFIG.matrix.gears["coke"]})
+    result = BurdenChain(steep, Scene.build(outputs=("angles",))).run(1.4, matrix=wall)  # L beyond the wall
+    [ore] = [a for a in result.angles if a.material == "ore"]
+    assert ore.warnings == ("attenuation_extrapolated", "wall_collision")
+    said = [w for w in result.warnings if w.material == "ore"]
+    assert [w.kind for w in said] == ["attenuation_extrapolated", "wall_collision"]
+    assert said[1].message.startswith("ore gear 9: the stream hits the wall at ") and said[1].gear == 9
+
+
+def test_a_warm_up_that_has_not_settled_is_a_warning():
+    settled = chain("profile").run(3.0)
+    unsettled = chain("profile", warmup_charges=1).run(3.0)
+    assert [w.kind for w in settled.warnings] == []
+    assert [w.kind for w in unsettled.warnings] == ["warmup_not_settled"]
+    assert "more warmup_charges settle it" in unsettled.warnings[0].message

@@ -68,7 +68,7 @@ def test_corrections_equal_the_cli(client):
     assert printed.exit_code == 0, printed.output
     assert answer.json()["gears"] == json.loads(printed.output)["gears"]
     assert answer.json()["reference_stock_line_m"] == 1.4
-    assert set(answer.json()) == {"stock_line_m", "reference_stock_line_m", "gears", "diagnostics"}
+    assert set(answer.json()) == {"stock_line_m", "reference_stock_line_m", "gears", "warnings", "diagnostics"}
 
 
 def test_corrections_run_only_the_stages_the_outputs_need(client):

@@ -98,3 +98,12 @@ def test_the_cli_shorthand_numbers_gears_from_the_furnaces_own_table(tmp_path):
 
 def test_the_documented_example_matrix_fits_the_default_furnace(client):
     assert client.post("/v1/corrections", json={**CORRECTION, "matrix": MATRIX_EXAMPLE}).status_code == 200
+
+
+def test_echoed_numbers_come_back_as_given(client):
+    matrix = {"coke": [{"gear": 9, "angle_deg": 30, "rings": 2}, {"gear": 8, "angle_deg": 29.3, "rings": 2}]}
+    gears = client.post("/v1/corrections", json={**CORRECTION, "matrix": matrix}).json()["gears"]
+    assert [g["angle_deg"] for g in gears if g["material"] == "coke"] == [30.0, 29.3]
+    results = client.post("/v1/trajectories", json={"material": "sinter", "stock_line_m": 2.0,
+                                                     "angles_deg": [20.1, 35, 44.7]}).json()["results"]
+    assert [r["angle_deg"] for r in results] == [20.1, 35.0, 44.7]
