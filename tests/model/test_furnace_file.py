@@ -121,3 +121,11 @@ def test_an_unreadable_file_is_an_error(tmp_path):
 
 def test_the_shipped_file_parses_as_plain_toml():
     assert tomllib.loads(default_text())["name"].startswith("1080")
+
+
+def test_every_plausible_range_is_documented():
+    from burden.model.plausible import RANGES
+
+    docs = (Path(__file__).resolve().parents[2] / "docs" / "model.md").read_text()
+    for key, r in RANGES.items():
+        assert f"| `{key}` | {r.low:g} to {r.high:g} {r.unit} |" in docs, key
