@@ -180,6 +180,8 @@ class GearAngle:
 
     def warned(self) -> tuple[RunWarning, ...]:
         """This gear's warnings as sentences."""
+        if not self.warnings:
+            return ()
         where = f"{self.material} gear {self.gear}"
         said = {
             "attenuation_extrapolated": f"{where}: k is extrapolated at {math.degrees(self.corrected_angle):.2f} deg",
@@ -639,5 +641,5 @@ def _gear_warnings(values) -> tuple[str, ...]:
 
 
 __all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "WARNINGS", "BurdenChain", "ChainResult", "CorrectionTable",
-           "Diagnostics", "GearAngle", "RunWarning",
-           "Numerics", "RunState", "Scene", "Stage", "StageRecord", "TrajectoryPath", "TrajectoryRun", "stages_for"]
+           "Diagnostics", "GearAngle", "Numerics", "RunState", "RunWarning", "Scene", "Stage", "StageRecord",
+           "TrajectoryPath", "TrajectoryRun", "stages_for"]

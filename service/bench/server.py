@@ -67,6 +67,8 @@ class Server:
     settings: dict = field(default_factory=dict)
     port: int = 0
     process: subprocess.Popen | None = None
+    command: list[str] = field(default_factory=burden_command)
+    """The ``burden`` to run: this package's by default, another release's for a side-by-side benchmark."""
 
     @property
     def url(self) -> str:
@@ -76,8 +78,8 @@ class Server:
         """Start the process and wait until /readyz answers 200 (retries on a port taken meanwhile)."""
         for _ in range(3):
             self.port = self.port or free_port()
-            command = burden_command() + ["serve", "--host", "127.0.0.1", "--port", str(self.port),
-                                          "--db", str(self.db_path)]
+            command = self.command + ["serve", "--host", "127.0.0.1", "--port", str(self.port),
+                                      "--db", str(self.db_path)]
             with open(self.log_path, "ab") as log:
                 self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
                                                 env=environment(self.settings))
@@ -132,11 +134,13 @@ class Server:
 
 
 @contextlib.contextmanager
-def running_server(tmp_path: Path, **settings) -> Iterator[Server]:
-    """A started :class:`Server` with a fresh SQLite file under ``tmp_path``; stopped on exit."""
+def running_server(tmp_path: Path, command: list[str] | None = None, **settings) -> Iterator[Server]:
+    """A started :class:`Server` with a fresh SQLite file under ``tmp_path``; stopped on exit.
+    ``command`` runs another ``burden`` (another release) instead of this package's."""
     tmp_path = Path(tmp_path)
     tmp_path.mkdir(parents=True, exist_ok=True)
-    server = Server(db_path=tmp_path / "burden.db", log_path=tmp_path / "burden-serve.log", settings=settings)
+    server = Server(db_path=tmp_path / "burden.db", log_path=tmp_path / "burden-serve.log", settings=settings,
+                    command=command or burden_command())
     server.start()
     try:
         yield server

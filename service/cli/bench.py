@@ -7,6 +7,8 @@ from typing import Annotated, Optional
 
 import typer
 
+from burden.model.errors import BurdenError
+
 from .app import app
 
 bench = typer.Typer(help="Benchmarks: what accuracy costs in time, and the speed targets.", no_args_is_help=True,
@@ -47,16 +49,23 @@ def accuracy(
 @bench.command()
 def speed(
     quick: Annotated[bool, typer.Option("--quick", help="Fewer rounds, and 1,000 dumps instead of 10,000.")] = False,
+    previous: Annotated[Optional[str], typer.Option("--previous", help="The previous release's burden command (e.g. ../burden-0.1.0/venv/bin/burden): its servers are measured side by side with this release's.")] = None,
     json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the targets and timings here.")] = None,
 ):
-    """The speed and memory targets: medians of interleaved runs, against a real burden serve."""
+    """The speed and memory targets: medians of interleaved runs, against real burden serve processes."""
     import json
+    import shlex
 
     from ..bench import speed as speed_bench
     from ..present import plain
+    from .options import fail, output_file
 
-    targets, timings, sizes = speed_bench.run(quick)
+    try:
+        output_file(json_path, "--json")
+    except BurdenError as exc:
+        fail(exc)
+    targets, timings = speed_bench.run(quick, shlex.split(previous) if previous else None)
     typer.echo(speed_bench.table(targets, timings))
     if json_path:
-        json_path.write_text(json.dumps({"targets": [dict(plain(t), met=t.met) for t in targets],
-                                         "timings_s": plain(timings), "resident_mib": plain(sizes)}, indent=2))
+        json_path.write_text(json.dumps({"targets": [dict(plain(t), verdict=t.verdict) for t in targets],
+                                         "timings_s": plain(timings)}, indent=2))

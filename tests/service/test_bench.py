@@ -64,3 +64,22 @@ def test_bench_accuracy_cli_writes_csv_and_plot(tmp_path):
     assert (tmp_path / "a.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bad = CliRunner().invoke(app, ["bench", "accuracy", "--only", "colour"])
     assert bad.exit_code == 2 and "valid knobs" in bad.output
+
+
+def test_the_speed_bench_measures_two_servers_side_by_side():
+    """The plumbing of ``burden bench speed --previous``, with this release standing in for the previous
+    one: every figure is measured on both and compared. No time is asserted."""
+    from contextlib import ExitStack
+
+    from burden.service.bench import speed
+    from burden.service.bench.server import burden_command
+
+    with ExitStack() as stack:
+        servers = speed.Servers(stack, burden_command())
+        clocks = speed.stage_clock_targets(servers, rounds=2)
+        grown = speed.memory_target(servers, dumps=100, progress=False)
+    assert [t.higher_is_better for t in clocks] == [True, True, True]
+    assert all(t.previous > 0 and t.value > 0 and t.verdict in ("met", "MISSED") for t in clocks)
+    assert grown[0].previous > 0 and grown[0].value > 0
+    alone = speed.Target("a speed-up", "clock", None, 4.0, "x", higher_is_better=True)
+    assert alone.verdict.startswith("not measured") and "not measured" in speed.table([alone], {})
