@@ -284,6 +284,8 @@ class CorrectionTable:
         At the corrected angle and the row's stock line.
     status : tuple of tuple of str
         One of :data:`burden.model.correction.GEAR_STATUS_NAMES` per line and gear.
+    diagnostics : Diagnostics
+        One ``correction`` stage, over every line.
     """
 
     stock_lines: np.ndarray
@@ -293,6 +295,7 @@ class CorrectionTable:
     corrected_angle: np.ndarray
     falling_point: np.ndarray
     status: tuple[tuple[str, ...], ...]
+    diagnostics: Diagnostics
 
 
 MAX_TABLE_LINES = 1000
@@ -557,6 +560,7 @@ class BurdenChain:
     def correction_table(self, stock_lines, reference_stock_line: float | None = None,
                          matrix: ChargingMatrix | None = None) -> CorrectionTable:
         """Correct the matrix for each of ``stock_lines`` [m] (at most :data:`MAX_TABLE_LINES`)."""
+        started = time.perf_counter()
         furnace = self.config.furnace
         lines = np.atleast_1d(np.asarray(stock_lines, dtype=float))
         if not 1 <= lines.size <= MAX_TABLE_LINES or lines.ndim != 1:
@@ -569,10 +573,16 @@ class BurdenChain:
         nominal = np.array([g.chute_angle for _, g in rows])
         results = [correct_angles(furnace, stream, nominal, line, reference, self.scene.effects, self.search,
                                   self.scene.numerics.ode_rtol) for line in lines]
+        search = self.search
+        record = StageRecord("correction", time.perf_counter() - started,
+                             {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
+                              "angle_grid_step_rad": search.grid_step, **self.flight_tolerances()},
+                             {"iterations": float(max(r.iterations for r in results)),
+                              "converged": float(all(r.converged for r in results))})
         return CorrectionTable(lines, reference, tuple(m for m, _ in rows), tuple(g for _, g in rows),
                                np.array([r.corrected_angle for r in results]),
                                np.array([r.corrected.falling_point for r in results]),
-                               tuple(tuple(r.status) for r in results))
+                               tuple(tuple(r.status) for r in results), self.diagnostics((record,)))
 
     def _checked(self, stock_line: float, reference_stock_line: float | None, matrix: ChargingMatrix | None,
                  name: str = "stock_line") -> tuple[float, ChargingMatrix]:

@@ -258,6 +258,28 @@ class CorrectionAnswer(Answer):
     diagnostics: DiagnosticsAnswer
 
 
+class GearColumn(Answer):
+    """One gear of a correction table: its corrected angle at each of the table's stock lines."""
+
+    material: str
+    gear: int
+    rings: int
+    angle_deg: Number = Field(description="The nominal angle [deg].")
+    corrected_angle_deg: list[Nullable] = Field(description="Aligned with stock_lines_m; null where the stream "
+                                                            "cannot reach the burden (see status).")
+    falling_point_m: list[Nullable]
+    status: list[names(GEAR_STATUS_NAMES)]
+
+
+class CorrectionTableAnswer(Answer):
+    """Corrected angles per gear across stock lines: a lookup table for a level-2 system or a PLC."""
+
+    stock_lines_m: list[Number]
+    reference_stock_line_m: Number
+    gears: list[GearColumn]
+    diagnostics: DiagnosticsAnswer
+
+
 class DumpAnswer(Answer):
     dump_id: str
     seq: int = Field(description="Position in the dump log.")

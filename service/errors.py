@@ -27,7 +27,7 @@ from burden.model.errors import BurdenError, UnknownName
 log = structlog.get_logger("burden.service")
 
 MODEL_FIELDS = [
-    (re.compile(r"^(reference_)?stock_line\b"), r"\g<0>_m"),
+    (re.compile(r"^(reference_)?stock_lines?\b"), r"\g<0>_m"),
     (re.compile(r"^angles\b"), "angles_deg"),
     (re.compile(r"\.angle$"), ".angle_deg"),
     (re.compile(r"^effects\."), "scene.effects."),

@@ -20,7 +20,15 @@ from burden.model.furnace_file import FurnaceConfig
 from burden.model.landing import BurdenSurface
 from burden.model.materials import Material
 from burden.model.ratio import RatioProfile
-from burden.model.scene import ChainResult, Diagnostics, GearAngle, RunWarning, StageRecord, TrajectoryRun
+from burden.model.scene import (
+    ChainResult,
+    CorrectionTable,
+    Diagnostics,
+    GearAngle,
+    RunWarning,
+    StageRecord,
+    TrajectoryRun,
+)
 
 from . import answers
 from .matrix import echo_degrees, to_rows
@@ -106,6 +114,18 @@ def correction_answer(result: ChainResult, outputs) -> answers.CorrectionAnswer:
     if "layers" in outputs:
         answer.layers = layers(result.layers)
     return answer
+
+
+def correction_table(table: CorrectionTable) -> answers.CorrectionTableAnswer:
+    """A correction table, one column per gear aligned with the stock lines."""
+    columns = [answers.GearColumn(material=m, gear=g.number, rings=g.rings, angle_deg=echo_degrees(g.chute_angle),
+                                  corrected_angle_deg=[degrees(a) for a in table.corrected_angle[:, j]],
+                                  falling_point_m=finite_list(table.falling_point[:, j]),
+                                  status=[row[j] for row in table.status])
+               for j, (m, g) in enumerate(zip(table.materials, table.gears))]
+    return answers.CorrectionTableAnswer(stock_lines_m=table.stock_lines.tolist(),
+                                         reference_stock_line_m=table.reference_stock_line, gears=columns,
+                                         diagnostics=diagnostics(table.diagnostics))
 
 
 def dump_answer(logged: answers.DumpSummary, result: ChainResult, said=()) -> answers.DumpAnswer:

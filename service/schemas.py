@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from burden.model.effects import ATTENUATION_MODELS, CONSTANT_K_RANGE, LANDINGS, ROTATION_TERMS
-from burden.model.scene import OUTPUTS, PRESETS
+from burden.model.scene import MAX_TABLE_LINES, OUTPUTS, PRESETS
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 ChuteAngle = Annotated[float, Field(ge=0.0, le=90.0, allow_inf_nan=False, description="[deg] from the vertical")]
@@ -120,6 +120,17 @@ class CorrectionRequest(RequestModel):
 
     model_config = ConfigDict(json_schema_extra={"examples": [
         {"stock_line_m": 3.0, "matrix": MATRIX_EXAMPLE, "scene": {"outputs": ["angles", "ratio_profile"]}}]})
+
+
+class CorrectionTableRequest(RequestModel):
+    stock_lines_m: list[StockLine] = Field(min_length=1, max_length=MAX_TABLE_LINES,
+                                           description="The stock lines of the table's rows [m].")
+    reference_stock_line_m: StockLine | None = Field(None, description="The furnace file's when omitted.")
+    matrix: Matrix
+    scene: TrajectoryScene = Field(default_factory=TrajectoryScene)
+
+    model_config = ConfigDict(json_schema_extra={"examples": [
+        {"stock_lines_m": [1.4, 1.6, 1.8, 2.0, 2.5, 3.0, 3.5, 4.0], "matrix": MATRIX_EXAMPLE}]})
 
 
 class DumpRequest(RequestModel):

@@ -1,5 +1,6 @@
 """One router per resource; :data:`ROUTERS` lists them in the order the docs show them."""
 
-from . import corrections, dumps, furnace, health, state, trajectories
+from . import correction_tables, corrections, dumps, furnace, health, state, trajectories
 
-ROUTERS = [trajectories.router, corrections.router, dumps.router, state.router, furnace.router, health.router]
+ROUTERS = [trajectories.router, corrections.router, correction_tables.router, dumps.router, state.router,
+           furnace.router, health.router]

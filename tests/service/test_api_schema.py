@@ -65,6 +65,7 @@ def test_every_key_of_every_answer_is_declared(checked):
     checked("POST", "/v1/dumps", json=dump_body("d-coke", "coke", 1.6))  # a retry, answered from the log
     assert checked("POST", "/v1/corrections", json={**CORRECTION, "scene": {"outputs": ALL_OUTPUTS}})["layers"]
     checked("POST", "/v1/corrections", json=CORRECTION)
+    checked("POST", "/v1/corrections/table", json={"stock_lines_m": [1.4, 3.0], "matrix": CORRECTION["matrix"]})
     checked("POST", "/v1/trajectories", json={**TRAJECTORY, "points": True})
     checked("POST", "/v1/trajectories", json={**TRAJECTORY, "scene": {"effects": {"landing": "surface"}}})
     checked("GET", "/v1/dumps")

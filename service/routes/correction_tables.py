@@ -1,0 +1,29 @@
+"""POST /v1/corrections/table: corrected angles per gear across many stock lines, a lookup table."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request
+
+from .. import present
+from ..answers import CorrectionTableAnswer
+from ..schemas import CorrectionTableRequest
+from .corrections import charging_matrix
+from .deps import chain_for, refusals
+
+router = APIRouter(tags=["model"])
+
+
+@router.post("/v1/corrections/table", response_model=CorrectionTableAnswer, response_model_exclude_unset=True,
+             responses=refusals(413, 422))
+def correction_table(body: CorrectionTableRequest, request: Request):
+    """Correct every gear's angle for each of ``stock_lines_m`` (paper Sect. 3.4, Eq. 12), as a table.
+
+    What a level-2 system or a PLC loads as a lookup table: per gear, the corrected angle and the
+    status at each stock line, aligned with ``stock_lines_m``. The same numbers as one
+    ``POST /v1/corrections`` per stock line, computed at once.
+    """
+    chain = chain_for(request, body.scene)
+    table = chain.correction_table(body.stock_lines_m, body.reference_stock_line_m,
+                                   charging_matrix(request.app.state.config, body.matrix))
+    request.app.state.metrics.observe_stages(table.diagnostics)
+    return present.correction_table(table)
