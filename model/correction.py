@@ -1,4 +1,4 @@
-"""Chute-angle correction for a fluctuating stock line (paper Sect. 3.4, Eq. 12, Fig. 11; SPEC 5).
+"""Chute-angle correction for a fluctuating stock line (paper Sect. 3.4, Eq. 12, Fig. 11).
 
 For each gear: ``L`` is the falling point at the reference stock line with the nominal angle, the
 target is ``L' = L + H_d/tan(beta_s)`` with ``H_d = h - h_ref`` (Eq. 12), and the corrected angle
@@ -7,26 +7,43 @@ is the one whose falling point at the measured stock line ``h`` is ``L'``.
 The falling point is not monotonic in the angle: it peaks (near 57-58 deg by default) and falls
 after that, so the paper's single solution in 0-90 deg does not exist in general. The search keeps
 to the rising branch: a grid of angles brackets it, and a bracketing solver refines the root.
+
+The steps are kept apart so that each can change alone: the reference falling points (cached per
+matrix and furnace), the targets (an array the search takes as given), the bracketing grid (the
+chute-tip launches on it are cached; the flights to the stock line are not), and the root search.
+The search runs on Python floats for one stock line in the common case (:func:`correct_angles`)
+and vectorised over many stock lines otherwise (:func:`correct_angles_table`); both call the same
+equations (:mod:`burden.model.trajectory`) and the same step rules (:data:`ROOT_METHODS`).
 """
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
 from .effects import Effects
 from .errors import InvalidInput, choose
 from .furnace import Furnace
-from .landing import FlatStockLine
+from .landing import SCALAR_MATH, FlatStockLine
 from .trajectory import (
     NO_CHUTE_CONTACT,
     OK,
     STATUS_NAMES,
     Stream,
     Trajectories,
+    chute_slide,
+    flat_flight,
+    flat_landing_radius,
+    flat_trajectories,
     free_falling_point,
     solve_trajectories,
+    status_on_stock_line,
+    tip_launch,
 )
 
 GEAR_STATUS_NAMES = STATUS_NAMES + ("unreachable", "nominal_past_peak")
@@ -126,7 +143,9 @@ def target_falling_point(reference_falling_point, stock_line, reference_stock_li
     Parameters
     ----------
     reference_falling_point : float or ndarray [m]
-    stock_line, reference_stock_line : float [m]
+    stock_line : float or ndarray [m]
+        Broadcasts with ``reference_falling_point``.
+    reference_stock_line : float [m]
     stack_angle : float [rad]
 
     Examples
@@ -135,6 +154,10 @@ def target_falling_point(reference_falling_point, stock_line, reference_stock_li
     2.1965
     """
     return reference_falling_point + (stock_line - reference_stock_line) / np.tan(stack_angle)
+
+
+CACHE_SIZE = 256
+"""Entries kept by each of the correction's caches (reference falling points, grid launches)."""
 
 
 def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: float,
@@ -162,80 +185,367 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
 
     Notes
     -----
-    A stock line above the reference gives ``H_d < 0``; the same formula applies.
+    A stock line above the reference gives ``H_d < 0``; the same formula applies. When every
+    gear's target lies on its rising branch (and without ``coriolis``), the search runs on
+    Python floats, walking the grid only until every target is bracketed; otherwise it is
+    :func:`correct_angles_table` for this one stock line. Both give the same answers.
     """
     for name, value in (("stock_line", stock_line), ("reference_stock_line", reference_stock_line)):
         check_stock_line(furnace, value, name)
-    search = search or RootSearch()
+    search = search or DEFAULT_SEARCH
     nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
     stream = stream.broadcast(nominal.size)
-
-    reference, past_peak, grid, on_grid, which = _reference_and_grid(furnace, stream, nominal, stock_line,
-                                                                     reference_stock_line, effects, search, ode_rtol)
-    target = target_falling_point(reference, stock_line, reference_stock_line, furnace.stack_angle)
-    branch = _rising_branch(grid, on_grid).take(which)
-    unreachable = branch.unreachable(target)
-    branch = _refine_peaks(branch, target > branch.peak_value, lambda rows, angles: free_falling_point(
-        furnace, stream.take(rows).expanded(), angles, stock_line, effects, ode_rtol))
-    angle, residual, iterations, converged = _solve(branch, target, ~unreachable, search, lambda a: free_falling_point(
-        furnace, stream, a, stock_line, effects, ode_rtol, checked=False))
-
-    has_reference = np.isfinite(reference)
-    flat = Effects(**{**vars(effects), "landing": "stock_line"})
-    reference_status = _reference_status(furnace, stream, nominal, reference, reference_stock_line, flat, ode_rtol)
-    angle = np.where(has_reference & np.isfinite(angle), angle, nominal)
-    new_traj = solve_trajectories(furnace, stream, angle, FlatStockLine(stock_line), flat, ode_rtol)
-    reachable = (new_traj.status_code == OK) & (reference_status == OK)
-    status = np.where(reference_status != OK, reference_status,
-                      np.where(new_traj.status_code != OK, new_traj.status_code,
-                               np.where(unreachable, UNREACHABLE,
-                                        np.where(past_peak, NOMINAL_PAST_PEAK, OK))))
+    rows = stream.rows()
+    reference = _reference(furnace, tuple(rows), tuple(nominal.tolist()), float(reference_stock_line), effects,
+                           ode_rtol)
+    target = target_falling_point(reference.falling_point, stock_line, reference_stock_line, furnace.stack_angle)
+    lean = None
+    if reference.all_ok and not effects.coriolis:
+        lean = _scalar_roots(furnace, rows, target.tolist(), stock_line, effects, search, ode_rtol)
+    if lean is None:
+        roots, corrected = _grid_roots(furnace, stream, rows, target[None, :], np.array([float(stock_line)]), effects,
+                                       search, ode_rtol), None
+    else:
+        roots, streams, slides = lean
+        corrected = flat_trajectories(furnace, streams, slides, stock_line, effects)
+    angle = _angle_or_nominal(roots.angle[0], reference, nominal)
+    if corrected is None:
+        flat = Effects(**{**vars(effects), "landing": "stock_line"})
+        corrected = solve_trajectories(furnace, stream, angle, FlatStockLine(stock_line), flat, ode_rtol)
+    outcome = _outcome(reference, target[None, :], roots, angle[None, :], corrected.status_code[None, :])
     return Corrections(
         nominal_angle=nominal,
-        corrected_angle=np.where(reachable, angle, np.nan),
-        reference_falling_point=reference,
-        target_falling_point=np.where(has_reference, target, np.nan),
-        status_code=status,
-        residual=np.where(reachable, residual, np.nan),
-        reference_status_code=reference_status,
-        corrected=new_traj,
-        iterations=iterations,
-        converged=converged,
+        corrected_angle=outcome.corrected_angle[0],
+        reference_falling_point=reference.falling_point,
+        target_falling_point=outcome.target_falling_point[0],
+        status_code=outcome.status_code[0],
+        residual=outcome.residual[0],
+        reference_status_code=reference.status_code,
+        corrected=corrected,
+        iterations=int(outcome.iterations[0]),
+        converged=bool(outcome.converged[0]),
         search=search,
     )
 
 
-def _reference_status(furnace, stream, nominal, reference, reference_stock_line, effects, ode_rtol):
-    """The trajectory status at each nominal angle and the reference stock line. A finite
-    falling point means the stream got there; only the others need a full solve for the reason."""
-    status = np.where(nominal <= furnace.chute.contact_angle, NO_CHUTE_CONTACT, OK)
-    missing = np.isnan(reference)
+@dataclass(frozen=True)
+class CorrectionTable:
+    """Corrected chute angles for many stock lines: rows are stock lines, columns gears.
+
+    Attributes
+    ----------
+    stock_line : ndarray [m], shape ``(m,)``
+    nominal_angle : ndarray [rad], shape ``(n,)``
+    corrected_angle : ndarray [rad], shape ``(m, n)``
+        NaN where the stream cannot reach the burden at all (see ``status_code``).
+    status_code : ndarray of int, shape ``(m, n)``
+        Index into :data:`GEAR_STATUS_NAMES`.
+    reference_falling_point : ndarray [m], shape ``(n,)``
+        ``L`` at the reference stock line and the nominal angle.
+    target_falling_point : ndarray [m], shape ``(m, n)``
+        ``L'`` of Eq. 12.
+    residual : ndarray [m], shape ``(m, n)``
+        ``|L(alpha') - L'|`` reached by the search (0 where it did not run).
+    reference_status_code : ndarray of int, shape ``(n,)``
+    iterations : ndarray of int, shape ``(m,)``
+        Solver iterations used at each stock line (the largest over the gears).
+    converged : ndarray of bool, shape ``(m,)``
+        Every gear's search at that stock line met the tolerance within ``max_iterations``.
+    search : RootSearch
+    """
+
+    stock_line: np.ndarray
+    nominal_angle: np.ndarray
+    corrected_angle: np.ndarray
+    status_code: np.ndarray
+    reference_falling_point: np.ndarray
+    target_falling_point: np.ndarray
+    residual: np.ndarray
+    reference_status_code: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    search: RootSearch
+
+    @property
+    def status(self) -> list[list[str]]:
+        """The status names, one list of gears per stock line."""
+        return [[GEAR_STATUS_NAMES[c] for c in row] for row in self.status_code.tolist()]
+
+
+def correct_angles_table(furnace: Furnace, stream: Stream, nominal_angle, stock_lines,
+                         reference_stock_line: float, effects: Effects = Effects(),
+                         search: RootSearch | None = None, ode_rtol: float = 1e-8) -> CorrectionTable:
+    """Correct each gear's chute angle for each of many stock lines at once (Sect. 3.4, Eq. 12).
+
+    The answers are those of :func:`correct_angles` at each stock line; the work is vectorised
+    over the stock lines, so a table of a thousand costs a small fraction of as many calls.
+
+    Parameters
+    ----------
+    furnace : Furnace
+    stream : Stream
+        One entry per gear.
+    nominal_angle : ndarray [rad], shape ``(n,)``
+        The gears' angles in the charging matrix, set for the reference stock line.
+    stock_lines : float or ndarray [m], shape ``(m,)``
+        The stock lines ``h`` to correct for, each in (suspension point, bottom of the stack].
+    reference_stock_line : float [m]
+        The specified stock line ``h_ref`` (1.4 m in the paper).
+    effects : Effects
+        Falling points are taken on a flat stock line whatever ``effects.landing`` says.
+    search : RootSearch, optional
+        The defaults of :class:`RootSearch` when omitted.
+    ode_rtol : float [-]
+        Relative tolerance of the integrated chute motion (``effects.coriolis`` only).
+
+    Returns
+    -------
+    CorrectionTable
+        Arrays shaped ``(stock lines, gears)``. It holds no trajectories: the wall collisions at
+        the corrected angles come from :func:`burden.model.trajectory.solve_trajectories`.
+
+    Examples
+    --------
+    >>> from burden.model import default_furnace
+    >>> config = default_furnace()
+    >>> sinter = Stream.of(config.material("sinter"), config.furnace, Effects())
+    >>> table = correct_angles_table(config.furnace, sinter, np.radians([42.0, 35.0]), [1.4, 3.0], 1.4)
+    >>> np.degrees(table.corrected_angle).round(2).tolist()
+    [[42.0, 35.0], [35.62, 29.61]]
+    """
+    depths = np.atleast_1d(np.asarray(stock_lines, dtype=float))
+    if depths.ndim != 1 or depths.size == 0:
+        raise InvalidInput("stock_lines", "must be one stock line or a list of them")
+    check_stock_line(furnace, depths, "stock_lines")
+    check_stock_line(furnace, reference_stock_line, "reference_stock_line")
+    search = search or DEFAULT_SEARCH
+    nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
+    stream = stream.broadcast(nominal.size)
+    rows = stream.rows()
+    reference = _reference(furnace, tuple(rows), tuple(nominal.tolist()), float(reference_stock_line), effects,
+                           ode_rtol)
+    target = target_falling_point(reference.falling_point, depths[:, None], reference_stock_line,
+                                  furnace.stack_angle)
+    roots = _grid_roots(furnace, stream, rows, target, depths, effects, search, ode_rtol)
+    angle = _angle_or_nominal(roots.angle, reference, nominal)
+    status = status_on_stock_line(furnace, stream, angle, depths[:, None], effects, ode_rtol)
+    outcome = _outcome(reference, target, roots, angle, status)
+    return CorrectionTable(depths, nominal, outcome.corrected_angle, outcome.status_code, reference.falling_point,
+                           outcome.target_falling_point, outcome.residual, reference.status_code, outcome.iterations,
+                           outcome.converged, search)
+
+
+class _Reference(NamedTuple):
+    """What the reference stock line gives each gear (cached, so read-only arrays)."""
+
+    falling_point: np.ndarray
+    past_peak: np.ndarray
+    status_code: np.ndarray
+    all_ok: bool
+
+
+@lru_cache(maxsize=CACHE_SIZE)
+def _reference(furnace, rows, nominal, reference_stock_line, effects, ode_rtol) -> _Reference:
+    """The falling points at the nominal angles and the reference stock line, whether a step of
+    0.01 deg past each nominal angle lowers it (past the peak), and the trajectory status there.
+
+    Keyed on hashable arguments: ``rows`` of :meth:`Stream.rows` and ``nominal`` as tuples.
+    """
+    stream, angles = Stream.of_rows(rows), np.array(nominal)
+    n = angles.size
+    values = free_falling_point(furnace, stream.tile(2), np.concatenate([angles, np.minimum(angles + np.radians(0.01),
+                                                                                            np.pi / 2)]),
+                                reference_stock_line, effects, ode_rtol)
+    falling_point, past_peak = values[:n], values[n:] < values[:n]
+    status = np.where(angles <= furnace.chute.contact_angle, NO_CHUTE_CONTACT, OK)
+    missing = np.isnan(falling_point)
     if missing.any():
-        status[missing] = solve_trajectories(furnace, stream.take(missing), nominal[missing],
+        status[missing] = solve_trajectories(furnace, stream.take(missing), angles[missing],
                                              FlatStockLine(reference_stock_line), effects, ode_rtol).status_code
-    return status
+    for array in (falling_point, past_peak, status):
+        array.flags.writeable = False
+    return _Reference(falling_point, past_peak, status, bool(np.all(status == OK) and not past_peak.any()))
 
 
-def _reference_and_grid(furnace, stream, nominal, stock_line, reference_stock_line, effects, search, ode_rtol):
-    """In one evaluation: the falling points at the nominal angles and a step past them at the
-    reference stock line (past the peak when the step lowers it), and on the bracketing grid of
-    angles at the measured stock line, once per distinct stream (row ``which[i]`` for gear ``i``)."""
-    n = nominal.size
-    grid = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, search.grid_step)
-    distinct, which = stream.distinct()
-    angles = np.concatenate([nominal, np.minimum(nominal + np.radians(0.01), np.pi / 2),
-                             np.tile(grid, len(distinct.friction))])
-    depths = np.concatenate([np.full(2 * n, reference_stock_line), np.full(angles.size - 2 * n, stock_line)])
-    values = free_falling_point(furnace, Stream.join([stream, stream, distinct.repeat(grid.size)]), angles, depths,
-                                effects, ode_rtol)
-    reference = values[:n]
-    return reference, values[n:2 * n] < reference, grid, values[2 * n:].reshape(-1, grid.size), which
+class _GridLaunches(NamedTuple):
+    """The chute-tip launches (:func:`burden.model.trajectory.tip_launch`) of each distinct
+    stream on the bracketing grid: they do not depend on the stock line."""
+
+    angles: np.ndarray
+    columns: tuple[np.ndarray, ...]
+    angle_list: list[float]
+    streams: tuple[Stream, ...]
 
 
-def check_stock_line(furnace: Furnace, depth: float, name: str = "stock_line"):
-    """Refuse a stock line outside (suspension point, bottom of the stack] [m]."""
+@lru_cache(maxsize=CACHE_SIZE)
+def _grid_launches(furnace, rows, effects, grid_step, ode_rtol) -> _GridLaunches:
+    """The bracketing grid, from just past the contact angle to 90 deg, and the launches on it,
+    shaped (distinct streams, grid points), for the distinct ``rows`` of :meth:`Stream.rows`."""
+    angles = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, grid_step)
+    stream = Stream.of_rows(rows).expanded()
+    columns = tuple(np.broadcast_to(c, (len(rows), angles.size)).copy()
+                    for c in tip_launch(furnace, stream, angles, effects, ode_rtol))
+    for array in (angles, *columns):
+        array.flags.writeable = False
+    return _GridLaunches(angles, columns, angles.tolist(), tuple(Stream(*row) for row in rows))
+
+
+class _Roots(NamedTuple):
+    """The root search's answers, shaped (stock lines, gears)."""
+
+    angle: np.ndarray
+    residual: np.ndarray
+    iterations: np.ndarray
+    unconverged: np.ndarray
+    unreachable: np.ndarray
+
+
+def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
+    """The root search on Python floats, for one stock line with every target on its rising
+    branch: the roots and each gear's last :class:`burden.model.trajectory.Slide`, or ``None``
+    when a target is not on its branch (the vectorised search then handles it).
+
+    Each distinct stream's grid is scanned only up to the first point at or above its largest
+    target; each gear's bracket on it is the one the whole grid gives (:func:`_solve`).
+    """
+    distinct = tuple(dict.fromkeys(rows))
+    launches = _grid_launches(furnace, distinct, effects, search.grid_step, ode_rtol)
+    values = flat_landing_radius(*launches.columns, stock_line, furnace.gravity).tolist()
+    branches = {}
+    for row, stream_values, stream in zip(distinct, values, launches.streams):
+        goal = max(t for r, t in zip(rows, target) if r == row)
+        start = _scan_rising_branch(stream_values, goal)
+        if start is None:
+            return None
+        branches[row] = stream_values, start, stream
+    step, error_estimate = choose(ROOT_METHODS, search.method, "numerics.root_method")
+    grid = launches.angle_list
+    answers, streams, slides = [], [], []
+    for row, goal in zip(rows, target):
+        stream_values, start, stream = branches[row]
+        if goal < stream_values[start]:
+            return None
+        hi = bisect.bisect_left(stream_values, goal, start)
+        lo = max(hi - 1, start)
+
+        def miss(angle):
+            s = chute_slide(furnace, stream, angle, effects, ode_rtol, False, SCALAR_MATH)
+            return flat_flight(furnace, s, stock_line, False, SCALAR_MATH) - goal, s
+
+        *answer, slide = _refine(miss, grid[lo], grid[hi], stream_values[lo] - goal, stream_values[hi] - goal,
+                                 search, step, error_estimate)
+        answers.append(answer)
+        streams.append(stream)
+        slides.append(slide or chute_slide(furnace, stream, grid[hi], effects, ode_rtol, False, SCALAR_MATH))
+    angle, residual, iterations, unconverged = (np.array([column]) for column in zip(*answers))
+    return _Roots(angle, residual, iterations, unconverged, np.zeros_like(unconverged)), streams, slides
+
+
+def _scan_rising_branch(values, goal):
+    """The index of the first finite value, if the values rise strictly from it to one at or
+    above ``goal``; ``None`` when the rising branch (or the grid) ends first."""
+    start = None
+    for i, value in enumerate(values):
+        if start is None:
+            if math.isnan(value):
+                continue
+            start = i
+        elif not value > values[i - 1]:
+            return None
+        if value >= goal:
+            return start
+    return None
+
+
+def _refine(miss, lo, hi, f_lo, f_hi, search, step, error_estimate):
+    """One gear's bracket refined on Python floats, as :func:`_solve` does for arrays.
+
+    ``miss(angle)`` gives ``L - L'`` [m] and what it computed on the way. Returns the angle
+    [rad], ``|L - L'|`` [m] there, the iterations, whether it is still short of the tolerance,
+    and what ``miss`` computed at the angle (None without an iteration).
+    """
+    angle, f_angle, state = hi, f_hi, None
+    active = f_lo < 0 < f_hi
+    last_side = 0
+    iterations = 0
+    while active and iterations < search.max_iterations:
+        iterations += 1
+        trial = step(lo, hi, f_lo, f_hi, SCALAR_MATH)
+        f_trial, state = miss(trial)
+        if f_trial < 0:
+            # Illinois: when the same end is replaced twice running, halve the value at the other.
+            if last_side < 0:
+                f_hi = 0.5 * f_hi
+            lo, f_lo, last_side = trial, f_trial, -1
+        elif f_trial >= 0:
+            if last_side > 0:
+                f_lo = 0.5 * f_lo
+            hi, f_hi, last_side = trial, f_trial, 1
+        angle, f_angle = trial, f_trial
+        error = error_estimate(lo, hi, f_lo, f_hi, f_trial)
+        active = not error < search.tolerance and f_trial != 0 and hi - lo >= search.tolerance
+    return angle, abs(f_angle), iterations, active, state
+
+
+def _grid_roots(furnace, stream, rows, target, stock_lines, effects, search, ode_rtol) -> _Roots:
+    """The root search vectorised over stock lines and gears, on the whole bracketing grid.
+
+    ``target`` is shaped (stock lines, gears); the grid is evaluated once per distinct stream.
+    """
+    m, n = target.shape
+    distinct = tuple(dict.fromkeys(rows))
+    which = np.array([distinct.index(row) for row in rows])
+    launches = _grid_launches(furnace, distinct, effects, search.grid_step, ode_rtol)
+    values = flat_landing_radius(*launches.columns, stock_lines[:, None, None], furnace.gravity)
+    branch = _rising_branch(launches.angles, values.reshape(m * len(distinct), -1))
+    branch = branch.take((np.arange(m)[:, None] * len(distinct) + which).ravel())
+    streams, depths, target = stream.tile(m), np.repeat(stock_lines, n), target.ravel()
+    unreachable = branch.unreachable(target)
+    branch = _refine_peaks(branch, target > branch.peak_value, lambda rows, angles: free_falling_point(
+        furnace, streams.take(rows).expanded(), angles, depths[rows, None], effects, ode_rtol))
+    answers = _solve(branch, target, ~unreachable, search, lambda a: free_falling_point(
+        furnace, streams, a, depths, effects, ode_rtol, checked=False))
+    return _Roots(*(x.reshape(m, n) for x in (*answers, unreachable)))
+
+
+def _angle_or_nominal(angle, reference: _Reference, nominal):
+    """The search's angle where there is a reference falling point and an answer, else the nominal one."""
+    return np.where(np.isfinite(reference.falling_point) & np.isfinite(angle), angle, nominal)
+
+
+class _Outcome(NamedTuple):
+    corrected_angle: np.ndarray
+    target_falling_point: np.ndarray
+    status_code: np.ndarray
+    residual: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+
+
+def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_status) -> _Outcome:
+    """The gear statuses, in order: the reference trajectory's, the corrected trajectory's,
+    ``unreachable``, ``nominal_past_peak``; angles and residuals only where both trajectories are ``ok``."""
+    reference_status = reference.status_code
+    reachable = (trajectory_status == OK) & (reference_status == OK)
+    status = np.where(reference_status != OK, reference_status,
+                      np.where(trajectory_status != OK, trajectory_status,
+                               np.where(roots.unreachable, UNREACHABLE,
+                                        np.where(reference.past_peak, NOMINAL_PAST_PEAK, OK))))
+    return _Outcome(
+        corrected_angle=np.where(reachable, angle, np.nan),
+        target_falling_point=np.where(np.isfinite(reference.falling_point), target, np.nan),
+        status_code=status,
+        residual=np.where(reachable, roots.residual, np.nan),
+        iterations=roots.iterations.max(axis=1),
+        converged=~roots.unconverged.any(axis=1),
+    )
+
+
+def check_stock_line(furnace: Furnace, depth, name: str = "stock_line"):
+    """Refuse a stock line [m] (or any of an array of them) outside (suspension point, bottom of the stack]."""
     top, bottom = furnace.chute.suspension_depth, furnace.bottom_depth
-    if not (np.isfinite(depth) and top < depth <= bottom):
+    inside = (top < depth) & (depth <= bottom)  # NaN fails both
+    if not (inside.all() if isinstance(inside, np.ndarray) else inside):
         raise InvalidInput(name, f"must lie in ({top:g}, {bottom:g}] m: between the chute's "
                                  "suspension point and the bottom of the stack")
 
@@ -302,8 +612,8 @@ def _refine_peaks(branch: _Branch, wanted, falling_point) -> _Branch:
 def _solve(branch: _Branch, target, reachable, search: RootSearch, falling_point):
     """Bracket each reachable target on the grid, then refine it with the chosen method.
 
-    Returns the angles [rad], the residuals ``|L - L'|`` [m], the iterations used and whether
-    every search converged. Unreachable targets get the nearest feasible angle.
+    Returns the angles [rad], the residuals ``|L - L'|`` [m], the iterations each row used and
+    whether each is still short of the tolerance. Unreachable targets get the nearest feasible angle.
     """
     values, grid = branch.values, branch.grid
     rows = np.arange(values.shape[0])
@@ -323,10 +633,11 @@ def _solve(branch: _Branch, target, reachable, search: RootSearch, falling_point
     angle, f_angle = hi, f_hi
     active = reachable & (f_lo < 0) & (f_hi > 0)
     last_side = np.zeros(rows.size)
-    iterations = 0
-    while active.any() and iterations < search.max_iterations:
-        iterations += 1
-        trial = np.where(active, step(lo, hi, f_lo, f_hi), angle)
+    iterations = np.zeros(rows.size, dtype=int)
+    while active.any() and iterations.max() < search.max_iterations:
+        iterations += active
+        with np.errstate(invalid="ignore", divide="ignore"):
+            trial = np.where(active, step(lo, hi, f_lo, f_hi), angle)
         f_trial = falling_point(trial) - target
         left = active & (f_trial < 0)
         right = active & (f_trial >= 0)
@@ -337,28 +648,28 @@ def _solve(branch: _Branch, target, reachable, search: RootSearch, falling_point
         hi, f_hi = np.where(right, trial, hi), np.where(right, f_trial, f_hi)
         last_side = np.where(left, -1.0, np.where(right, 1.0, last_side))
         angle, f_angle = np.where(active, trial, angle), np.where(active, f_trial, f_angle)
-        error = error_estimate(lo, hi, f_lo, f_hi, f_trial)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            error = error_estimate(lo, hi, f_lo, f_hi, f_trial)
         active = active & ~(error < search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
 
     nearest = np.where(target < branch.start_value, grid[branch.start], branch.peak)
     angle = np.where(reachable, angle, nearest)
     residual = np.where(reachable, np.abs(f_angle), 0.0)
-    return angle, residual, iterations, not active.any()
+    return angle, residual, iterations, active
 
 
-def _illinois(lo, hi, f_lo, f_hi):
-    with np.errstate(invalid="ignore", divide="ignore"):
-        trial = hi - f_hi * (hi - lo) / (f_hi - f_lo)
-    return np.where(np.isfinite(trial) & (trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
+def _illinois(lo, hi, f_lo, f_hi, xp=np):
+    trial = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+    # A NaN or infinite trial fails one of the comparisons too.
+    return xp.where((trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
 
 
 def _secant_distance(lo, hi, f_lo, f_hi, f_trial):
     """Distance to the root [rad] estimated from the last residual and the bracket's slope."""
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.abs(f_trial) * (hi - lo) / np.abs(f_hi - f_lo)
+    return abs(f_trial) * (hi - lo) / abs(f_hi - f_lo)
 
 
-def _bisection(lo, hi, f_lo, f_hi):
+def _bisection(lo, hi, f_lo, f_hi, xp=np):
     return 0.5 * (lo + hi)
 
 
@@ -368,4 +679,8 @@ def _bracket_width(lo, hi, f_lo, f_hi, f_trial):
 
 ROOT_METHODS = {"illinois": (_illinois, _secant_distance), "bisection": (_bisection, _bracket_width)}
 """Bracketing methods: a step rule mapping a bracket ``[lo, hi]`` and its end values to a trial
-angle, and the error estimate [rad] that is compared with the tolerance."""
+angle (floats with ``xp=SCALAR_MATH``, or arrays), and the error estimate [rad] that is compared
+with the tolerance. Inside a bracket ``f_lo < 0 <= f_hi``, so neither divides by zero."""
+
+DEFAULT_SEARCH = RootSearch()
+"""The settings used when a correction is given none (immutable, so shared)."""

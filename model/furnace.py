@@ -200,10 +200,19 @@ def tip_position(chute: Chute, chute_angle):
 def chute_geometry(chute: Chute, sin_alpha, cos_alpha):
     """``l_beta``, tip radius and tip depth [m] from the sine and cosine of the chute angle.
 
-    The tip radius is zero where ``l_beta <= 0`` (the stream misses the chute).
+    Operators only, so that it serves Python floats and arrays alike. The tip radius is zero
+    where ``l_beta <= 0`` (the stream misses the chute).
+
+    Parameters
+    ----------
+    chute : Chute
+    sin_alpha, cos_alpha : float or ndarray [-]
+        Of the chute angle, in [0, 90] deg.
     """
-    l_beta = chute.length - chute.offset * cos_alpha / np.maximum(sin_alpha, 1e-300)
-    radius = np.maximum(l_beta, 0.0) * sin_alpha
+    # Adding 1e-300 changes no sine above 1e-284 and keeps a vertical chute finite.
+    l_beta = chute.length - chute.offset * cos_alpha / (sin_alpha + 1e-300)
+    # (x + |x|)/2 is max(x, 0) exactly, for floats and arrays.
+    radius = (l_beta + abs(l_beta)) * 0.5 * sin_alpha
     depth = chute.suspension_depth + chute.length * cos_alpha + chute.offset * sin_alpha
     return l_beta, radius, depth
 

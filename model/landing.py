@@ -7,7 +7,9 @@ stream may meet the furnace wall first; it then runs down the wall and lands the
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -19,6 +21,58 @@ CROSSING_STEPS = 60
 """Iteration cap of the regula falsi that narrows a crossing's bracket; it stops far earlier."""
 TIME_TOLERANCE = 1e-10
 """Width of the final bracket of a crossing, relative to the flight time [-]."""
+
+
+def _scalar_sqrt(x):
+    return math.sqrt(x) if x >= 0.0 else math.nan
+
+
+def _scalar_where(condition, x, y):
+    return x if condition else y
+
+
+SCALAR_MATH = SimpleNamespace(sin=math.sin, cos=math.cos, hypot=math.hypot, isnan=math.isnan, sqrt=_scalar_sqrt,
+                              where=_scalar_where)
+"""The few numpy functions the shared equations call, for Python floats (numpy's names).
+
+The equations take ``xp=np`` for arrays or ``xp=SCALAR_MATH`` for floats: one body serves the
+vectorised solvers and the scalar root search of the correction, where numpy's cost per call
+would dominate. ``sqrt`` gives NaN below zero, as numpy does (without its warning).
+"""
+
+
+def fall_time(vertical_speed, drop, gravity=9.81, xp=np):
+    """Flight time [s] over a positive ``drop`` [m]: the root of ``Y = v_z t + g t^2/2`` (Eq. 3).
+
+    Written as ``2Y/(v_z + sqrt(v_z^2 + 2 g Y))``, which keeps its precision for small drops.
+
+    Parameters
+    ----------
+    vertical_speed : float or ndarray [m/s]
+    drop : float or ndarray [m]
+    gravity : float [m/s^2]
+    xp : numpy or SCALAR_MATH
+    """
+    return 2.0 * drop / (vertical_speed + xp.sqrt(vertical_speed * vertical_speed + 2.0 * gravity * drop))
+
+
+def flight_radius(radius, radial_speed, tangential_speed, time, xp=np):
+    """Radius [m] after ``time`` [s] of free flight, ``sqrt((r_tip + v_r t)^2 + (Omega r_tip t)^2)`` (Eq. 3).
+
+    Parameters
+    ----------
+    radius : float or ndarray [m]
+        At the launch.
+    radial_speed, tangential_speed : float or ndarray [m/s]
+    time : float or ndarray [s]
+    xp : numpy or SCALAR_MATH
+    """
+    return xp.hypot(radius + radial_speed * time, tangential_speed * time)
+
+
+def flight_depth(depth, vertical_speed, time, gravity=9.81):
+    """Depth [m] after ``time`` [s] of free flight, ``z_tip + v_z t + g t^2/2`` (Eq. 3); floats or arrays."""
+    return depth + vertical_speed * time + 0.5 * gravity * (time * time)
 
 
 @dataclass(frozen=True)
@@ -41,20 +95,17 @@ class Launch:
         ``r = sqrt((r_tip + v2 sin(alpha) t)^2 + (Omega r_tip t)^2)``,
         ``z = z_tip + v2 cos(alpha) t + g t^2/2``.
         """
-        radius = np.hypot(self.radius + self.radial_speed * time, self.tangential_speed * time)
-        depth = self.depth + self.vertical_speed * time + 0.5 * gravity * np.square(time)
-        return radius, depth
+        radius = flight_radius(self.radius, self.radial_speed, self.tangential_speed, time)
+        return radius, flight_depth(self.depth, self.vertical_speed, time, gravity)
 
     def time_to_depth(self, depth, gravity=9.81):
         """Flight time [s] to ``depth`` [m]: the root of ``Y = v_z t + g t^2/2`` (Eq. 3).
 
-        Written as ``2Y/(v_z + sqrt(v_z^2 + 2 g Y))``, which keeps its precision for small drops.
-        Zero where ``depth`` is at or above the launch.
+        Zero where ``depth`` is at or above the launch (see :func:`fall_time`).
         """
         drop = np.maximum(depth - self.depth, 0.0)
-        root = np.sqrt(np.square(self.vertical_speed) + 2.0 * gravity * drop)
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(drop > 0, 2.0 * drop / (self.vertical_speed + root), 0.0)
+            return np.where(drop > 0, fall_time(self.vertical_speed, drop, gravity), 0.0)
 
 
 @dataclass(frozen=True)

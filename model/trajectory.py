@@ -6,8 +6,10 @@ call serves every gear of a charging matrix.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -15,7 +17,7 @@ from . import chute_ode
 from .effects import Effects
 from .errors import InvalidInput, choose
 from .furnace import Chute, Furnace, chute_geometry
-from .landing import FlatStockLine, Launch, land
+from .landing import SCALAR_MATH, FlatStockLine, Launch, fall_time, flight_depth, flight_radius, land
 from .materials import Material, initial_velocity, outside_fit
 
 STATUS_NAMES = ("ok", "no_chute_contact", "tip_buried", "attenuation_nonpositive", "stalled")
@@ -90,19 +92,22 @@ class Stream:
             columns = columns[:, 0]
         return cls(*columns)
 
+    @classmethod
+    def of_rows(cls, rows: Sequence[tuple[float, ...]]) -> Stream:
+        """The stream with one entry per row of :meth:`rows`."""
+        return cls(*np.array(rows, dtype=float).reshape(len(rows), len(STREAM_FIELDS)).T)
+
+    def rows(self) -> list[tuple[float, ...]]:
+        """One tuple of Python floats per entry, in the order of the fields: hashable, and the
+        form the scalar root search of the correction reads (see :func:`free_falling_point`)."""
+        return list(zip(*(np.atleast_1d(v).tolist() for v in vars(self).values())))
+
     def _map(self, change) -> Stream:
         return Stream(*(change(np.asarray(v, dtype=float)) for v in vars(self).values()))
 
     def broadcast(self, n: int) -> Stream:
         """The same stream as ``n`` entries (a single material repeated)."""
         return self if np.shape(self.friction) == (n,) else self._map(lambda v: np.full(n, v))
-
-    def distinct(self) -> tuple[Stream, np.ndarray]:
-        """The distinct entries, and for each entry the index of its distinct one."""
-        rows = list(zip(*(np.atleast_1d(v).tolist() for v in vars(self).values())))
-        first: dict[tuple, int] = {}
-        inverse = np.array([first.setdefault(row, len(first)) for row in rows])
-        return Stream(*np.array(list(first)).T), inverse
 
     def expanded(self) -> Stream:
         """With a trailing axis, to broadcast each entry against a grid of angles."""
@@ -112,22 +117,12 @@ class Stream:
         """The entries at ``rows``."""
         return self._map(lambda v: v[rows])
 
-    def repeat(self, reps: int) -> Stream:
-        """Each entry repeated ``reps`` times in place."""
-        return self._map(lambda v: np.repeat(v, reps))
-
-    @staticmethod
-    def join(streams: Sequence[Stream]) -> Stream:
-        """The entries of ``streams`` end to end."""
-        return Stream(*(np.concatenate([np.atleast_1d(v) for v in values])
-                        for values in zip(*(vars(s).values() for s in streams))))
-
     def tile(self, reps: int) -> Stream:
         """The entries repeated ``reps`` times end to end."""
         return self._map(lambda v: np.tile(v, reps))
 
     def attenuation(self, chute_angle):
-        """``k(alpha)`` [-]."""
+        """``k(alpha)`` [-] (Eqs. 9-11, or the constant ``k``); floats or arrays."""
         return self.k_intercept + self.k_per_radian * chute_angle
 
     def extrapolated(self, chute_angle):
@@ -135,8 +130,13 @@ class Stream:
         return outside_fit(chute_angle, self.fit_low, self.fit_high)
 
 
+STREAM_FIELDS = tuple(Stream.__dataclass_fields__)
+"""The fields of :class:`Stream`, in the order of :meth:`Stream.rows`."""
+
+
 def impact_speed(initial_velocity, chute_angle, chute: Chute, gravity=9.81):
-    """Speed of the stream where it meets the chute, ``v_b = sqrt(v0^2 + 2 g (H0 + e/sin(alpha)))`` (SPEC 3).
+    """Speed of the stream where it meets the chute, ``v_b = sqrt(v0^2 + 2 g (H0 + e/sin(alpha)))``
+    (docs/model.md, "Trajectory": the stream falls freely from the valve to the chute, ``e/sin(alpha)`` below P).
 
     Parameters
     ----------
@@ -158,9 +158,9 @@ def impact_speed(initial_velocity, chute_angle, chute: Chute, gravity=9.81):
     return _impact_speed(initial_velocity, np.sin(chute_angle), chute, gravity)
 
 
-def _impact_speed(initial_velocity, sin_alpha, chute: Chute, gravity):
+def _impact_speed(initial_velocity, sin_alpha, chute: Chute, gravity, xp=np):
     drop = chute.valve_height + chute.offset / sin_alpha
-    return np.sqrt(np.square(initial_velocity) + 2.0 * gravity * drop)
+    return xp.sqrt(initial_velocity * initial_velocity + 2.0 * gravity * drop)
 
 
 def speed_after_impact(attenuation, chute_angle, impact_speed):
@@ -192,7 +192,7 @@ def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_lengt
         Zero or negative where the stream stalls at the tip.
     """
     a, b = _speed_profile(np.sin(chute_angle), np.cos(chute_angle), friction, rotation_speed, gravity, rotation)
-    return np.square(speed_after_impact) + 2.0 * a * effective_length + b * np.square(effective_length)
+    return _tip_speed_squared(np.square(speed_after_impact), a, b, effective_length)
 
 
 def stalls_on_chute(speed_after_impact, chute_angle, friction, effective_length,
@@ -210,6 +210,11 @@ def _speed_profile(sin_alpha, cos_alpha, friction, rotation_speed, gravity, rota
     """``A = g (cos - mu sin)`` and ``B = Omega^2 f(alpha)`` of ``v^2(s) = v1^2 + 2 A s + B s^2``."""
     term = choose(ROTATION_TERMS, rotation, "effects.chute_rotation")
     return gravity * (cos_alpha - friction * sin_alpha), rotation_speed**2 * term(sin_alpha, cos_alpha, friction)
+
+
+def _tip_speed_squared(v1_squared, a, b, effective_length):
+    """Eq. 2 as ``v1^2 + 2 A l_beta + B l_beta^2`` (floats or arrays)."""
+    return v1_squared + 2.0 * a * effective_length + b * (effective_length * effective_length)
 
 
 def _stalls(v1_squared, a, b, effective_length):
@@ -283,9 +288,11 @@ class Trajectories:
         return np.isin(self.status_code, MOVING)
 
 
-@dataclass(frozen=True)
-class _Slide:
-    """The stream from the valve to the chute tip, before statuses are assigned."""
+class Slide(NamedTuple):
+    """The stream from the valve to the chute tip, before statuses are assigned (floats or arrays).
+
+    ``stalled`` is None when it was not looked at (see :func:`chute_slide`).
+    """
 
     alpha: np.ndarray
     sin_alpha: np.ndarray
@@ -302,23 +309,27 @@ class _Slide:
     omega: float
 
 
-def _slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_rtol: float,
-           checked: bool = True) -> _Slide:
+def chute_slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_rtol: float,
+                checked: bool = True, xp=np) -> Slide:
     """Eqs. 1-2 for every stream: impact, attenuation and sliding to the tip.
 
     ``checked=False`` skips the range check of the angles and the stall test (``stalled`` is
-    then None): for root searches inside a bracket already known to be valid.
+    then None): for root searches inside a bracket already known to be valid. With
+    ``xp=SCALAR_MATH`` the stream's fields and the angle are Python floats (no range check, and
+    no ``coriolis``: its integrator is vectorised).
     """
     chute, g = furnace.chute, furnace.gravity
-    alpha = np.asarray(chute_angle, dtype=float) + 0.0 * stream.friction
-    if checked and not (alpha.min() >= 0 and alpha.max() <= np.pi / 2):  # NaN fails both
-        raise InvalidInput("chute_angle", "must lie in [0, 90] deg")
+    alpha = chute_angle
+    if xp is np:
+        alpha = np.asarray(chute_angle, dtype=float) + 0.0 * stream.friction
+        if checked and not (alpha.min() >= 0 and alpha.max() <= np.pi / 2):  # NaN fails both
+            raise InvalidInput("chute_angle", "must lie in [0, 90] deg")
     omega = 0.0 if effects.chute_rotation == "off" else chute.rotation_speed
-    sin_a, cos_a = np.sin(alpha), np.cos(alpha)
+    sin_a, cos_a = xp.sin(alpha), xp.cos(alpha)
     l_beta, r_tip, z_tip = chute_geometry(chute, sin_a, cos_a)
     contact = l_beta > 0
-    l_beta = np.where(contact, l_beta, 0.0)
-    v_b = _impact_speed(stream.initial_velocity, np.where(contact, sin_a, np.sqrt(0.5)), chute, g)
+    l_beta = xp.where(contact, l_beta, 0.0)
+    v_b = _impact_speed(stream.initial_velocity, xp.where(contact, sin_a, _SIN_45), chute, g, xp)
     k = stream.attenuation(alpha)
     v1 = k * cos_a * v_b  # Eq. 1
     mu = stream.friction
@@ -327,14 +338,81 @@ def _slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_
                                                      ROTATION_TERMS[effects.chute_rotation], ode_rtol)
     else:
         a, b = _speed_profile(sin_a, cos_a, mu, omega, g, effects.chute_rotation)
-        v1_squared = np.square(v1)
-        w_tip = v1_squared + 2.0 * a * l_beta + b * np.square(l_beta)  # Eq. 2
+        v1_squared = v1 * v1
+        w_tip = _tip_speed_squared(v1_squared, a, b, l_beta)
         stalled = _stalls(v1_squared, a, b, l_beta) if checked else None
-    return _Slide(alpha, sin_a, cos_a, contact, l_beta, v_b, k, v1, w_tip, stalled, r_tip, z_tip, omega)
+    return Slide(alpha, sin_a, cos_a, contact, l_beta, v_b, k, v1, w_tip, stalled, r_tip, z_tip, omega)
+
+
+_SIN_45 = math.sqrt(0.5)
+"""Stands in for ``sin(alpha)`` where the chute is missed, so that ``v_b`` stays finite."""
+
+
+def tip_velocity(s: Slide, checked: bool = True, xp=np):
+    """Radial, tangential and vertical speed [m/s] of the stream leaving the chute tip.
+
+    ``v2 sin(alpha)``, ``Omega r_tip`` and ``v2 cos(alpha)`` with ``v2`` from Eq. 2; with
+    ``checked`` NaN where ``k <= 0`` or the stream stalls on the chute.
+    """
+    w = s.tip_speed_squared
+    if checked:
+        w = xp.where(s.attenuation > 0, xp.where(s.stalled, math.nan, w), math.nan)
+    v2 = xp.sqrt(w)
+    return v2 * s.sin_alpha, s.omega * s.tip_radius, v2 * s.cos_alpha
+
+
+def tip_launch(furnace: Furnace, stream: Stream, chute_angle, effects: Effects = Effects(), ode_rtol: float = 1e-8):
+    """Where and how fast each stream leaves the chute tip (Eqs. 1-2), whatever the stock line.
+
+    Parameters
+    ----------
+    furnace : Furnace
+    stream : Stream
+    chute_angle : float or ndarray [rad]
+    effects : Effects
+    ode_rtol : float [-]
+
+    Returns
+    -------
+    tip_radius, tip_depth : ndarray [m]
+    radial_speed, tangential_speed, vertical_speed : ndarray [m/s]
+        NaN where ``k <= 0`` or the stream stalls on the chute.
+    contact : ndarray of bool
+        ``l_beta > 0``.
+
+    The arguments of :func:`flat_landing_radius` before the stock line, in its order.
+    """
+    s = chute_slide(furnace, stream, chute_angle, effects, ode_rtol)
+    return (s.tip_radius, s.tip_depth, *tip_velocity(s), s.contact)
+
+
+def flat_landing_radius(tip_radius, tip_depth, radial_speed, tangential_speed, vertical_speed, contact,
+                        stock_line, gravity=9.81, checked: bool = True, xp=np):
+    """Radius [m] where a flight from the chute tip meets a flat stock line (Eq. 3), ignoring the wall.
+
+    Parameters
+    ----------
+    tip_radius, tip_depth : float or ndarray [m]
+    radial_speed, tangential_speed, vertical_speed : float or ndarray [m/s]
+        From :func:`tip_velocity`.
+    contact : bool or ndarray of bool
+        ``l_beta > 0``.
+    stock_line : float or ndarray [m]
+    gravity : float [m/s^2]
+    checked : bool
+        NaN where the tip is at or below the stock line, zero where the chute is missed; without
+        it the flight is taken as valid.
+    xp : numpy or SCALAR_MATH
+    """
+    drop = stock_line - tip_depth
+    if checked:
+        drop = xp.where(drop > 0, drop, math.nan)
+    radius = flight_radius(tip_radius, radial_speed, tangential_speed, fall_time(vertical_speed, drop, gravity, xp), xp)
+    return xp.where(contact, radius, xp.where(xp.isnan(drop), math.nan, 0.0)) if checked else radius
 
 
 def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line,
-                       effects: Effects = Effects(), ode_rtol: float = 1e-8, checked: bool = True):
+                       effects: Effects = Effects(), ode_rtol: float = 1e-8, checked: bool = True, xp=np):
     """Radius [m] where the free trajectory meets a flat stock line (Eq. 3), ignoring the wall.
 
     The lean path of the correction's root search: NaN where the stream stalls on the chute, where
@@ -351,18 +429,17 @@ def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line
     checked : bool
         ``False`` for angles known to meet the chute, slide and fly (inside a bracket of valid
         angles): the statuses are then not looked at, which saves a third of the time.
+    xp : numpy or burden.model.landing.SCALAR_MATH
+        ``SCALAR_MATH`` for one stream entry of Python floats (:meth:`Stream.rows`) at one angle.
     """
-    s = _slide(furnace, stream, chute_angle, effects, ode_rtol, checked)
-    if checked:
-        with np.errstate(invalid="ignore"):
-            v2 = np.sqrt(np.where((s.attenuation > 0) & ~s.stalled, s.tip_speed_squared, np.nan))
-        drop = np.where(stock_line > s.tip_depth, stock_line - s.tip_depth, np.nan)
-    else:
-        v2, drop = np.sqrt(s.tip_speed_squared), stock_line - s.tip_depth
-    v_z = v2 * s.cos_alpha
-    t = 2.0 * drop / (v_z + np.sqrt(v_z**2 + 2.0 * furnace.gravity * drop))
-    radius = np.hypot(s.tip_radius + v2 * s.sin_alpha * t, s.omega * s.tip_radius * t)
-    return np.where(s.contact, radius, np.where(np.isnan(drop), np.nan, 0.0)) if checked else radius
+    return flat_flight(furnace, chute_slide(furnace, stream, chute_angle, effects, ode_rtol, checked, xp), stock_line,
+                       checked, xp)
+
+
+def flat_flight(furnace: Furnace, s: Slide, stock_line, checked: bool = True, xp=np):
+    """:func:`flat_landing_radius` [m] of the streams of ``s`` (:func:`chute_slide`)."""
+    return flat_landing_radius(s.tip_radius, s.tip_depth, *tip_velocity(s, checked, xp), s.contact, stock_line,
+                               furnace.gravity, checked, xp)
 
 
 def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=None,
@@ -390,14 +467,10 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=No
     """
     if landing is None:
         landing = FlatStockLine(furnace.throat_height)
-    s = _slide(furnace, stream, chute_angle, effects, ode_rtol)
-    stalled = s.stalled
+    s = chute_slide(furnace, stream, chute_angle, effects, ode_rtol)
     buried = landing.depth_at(s.tip_radius) <= s.tip_depth
     contact = s.contact
-    status = np.where(buried, TIP_BURIED,
-                      np.where(~contact, NO_CHUTE_CONTACT,
-                               np.where(s.attenuation <= 0, ATTENUATION_NONPOSITIVE,
-                                        np.where(stalled, STALLED, OK))))
+    status = _status(s, buried)
     moving = (status == OK) | (status == NO_CHUTE_CONTACT)
     v2 = np.where(contact & moving, np.sqrt(np.maximum(s.tip_speed_squared, 0.0)), np.nan)
     launch = _launch(furnace.chute, s, moving, v2, stream.initial_velocity)
@@ -426,7 +499,76 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=No
     )
 
 
-def _launch(chute: Chute, s: _Slide, moving, v2, v0) -> Launch:
+def _status(s: Slide, buried):
+    """The status codes (:data:`STATUS_NAMES`) in the order the hard regimes are checked."""
+    return np.where(buried, TIP_BURIED,
+                    np.where(~s.contact, NO_CHUTE_CONTACT,
+                             np.where(s.attenuation <= 0, ATTENUATION_NONPOSITIVE,
+                                      np.where(s.stalled, STALLED, OK))))
+
+
+def status_on_stock_line(furnace: Furnace, stream: Stream, chute_angle, stock_line, effects: Effects = Effects(),
+                         ode_rtol: float = 1e-8):
+    """The status codes of :func:`solve_trajectories` on a flat stock line, without the flight.
+
+    Parameters
+    ----------
+    furnace : Furnace
+    stream : Stream
+    chute_angle : float or ndarray [rad]
+    stock_line : float or ndarray [m]
+        Broadcasts with the angles.
+    effects : Effects
+    ode_rtol : float [-]
+    """
+    s = chute_slide(furnace, stream, chute_angle, effects, ode_rtol)
+    return _status(s, stock_line <= s.tip_depth)
+
+
+def flat_trajectories(furnace: Furnace, streams, slides, stock_line: float, effects: Effects) -> Trajectories | None:
+    """:func:`solve_trajectories` onto a flat stock line from slides already computed on Python floats.
+
+    For a few streams numpy's cost per call outweighs its arithmetic, so the correction runs the
+    same equations on Python floats and hands its last slides here. Only the common case is
+    answered: every stream slides off the chute, flies and lands inside the throat radius (so it
+    cannot touch the wall). Otherwise ``None``: :func:`solve_trajectories` then gives the
+    statuses and the wall collisions.
+
+    Parameters
+    ----------
+    furnace : Furnace
+    streams : sequence of Stream
+        One entry each, of Python floats.
+    slides : sequence of Slide
+        :func:`chute_slide` of each stream at its angle with ``xp=SCALAR_MATH``.
+    stock_line : float [m]
+    effects : Effects
+        Without ``coriolis`` (its integrator is vectorised).
+    """
+    g = furnace.gravity
+    fields = []
+    for stream, s in zip(streams, slides):
+        a, b = _speed_profile(s.sin_alpha, s.cos_alpha, stream.friction, s.omega, g, effects.chute_rotation)
+        if not (s.contact and s.attenuation > 0 and stock_line > s.tip_depth
+                and not _stalls(s.speed_after_impact * s.speed_after_impact, a, b, s.effective_length)):
+            return None
+        radial, tangential, vertical = tip_velocity(s, False, SCALAR_MATH)
+        time = fall_time(vertical, stock_line - s.tip_depth, g, SCALAR_MATH)
+        radius = flight_radius(s.tip_radius, radial, tangential, time, SCALAR_MATH)
+        if radius >= furnace.throat_radius:
+            return None
+        fields.append((s.alpha, s.impact_speed, s.attenuation, stream.extrapolated(s.alpha), s.speed_after_impact,
+                       s.effective_length, math.sqrt(s.tip_speed_squared), s.tip_radius, s.tip_depth, radial,
+                       tangential, vertical, time, radius, flight_depth(s.tip_depth, vertical, time, g)))
+    (alpha, v_b, k, extrapolated, v1, l_beta, v2, r_tip, z_tip, radial, tangential, vertical, time, radius,
+     depth) = np.array(fields).T
+    no = np.zeros(alpha.size, dtype=bool)
+    return Trajectories(alpha, np.full(alpha.size, OK), v_b, k, extrapolated.astype(bool), v1, l_beta, v2,
+                        Launch(r_tip, z_tip, radial, tangential, vertical), time, radius, radius, depth, no,
+                        np.full(alpha.size, np.nan))
+
+
+def _launch(chute: Chute, s: Slide, moving, v2, v0) -> Launch:
     """Start of free flight: the chute tip, or the throttle valve when the chute is missed."""
     valve_depth = chute.suspension_depth - chute.valve_height
     flying = s.contact & moving
