@@ -38,7 +38,7 @@ from .trajectory import (
     Trajectories,
     chute_slide,
     flat_flight,
-    flat_landing_radius,
+    flat_landing,
     flat_trajectories,
     free_falling_point,
     solve_trajectories,
@@ -206,13 +206,14 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
         roots, corrected = _grid_roots(furnace, stream, rows, target[None, :], np.array([float(stock_line)]), effects,
                                        search, ode_rtol), None
     else:
-        roots, streams, slides = lean
-        corrected = flat_trajectories(furnace, streams, slides, stock_line, effects)
+        roots, *work = lean
+        corrected = flat_trajectories(furnace, *work, stock_line, effects)
+    all_ok = corrected is not None
     angle = _angle_or_nominal(roots.angle[0], reference, nominal)
     if corrected is None:
         flat = Effects(**{**vars(effects), "landing": "stock_line"})
         corrected = solve_trajectories(furnace, stream, angle, FlatStockLine(stock_line), flat, ode_rtol)
-    outcome = _outcome(reference, target[None, :], roots, angle[None, :], corrected.status_code[None, :])
+    outcome = _outcome(reference, target[None, :], roots, angle[None, :], corrected.status_code[None, :], all_ok)
     return Corrections(
         nominal_angle=nominal,
         corrected_angle=outcome.corrected_angle[0],
@@ -410,7 +411,7 @@ def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
     """
     distinct = tuple(dict.fromkeys(rows))
     launches = _grid_launches(furnace, distinct, effects, search.grid_step, ode_rtol)
-    values = flat_landing_radius(*launches.columns, stock_line, furnace.gravity).tolist()
+    values = flat_landing(*launches.columns, stock_line, furnace.gravity)[1].tolist()
     branches = {}
     for row, stream_values, stream in zip(distinct, values, launches.streams):
         goal = max(t for r, t in zip(rows, target) if r == row)
@@ -436,7 +437,7 @@ def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
                                  search, step, error_estimate)
         answers.append(answer)
         streams.append(stream)
-        slides.append(slide or chute_slide(furnace, stream, grid[hi], effects, ode_rtol, False, SCALAR_MATH))
+        slides.append(slide or miss(grid[hi])[1])
     angle, residual, iterations, unconverged = (np.array([column]) for column in zip(*answers))
     return _Roots(angle, residual, iterations, unconverged, np.zeros_like(unconverged)), streams, slides
 
@@ -496,7 +497,7 @@ def _grid_roots(furnace, stream, rows, target, stock_lines, effects, search, ode
     distinct = tuple(dict.fromkeys(rows))
     which = np.array([distinct.index(row) for row in rows])
     launches = _grid_launches(furnace, distinct, effects, search.grid_step, ode_rtol)
-    values = flat_landing_radius(*launches.columns, stock_lines[:, None, None], furnace.gravity)
+    values = flat_landing(*launches.columns, stock_lines[:, None, None], furnace.gravity)[1]
     branch = _rising_branch(launches.angles, values.reshape(m * len(distinct), -1))
     branch = branch.take((np.arange(m)[:, None] * len(distinct) + which).ravel())
     streams, depths, target = stream.tile(m), np.repeat(stock_lines, n), target.ravel()
@@ -522,9 +523,15 @@ class _Outcome(NamedTuple):
     converged: np.ndarray
 
 
-def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_status) -> _Outcome:
+def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_status, all_ok=False) -> _Outcome:
     """The gear statuses, in order: the reference trajectory's, the corrected trajectory's,
-    ``unreachable``, ``nominal_past_peak``; angles and residuals only where both trajectories are ``ok``."""
+    ``unreachable``, ``nominal_past_peak``; angles and residuals only where both trajectories are ``ok``.
+
+    ``all_ok`` says that every one of these is known to be ``ok`` (the scalar search's case).
+    """
+    iterations, converged = roots.iterations.max(axis=1), ~roots.unconverged.any(axis=1)
+    if all_ok:
+        return _Outcome(angle, target, np.full(angle.shape, OK), roots.residual, iterations, converged)
     reference_status = reference.status_code
     reachable = (trajectory_status == OK) & (reference_status == OK)
     status = np.where(reference_status != OK, reference_status,
@@ -536,8 +543,8 @@ def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_sta
         target_falling_point=np.where(np.isfinite(reference.falling_point), target, np.nan),
         status_code=status,
         residual=np.where(reachable, roots.residual, np.nan),
-        iterations=roots.iterations.max(axis=1),
-        converged=~roots.unconverged.any(axis=1),
+        iterations=iterations,
+        converged=converged,
     )
 
 

@@ -380,15 +380,16 @@ def tip_launch(furnace: Furnace, stream: Stream, chute_angle, effects: Effects =
     contact : ndarray of bool
         ``l_beta > 0``.
 
-    The arguments of :func:`flat_landing_radius` before the stock line, in its order.
+    The arguments of :func:`flat_landing` before the stock line, in its order.
     """
     s = chute_slide(furnace, stream, chute_angle, effects, ode_rtol)
     return (s.tip_radius, s.tip_depth, *tip_velocity(s), s.contact)
 
 
-def flat_landing_radius(tip_radius, tip_depth, radial_speed, tangential_speed, vertical_speed, contact,
-                        stock_line, gravity=9.81, checked: bool = True, xp=np):
-    """Radius [m] where a flight from the chute tip meets a flat stock line (Eq. 3), ignoring the wall.
+def flat_landing(tip_radius, tip_depth, radial_speed, tangential_speed, vertical_speed, contact,
+                 stock_line, gravity=9.81, checked: bool = True, xp=np):
+    """Flight time [s] and radius [m] where a flight from the chute tip meets a flat stock line
+    (Eq. 3), ignoring the wall.
 
     Parameters
     ----------
@@ -400,15 +401,18 @@ def flat_landing_radius(tip_radius, tip_depth, radial_speed, tangential_speed, v
     stock_line : float or ndarray [m]
     gravity : float [m/s^2]
     checked : bool
-        NaN where the tip is at or below the stock line, zero where the chute is missed; without
-        it the flight is taken as valid.
+        NaN where the tip is at or below the stock line, and a radius of zero where the chute is
+        missed; without it the flight is taken as valid.
     xp : numpy or SCALAR_MATH
     """
     drop = stock_line - tip_depth
     if checked:
         drop = xp.where(drop > 0, drop, math.nan)
-    radius = flight_radius(tip_radius, radial_speed, tangential_speed, fall_time(vertical_speed, drop, gravity, xp), xp)
-    return xp.where(contact, radius, xp.where(xp.isnan(drop), math.nan, 0.0)) if checked else radius
+    time = fall_time(vertical_speed, drop, gravity, xp)
+    radius = flight_radius(tip_radius, radial_speed, tangential_speed, time, xp)
+    if checked:
+        radius = xp.where(contact, radius, xp.where(xp.isnan(drop), math.nan, 0.0))
+    return time, radius
 
 
 def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line,
@@ -437,9 +441,10 @@ def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line
 
 
 def flat_flight(furnace: Furnace, s: Slide, stock_line, checked: bool = True, xp=np):
-    """:func:`flat_landing_radius` [m] of the streams of ``s`` (:func:`chute_slide`)."""
-    return flat_landing_radius(s.tip_radius, s.tip_depth, *tip_velocity(s, checked, xp), s.contact, stock_line,
-                               furnace.gravity, checked, xp)
+    """The radius [m] of :func:`flat_landing` for the streams of ``s`` (:func:`chute_slide`)."""
+    radial, tangential, vertical = tip_velocity(s, checked, xp)
+    return flat_landing(s.tip_radius, s.tip_depth, radial, tangential, vertical, s.contact, stock_line,
+                        furnace.gravity, checked, xp)[1]
 
 
 def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=None,
@@ -526,7 +531,7 @@ def status_on_stock_line(furnace: Furnace, stream: Stream, chute_angle, stock_li
 
 
 def flat_trajectories(furnace: Furnace, streams, slides, stock_line: float, effects: Effects) -> Trajectories | None:
-    """:func:`solve_trajectories` onto a flat stock line from slides already computed on Python floats.
+    """:func:`solve_trajectories` onto a flat stock line from slides already made on Python floats.
 
     For a few streams numpy's cost per call outweighs its arithmetic, so the correction runs the
     same equations on Python floats and hands its last slides here. Only the common case is
@@ -540,7 +545,7 @@ def flat_trajectories(furnace: Furnace, streams, slides, stock_line: float, effe
     streams : sequence of Stream
         One entry each, of Python floats.
     slides : sequence of Slide
-        :func:`chute_slide` of each stream at its angle with ``xp=SCALAR_MATH``.
+        :func:`chute_slide` of each stream at its angle, with ``xp=SCALAR_MATH``.
     stock_line : float [m]
     effects : Effects
         Without ``coriolis`` (its integrator is vectorised).
@@ -552,14 +557,13 @@ def flat_trajectories(furnace: Furnace, streams, slides, stock_line: float, effe
         if not (s.contact and s.attenuation > 0 and stock_line > s.tip_depth
                 and not _stalls(s.speed_after_impact * s.speed_after_impact, a, b, s.effective_length)):
             return None
-        radial, tangential, vertical = tip_velocity(s, False, SCALAR_MATH)
-        time = fall_time(vertical, stock_line - s.tip_depth, g, SCALAR_MATH)
-        radius = flight_radius(s.tip_radius, radial, tangential, time, SCALAR_MATH)
+        velocity = tip_velocity(s, False, SCALAR_MATH)
+        time, radius = flat_landing(s.tip_radius, s.tip_depth, *velocity, True, stock_line, g, False, SCALAR_MATH)
         if radius >= furnace.throat_radius:
             return None
         fields.append((s.alpha, s.impact_speed, s.attenuation, stream.extrapolated(s.alpha), s.speed_after_impact,
-                       s.effective_length, math.sqrt(s.tip_speed_squared), s.tip_radius, s.tip_depth, radial,
-                       tangential, vertical, time, radius, flight_depth(s.tip_depth, vertical, time, g)))
+                       s.effective_length, math.sqrt(s.tip_speed_squared), s.tip_radius, s.tip_depth, *velocity, time,
+                       radius, flight_depth(s.tip_depth, velocity[2], time, g)))
     (alpha, v_b, k, extrapolated, v1, l_beta, v2, r_tip, z_tip, radial, tangential, vertical, time, radius,
      depth) = np.array(fields).T
     no = np.zeros(alpha.size, dtype=bool)
