@@ -16,6 +16,7 @@ volume added equals the ring volume to a relative tolerance.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -78,12 +79,12 @@ def repose_slopes(furnace: Furnace, inner, outer):
     Valid for ``0 < phi < min(90 deg, beta_s)``: a slope steeper than the stack wall would leave
     the heap surface unable to meet every ray of constant fractional radius once.
     """
-    steepest = min(np.pi / 2, furnace.stack_angle)
+    steepest = min(math.pi / 2, furnace.stack_angle)
     for name, angle in (("repose_inner", inner), ("repose_outer", outer)):
-        if not (np.isfinite(angle) and 0 < angle < steepest):
-            raise PhysicallyImpossible(name, f"{np.degrees(angle):.3g} deg: a repose angle must lie in "
-                                             f"(0, {np.degrees(steepest):.3g}) deg (the stack angle)")
-    return float(np.tan(inner)), float(np.tan(outer))
+        if not 0 < angle < steepest:  # NaN fails too
+            raise PhysicallyImpossible(name, f"{math.degrees(angle):.3g} deg: a repose angle must lie in "
+                                             f"(0, {math.degrees(steepest):.3g}) deg (the stack angle)")
+    return math.tan(inner), math.tan(outer)
 
 
 @dataclass(frozen=True)
@@ -95,11 +96,12 @@ class HeapRays:
     stack on the inner or the outer slope, where ``r = rho (R + (z - H_h)/tan(beta_s))`` makes
     the equation ``z = z_a + tan(phi)|r - r_f|`` linear in ``z`` with its own ``lift``.
     ``z*`` rises monotonically with ``z_a``, so exactly one piece holds it; ``lift = dz*/dz_a``.
+    Each piece is kept as ``z* = z_a lift + base`` with ``base = offset lift``.
     """
 
-    throat_offset: np.ndarray
-    inner_offset: np.ndarray
-    outer_offset: np.ndarray
+    throat_base: np.ndarray
+    inner_base: np.ndarray
+    outer_base: np.ndarray
     inner_lift: np.ndarray
     outer_lift: np.ndarray
     throat_below: np.ndarray
@@ -116,21 +118,22 @@ class HeapRays:
         apex_line = falling_point - rho * (R - c * Hh)
         inner_divisor = 1.0 + (tan_inner * c) * rho
         inner_offset = tan_inner * apex_line
+        inner_lift, outer_lift = 1.0 / inner_divisor, 1.0 / (1.0 - (tan_outer * c) * rho)
         # The throat piece holds while z* <= H_h. The inner stack piece holds while
         # rho r_w(z*) <= r_f, that is z_a rho c <= (r_f - rho (R - c H_h)) divisor - rho c offset;
         # never on rays already outside r_f where the stack begins.
         inner_rate = c * rho
         inner_limit = np.where(inside, apex_line * inner_divisor - inner_rate * inner_offset, -np.inf)
-        return cls(throat_offset, inner_offset, -tan_outer * apex_line, 1.0 / inner_divisor,
-                   1.0 / (1.0 - (tan_outer * c) * rho), Hh - throat_offset, inner_rate, inner_limit)
+        return cls(throat_offset, inner_offset * inner_lift, (-tan_outer * apex_line) * outer_lift, inner_lift,
+                   outer_lift, Hh - throat_offset, inner_rate, inner_limit)
 
     def depth(self, apex_depth: float):
         """Depth ``z*`` [m] of the heap surface on every ray, and ``dz*/dz_a`` [-]."""
         in_throat = apex_depth <= self.throat_below
         inner = apex_depth * self.inner_rate <= self.inner_limit
         lift = np.where(in_throat, 1.0, np.where(inner, self.inner_lift, self.outer_lift))
-        offset = np.where(in_throat, self.throat_offset, np.where(inner, self.inner_offset, self.outer_offset))
-        return (apex_depth + offset) * lift, lift
+        base = np.where(in_throat, self.throat_base, np.where(inner, self.inner_base, self.outer_base))
+        return apex_depth * lift + base, lift
 
 
 def heap_depth(furnace: Furnace, rho, apex_depth: float, falling_point: float, inner, outer):
@@ -211,25 +214,25 @@ def lay_heap(furnace: Furnace, volume_coordinate, depth, ring_volume: float, fal
     extended upward until it holds the root; a step that leaves the bracket is a bisection.
     """
     W_old, z_old = np.asarray(volume_coordinate, dtype=float), np.asarray(depth, dtype=float)
-    if not (np.isfinite(ring_volume) and ring_volume > 0):
+    if not (0 < ring_volume < math.inf):  # NaN fails too
         raise InvalidInput("ring_volume", f"must be a positive finite volume, got {ring_volume!r}")
-    if not (np.isfinite(falling_point) and falling_point >= 0):
+    if not 0 <= falling_point < math.inf:
         raise InvalidInput("falling_point", f"must be a finite radius >= 0, got {falling_point!r}")
     tan_inner, tan_outer = repose_slopes(furnace, inner, outer)
     cells = W_old.size - 1
     rho, weights = grid_nodes(cells), grid_weights(cells)
     rays = HeapRays.of(furnace, rho, falling_point, tan_inner, tan_outer)
-    column = _Column.of(furnace)
+    column = _column(furnace)
     allowed = max(tolerance * ring_volume, VOLUME_FLOOR)
-    empty = float(np.max(z_old))
-    deep, shallow = empty, -np.inf
+    empty = float(z_old.max())
+    deep, shallow = empty, -math.inf
     trial = _first_apex(furnace, rho, z_old, ring_volume, falling_point, tan_inner, tan_outer)
     for iteration in range(1, MAX_HEAP_ITERATIONS + 1):
         apex = trial
         z_heap, lift = rays.depth(apex)
         W_heap, area = column.volume_and_area(z_heap)
         gain = W_old - W_heap
-        added = float(np.dot(weights, np.maximum(gain, 0.0)))
+        added = float(weights @ np.maximum(gain, 0.0))
         excess = added - ring_volume
         if abs(excess) <= allowed:
             break
@@ -237,7 +240,7 @@ def lay_heap(furnace: Furnace, volume_coordinate, depth, ring_volume: float, fal
             shallow = apex
         else:
             deep = apex
-        slope = -float(np.dot(weights * (gain > 0), area * lift))
+        slope = -float((weights * (gain > 0)) @ (area * lift))
         trial = _next_apex(apex, excess, slope, shallow, deep, empty)
     return Heap(np.minimum(W_old, W_heap), np.minimum(z_old, z_heap), float(apex), added,
                 abs(excess) / ring_volume, iteration)
@@ -251,16 +254,18 @@ class _Column:
     throat_height: float
     slope: float
 
-    @classmethod
-    def of(cls, furnace: Furnace) -> _Column:
-        return cls(furnace.throat_radius, furnace.throat_height, furnace.wall_slope)
-
     def volume_and_area(self, depth):
+        """``W(z) = pi R^2 z + pi c b^2 (R + c b/3)`` with ``b = max(z - H_h, 0)``, and ``pi r_w(z)^2``."""
         R, Hh, c = self.radius, self.throat_height, self.slope
         below = np.maximum(depth - Hh, 0.0)
         wall = R + c * below
-        volume = np.pi * (R * R * np.minimum(depth, Hh) + below * (R * R + below * (R * c + c * c / 3.0 * below)))
-        return volume, np.pi * wall * wall
+        volume = (np.pi * R * R) * depth + (np.pi * c) * (below * below) * (R + (c / 3.0) * below)
+        return volume, np.pi * (wall * wall)
+
+
+@lru_cache(maxsize=16)
+def _column(furnace: Furnace) -> _Column:
+    return _Column(furnace.throat_radius, furnace.throat_height, furnace.wall_slope)
 
 
 def _first_apex(furnace, rho, z_old, volume, falling_point, tan_inner, tan_outer):
@@ -269,8 +274,8 @@ def _first_apex(furnace, rho, z_old, volume, falling_point, tan_inner, tan_outer
     radius = surface_radius(furnace, rho, z_old)
     floor = float(np.interp(falling_point, radius, z_old))
     spread = 1.0 / tan_inner + 1.0 / tan_outer
-    ring_height = np.sqrt(volume / (np.pi * max(falling_point, 1e-9) * spread))
-    cone_height = np.cbrt(3.0 * volume * tan_outer**2 / np.pi)
+    ring_height = math.sqrt(volume / (math.pi * max(falling_point, 1e-9) * spread))
+    cone_height = (3.0 * volume * tan_outer**2 / math.pi) ** (1.0 / 3.0)
     return floor - min(ring_height, cone_height)
 
 
@@ -278,9 +283,9 @@ def _next_apex(apex, excess, slope, shallow, deep, empty):
     """Newton step on ``V(z_a) - V_r``, kept inside ``(shallow, deep)``. While the shallow end
     is unknown, a step that leaves the bracket doubles the apex height above ``empty``, the
     deepest point of the old surface."""
-    trial = apex - excess / slope if slope < 0 else -np.inf
+    trial = apex - excess / slope if slope < 0 else -math.inf
     if shallow < trial < deep:
         return trial
-    if np.isfinite(shallow):
+    if math.isfinite(shallow):
         return 0.5 * (shallow + deep)
     return empty - 2.0 * max(empty - apex, 0.05)
