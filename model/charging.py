@@ -9,6 +9,7 @@ surface.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -202,19 +203,20 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     bed, descent = descend_to_stock_line(bed, furnace, stock_line)
     per_ring = ring_volume(mass, material.bulk_density, sum(g.rings for g in gears))
     chute_angles = ring_angles(gears, angles)
-    numbers = np.repeat([g.number for g in gears], [g.rings for g in gears])
+    numbers = np.repeat([g.number for g in gears], [g.rings for g in gears]).tolist()
+    outer = material.repose.outer(chute_angles).tolist()
     top, depth = bed.top, furnace.depth_of_volume(bed.top)
     rings = []
     for first, count in _heaps(numbers, chute_angles, aim):
         falling_point = float(aim(first, top) if callable(aim) else aim[first])
-        alpha = chute_angles[first]
-        if not np.isfinite(falling_point):
+        alpha = float(chute_angles[first])
+        if not math.isfinite(falling_point):
             raise PhysicallyImpossible(f"matrix.{material.name}.gear_{numbers[first]}",
                                        f"ring {first + 1} of the batch reaches no burden surface")
-        heap = lay_heap(furnace, top, depth, count * per_ring, falling_point, material.repose.inner,
-                        float(material.repose.outer(alpha)), tolerance)
+        heap = lay_heap(furnace, top, depth, count * per_ring, falling_point, material.repose.inner, outer[first],
+                        tolerance)
         top, depth = heap.volume_coordinate, heap.depth
-        rings.append(Ring(int(numbers[first]), float(alpha), falling_point, heap.apex_depth, count * per_ring,
+        rings.append(Ring(numbers[first], alpha, falling_point, heap.apex_depth, count * per_ring,
                           heap.residual, heap.iterations, count))
     laid = float(volume_between(bed.top, top, bed.cells))
     record = BatchRecord(material.name, material.kind, float(mass), float(mass) / material.bulk_density,
@@ -227,7 +229,7 @@ def _heaps(numbers, chute_angles, aim):
     point; every ring on its own when the falling point depends on the surface."""
     if callable(aim):
         return [(i, 1) for i in range(len(numbers))]
-    keys = list(zip(numbers.tolist(), np.asarray(chute_angles).tolist(), np.asarray(aim, float).tolist()))
+    keys = list(zip(numbers, np.asarray(chute_angles).tolist(), np.asarray(aim, float).tolist()))
     starts = [i for i in range(len(keys)) if i == 0 or keys[i] != keys[i - 1]]
     return [(s, e - s) for s, e in zip(starts, starts[1:] + [len(keys)])]
 
