@@ -1,0 +1,228 @@
+"""The fast paths give the answers of the general ones (docs/speed.md).
+
+- the scalar root search of the correction (grid scanned only up to each target) against the
+  vectorised search on the whole grid;
+- the caches of reference falling points and grid launches: a hit equals a miss;
+- ``correct_angles_table`` against single ``correct_angles`` calls;
+- the equations on Python floats (``xp=SCALAR_MATH``) against the same equations on arrays;
+- heaps and charges against values recorded with release 5d862a8.
+"""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from burden.model import BurdenChain, Scene, default_furnace
+from burden.model import correction
+from burden.model.correction import CACHE_SIZE, RootSearch, correct_angles, correct_angles_table
+from burden.model.effects import Effects
+from burden.model.errors import InvalidInput
+from burden.model.furnace import chute_geometry
+from burden.model.landing import SCALAR_MATH
+from burden.model.profile import lay_heap
+from burden.model.trajectory import Stream, free_falling_point
+
+CONFIG = default_furnace()
+FURNACE = CONFIG.furnace
+STOCK_LINES = np.round(np.arange(0.5, 8.0001, 0.25), 6)
+# Every gear status: no chute contact, ok, unreachable at shallow stock lines, past the peak,
+# stalled; 52 and 61 deg collide with the wall below 1.5 m.
+HARD_ANGLES = np.radians([10.0, 25.0, 42.0, 52.0, 56.0, 61.0, 70.0])
+
+
+@pytest.fixture(scope="module")
+def matrix():
+    rows = CONFIG.matrix.rows()
+    stream = Stream.of([CONFIG.material(m) for m, _ in rows], FURNACE, Effects())
+    return stream, np.array([g.chute_angle for _, g in rows])
+
+
+@pytest.fixture(scope="module")
+def sinter():
+    return Stream.of(CONFIG.material("sinter"), FURNACE, Effects())
+
+
+def test_the_scan_stops_at_the_first_point_at_or_above_the_goal():
+    nan = math.nan
+    assert correction._scan_rising_branch([nan, 1.0, 2.0, 3.0, 2.5], 2.5) == 1
+    assert correction._scan_rising_branch([nan, 1.0, 2.0, 3.0, 2.5], 0.5) == 1
+    assert correction._scan_rising_branch([nan, 1.0, 2.0, 3.0, 2.5], 3.5) is None  # the branch ends at 3.0
+    assert correction._scan_rising_branch([nan, 1.0, 1.0, 3.0], 2.0) is None  # not strictly rising
+    assert correction._scan_rising_branch([nan, nan], 1.0) is None
+
+
+@pytest.mark.parametrize("method", ["illinois", "bisection"])
+def test_the_scalar_search_equals_the_search_on_the_whole_grid(matrix, method):
+    stream, nominal = matrix
+    search = RootSearch(method=method)
+    rows = stream.rows()
+    reference = correction._reference(FURNACE, tuple(rows), tuple(nominal.tolist()), 1.4, Effects(), 1e-8)
+    for h in STOCK_LINES:
+        target = correction.target_falling_point(reference.falling_point, h, 1.4, FURNACE.stack_angle)
+        lean = correction._scalar_roots(FURNACE, rows, target.tolist(), h, Effects(), search, 1e-8)
+        assert lean is not None, h
+        full = correction._grid_roots(FURNACE, stream, rows, target[None, :], np.array([h]), Effects(), search, 1e-8)
+        scalar = lean[0]
+        assert scalar.angle == pytest.approx(full.angle, abs=1e-12, rel=0)
+        assert scalar.residual == pytest.approx(full.residual, abs=1e-12, rel=0)
+        assert scalar.iterations.tolist() == full.iterations.tolist()
+        assert scalar.unconverged.tolist() == full.unconverged.tolist()
+
+
+def test_the_scalar_search_hands_over_targets_off_the_rising_branch(sinter):
+    # At 0.2 m the 56 deg gear's target lies past the peak: the vectorised search answers it.
+    rows = sinter.broadcast(1).rows()
+    assert correction._scalar_roots(FURNACE, rows, [10.0], 0.2, Effects(), RootSearch(), 1e-8) is None
+    assert correct_angles(FURNACE, sinter, np.radians([56.0]), 0.2, 1.4).status == ["unreachable"]
+
+
+def test_a_cache_hit_equals_a_miss(matrix):
+    stream, nominal = matrix
+    correction._reference.cache_clear()
+    correction._grid_launches.cache_clear()
+    missed = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
+    hit = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
+    assert correction._reference.cache_info().hits == 1 and correction._grid_launches.cache_info().hits == 1
+    for field in ("corrected_angle", "reference_falling_point", "target_falling_point", "residual", "status_code"):
+        np.testing.assert_array_equal(getattr(hit, field), getattr(missed, field))
+    np.testing.assert_array_equal(hit.corrected.falling_point, missed.corrected.falling_point)
+
+
+def test_the_caches_are_bounded_and_read_only(matrix):
+    stream, nominal = matrix
+    assert correction._reference.cache_info().maxsize == CACHE_SIZE
+    assert correction._grid_launches.cache_info().maxsize == CACHE_SIZE
+    c = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
+    with pytest.raises(ValueError):
+        c.reference_falling_point[0] = 0.0
+
+
+def test_another_furnace_or_matrix_is_not_served_from_the_cache(matrix):
+    stream, nominal = matrix
+    before = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
+    shorter = replace(FURNACE, chute=replace(FURNACE.chute, length=2.5))
+    after = correct_angles(shorter, stream, nominal, 3.0, 1.4)
+    np.testing.assert_array_equal(after.reference_falling_point, free_falling_point(shorter, stream, nominal, 1.4))
+    assert np.all(after.reference_falling_point < before.reference_falling_point)
+    moved = nominal + 0.01
+    np.testing.assert_array_equal(correct_angles(FURNACE, stream, moved, 3.0, 1.4).reference_falling_point,
+                                  free_falling_point(FURNACE, stream, moved, 1.4))
+
+
+def assert_table_equals_single_calls(table, stream, nominal, stock_lines, degrees=1e-9, metres=1e-12, **kwargs):
+    for i, h in enumerate(stock_lines):
+        single = correct_angles(FURNACE, stream, nominal, h, 1.4, **kwargs)
+        assert table.status[i] == single.status, h
+        np.testing.assert_allclose(table.corrected_angle[i], single.corrected_angle, rtol=0, atol=math.radians(degrees))
+        np.testing.assert_allclose(table.target_falling_point[i], single.target_falling_point, rtol=0, atol=metres)
+        np.testing.assert_allclose(table.residual[i], single.residual, rtol=0, atol=metres)
+        assert table.iterations[i] == single.iterations and table.converged[i] == single.converged
+
+
+def test_the_table_equals_single_calls_for_the_paper_matrix(matrix):
+    stream, nominal = matrix
+    table = correct_angles_table(FURNACE, stream, nominal, STOCK_LINES, 1.4)
+    assert table.corrected_angle.shape == (STOCK_LINES.size, nominal.size)
+    assert_table_equals_single_calls(table, stream, nominal, STOCK_LINES)
+
+
+def test_the_table_equals_single_calls_in_every_hard_case(sinter):
+    table = correct_angles_table(FURNACE, sinter, HARD_ANGLES, STOCK_LINES, 1.4)
+    seen = {s for row in table.status for s in row}
+    assert seen == {"no_chute_contact", "ok", "unreachable", "nominal_past_peak", "stalled"}
+    walls = [correct_angles(FURNACE, sinter, HARD_ANGLES, h, 1.4).corrected.wall_collision.any() for h in (1.5, 3.0)]
+    assert all(walls)
+    assert_table_equals_single_calls(table, sinter, HARD_ANGLES, STOCK_LINES)
+
+
+@pytest.mark.parametrize("kwargs", [{"search": RootSearch(method="bisection")},
+                                    {"effects": Effects(chute_rotation="physical")}], ids=["bisection", "physical"])
+def test_the_table_equals_single_calls_with_other_settings(matrix, kwargs):
+    stream, nominal = matrix
+    stock_lines = np.array([0.8, 2.0, 4.5, 7.5])
+    table = correct_angles_table(FURNACE, stream, nominal, stock_lines, 1.4, **kwargs)
+    assert_table_equals_single_calls(table, stream, nominal, stock_lines, **kwargs)
+
+
+def test_the_table_equals_single_calls_with_the_integrated_chute_motion(matrix):
+    """The integrator's steps depend on every stream it integrates at once (its error norm is
+    taken over all of them), so a table and single calls differ within ``ode_rtol = 1e-8``."""
+    stream, nominal = matrix
+    stock_lines = np.array([0.8, 2.0, 4.5, 7.5])
+    table = correct_angles_table(FURNACE, stream, nominal, stock_lines, 1.4, effects=Effects(coriolis=True))
+    assert_table_equals_single_calls(table, stream, nominal, stock_lines, degrees=1e-6, metres=1e-8,
+                                     effects=Effects(coriolis=True))
+
+
+def test_the_reference_row_of_the_table_gives_back_the_nominal_angles(matrix):
+    stream, nominal = matrix
+    table = correct_angles_table(FURNACE, stream, nominal, [1.4], 1.4)
+    assert table.corrected_angle[0] == pytest.approx(nominal, abs=RootSearch().tolerance)
+
+
+@pytest.mark.parametrize("stock_lines", [[], [3.0, float("nan")], [[3.0]], [14.5]])
+def test_the_table_refuses_stock_lines_outside_the_furnace(matrix, stock_lines):
+    stream, nominal = matrix
+    with pytest.raises(InvalidInput) as caught:
+        correct_angles_table(FURNACE, stream, nominal, stock_lines, 1.4)
+    assert caught.value.field == "stock_lines"
+
+
+def test_the_equations_on_floats_equal_the_equations_on_arrays(matrix):
+    stream, _ = matrix
+    angles = np.radians(np.linspace(17.2, 64.0, 40))
+    for row in stream.rows()[::5]:
+        one = Stream(*row)
+        for checked in (True, False):
+            on_arrays = free_falling_point(FURNACE, one, angles, 3.0, checked=checked)
+            on_floats = [free_falling_point(FURNACE, one, a, 3.0, Effects(), 1e-8, checked, SCALAR_MATH)
+                         for a in angles.tolist()]
+            np.testing.assert_allclose(on_floats, on_arrays, rtol=1e-14, atol=0)
+
+
+def test_chute_geometry_on_floats_and_arrays():
+    # l_beta = l - e/tan(alpha); at 30 deg 2.6 - 0.8 sqrt(3); a vertical chute is missed (radius 0)
+    chute = FURNACE.chute
+    sin, cos = math.sin(math.radians(30)), math.cos(math.radians(30))
+    l_beta, radius, depth = chute_geometry(chute, sin, cos)
+    assert l_beta == pytest.approx(2.6 - 0.8 * math.sqrt(3), rel=1e-14) and radius == pytest.approx(l_beta / 2)
+    arrays = chute_geometry(chute, np.array([0.0, sin]), np.array([1.0, cos]))
+    assert arrays[1].tolist() == [0.0, radius] and arrays[2][1] == depth
+
+
+# lay_heap with release 5d862a8 on z = 2.5 + 0.3 sin(9 rho) (121 nodes), one heap after another:
+# (falling point [m], volume [m^3], phi_in, phi_out [deg]) -> (apex depth [m], iterations, sum of depths [m]).
+RECORDED_HEAPS = [
+    ((1.5, 1.4, 28, 32), (2.085869013165749, 5, 301.14911187848605)),
+    ((0.0, 2.0, 28, 32), (1.5088861366547546, 4, 271.11847040260614)),
+    ((2.9, 3.0, 32, 36), (2.3842479346249204, 4, 264.64714973263534)),
+    ((3.3, 5.0, 28, 33), (1.8642645865155718, 5, 253.07753152761626)),
+    ((0.4, 1e-6, 30, 30), (1.7951090260709894, 8, 253.07752623697704)),
+    ((2.0, 500.0, 28, 35), (-15.830100106135024, 2, -1858.0193943444592)),
+]
+
+
+def test_heaps_are_those_of_the_previous_release():
+    rho = np.linspace(0, 1, 121)
+    z = 2.5 + 0.3 * np.sin(9 * rho)
+    W = FURNACE.volume_above(z)
+    for (r_f, volume, inner, outer), (apex, iterations, total) in RECORDED_HEAPS:
+        heap = lay_heap(FURNACE, W, z, volume, r_f, math.radians(inner), math.radians(outer))
+        assert heap.apex_depth == pytest.approx(apex, abs=1e-12, rel=0)
+        assert heap.iterations == iterations
+        assert float(np.sum(heap.depth)) == pytest.approx(total, abs=121e-12, rel=0)
+        W, z = heap.volume_coordinate, heap.depth
+
+
+def test_a_charge_on_a_warmed_bed_is_that_of_the_previous_release():
+    """``run(3.0, bed=run(3.0).bed)``: apex of each heap [m] and the sum of the surface depths [m]."""
+    recorded = [2.5966355171176723, 2.3807395030665326, 2.203227606070711, 2.0834331937286192, 2.041281567604555,
+                1.9200029921453026, 2.5925043960134855, 2.317758802777492, 2.104894785626187, 1.9164482917865644,
+                1.7975783067536646]
+    chain = BurdenChain(CONFIG, Scene.build(outputs=("angles", "profile")))
+    result = chain.run(3.0, bed=chain.run(3.0).bed)
+    apexes = [ring.apex_depth for batch in result.profile.batches for ring in batch.rings]
+    assert apexes == pytest.approx(recorded, abs=1e-12, rel=0)
+    assert float(np.sum(FURNACE.depth_of_volume(result.bed.top))) == pytest.approx(266.7039730081507, abs=121e-12)
