@@ -1,4 +1,4 @@
-"""Furnace and chute geometry (SPEC 1-2).
+"""Furnace and chute geometry (docs/model.md, "Coordinates and furnace geometry" and "Chute geometry").
 
 Coordinates: ``z`` is the depth below the zero stock line [m], positive downwards; ``r`` is the
 distance from the furnace axis [m]. The model is axisymmetric. Angles are in radians.
@@ -50,7 +50,8 @@ class Chute:
 
     @property
     def contact_angle(self) -> float:
-        """``atan(e/l)`` [rad]: below this chute angle the stream misses the chute (SPEC 2)."""
+        """``atan(e/l)`` [rad]: below this chute angle the stream misses the chute
+        (docs/model.md, "Chute geometry": it meets the chute e/sin(alpha) below P only where l_beta > 0)."""
         return float(np.arctan2(self.offset, self.length))
 
 
@@ -89,7 +90,8 @@ class Furnace:
     stack_height : float [m]
         ``H_s``, the stack height below the throat.
     stock_rod_radius : float [m]
-        The radius at which the stock rod reads the stock line (SPEC 7).
+        The radius at which the stock rod reads the stock line (docs/profile.md, "Descent": the bed
+        descends until its surface there is at the stock line).
     gravity : float [m/s^2]
     """
 
@@ -124,7 +126,8 @@ class Furnace:
         return 1.0 / np.tan(self.stack_angle)
 
     def wall_radius(self, depth):
-        """Wall radius ``r_w(z)`` [m] at ``depth`` [m] (SPEC 1).
+        """Wall radius ``r_w(z)`` [m] at ``depth`` [m] (docs/model.md, "Coordinates and furnace geometry":
+        a cylindrical throat on a conical stack).
 
         ``R`` down to the throat height (and above the zero stock line), then
         ``R + (z - H_h)/tan(beta_s)``.
@@ -145,7 +148,8 @@ class Furnace:
     def volume_above(self, depth):
         """Furnace volume ``W(z)`` [m^3] between the zero stock line and ``depth``.
 
-        The volume coordinate of the descending model (SPEC 7). Above the zero stock line it
+        The volume coordinate of the descending model (docs/profile.md, "Descent": a uniform descent is
+        ``W -> W + dV``). Above the zero stock line it
         continues the throat cylinder, so it is negative there.
         """
         z = np.asarray(depth, dtype=float)
@@ -169,7 +173,8 @@ class Furnace:
 
 
 def effective_length(chute: Chute, chute_angle):
-    """Effective chute length ``l_beta = l - e/tan(alpha)`` [m] (SPEC 2).
+    """Effective chute length ``l_beta = l - e/tan(alpha)`` [m] (docs/model.md, "Chute geometry": the
+    stream meets the chute e/sin(alpha) below P).
 
     Parameters
     ----------

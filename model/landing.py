@@ -1,4 +1,4 @@
-"""Free flight from the chute tip and where it ends (Eq. 3; SPEC 4).
+"""Free flight from the chute tip and where it ends (Eq. 3; docs/model.md, "Landing, wall and hard regimes").
 
 The paper lands the stream on a flat stock line. The ``surface`` landing goes beyond the paper
 and finds the first crossing of the trajectory with the current burden surface. Either way the

@@ -36,7 +36,8 @@ class AttenuationFit:
 
 @dataclass(frozen=True)
 class ReposeAngles:
-    """Heap slopes (SPEC 6): ``phi_in`` constant, ``phi_out = outer_intercept + outer_per_chute*alpha``.
+    """Heap slopes: ``phi_in`` constant, ``phi_out = outer_intercept + outer_per_chute*alpha``
+    (docs/profile.md, "Heaps": the paper gives no repose angles; the furnace file does).
 
     Parameters
     ----------

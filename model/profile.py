@@ -1,4 +1,4 @@
-"""Burden profile model: one triangular heap per chute revolution, volume conserved (Eq. 4; SPEC 6).
+"""Burden profile model: one triangular heap per chute revolution, volume conserved (Eq. 4; docs/profile.md, "Heaps").
 
 The surface lives on a fixed grid of fractional radius ``rho = r/r_w(z)`` in [0, 1], stored as
 the volume coordinate ``W = Furnace.volume_above(z)`` of the surface on each ray of constant
@@ -72,7 +72,7 @@ def repose_slopes(furnace: Furnace, inner, outer):
     ----------
     furnace : Furnace
     inner, outer : float [rad]
-        ``phi_in`` and ``phi_out`` (SPEC 6: ``phi_out = a + b alpha``).
+        ``phi_in`` and ``phi_out`` (docs/profile.md, "Heaps": ``phi_out = a + b alpha``, assumed).
 
     Notes
     -----

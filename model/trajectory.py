@@ -1,7 +1,10 @@
-"""Burden trajectory: impact on the chute, sliding, free flight (paper Eqs. 1-3, 5-11; SPEC 2-4).
+"""Burden trajectory: impact on the chute, sliding, free flight (paper Eqs. 1-3, 5-11;
+docs/model.md, "Trajectory" and "Landing, wall and hard regimes").
 
 All functions are vectorised: chute angles and per-stream parameters broadcast together, so one
-call serves every gear of a charging matrix.
+call serves every gear of a charging matrix. The equations the correction's root search calls
+(:func:`chute_slide`, :func:`flat_flight` and what they call) also take ``xp=SCALAR_MATH`` and
+Python floats: one body of each equation for both (docs/speed.md).
 """
 
 from __future__ import annotations
@@ -467,8 +470,9 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=No
 
     Notes
     -----
-    The hard regimes of SPEC 4 are statuses (:data:`STATUS_NAMES`), checked in that order:
-    the tip buried under the surface, then ``k <= 0``, then a stall on the chute.
+    The hard regimes (docs/model.md, "Landing, wall and hard regimes": a status, never a crash)
+    are statuses (:data:`STATUS_NAMES`), checked in that order: the tip buried under the surface,
+    then ``k <= 0``, then a stall on the chute.
     """
     if landing is None:
         landing = FlatStockLine(furnace.throat_height)
