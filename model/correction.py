@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .effects import Effects
-from .errors import InvalidInput, choose
+from .errors import BurdenError, InvalidInput, choose
 from .furnace import Furnace
 from .landing import SCALAR_MATH, FlatStockLine
 from .trajectory import (
@@ -201,7 +201,12 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     target = target_falling_point(reference.falling_point, stock_line, reference_stock_line, furnace.stack_angle)
     lean = None
     if reference.all_ok and not effects.coriolis:
-        lean = _scalar_roots(furnace, rows, target.tolist(), stock_line, effects, search, ode_rtol)
+        try:
+            lean = _scalar_roots(furnace, rows, target.tolist(), stock_line, effects, search, ode_rtol)
+        except BurdenError:
+            raise
+        except ValueError:  # a square root below zero on floats: a stall or a buried tip inside a bracket
+            lean = None
     if lean is None:
         roots, corrected = _grid_roots(furnace, stream, rows, target[None, :], np.array([float(stock_line)]), effects,
                                        search, ode_rtol), None

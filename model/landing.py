@@ -23,21 +23,18 @@ TIME_TOLERANCE = 1e-10
 """Width of the final bracket of a crossing, relative to the flight time [-]."""
 
 
-def _scalar_sqrt(x):
-    return math.sqrt(x) if x >= 0.0 else math.nan
-
-
 def _scalar_where(condition, x, y):
     return x if condition else y
 
 
-SCALAR_MATH = SimpleNamespace(sin=math.sin, cos=math.cos, hypot=math.hypot, isnan=math.isnan, sqrt=_scalar_sqrt,
+SCALAR_MATH = SimpleNamespace(sin=math.sin, cos=math.cos, sqrt=math.sqrt, hypot=math.hypot, isnan=math.isnan,
                               where=_scalar_where)
 """The few numpy functions the shared equations call, for Python floats (numpy's names).
 
 The equations take ``xp=np`` for arrays or ``xp=SCALAR_MATH`` for floats: one body serves the
 vectorised solvers and the scalar root search of the correction, where numpy's cost per call
-would dominate. ``sqrt`` gives NaN below zero, as numpy does (without its warning).
+would dominate. ``sqrt`` raises ``ValueError`` below zero where numpy gives NaN: a caller on
+floats takes that as a case for the vectorised path.
 """
 
 

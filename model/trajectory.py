@@ -211,7 +211,7 @@ def stalls_on_chute(speed_after_impact, chute_angle, friction, effective_length,
 
 def _speed_profile(sin_alpha, cos_alpha, friction, rotation_speed, gravity, rotation):
     """``A = g (cos - mu sin)`` and ``B = Omega^2 f(alpha)`` of ``v^2(s) = v1^2 + 2 A s + B s^2``."""
-    term = choose(ROTATION_TERMS, rotation, "effects.chute_rotation")
+    term = ROTATION_TERMS.get(rotation) or choose(ROTATION_TERMS, rotation, "effects.chute_rotation")
     return gravity * (cos_alpha - friction * sin_alpha), rotation_speed**2 * term(sin_alpha, cos_alpha, friction)
 
 
