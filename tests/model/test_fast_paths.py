@@ -9,6 +9,8 @@
 """
 
 import math
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -226,3 +228,27 @@ def test_a_charge_on_a_warmed_bed_is_that_of_the_previous_release():
     apexes = [ring.apex_depth for batch in result.profile.batches for ring in batch.rings]
     assert apexes == pytest.approx(recorded, abs=1e-12, rel=0)
     assert float(np.sum(FURNACE.depth_of_volume(result.bed.top))) == pytest.approx(266.7039730081507, abs=121e-12)
+
+
+def test_a_domain_error_on_floats_hands_the_search_to_the_vectorised_path(matrix, monkeypatch):
+    stream, nominal = matrix
+    expected = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
+
+    def negative_root(*args):
+        raise ValueError("math domain error")
+
+    monkeypatch.setattr(correction, "_scalar_roots", negative_root)
+    fallback = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
+    np.testing.assert_allclose(fallback.corrected_angle, expected.corrected_angle, rtol=0, atol=1e-12)
+    assert fallback.status == expected.status and fallback.iterations == expected.iterations
+
+
+def test_the_correction_without_coriolis_never_imports_the_integrator():
+    code = ("import sys, numpy as np; from burden.model import default_furnace; "
+            "from burden.model.correction import correct_angles, correct_angles_table; "
+            "from burden.model.trajectory import Stream; from burden.model.effects import Effects; "
+            "c = default_furnace(); s = Stream.of(c.material('coke'), c.furnace, Effects()); "
+            "correct_angles(c.furnace, s, np.radians([40.0]), 3.0, 1.4); "
+            "correct_angles_table(c.furnace, s, np.radians([40.0]), [2.0, 3.0], 1.4); "
+            "assert 'scipy.integrate' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
