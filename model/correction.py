@@ -214,7 +214,7 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
         roots, *work = lean
         corrected = flat_trajectories(furnace, *work, stock_line, effects)
     all_ok = corrected is not None
-    angle = _angle_or_nominal(roots.angle[0], reference, nominal)
+    angle = roots.angle[0] if all_ok else _angle_or_nominal(roots.angle[0], reference, nominal)
     if corrected is None:
         flat = Effects(**{**vars(effects), "landing": "stock_line"})
         corrected = solve_trajectories(furnace, stream, angle, FlatStockLine(stock_line), flat, ode_rtol)
@@ -408,8 +408,8 @@ class _Roots(NamedTuple):
 
 def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
     """The root search on Python floats, for one stock line with every target on its rising
-    branch: the roots and each gear's last :class:`burden.model.trajectory.Slide`, or ``None``
-    when a target is not on its branch (the vectorised search then handles it).
+    branch: the roots, and each gear's stream, last :class:`burden.model.trajectory.Slide` and
+    flight; or ``None`` when a target is not on its branch (the vectorised search handles it).
 
     Each distinct stream's grid is scanned only up to the first point at or above its largest
     target; each gear's bracket on it is the one the whole grid gives (:func:`_solve`).
@@ -426,7 +426,7 @@ def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
         branches[row] = stream_values, start, stream
     step, error_estimate = choose(ROOT_METHODS, search.method, "numerics.root_method")
     grid = launches.angle_list
-    answers, streams, slides = [], [], []
+    answers, streams, work = [], [], []
     for row, goal in zip(rows, target):
         stream_values, start, stream = branches[row]
         if goal < stream_values[start]:
@@ -436,15 +436,16 @@ def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
 
         def miss(angle):
             s = chute_slide(furnace, stream, angle, effects, ode_rtol, False, SCALAR_MATH)
-            return flat_flight(furnace, s, stock_line, False, SCALAR_MATH) - goal, s
+            flight = flat_flight(furnace, s, stock_line, False, SCALAR_MATH)
+            return flight[-1] - goal, (s, flight)
 
-        *answer, slide = _refine(miss, grid[lo], grid[hi], stream_values[lo] - goal, stream_values[hi] - goal,
+        *answer, state = _refine(miss, grid[lo], grid[hi], stream_values[lo] - goal, stream_values[hi] - goal,
                                  search, step, error_estimate)
         answers.append(answer)
         streams.append(stream)
-        slides.append(slide or miss(grid[hi])[1])
+        work.append(state or miss(grid[hi])[1])
     angle, residual, iterations, unconverged = (np.array([column]) for column in zip(*answers))
-    return _Roots(angle, residual, iterations, unconverged, np.zeros_like(unconverged)), streams, slides
+    return _Roots(angle, residual, iterations, unconverged, np.zeros_like(unconverged)), streams, *zip(*work)
 
 
 def _scan_rising_branch(values, goal):

@@ -440,14 +440,21 @@ def free_falling_point(furnace: Furnace, stream: Stream, chute_angle, stock_line
         ``SCALAR_MATH`` for one stream entry of Python floats (:meth:`Stream.rows`) at one angle.
     """
     return flat_flight(furnace, chute_slide(furnace, stream, chute_angle, effects, ode_rtol, checked, xp), stock_line,
-                       checked, xp)
+                       checked, xp)[-1]
 
 
 def flat_flight(furnace: Furnace, s: Slide, stock_line, checked: bool = True, xp=np):
-    """The radius [m] of :func:`flat_landing` for the streams of ``s`` (:func:`chute_slide`)."""
-    radial, tangential, vertical = tip_velocity(s, checked, xp)
-    return flat_landing(s.tip_radius, s.tip_depth, radial, tangential, vertical, s.contact, stock_line,
-                        furnace.gravity, checked, xp)[1]
+    """The flight of the streams of ``s`` (:func:`chute_slide`) to a flat stock line.
+
+    Returns
+    -------
+    tuple
+        The tip velocities of :func:`tip_velocity` [m/s], then the time [s] and the radius [m]
+        of :func:`flat_landing`.
+    """
+    velocity = tip_velocity(s, checked, xp)
+    return velocity + flat_landing(s.tip_radius, s.tip_depth, *velocity, s.contact, stock_line, furnace.gravity,
+                                   checked, xp)
 
 
 def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=None,
@@ -534,14 +541,15 @@ def status_on_stock_line(furnace: Furnace, stream: Stream, chute_angle, stock_li
     return _status(s, stock_line <= s.tip_depth)
 
 
-def flat_trajectories(furnace: Furnace, streams, slides, stock_line: float, effects: Effects) -> Trajectories | None:
-    """:func:`solve_trajectories` onto a flat stock line from slides already made on Python floats.
+def flat_trajectories(furnace: Furnace, streams, slides, flights, stock_line: float,
+                      effects: Effects) -> Trajectories | None:
+    """:func:`solve_trajectories` onto a flat stock line from work already done on Python floats.
 
     For a few streams numpy's cost per call outweighs its arithmetic, so the correction runs the
-    same equations on Python floats and hands its last slides here. Only the common case is
-    answered: every stream slides off the chute, flies and lands inside the throat radius (so it
-    cannot touch the wall). Otherwise ``None``: :func:`solve_trajectories` then gives the
-    statuses and the wall collisions.
+    same equations on Python floats and hands its last slides and flights here. Only the common
+    case is answered: every stream slides off the chute, flies and lands inside the throat
+    radius (so it cannot touch the wall). Otherwise ``None``: :func:`solve_trajectories` then
+    gives the statuses and the wall collisions.
 
     Parameters
     ----------
@@ -550,24 +558,22 @@ def flat_trajectories(furnace: Furnace, streams, slides, stock_line: float, effe
         One entry each, of Python floats.
     slides : sequence of Slide
         :func:`chute_slide` of each stream at its angle, with ``xp=SCALAR_MATH``.
+    flights : sequence of tuple
+        :func:`flat_flight` of each slide to the stock line, unchecked.
     stock_line : float [m]
     effects : Effects
         Without ``coriolis`` (its integrator is vectorised).
     """
     g = furnace.gravity
     fields = []
-    for stream, s in zip(streams, slides):
+    for stream, s, flight in zip(streams, slides, flights):
         a, b = _speed_profile(s.sin_alpha, s.cos_alpha, stream.friction, s.omega, g, effects.chute_rotation)
-        if not (s.contact and s.attenuation > 0 and stock_line > s.tip_depth
+        if not (s.contact and s.attenuation > 0 and stock_line > s.tip_depth and flight[-1] < furnace.throat_radius
                 and not _stalls(s.speed_after_impact * s.speed_after_impact, a, b, s.effective_length)):
             return None
-        velocity = tip_velocity(s, False, SCALAR_MATH)
-        time, radius = flat_landing(s.tip_radius, s.tip_depth, *velocity, True, stock_line, g, False, SCALAR_MATH)
-        if radius >= furnace.throat_radius:
-            return None
         fields.append((s.alpha, s.impact_speed, s.attenuation, stream.extrapolated(s.alpha), s.speed_after_impact,
-                       s.effective_length, math.sqrt(s.tip_speed_squared), s.tip_radius, s.tip_depth, *velocity, time,
-                       radius, flight_depth(s.tip_depth, velocity[2], time, g)))
+                       s.effective_length, math.sqrt(s.tip_speed_squared), s.tip_radius, s.tip_depth, *flight,
+                       flight_depth(s.tip_depth, flight[2], flight[3], g)))
     (alpha, v_b, k, extrapolated, v1, l_beta, v2, r_tip, z_tip, radial, tangential, vertical, time, radius,
      depth) = np.array(fields).T
     no = np.zeros(alpha.size, dtype=bool)
