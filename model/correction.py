@@ -411,8 +411,10 @@ def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
     branch: the roots, and each gear's stream, last :class:`burden.model.trajectory.Slide` and
     flight; or ``None`` when a target is not on its branch (the vectorised search handles it).
 
-    Each distinct stream's grid is scanned only up to the first point at or above its largest
-    target; each gear's bracket on it is the one the whole grid gives (:func:`_solve`).
+    The flights to the stock line are evaluated on the whole grid in one vectorised pass from
+    the cached launches (cheaper than point by point, docs/speed.md); each distinct stream's
+    grid is then scanned only up to the first point at or above its largest target, and each
+    gear's bracket on it is the one the whole grid gives (:func:`_solve`).
     """
     distinct = tuple(dict.fromkeys(rows))
     launches = _grid_launches(furnace, distinct, effects, search.grid_step, ode_rtol)
@@ -434,7 +436,7 @@ def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
         hi = bisect.bisect_left(stream_values, goal, start)
         lo = max(hi - 1, start)
 
-        def miss(angle):
+        def miss(angle, stream=stream, goal=goal):
             s = chute_slide(furnace, stream, angle, effects, ode_rtol, False, SCALAR_MATH)
             flight = flat_flight(furnace, s, stock_line, False, SCALAR_MATH)
             return flight[-1] - goal, (s, flight)

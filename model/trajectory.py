@@ -20,7 +20,7 @@ from . import chute_ode
 from .effects import Effects
 from .errors import InvalidInput, choose
 from .furnace import Chute, Furnace, chute_geometry
-from .landing import SCALAR_MATH, FlatStockLine, Launch, fall_time, flight_depth, flight_radius, land
+from .landing import FlatStockLine, Launch, fall_time, flight_depth, flight_radius, land
 from .materials import Material, initial_velocity, outside_fit
 
 STATUS_NAMES = ("ok", "no_chute_contact", "tip_buried", "attenuation_nonpositive", "stalled")

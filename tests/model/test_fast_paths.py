@@ -15,9 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
-from burden.model import BurdenChain, Scene, default_furnace
-from burden.model import correction
+from burden.model import BurdenChain, Scene, correction, default_furnace
 from burden.model.correction import CACHE_SIZE, RootSearch, correct_angles, correct_angles_table
 from burden.model.effects import Effects
 from burden.model.errors import InvalidInput
