@@ -101,7 +101,7 @@ class Corrections:
     corrected_angle : ndarray [rad]
         NaN where the stream cannot reach the burden at all (see ``status_code``).
     reference_falling_point : ndarray [m]
-        ``L`` at the reference stock line and the nominal angle.
+        ``L`` at the reference stock line and the nominal angle (read-only: shared with the cache).
     target_falling_point : ndarray [m]
         ``L'`` of Eq. 12.
     status_code : ndarray of int
@@ -110,7 +110,7 @@ class Corrections:
         ``|L(alpha') - L'|`` reached by the search (0 where it did not run).
     reference_status_code : ndarray of int
         The trajectory status (:data:`burden.model.trajectory.STATUS_NAMES`) at the nominal angles and
-        the reference stock line.
+        the reference stock line (read-only: shared with the cache).
     corrected : Trajectories
         At the corrected angles (the nominal one where there is none) and the measured stock line.
     iterations : int
