@@ -196,20 +196,21 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
     stream = stream.broadcast(nominal.size)
     rows = stream.rows()
-    reference = _reference(furnace, tuple(rows), tuple(nominal.tolist()), float(reference_stock_line), effects,
-                           ode_rtol)
+    setup = _setup(furnace, tuple(rows), tuple(nominal.tolist()), float(reference_stock_line), effects,
+                   search.grid_step, ode_rtol)
+    reference = setup.reference
     target = target_falling_point(reference.falling_point, stock_line, reference_stock_line, furnace.stack_angle)
     lean = None
     if reference.all_ok and not effects.coriolis:
         try:
-            lean = _scalar_roots(furnace, rows, target.tolist(), stock_line, effects, search, ode_rtol)
+            lean = _scalar_roots(furnace, setup, target.tolist(), stock_line, effects, search, ode_rtol)
         except BurdenError:
             raise
         except ValueError:  # a square root below zero on floats: a stall or a buried tip inside a bracket
             lean = None
     if lean is None:
-        roots, corrected = _grid_roots(furnace, stream, rows, target[None, :], np.array([float(stock_line)]), effects,
-                                       search, ode_rtol), None
+        roots, corrected = _grid_roots(furnace, stream, setup, target[None, :], np.array([float(stock_line)]),
+                                       effects, search, ode_rtol), None
     else:
         roots, *work = lean
         corrected = flat_trajectories(furnace, *work, stock_line, effects)
@@ -327,12 +328,12 @@ def correct_angles_table(furnace: Furnace, stream: Stream, nominal_angle, stock_
     search = search or DEFAULT_SEARCH
     nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
     stream = stream.broadcast(nominal.size)
-    rows = stream.rows()
-    reference = _reference(furnace, tuple(rows), tuple(nominal.tolist()), float(reference_stock_line), effects,
-                           ode_rtol)
+    setup = _setup(furnace, tuple(stream.rows()), tuple(nominal.tolist()), float(reference_stock_line), effects,
+                   search.grid_step, ode_rtol)
+    reference = setup.reference
     target = target_falling_point(reference.falling_point, depths[:, None], reference_stock_line,
                                   furnace.stack_angle)
-    roots = _grid_roots(furnace, stream, rows, target, depths, effects, search, ode_rtol)
+    roots = _grid_roots(furnace, stream, setup, target, depths, effects, search, ode_rtol)
     angle = _angle_or_nominal(roots.angle, reference, nominal)
     status = status_on_stock_line(furnace, stream, angle, depths[:, None], effects, ode_rtol)
     outcome = _outcome(reference, target, roots, angle, status)
@@ -396,6 +397,26 @@ def _grid_launches(furnace, rows, effects, grid_step, ode_rtol) -> _GridLaunches
     return _GridLaunches(angles, columns, angles.tolist(), tuple(Stream(*row) for row in rows))
 
 
+class _Setup(NamedTuple):
+    """What a matrix, a furnace and the settings give whatever the measured stock line."""
+
+    reference: _Reference
+    launches: _GridLaunches
+    which: list[int]
+    """For each gear, the index of its stream among the distinct ones (the rows of ``launches``)."""
+
+
+@lru_cache(maxsize=CACHE_SIZE)
+def _setup(furnace, rows, nominal, reference_stock_line, effects, grid_step, ode_rtol) -> _Setup:
+    """One cache lookup per correction: keyed on the furnace, the gears' stream rows
+    (:meth:`Stream.rows`) and nominal angles, the reference stock line, the effects and the
+    search's grid. The launches are cached apart too, to be shared by matrices of the same streams."""
+    distinct = tuple(dict.fromkeys(rows))
+    return _Setup(_reference(furnace, rows, nominal, reference_stock_line, effects, ode_rtol),
+                  _grid_launches(furnace, distinct, effects, grid_step, ode_rtol),
+                  [distinct.index(row) for row in rows])
+
+
 class _Roots(NamedTuple):
     """The root search's answers, shaped (stock lines, gears)."""
 
@@ -406,7 +427,7 @@ class _Roots(NamedTuple):
     unreachable: np.ndarray
 
 
-def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
+def _scalar_roots(furnace, setup: _Setup, target, stock_line, effects, search, ode_rtol):
     """The root search on Python floats, for one stock line with every target on its rising
     branch: the roots, and each gear's stream, last :class:`burden.model.trajectory.Slide` and
     flight; or ``None`` when a target is not on its branch (the vectorised search handles it).
@@ -416,21 +437,22 @@ def _scalar_roots(furnace, rows, target, stock_line, effects, search, ode_rtol):
     grid is then scanned only up to the first point at or above its largest target, and each
     gear's bracket on it is the one the whole grid gives (:func:`_solve`).
     """
-    distinct = tuple(dict.fromkeys(rows))
-    launches = _grid_launches(furnace, distinct, effects, search.grid_step, ode_rtol)
+    launches = setup.launches
     values = flat_landing(*launches.columns, stock_line, furnace.gravity)[1].tolist()
-    branches = {}
-    for row, stream_values, stream in zip(distinct, values, launches.streams):
-        goal = max(t for r, t in zip(rows, target) if r == row)
+    highest = [-math.inf] * len(values)
+    for d, goal in zip(setup.which, target):
+        highest[d] = max(highest[d], goal)
+    branches = []
+    for stream_values, stream, goal in zip(values, launches.streams, highest):
         start = _scan_rising_branch(stream_values, goal)
         if start is None:
             return None
-        branches[row] = stream_values, start, stream
+        branches.append((stream_values, start, stream))
     step, error_estimate = choose(ROOT_METHODS, search.method, "numerics.root_method")
     grid = launches.angle_list
     answers, streams, work = [], [], []
-    for row, goal in zip(rows, target):
-        stream_values, start, stream = branches[row]
+    for d, goal in zip(setup.which, target):
+        stream_values, start, stream = branches[d]
         if goal < stream_values[start]:
             return None
         hi = bisect.bisect_left(stream_values, goal, start)
@@ -496,18 +518,17 @@ def _refine(miss, lo, hi, f_lo, f_hi, search, step, error_estimate):
     return angle, abs(f_angle), iterations, active, state
 
 
-def _grid_roots(furnace, stream, rows, target, stock_lines, effects, search, ode_rtol) -> _Roots:
+def _grid_roots(furnace, stream, setup: _Setup, target, stock_lines, effects, search, ode_rtol) -> _Roots:
     """The root search vectorised over stock lines and gears, on the whole bracketing grid.
 
     ``target`` is shaped (stock lines, gears); the grid is evaluated once per distinct stream.
     """
     m, n = target.shape
-    distinct = tuple(dict.fromkeys(rows))
-    which = np.array([distinct.index(row) for row in rows])
-    launches = _grid_launches(furnace, distinct, effects, search.grid_step, ode_rtol)
+    launches = setup.launches
     values = flat_landing(*launches.columns, stock_lines[:, None, None], furnace.gravity)[1]
-    branch = _rising_branch(launches.angles, values.reshape(m * len(distinct), -1))
-    branch = branch.take((np.arange(m)[:, None] * len(distinct) + which).ravel())
+    distinct = values.shape[1]
+    branch = _rising_branch(launches.angles, values.reshape(m * distinct, -1))
+    branch = branch.take((np.arange(m)[:, None] * distinct + np.array(setup.which)).ravel())
     streams, depths, target = stream.tile(m), np.repeat(stock_lines, n), target.ravel()
     unreachable = branch.unreachable(target)
     branch = _refine_peaks(branch, target > branch.peak_value, lambda rows, angles: free_falling_point(

@@ -57,13 +57,13 @@ def test_the_scan_stops_at_the_first_point_at_or_above_the_goal():
 def test_the_scalar_search_equals_the_search_on_the_whole_grid(matrix, method):
     stream, nominal = matrix
     search = RootSearch(method=method)
-    rows = stream.rows()
-    reference = correction._reference(FURNACE, tuple(rows), tuple(nominal.tolist()), 1.4, Effects(), 1e-8)
+    setup = correction._setup(FURNACE, tuple(stream.rows()), tuple(nominal.tolist()), 1.4, Effects(),
+                              search.grid_step, 1e-8)
     for h in STOCK_LINES:
-        target = correction.target_falling_point(reference.falling_point, h, 1.4, FURNACE.stack_angle)
-        lean = correction._scalar_roots(FURNACE, rows, target.tolist(), h, Effects(), search, 1e-8)
+        target = correction.target_falling_point(setup.reference.falling_point, h, 1.4, FURNACE.stack_angle)
+        lean = correction._scalar_roots(FURNACE, setup, target.tolist(), h, Effects(), search, 1e-8)
         assert lean is not None, h
-        full = correction._grid_roots(FURNACE, stream, rows, target[None, :], np.array([h]), Effects(), search, 1e-8)
+        full = correction._grid_roots(FURNACE, stream, setup, target[None, :], np.array([h]), Effects(), search, 1e-8)
         scalar = lean[0]
         assert scalar.angle == pytest.approx(full.angle, abs=1e-12, rel=0)
         assert scalar.residual == pytest.approx(full.residual, abs=1e-12, rel=0)
@@ -73,18 +73,19 @@ def test_the_scalar_search_equals_the_search_on_the_whole_grid(matrix, method):
 
 def test_the_scalar_search_hands_over_targets_off_the_rising_branch(sinter):
     # At 0.2 m the 56 deg gear's target lies past the peak: the vectorised search answers it.
-    rows = sinter.broadcast(1).rows()
-    assert correction._scalar_roots(FURNACE, rows, [10.0], 0.2, Effects(), RootSearch(), 1e-8) is None
+    setup = correction._setup(FURNACE, tuple(sinter.broadcast(1).rows()), (math.radians(56.0),), 1.4, Effects(),
+                              RootSearch().grid_step, 1e-8)
+    assert correction._scalar_roots(FURNACE, setup, [10.0], 0.2, Effects(), RootSearch(), 1e-8) is None
     assert correct_angles(FURNACE, sinter, np.radians([56.0]), 0.2, 1.4).status == ["unreachable"]
 
 
 def test_a_cache_hit_equals_a_miss(matrix):
     stream, nominal = matrix
-    correction._reference.cache_clear()
-    correction._grid_launches.cache_clear()
+    for cache in (correction._setup, correction._reference, correction._grid_launches):
+        cache.cache_clear()
     missed = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
     hit = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
-    assert correction._reference.cache_info().hits == 1 and correction._grid_launches.cache_info().hits == 1
+    assert correction._setup.cache_info().hits == 1 and correction._reference.cache_info().misses == 1
     for field in ("corrected_angle", "reference_falling_point", "target_falling_point", "residual", "status_code"):
         np.testing.assert_array_equal(getattr(hit, field), getattr(missed, field))
     np.testing.assert_array_equal(hit.corrected.falling_point, missed.corrected.falling_point)
@@ -92,8 +93,8 @@ def test_a_cache_hit_equals_a_miss(matrix):
 
 def test_the_caches_are_bounded_and_read_only(matrix):
     stream, nominal = matrix
-    assert correction._reference.cache_info().maxsize == CACHE_SIZE
-    assert correction._grid_launches.cache_info().maxsize == CACHE_SIZE
+    for cache in (correction._setup, correction._reference, correction._grid_launches):
+        assert cache.cache_info().maxsize == CACHE_SIZE
     c = correct_angles(FURNACE, stream, nominal, 3.0, 1.4)
     with pytest.raises(ValueError):
         c.reference_falling_point[0] = 0.0
