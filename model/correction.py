@@ -157,7 +157,7 @@ def target_falling_point(reference_falling_point, stock_line, reference_stock_li
 
 
 CACHE_SIZE = 256
-"""Entries kept by each of the correction's caches (reference falling points, grid launches)."""
+"""Entries kept by each of the correction's caches (setups, reference falling points, grid launches)."""
 
 
 def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: float,
@@ -187,8 +187,8 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     -----
     A stock line above the reference gives ``H_d < 0``; the same formula applies. When every
     gear's target lies on its rising branch (and without ``coriolis``), the search runs on
-    Python floats, walking the grid only until every target is bracketed; otherwise it is
-    :func:`correct_angles_table` for this one stock line. Both give the same answers.
+    Python floats, scanning the grid only until every target is bracketed; otherwise it is the
+    search of :func:`correct_angles_table` for this one stock line. Both give the same answers.
     """
     for name, value in (("stock_line", stock_line), ("reference_stock_line", reference_stock_line)):
         check_stock_line(furnace, value, name)
@@ -200,14 +200,7 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
                    search.grid_step, ode_rtol)
     reference = setup.reference
     target = target_falling_point(reference.falling_point, stock_line, reference_stock_line, furnace.stack_angle)
-    lean = None
-    if reference.all_ok and not effects.coriolis:
-        try:
-            lean = _scalar_roots(furnace, setup, target.tolist(), stock_line, effects, search, ode_rtol)
-        except BurdenError:
-            raise
-        except ValueError:  # a square root below zero on floats: a stall or a buried tip inside a bracket
-            lean = None
+    lean = _lean_roots(furnace, setup, target.tolist(), stock_line, effects, search, ode_rtol)
     if lean is None:
         roots, corrected = _grid_roots(furnace, stream, setup, target[None, :], np.array([float(stock_line)]),
                                        effects, search, ode_rtol), None
@@ -425,6 +418,19 @@ class _Roots(NamedTuple):
     iterations: np.ndarray
     unconverged: np.ndarray
     unreachable: np.ndarray
+
+
+def _lean_roots(furnace, setup: _Setup, target, stock_line, effects, search, ode_rtol):
+    """:func:`_scalar_roots` where it applies: every reference trajectory ``ok``, no nominal
+    angle past the peak, no ``coriolis``; ``None`` elsewhere."""
+    if effects.coriolis or not setup.reference.all_ok:
+        return None
+    try:
+        return _scalar_roots(furnace, setup, target, stock_line, effects, search, ode_rtol)
+    except BurdenError:
+        raise
+    except ValueError:  # a square root below zero on floats: a stall or a buried tip inside a bracket
+        return None
 
 
 def _scalar_roots(furnace, setup: _Setup, target, stock_line, effects, search, ode_rtol):
