@@ -9,7 +9,7 @@ import pytest
 from alembic import command
 
 from burden.service.db import alembic_config
-from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body
+from tests.service.api_bodies import CORRECTION, dump_body
 
 
 def test_healthz(client):
@@ -69,14 +69,14 @@ def test_every_operation_is_documented_with_an_example_body(client):
             if body:
                 ref = body["content"]["application/json"]["schema"]["$ref"].split("/")[-1]
                 assert components[ref].get("examples"), f"{method} {path} has no example body"
-    assert set(schema["paths"]) == {"/v1/trajectories", "/v1/corrections", "/v1/dumps", "/v1/dumps/{dump_id}",
+    assert set(schema["paths"]) == {"/v1/trajectories", "/v1/corrections", "/v1/corrections/table", "/v1/dumps",
+                                    "/v1/dumps/{dump_id}",
                                     "/v1/dumps/{dump_id}/plot.png", "/v1/state", "/v1/furnace", "/healthz",
                                     "/readyz", "/metrics"}
 
 
-@pytest.mark.parametrize("path, body", [("/v1/trajectories", TRAJECTORY), ("/v1/corrections", CORRECTION),
-                                        ("/v1/dumps", dump_body("example", "coke"))])
-def test_the_documented_examples_are_accepted(client, path, body):
+@pytest.mark.parametrize("path", ["/v1/trajectories", "/v1/corrections", "/v1/corrections/table", "/v1/dumps"])
+def test_the_documented_examples_are_accepted(client, path):
     schema = client.get("/openapi.json").json()
     ref = schema["paths"][path]["post"]["requestBody"]["content"]["application/json"]["schema"]["$ref"]
     example = schema["components"]["schemas"][ref.split("/")[-1]]["examples"][0]
