@@ -32,7 +32,14 @@ from .charging import (
     plan_batch,
     warm_up,
 )
-from .correction import Corrections, RootSearch, check_stock_line, correct_angles
+from .correction import (
+    Corrections,
+    CorrectionTable,
+    RootSearch,
+    check_stock_line,
+    correct_angles,
+    correct_angles_table,
+)
 from .descent import BurdenBed, LayerStructure, layer_structure
 from .effects import Effects
 from .errors import InvalidInput, UnknownName, choose
@@ -267,34 +274,26 @@ class TrajectoryRun:
 
 
 @dataclass(frozen=True)
-class CorrectionTable:
+class TableRun:
     """The corrected angle of every gear across many stock lines: a lookup table for a PLC.
 
     Attributes
     ----------
-    stock_lines : ndarray [m], shape ``(lines,)``
+    corrections : burden.model.correction.CorrectionTable
+        Rows are the stock lines, columns the gears.
     reference_stock_line : float [m]
     materials : tuple of str
         Of each gear (column), in charging order.
     gears : tuple of Gear
         Each column's gear, with its nominal angle.
-    corrected_angle : ndarray [rad], shape ``(lines, gears)``
-        NaN where the stream cannot reach the burden (see ``status``).
-    falling_point : ndarray [m], shape ``(lines, gears)``
-        At the corrected angle and the row's stock line.
-    status : tuple of tuple of str
-        One of :data:`burden.model.correction.GEAR_STATUS_NAMES` per line and gear.
     diagnostics : Diagnostics
         One ``correction`` stage, over every line.
     """
 
-    stock_lines: np.ndarray
+    corrections: CorrectionTable
     reference_stock_line: float
     materials: tuple[str, ...]
     gears: tuple[Gear, ...]
-    corrected_angle: np.ndarray
-    falling_point: np.ndarray
-    status: tuple[tuple[str, ...], ...]
     diagnostics: Diagnostics
 
 
@@ -558,8 +557,9 @@ class BurdenChain:
                            state.layers, state.bed_after, self.diagnostics(records), tuple(state.warnings))
 
     def correction_table(self, stock_lines, reference_stock_line: float | None = None,
-                         matrix: ChargingMatrix | None = None) -> CorrectionTable:
-        """Correct the matrix for each of ``stock_lines`` [m] (at most :data:`MAX_TABLE_LINES`)."""
+                         matrix: ChargingMatrix | None = None) -> TableRun:
+        """Correct the matrix for each of ``stock_lines`` [m] (at most :data:`MAX_TABLE_LINES`),
+        vectorised over the stock lines (:func:`burden.model.correction.correct_angles_table`)."""
         started = time.perf_counter()
         furnace = self.config.furnace
         lines = np.atleast_1d(np.asarray(stock_lines, dtype=float))
@@ -569,20 +569,17 @@ class BurdenChain:
             self._checked(line, reference_stock_line, matrix, f"stock_lines[{i}]")
         reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
         rows = matrix.rows()
-        stream = self.stream([m for m, _ in rows])
-        nominal = np.array([g.chute_angle for _, g in rows])
-        results = [correct_angles(furnace, stream, nominal, line, reference, self.scene.effects, self.search,
-                                  self.scene.numerics.ode_rtol) for line in lines]
         search = self.search
+        table = correct_angles_table(furnace, self.stream([m for m, _ in rows]), [g.chute_angle for _, g in rows],
+                                     lines, reference, self.scene.effects, search, self.scene.numerics.ode_rtol)
+        residual = float(np.nanmax(table.residual)) if np.isfinite(table.residual).any() else 0.0
         record = StageRecord("correction", time.perf_counter() - started,
                              {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
                               "angle_grid_step_rad": search.grid_step, **self.flight_tolerances()},
-                             {"iterations": float(max(r.iterations for r in results)),
-                              "converged": float(all(r.converged for r in results))})
-        return CorrectionTable(lines, reference, tuple(m for m, _ in rows), tuple(g for _, g in rows),
-                               np.array([r.corrected_angle for r in results]),
-                               np.array([r.corrected.falling_point for r in results]),
-                               tuple(tuple(r.status) for r in results), self.diagnostics((record,)))
+                             {"max_falling_point_residual_m": residual, "iterations": float(table.iterations.max()),
+                              "converged": float(table.converged.all())})
+        return TableRun(table, reference, tuple(m for m, _ in rows), tuple(g for _, g in rows),
+                        self.diagnostics((record,)))
 
     def _checked(self, stock_line: float, reference_stock_line: float | None, matrix: ChargingMatrix | None,
                  name: str = "stock_line") -> tuple[float, ChargingMatrix]:
@@ -650,6 +647,6 @@ def _gear_warnings(values) -> tuple[str, ...]:
     return tuple(kind for kind, on in (("attenuation_extrapolated", extrapolated), ("wall_collision", collision)) if on)
 
 
-__all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "WARNINGS", "BurdenChain", "ChainResult", "CorrectionTable",
+__all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "WARNINGS", "BurdenChain", "ChainResult",
            "Diagnostics", "GearAngle", "Numerics", "RunState", "RunWarning", "Scene", "Stage", "StageRecord",
-           "TrajectoryPath", "TrajectoryRun", "stages_for"]
+           "TableRun", "TrajectoryPath", "TrajectoryRun", "stages_for"]

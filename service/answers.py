@@ -267,7 +267,8 @@ class GearColumn(Answer):
     angle_deg: Number = Field(description="The nominal angle [deg].")
     corrected_angle_deg: list[Nullable] = Field(description="Aligned with stock_lines_m; null where the stream "
                                                             "cannot reach the burden (see status).")
-    falling_point_m: list[Nullable]
+    target_falling_point_m: list[Nullable] = Field(description="L' at each stock line; the corrected angle lands "
+                                                               "there to the search's tolerance.")
     status: list[names(GEAR_STATUS_NAMES)]
 
 

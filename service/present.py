@@ -22,11 +22,11 @@ from burden.model.materials import Material
 from burden.model.ratio import RatioProfile
 from burden.model.scene import (
     ChainResult,
-    CorrectionTable,
     Diagnostics,
     GearAngle,
     RunWarning,
     StageRecord,
+    TableRun,
     TrajectoryRun,
 )
 
@@ -116,16 +116,17 @@ def correction_answer(result: ChainResult, outputs) -> answers.CorrectionAnswer:
     return answer
 
 
-def correction_table(table: CorrectionTable) -> answers.CorrectionTableAnswer:
+def correction_table(run: TableRun) -> answers.CorrectionTableAnswer:
     """A correction table, one column per gear aligned with the stock lines."""
+    table, status = run.corrections, run.corrections.status
     columns = [answers.GearColumn(material=m, gear=g.number, rings=g.rings, angle_deg=echo_degrees(g.chute_angle),
                                   corrected_angle_deg=[degrees(a) for a in table.corrected_angle[:, j]],
-                                  falling_point_m=finite_list(table.falling_point[:, j]),
-                                  status=[row[j] for row in table.status])
-               for j, (m, g) in enumerate(zip(table.materials, table.gears))]
-    return answers.CorrectionTableAnswer(stock_lines_m=table.stock_lines.tolist(),
-                                         reference_stock_line_m=table.reference_stock_line, gears=columns,
-                                         diagnostics=diagnostics(table.diagnostics))
+                                  target_falling_point_m=finite_list(table.target_falling_point[:, j]),
+                                  status=[row[j] for row in status])
+               for j, (m, g) in enumerate(zip(run.materials, run.gears))]
+    return answers.CorrectionTableAnswer(stock_lines_m=table.stock_line.tolist(),
+                                         reference_stock_line_m=run.reference_stock_line, gears=columns,
+                                         diagnostics=diagnostics(run.diagnostics))
 
 
 def dump_answer(logged: answers.DumpSummary, result: ChainResult, said=()) -> answers.DumpAnswer:

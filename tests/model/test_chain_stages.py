@@ -177,13 +177,14 @@ def test_the_kept_warm_beds_are_bounded():
 
 def test_a_correction_table_row_equals_the_single_correction_at_its_stock_line():
     c = chain("angles")
-    table = c.correction_table([1.4, 3.0, 4.0, 5.5])
+    run = c.correction_table([1.4, 3.0, 4.0, 5.5])
+    table = run.corrections
     assert table.corrected_angle.shape == (4, 11) and len(table.status) == 4
-    for row, line in enumerate(table.stock_lines):
+    for row, line in enumerate(table.stock_line):
         single = c.run(line)
         assert table.corrected_angle[row] == pytest.approx([a.corrected_angle for a in single.angles], abs=1e-12)
-        assert table.status[row] == tuple(a.status for a in single.angles)
-    assert table.corrected_angle[0] == pytest.approx([g.chute_angle for g in table.gears], abs=np.radians(1e-4))
+        assert table.status[row] == [a.status for a in single.angles]
+    assert table.corrected_angle[0] == pytest.approx([g.chute_angle for g in run.gears], abs=np.radians(1e-4))
 
 
 @pytest.mark.parametrize("lines, field", [([], "stock_lines"), ([3.0, 99.0], "stock_lines[1]"), ([12.0], "stock_lines[0]"),

@@ -2,14 +2,14 @@
 
 import math
 import tomllib
-from pathlib import Path
 from importlib import resources
+from pathlib import Path
 
 import pytest
 
 from burden.model import BurdenChain, Scene, default_furnace, load_furnace
+from burden.model.errors import InvalidInput
 from burden.model.furnace_file import FurnaceFileInvalid
-from burden.model.errors import BurdenError, InvalidInput
 
 
 def default_text():
