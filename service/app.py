@@ -14,6 +14,7 @@ from importlib import metadata
 import anyio
 import structlog
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 from sqlalchemy.engine import make_url
 
 from burden.model import Scene, default_furnace, load_furnace
@@ -63,7 +64,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             db.dispose()
             log.info("stopped")
 
-    app = FastAPI(title="burden", version=metadata.version("burden"), description=DESCRIPTION, lifespan=lifespan)
+    # FastAPIOffline: /docs and /redoc with Swagger UI and ReDoc served from the package, no CDN
+    app = FastAPIOffline(title="burden", version=metadata.version("burden"), description=DESCRIPTION, lifespan=lifespan)
     app.state.settings, app.state.config, app.state.metrics = settings, config, metrics
     app.state.chains = {}
     errors.install(app)

@@ -1,5 +1,5 @@
 """One router per resource; :data:`ROUTERS` lists them in the order the docs show them."""
 
-from . import corrections, dumps, furnace, health, state, trajectories
+from . import corrections, dumps, furnace, health, state, trajectories, ui
 
-ROUTERS = [trajectories.router, corrections.router, dumps.router, state.router, furnace.router, health.router]
+ROUTERS = [trajectories.router, corrections.router, dumps.router, state.router, furnace.router, health.router, ui.router]

@@ -1,0 +1,108 @@
+"""GET /ui: the operator page, rendered on the server from the dump log; read-only, no API key.
+
+It shows the furnace in use and the service's readiness; the latest dump with each gear's
+nominal and corrected angle, falling point and warnings; that dump's picture
+(``/v1/dumps/{id}/plot.png``: the profile, the layers and the ore/coke ratio); the stock line and
+the corrected angles of the last dumps. ``static/ui.js`` fetches ``GET /ui/live`` (the same page
+without its frame) every :data:`REFRESH_S` seconds and swaps it in; it asks for the picture again
+only when the latest dump changes, since a plot costs a second or two of CPU. Every asset is
+served from the package (``/ui/static/...``): nothing is loaded from another host.
+"""
+
+from __future__ import annotations
+
+import json
+from datetime import UTC, datetime
+from importlib import resources
+
+from fastapi import APIRouter, Request, Response
+from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.templating import Jinja2Templates
+
+from .. import db as log_db
+from ..errors import ApiError
+from ..ui_chart import GEAR_COLOURS, Chart, Series, line_chart
+from . import health
+from .deps import ReadSession
+
+PACKAGE = resources.files("burden.service")
+TEMPLATES = Jinja2Templates(directory=str(PACKAGE / "templates"))
+ASSETS = {"ui.css": "text/css", "ui.js": "text/javascript", "favicon.svg": "image/svg+xml"}
+RECENT_DUMPS = 24
+"""Dumps in the table and the charts."""
+REFRESH_S = 5
+
+router = APIRouter(include_in_schema=False)
+
+
+@router.get("/ui", response_class=HTMLResponse)
+def operator_page(request: Request, session: ReadSession):
+    """The whole page."""
+    return TEMPLATES.TemplateResponse(request, "ui.html", operator_view(request, session))
+
+
+@router.get("/ui/live", response_class=HTMLResponse)
+def live_view(request: Request, session: ReadSession):
+    """The part of the page that refreshes, as HTML."""
+    return TEMPLATES.TemplateResponse(request, "ui_live.html", operator_view(request, session))
+
+
+@router.get("/ui/static/{name}")
+async def asset(name: str):
+    """A file of the page (its style, its script, its icon)."""
+    if name not in ASSETS:
+        raise ApiError(404, "name", f"no asset {name!r}", "not_found")
+    return FileResponse(str(PACKAGE / "static" / name), media_type=ASSETS[name], headers={"Cache-Control": "no-cache"})
+
+
+def operator_view(request: Request, session) -> dict:
+    """What the templates show, read from the log (answers as logged, so keys added later show too)."""
+    summaries, _ = log_db.dump_page(session, RECENT_DUMPS, None)
+    logged = [json.loads(log_db.find_dump(session, s["dump_id"]).answer_json) for s in reversed(summaries)]
+    return {"furnace": request.app.state.furnace_document, "ready": readiness(request),
+            "latest": logged[-1] if logged else None, "recent": logged[::-1], "charts": history_charts(logged),
+            "refresh_s": REFRESH_S, "rendered_at": datetime.now(UTC).strftime("%H:%M:%S UTC"),
+            "gear_notes": gear_notes}
+
+
+def readiness(request: Request) -> dict:
+    """``GET /readyz``'s answer, whether ready (a dict) or not (a 503 response)."""
+    answer = health.readyz(request)
+    return json.loads(answer.body) if isinstance(answer, Response) else answer
+
+
+def gear_notes(gear: dict) -> list[str]:
+    """What an operator should know of a gear: a status other than ok, a wall collision, ``k`` used
+    outside its fit, and each of the gear's ``warnings`` where the answer has them."""
+    notes = [] if gear["status"] == "ok" else [gear["status"].replace("_", " ")]
+    if gear["wall_collision"]:
+        depth = gear.get("collision_depth_m")
+        notes.append("wall collision" + (f" at {depth:.2f} m" if depth is not None else ""))
+    if gear["attenuation_extrapolated"]:
+        notes.append("k extrapolated beyond its fit")
+    return notes + [_text(w) for w in gear.get("warnings", [])]
+
+
+def _text(warning) -> str:
+    if isinstance(warning, dict):
+        return "; ".join(f"{key}: {value}" for key, value in warning.items())
+    return str(warning)
+
+
+def history_charts(logged: list[dict]) -> list[Chart]:
+    """The stock line, and the corrected angle of each gear, of ``logged`` (oldest first)."""
+    if not logged:
+        return []
+    labels = [(a["measured_at"] or a["logged_at"])[11:16] for a in logged]
+    stock_line = Series("stock line [m]", "stock-line", list(enumerate(a["stock_line_m"] for a in logged)), True)
+    numbers = sorted({g["gear"] for a in logged for g in a["gears"]}, reverse=True)
+    series = []
+    for material in dict.fromkeys(a["material"] for a in logged):
+        for number in numbers:
+            points = [(i, g["corrected_angle_deg"]) for i, a in enumerate(logged) if a["material"] == material
+                      for g in a["gears"] if g["gear"] == number]
+            if points:
+                css = f"{material} gear-{numbers.index(number) % GEAR_COLOURS}"
+                series.append(Series(f"{material} {number}", css, points, True))
+    return [line_chart("stock line [m]", [stock_line], labels, height=150, downward=True),
+            line_chart("corrected chute angle [deg]", series, labels, height=230)]

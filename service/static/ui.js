@@ -1,0 +1,44 @@
+// The operator page refreshes itself: every data-refresh-s seconds it fetches /ui/live (the page's
+// live part, rendered by the server) and swaps it in. The profile picture costs the server a second
+// or two, so it is asked for again only when the latest dump has changed.
+"use strict";
+
+(function () {
+  const period = 1000 * Number(document.body.dataset.refreshS || 5);
+  const live = document.getElementById("live");
+  const picture = document.getElementById("profile");
+  const connection = document.getElementById("connection");
+
+  function clock() {
+    return new Date().toLocaleTimeString();
+  }
+
+  function showPicture(dumpId) {
+    if (!dumpId || picture.dataset.dumpId === dumpId) {
+      return;
+    }
+    picture.dataset.dumpId = dumpId;
+    picture.alt = "burden profile after dump " + dumpId;
+    picture.src = "/v1/dumps/" + encodeURIComponent(dumpId) + "/plot.png";
+    picture.hidden = false;
+  }
+
+  async function refresh() {
+    try {
+      const answer = await fetch("/ui/live", { cache: "no-store" });
+      if (!answer.ok) {
+        throw new Error("HTTP " + answer.status);
+      }
+      live.innerHTML = await answer.text();
+      showPicture(live.querySelector(".live").dataset.latestDump);
+      connection.textContent = "refreshed " + clock() + ", every " + period / 1000 + " s";
+      connection.classList.remove("down");
+    } catch (error) {
+      connection.textContent = "service unreachable at " + clock() + " (" + error.message + "); the figures below are older";
+      connection.classList.add("down");
+    }
+    setTimeout(refresh, period);
+  }
+
+  setTimeout(refresh, period);
+})();

@@ -1,0 +1,164 @@
+"""The operator page (``/ui``) and the offline API docs in-process: what they show, and that every
+asset they load is the service's own and answers 200."""
+
+from __future__ import annotations
+
+import re
+from html.parser import HTMLParser
+from urllib.parse import urljoin, urlsplit
+
+import pytest
+
+from burden.service.config import Settings
+from burden.service.routes.ui import gear_notes
+from burden.service.ui_chart import Series, line_chart, nice_ticks
+from tests.service.api_bodies import charge_bodies, dump_body
+from tests.service.conftest import make_client
+
+PAGES = ("/ui", "/docs", "/redoc")
+LOADING_ATTRIBUTES = {("script", "src"), ("img", "src"), ("link", "href"), ("iframe", "src"), ("source", "src"),
+                      ("embed", "src"), ("object", "data"), ("video", "src"), ("audio", "src")}
+CSS_URL = re.compile(r"""url\(\s*['"]?([^'")]+)['"]?\s*\)|@import\s+['"]([^'"]+)['"]""")
+
+
+class _Loads(HTMLParser):
+    """The URLs a page makes the browser load: script, img, link... sources, and CSS urls in style."""
+
+    def __init__(self):
+        super().__init__()
+        self.urls: list[str] = []
+        self._in_style = False
+
+    def handle_starttag(self, tag, attrs):
+        for name, value in attrs:
+            if (tag, name) in LOADING_ATTRIBUTES and value:
+                self.urls.append(value)
+            if name == "style" and value:
+                self.urls += css_urls(value)
+        self._in_style = tag == "style"
+
+    def handle_data(self, data):
+        if self._in_style:
+            self.urls += css_urls(data)
+
+
+def css_urls(text: str) -> list[str]:
+    return [url or imported for url, imported in CSS_URL.findall(text) if not (url or "").startswith("data:")]
+
+
+def loaded_urls(html: str) -> list[str]:
+    parser = _Loads()
+    parser.feed(html)
+    return parser.urls
+
+
+def assets_of(client, page: str) -> dict[str, int]:
+    """Every URL ``page`` loads, followed into the stylesheets it loads, with its status code."""
+    pending, seen = [urljoin("http://testserver", u) for u in loaded_urls(client.get(page).text)], {}
+    while pending:
+        url = pending.pop()
+        if url in seen:
+            continue
+        parts = urlsplit(url)
+        assert (parts.scheme, parts.netloc) == ("http", "testserver"), f"{page} loads {url} from another host"
+        answer = client.get(parts.path + (f"?{parts.query}" if parts.query else ""))
+        seen[url] = answer.status_code
+        if answer.headers.get("content-type", "").startswith("text/css"):
+            pending += [urljoin(url, u) for u in css_urls(answer.text)]
+    return seen
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory):
+    """An app with an API key and three dumps in its log, read without the key."""
+    settings = Settings(db=str(tmp_path_factory.mktemp("ui") / "burden.db"), api_key="s3cret")
+    with make_client(settings) as client:
+        answers = [client.post("/v1/dumps", json=body, headers={"X-API-Key": "s3cret"}).json()
+                   for body in charge_bodies("ui", 1) + [dump_body("ui-last", "coke", 2.6)]]
+        yield client, answers
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_every_asset_of_the_pages_is_the_services_own_and_answers_200(logged, page):
+    client, _ = logged
+    assets = assets_of(client, page)
+    assert assets, f"{page} loads nothing: the parser missed its assets"
+    assert set(assets.values()) == {200}, assets
+
+
+def test_the_docs_load_swagger_ui_and_redoc_from_the_package(logged):
+    client, _ = logged
+    for page, script in (("/docs", "swagger-ui-bundle.js"), ("/redoc", "redoc.standalone.js")):
+        assert any(u.endswith(script) for u in loaded_urls(client.get(page).text)), page
+    bundle = client.get("/static-offline-docs/swagger-ui-bundle.js")
+    assert bundle.status_code == 200 and b"SwaggerUIBundle" in bundle.content
+
+
+def test_the_page_shows_the_latest_dump_and_each_gears_angles_without_a_key(logged):
+    client, answers = logged
+    page = client.get("/ui")
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    latest = answers[-1]
+    assert f'<span id="latest-dump-id" class="dump-id">{latest["dump_id"]}</span>' in page.text
+    table = page.text.split('id="latest-gears"', 1)[1].split("</table>", 1)[0]
+    for gear in latest["gears"]:
+        assert f"<td>{gear['angle_deg']:.2f}</td>" in table
+        assert f'<td class="corrected">{gear["corrected_angle_deg"]:.2f}</td>' in table
+    assert f'src="/v1/dumps/{latest["dump_id"]}/plot.png"' in page.text
+    for answer in answers:
+        assert f"<td>{answer['dump_id']}</td>" in page.text.split('id="recent-dumps"', 1)[1]
+
+
+def test_the_live_part_is_the_page_without_its_frame(logged):
+    client, answers = logged
+    live = client.get("/ui/live").text
+    assert f'data-latest-dump="{answers[-1]["dump_id"]}"' in live
+    assert "<html" not in live and 'id="profile"' not in live  # the picture is not swapped with it
+    assert '<p class="badge ready" id="readiness">ready</p>' in live
+
+
+def test_the_charts_draw_the_stock_line_and_every_gear_of_the_last_dumps(logged):
+    client, _ = logged
+    charts = client.get("/ui/live").text.split('<section class="history">', 1)[1]
+    assert charts.count('<polyline class="series stock-line"') == 1
+    assert charts.count('<circle class="dot stock-line"') == 3
+    assert charts.count('<polyline class="series coke gear-') == 6
+    assert charts.count('<polyline class="series ore gear-') == 5
+
+
+def test_a_page_without_dumps_says_so(client):
+    page = client.get("/ui").text
+    assert "No dump logged yet." in page and 'data-dump-id="" ' in page and "hidden>" in page
+
+
+def test_an_unknown_asset_is_a_404(logged):
+    client, _ = logged
+    assert client.get("/ui/static/app.py").status_code == 404
+    assert client.get("/ui/static/ui.css").headers["content-type"].startswith("text/css")
+
+
+GEAR = {"status": "ok", "wall_collision": False, "collision_depth_m": None, "attenuation_extrapolated": False}
+
+
+def test_gear_notes_name_the_status_the_wall_the_fit_and_any_warnings():
+    assert gear_notes(GEAR) == []
+    noted = gear_notes({**GEAR, "status": "nominal_past_peak", "wall_collision": True, "collision_depth_m": 3.75,
+                        "attenuation_extrapolated": True})
+    assert noted == ["nominal past peak", "wall collision at 3.75 m", "k extrapolated beyond its fit"]
+    assert gear_notes({**GEAR, "warnings": ["stock line jumped", {"code": "x", "message": "y"}]}) == [
+        "stock line jumped", "code: x; message: y"]
+
+
+def test_ticks_are_round_cover_the_values_and_never_read_minus_zero():
+    assert nice_ticks(1.43, 3.61) == [1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0]
+    assert nice_ticks(2.0, 2.0)[0] <= 2.0 <= nice_ticks(2.0, 2.0)[-1]
+    chart = line_chart("t", [Series("s", "s", [(0, -0.3), (1, 0.4)])], ["a", "b"])
+    assert "0" in [label for _, label in chart.y_ticks] and "-0" not in [label for _, label in chart.y_ticks]
+
+
+def test_a_null_breaks_a_line_and_a_depth_axis_runs_downward():
+    chart = line_chart("t", [Series("s", "s", [(0, 1.0), (1, None), (2, 2.0), (3, 3.0)])], list("abcd"),
+                       downward=True)
+    assert [len(line.points.split()) for line in chart.lines] == [1, 2]
+    ys = [float(p.split(",")[1]) for line in chart.lines for p in line.points.split()]
+    assert ys == sorted(ys)  # deeper is lower on the screen

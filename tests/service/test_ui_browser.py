@@ -1,0 +1,188 @@
+"""The operator page in a real browser: headless Chromium against a real ``burden serve``.
+
+Chromium renders ``/ui`` and runs its script; the tests read the DOM an operator would see. The
+first saves a screenshot, ``operator-page.png`` in its ``tmp_path``, to look at. The second
+drives the page over the DevTools protocol: it logs a dump while the page is open and waits for
+the page to show it. Without Chromium they fail under CI (``.ci/run`` installs it) and skip
+elsewhere with a warning that says the page was not tested.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import json
+import os
+import shutil
+import subprocess
+import time
+import warnings
+from collections.abc import Callable
+from html.parser import HTMLParser
+
+import httpx
+import pytest
+import websocket
+
+from burden.service.bench.server import running_server
+from tests.service.api_bodies import charge_bodies, dump_body
+
+FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run")
+KEY = "browser-key"
+BROWSER_TIMEOUT_S = 120
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture
+def chromium(tmp_path) -> list[str]:
+    """Chromium's command line with a fresh profile."""
+    found = shutil.which("chromium")
+    if found is None:
+        message = "CHROMIUM NOT FOUND: the operator page was NOT tested in a browser (apt-get install -y chromium)"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        warnings.warn(message, stacklevel=1)
+        pytest.skip(message)
+    return [found, *FLAGS, f"--user-data-dir={tmp_path / 'chromium-profile'}"]
+
+
+@pytest.fixture
+def served(tmp_path):
+    """A ``burden serve`` with an API key and a charge and a coke dump in its log."""
+    with running_server(tmp_path / "server", api_key=KEY) as server:
+        answers = [post(server, body) for body in charge_bodies("shift", 1) + [dump_body("shift-1-coke", "coke", 2.4)]]
+        yield server, answers
+
+
+def post(server, body) -> dict:
+    answer = httpx.post(f"{server.url}/v1/dumps", json=body, headers={"X-API-Key": KEY}, timeout=30)
+    assert answer.status_code == 201, answer.text
+    return answer.json()
+
+
+VOID = frozenset({"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "meta", "source", "wbr"})
+
+
+class _Texts(HTMLParser):
+    """The text of the elements with an id, and of the cells of class ``corrected``."""
+
+    def __init__(self):
+        super().__init__()
+        self.by_id: dict[str, str] = {}
+        self.corrected: list[str] = []
+        self._open: list[tuple[str | None, bool]] = []
+
+    def handle_starttag(self, tag, attrs):
+        if tag not in VOID:
+            attrs = dict(attrs)
+            self._open.append((attrs.get("id"), "corrected" in (attrs.get("class") or "").split()))
+
+    def handle_startendtag(self, tag, attrs):
+        """A self-closed element holds no text."""
+
+    def handle_endtag(self, tag):
+        if tag not in VOID:
+            self._open.pop()
+
+    def handle_data(self, data):
+        for element_id, corrected in self._open:
+            if element_id:
+                self.by_id[element_id] = self.by_id.get(element_id, "") + data
+        if self._open and self._open[-1][1]:
+            self.corrected.append(data.strip())
+
+
+def read_dom(html: str) -> _Texts:
+    texts = _Texts()
+    texts.feed(html)
+    return texts
+
+
+def requests_to(server, path: str) -> int:
+    return sum(line.get("path") == path for line in server.log_lines() if line.get("event") == "request")
+
+
+def test_chromium_shows_the_latest_dump_and_every_corrected_angle(chromium, served, tmp_path):
+    server, answers = served
+    latest, page, plot = answers[-1], f"{server.url}/ui", f"/v1/dumps/{answers[-1]['dump_id']}/plot.png"
+    live_before, plots_before = requests_to(server, "/ui/live"), requests_to(server, plot)
+    # Virtual time: the page's 5 s refreshes run at once, and the browser waits for every fetch.
+    dom = subprocess.run([*chromium, "--virtual-time-budget=20000", "--dump-dom", page], capture_output=True,
+                         text=True, timeout=BROWSER_TIMEOUT_S, check=True).stdout
+    seen = read_dom(dom)
+    assert seen.by_id["latest-dump-id"] == latest["dump_id"]
+    assert seen.corrected == [f"{g['corrected_angle_deg']:.2f}" for g in latest["gears"]]
+    assert seen.by_id["connection"].startswith("refreshed ")  # the script fetched /ui/live and swapped it in
+    assert requests_to(server, "/ui/live") - live_before >= 3
+    assert requests_to(server, plot) - plots_before == 1  # the refreshes did not ask for the picture again
+    screenshot = tmp_path / "operator-page.png"
+    subprocess.run([*chromium, "--window-size=1500,1250", "--hide-scrollbars", "--virtual-time-budget=6000",
+                    f"--screenshot={screenshot}", page], capture_output=True, timeout=BROWSER_TIMEOUT_S, check=True)
+    assert screenshot.read_bytes().startswith(PNG)
+    print(f"screenshot of the operator page: {screenshot}")
+
+
+class DevTools:
+    """One page of a Chromium driven over the DevTools protocol (a websocket of JSON messages)."""
+
+    def __init__(self, url: str):
+        self.socket = websocket.create_connection(url, timeout=BROWSER_TIMEOUT_S, suppress_origin=True)
+        self.ids = itertools.count(1)
+
+    def call(self, method: str, **params) -> dict:
+        sent = next(self.ids)
+        self.socket.send(json.dumps({"id": sent, "method": method, "params": params}))
+        while True:
+            message = json.loads(self.socket.recv())
+            if message.get("id") == sent:
+                assert "error" not in message, message
+                return message["result"]
+
+    def evaluate(self, expression: str):
+        return self.call("Runtime.evaluate", expression=expression, returnByValue=True)["result"].get("value")
+
+
+@contextlib.contextmanager
+def devtools_page(chromium: list[str], profile_dir) -> DevTools:
+    browser = subprocess.Popen([*chromium, "--remote-debugging-port=0", "about:blank"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        port_file = profile_dir / "DevToolsActivePort"
+        wait_until(lambda: port_file.exists() and port_file.read_text().count("\n") >= 1)
+        port = int(port_file.read_text().split()[0])
+        targets = httpx.get(f"http://127.0.0.1:{port}/json/list", timeout=10).json()
+        page = DevTools(next(t["webSocketDebuggerUrl"] for t in targets if t["type"] == "page"))
+        try:
+            yield page
+        finally:
+            page.socket.close()
+    finally:
+        browser.kill()
+        browser.wait()
+
+
+def wait_until(condition: Callable[[], bool], timeout: float = 60.0):
+    """Poll ``condition`` until it holds; fail after ``timeout`` seconds (a bound, not a timing)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "the condition did not hold in time"
+        time.sleep(0.1)
+
+
+def test_an_open_page_follows_a_new_dump_and_loads_its_picture_once(chromium, served, tmp_path):
+    server, answers = served
+    first = answers[-1]["dump_id"]
+    with devtools_page(chromium, tmp_path / "chromium-profile") as page:
+        page.call("Page.navigate", url=f"{server.url}/ui")
+        shown = "document.getElementById('latest-dump-id')?.textContent"
+        wait_until(lambda: page.evaluate(shown) == first)
+        new = post(server, dump_body("shift-2-ore", "ore", 2.4))
+        picture = "document.getElementById('profile')"
+        wait_until(lambda: page.evaluate(f"{picture}.dataset.dumpId") == new["dump_id"])
+        wait_until(lambda: page.evaluate(f"{picture}.complete && {picture}.naturalWidth > 0"))
+        corrected = page.evaluate("[...document.querySelectorAll('#latest-gears td.corrected')].map(c => c.textContent)")
+        assert page.evaluate(shown) == new["dump_id"]
+    assert corrected == [f"{g['corrected_angle_deg']:.2f}" for g in new["gears"]]
+    assert requests_to(server, f"/v1/dumps/{first}/plot.png") == 1
+    assert requests_to(server, f"/v1/dumps/{new['dump_id']}/plot.png") == 1
