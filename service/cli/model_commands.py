@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import csv
+import io
 import math
-from typing import Annotated
+from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 
@@ -18,12 +21,23 @@ from .options import (
     OreOption,
     PresetOption,
     ReferenceOption,
-    StockLineOption,
     fail,
     make_chain,
     matrix_option,
+    output_file,
     print_json,
 )
+
+StockLinesOption = Annotated[Optional[list[float]], typer.Option(
+    "--stock-line", help="Measured stock line depth [m]. Repeat it for a table across stock lines.")]
+RangeOption = Annotated[Optional[str], typer.Option(
+    "--stock-lines", help="Stock lines START:STOP:STEP [m], STOP included, e.g. 1.4:4.0:0.2.", show_default=False)]
+CsvOption = Annotated[Optional[str], typer.Option(
+    "--csv", help="Write the corrected angles per stock line to this CSV file ('-': to stdout, instead of the table).",
+    show_default=False)]
+CorrectPlotOption = Annotated[Optional[Path], typer.Option(
+    "--plot", help="Draw to this PNG: nominal against corrected streams at one stock line; the corrected angles "
+                   "against the stock line for several.", show_default=False)]
 
 
 def _number(value, digits=3, width=8) -> str:
@@ -32,7 +46,9 @@ def _number(value, digits=3, width=8) -> str:
 
 @app.command()
 def trajectory(
-    stock_line: Annotated[float, typer.Option("--stock-line", help="Stock line depth [m].")] = 2.0,
+    stock_line: Annotated[Optional[float], typer.Option(
+        "--stock-line", help="Stock line depth [m]; the furnace file's reference stock line by default.",
+        show_default=False)] = None,
     angles: Annotated[str, typer.Option("--angles", help="Chute angles [deg], comma-separated.")] = "20,25,30,35,40,45",
     material: Annotated[str, typer.Option("--material", help="Material name from the furnace file.")] = "sinter",
     preset: PresetOption = "improved",
@@ -47,6 +63,7 @@ def trajectory(
 
     try:
         chain = make_chain(furnace, preset, effect, ("trajectories",))
+        stock_line = chain.config.reference_stock_line if stock_line is None else stock_line
         run = chain.trajectories(material, parse_angles(angles), stock_line)
     except BurdenError as exc:
         fail(exc)
@@ -66,29 +83,82 @@ def trajectory(
 
 @app.command()
 def correct(
-    stock_line: StockLineOption,
+    stock_line: StockLinesOption = None,
+    stock_lines: RangeOption = None,
     reference: ReferenceOption = None,
     ore: OreOption = None,
     coke: CokeOption = None,
     preset: PresetOption = "improved",
     effect: EffectOption = None,
     furnace: FurnaceOption = None,
+    csv_path: CsvOption = None,
+    plot: CorrectPlotOption = None,
     as_json: JsonOption = False,
 ):
-    """Corrected chute angles per gear for a measured stock line (paper Sect. 3.4, Eq. 12)."""
+    """Corrected chute angles per gear for a measured stock line (paper Sect. 3.4, Eq. 12).
+
+    One stock line prints each gear's correction; several (--stock-line repeated, or
+    --stock-lines) print one table of the corrected angles, a row per stock line.
+    """
     from .. import present
 
     try:
+        lines = list(stock_line or []) + (stock_line_range(stock_lines) if stock_lines else [])
+        if not lines:
+            raise BurdenError("--stock-line", "give a stock line [m] (--stock-line 3.0) or a range "
+                                              "(--stock-lines 1.4:4.0:0.2)")
+        if as_json and len(lines) > 1:
+            raise BurdenError("--json", "answers one stock line; for several, use --csv")
+        output_file(plot, "--plot")
+        output_file(None if csv_path in (None, "-") else Path(csv_path), "--csv")
         chain = make_chain(furnace, preset, effect, ("angles",))
-        result = chain.run(stock_line, reference, matrix_option(chain.config, ore, coke))
+        matrix = matrix_option(chain.config, ore, coke)
+        table = chain.correction_table(lines, reference, matrix)
+        result = chain.run(lines[0], reference, matrix) if len(lines) == 1 else None
+        if plot is not None:
+            from .. import plots
+
+            figure = (plots.correction_figure(result, chain.config) if result is not None
+                      else plots.correction_table_figure(table, chain.config, chain.scene))
+            plot.write_bytes(plots.png_bytes(figure))
     except BurdenError as exc:
         fail(exc)
-    answer = present.correction_answer(result, chain.scene.outputs)
-    if as_json:
-        print_json(answer)
+    if csv_path == "-":
+        typer.echo(_csv_text(table), nl=False)
         return
-    shift = stock_line - result.reference_stock_line
-    typer.echo(f"stock line {stock_line:g} m, reference {result.reference_stock_line:g} m "
+    if csv_path is not None:
+        Path(csv_path).write_text(_csv_text(table))
+    if as_json:
+        print_json(present.correction_answer(result, chain.scene.outputs))
+    elif result is not None:
+        _print_gears(result, present.correction_answer(result, chain.scene.outputs), preset)
+    else:
+        _print_table(table, preset, chain.config.name)
+    if plot is not None:
+        typer.echo(f"plot written to {plot}")
+    if csv_path is not None:
+        typer.echo(f"table written to {csv_path}")
+
+
+def stock_line_range(text: str) -> list[float]:
+    """``START:STOP:STEP`` [m] as the stock lines from START to STOP (included when on the grid)."""
+    from burden.model.scene import MAX_TABLE_LINES
+
+    try:
+        start, stop, step = (float(part) for part in text.split(":"))
+    except ValueError:
+        raise BurdenError("--stock-lines", f"expected START:STOP:STEP in metres, e.g. 1.4:4.0:0.2, got {text!r}") from None
+    if not (math.isfinite(start) and math.isfinite(stop) and math.isfinite(step) and step > 0 and stop >= start):
+        raise BurdenError("--stock-lines", "needs finite numbers, STEP > 0 and STOP >= START")
+    count = math.floor((stop - start) / step + 1e-9) + 1
+    if count > MAX_TABLE_LINES:
+        raise BurdenError("--stock-lines", f"gives {count} stock lines; a table holds at most {MAX_TABLE_LINES}")
+    return [round(start + i * step, 9) for i in range(count)]
+
+
+def _print_gears(result, answer, preset):
+    shift = result.stock_line - result.reference_stock_line
+    typer.echo(f"stock line {result.stock_line:g} m, reference {result.reference_stock_line:g} m "
                f"(H_d = {shift:+.3f} m), {preset} model")
     typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corrected':>9} {'L_ref':>7} {'target':>7} {'L':>7}  status")
     for g in answer.gears:
@@ -100,3 +170,35 @@ def correct(
     typer.echo(f"root search: {int(stage.residuals['iterations'])} iterations, tolerance "
                f"{math.degrees(stage.tolerances['angle_tolerance_rad']):.1e} deg, max residual "
                f"{stage.residuals['max_falling_point_residual_m']:.1e} m")
+
+
+def _table_rows(table):
+    """``(stock line, corrected angles [deg] or None, notes)`` per stock line of a correction table."""
+    from .. import present
+
+    for line, angles, statuses in zip(table.stock_lines, table.corrected_angle, table.status):
+        notes = [f"{m} {g.number}: {s}" for m, g, s in zip(table.materials, table.gears, statuses) if s != "ok"]
+        yield float(line), [present.degrees(a) for a in angles], notes
+
+
+def _print_table(table, preset, furnace_name):
+    from .. import present
+
+    typer.echo(f"corrected chute angles [deg], reference stock line {table.reference_stock_line:g} m, "
+               f"{preset} model, {furnace_name}")
+    typer.echo(f"{'gear':>14} " + " ".join(f"{m + ' ' + str(g.number):>8}" for m, g in zip(table.materials, table.gears)))
+    typer.echo(f"{'nominal [deg]':>14} " + " ".join(f"{present.degrees(g.chute_angle):8.2f}" for g in table.gears))
+    typer.echo(f"{'stock line [m]':>14}")
+    for line, angles, notes in _table_rows(table):
+        typer.echo(f"{line:14.2f} " + " ".join(_number(a, 2, 8) for a in angles) + (f"  {'; '.join(notes)}"
+                                                                                       if notes else ""))
+
+
+def _csv_text(table) -> str:
+    """The table as CSV: a row per stock line, a column per gear (empty where it has no angle), and notes."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["stock_line_m", *(f"{m}_{g.number}_deg" for m, g in zip(table.materials, table.gears)), "notes"])
+    for line, angles, notes in _table_rows(table):
+        writer.writerow([f"{line:g}", *("" if a is None else f"{a:.4f}" for a in angles), "; ".join(notes)])
+    return out.getvalue()

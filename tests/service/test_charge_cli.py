@@ -1,6 +1,7 @@
 """``burden charge``, the charge presenters and the charge figure, as a process engineer uses them."""
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -12,9 +13,11 @@ from typer.testing import CliRunner
 from burden.model import BurdenChain, Scene
 from burden.model.charging import ChargingMatrix
 from burden.model.descent import flat_bed
+from burden.model.errors import InvalidInput
 from burden.service import plots, present
 from burden.service.cli import app
 from tests.paper import CONFIG
+from tests.service.figure_checks import drawn, overlaps, tick_labels
 
 runner = CliRunner()
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -74,10 +77,15 @@ def test_the_console_script_charges():
     assert json.loads(done.stdout)["ratio_profile"]["ore_fraction"]
 
 
-def one_dump(material, bed):
-    chain = BurdenChain(CONFIG, Scene.build("improved", {}, ("angles", "ratio_profile", "layers")))
+def one_dump(material, bed, effects=None, stock_line=2.0):
+    chain = BurdenChain(CONFIG, Scene.build("improved", effects, ("angles", "profile", "ratio_profile", "layers")))
     matrix = ChargingMatrix({material: CONFIG.matrix.gears[material]}, (material,))
-    return chain.run(2.0, matrix=matrix, batches=[(material, CONFIG.batch_mass[material])], bed=bed)
+    return chain.run(stock_line, matrix=matrix, batches=[(material, CONFIG.batch_mass[material])], bed=bed)
+
+
+def stream_labels(figure):
+    """The labels of the streams: annotations of the profile axes, by their text."""
+    return {a.get_text(): a for a in figure.axes[0].texts}
 
 
 def test_the_figure_works_for_single_dumps():
@@ -91,6 +99,78 @@ def test_the_figure_works_for_single_dumps():
         assert plots.png_bytes(figure).startswith(PNG)
     assert figure.axes[1].get_lines()[0].get_ydata() == pytest.approx(ore.ratio_profile.ore_fraction,
                                                                        nan_ok=True)
+
+
+def test_each_stream_is_labelled_with_its_gear_and_angles_and_ends_on_the_flat_stock_line():
+    ore = one_dump("ore", one_dump("coke", flat_bed(CONFIG.furnace, 2.0, 60)).bed)
+    figure = plots.charge_figure(ore, CONFIG)
+    labels = stream_labels(figure)
+    assert sorted(labels) == sorted(f"{g.gear}: {math.degrees(g.chute_angle):g}°→{math.degrees(g.corrected_angle):.2f}°"
+                                    for g in ore.angles)
+    assert [label.xy[1] for label in labels.values()] == pytest.approx([2.0] * len(ore.angles), abs=1e-12)
+    assert sorted(label.xy[0] for label in labels.values()) == pytest.approx(sorted(g.falling_point for g in ore.angles),
+                                                                           abs=1e-9)
+    nominal = [line for line in figure.axes[0].get_lines() if line.get_linestyle() == "--" and line.get_alpha()]
+    assert len(nominal) == len(ore.angles)  # every gear was moved: 2 m is not the reference
+    assert not overlaps(list(labels.values()), drawn(figure))
+
+
+def test_with_surface_landing_each_stream_ends_inside_the_layer_it_laid():
+    bed = one_dump("coke", flat_bed(CONFIG.furnace, 2.0, 60), {"landing": "surface"}).bed
+    ore = one_dump("ore", bed, {"landing": "surface"})
+    labels = stream_labels(plots.charge_figure(ore, CONFIG)).values()
+    base, top = ore.layers.depth[-2], ore.layers.depth[-1]  # the surface the ore was laid on, and after
+    for r, z in (label.xy for label in labels):
+        radius = ore.layers.radius[-1]
+        assert np.interp(r, radius, top) - 1e-6 <= z <= np.interp(r, radius, base) + 1e-6
+    assert max(z for _, z in (label.xy for label in labels)) < 2.0 - 0.05  # not drawn down to the stock line
+
+
+def test_the_title_names_the_stock_line_and_the_effects_and_the_layers_have_a_legend():
+    bed = flat_bed(CONFIG.furnace, 2.5, 60)
+    for material in ("coke", "ore", "coke"):
+        bed = one_dump(material, bed, stock_line=2.5).bed
+    result = one_dump("ore", bed, {"coriolis": True}, 2.5)
+    figure = plots.charge_figure(result, CONFIG)
+    title = figure.get_suptitle()
+    assert "stock line 2.5 m, reference 1.4 m" in title and "improved model" in title
+    assert "Coriolis side-wall friction" in title and "landing on the flat stock line" in title
+    legend = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
+    assert legend[:2] == ["ore layers, newest to oldest", "coke layers, newest to oldest"]
+    newest_ore, _, older_ore, _ = figure.axes[0].patches  # drawn newest first
+    assert sum(older_ore.get_facecolor()[:3]) > sum(newest_ore.get_facecolor()[:3])  # older is paler
+
+
+def test_no_tick_reads_minus_zero():
+    for line in (1.6, 2.0, 2.6, 3.0):
+        result = one_dump("ore", one_dump("coke", flat_bed(CONFIG.furnace, line, 60), stock_line=line).bed,
+                          stock_line=line)
+        figure = plots.charge_figure(result, CONFIG)
+        drawn(figure)
+        assert not [t for t in tick_labels(figure) if t.lstrip("\u2212-") in ("0", "0.0", "0.00") and t[0] in "\u2212-"]
+        assert figure.axes[2].get_ylim()[0] == 0.0  # the ore/coke axis starts at zero
+
+
+def test_the_correction_figure_draws_nominal_and_corrected_streams_of_every_gear():
+    chain = BurdenChain(CONFIG, Scene.build("improved", {}, ("angles",)))
+    result = chain.run(4.0)
+    figure = plots.correction_figure(result, CONFIG)
+    coke, ore = figure.axes
+    assert [coke.get_title(), ore.get_title()] == ["coke", "ore"]
+    for ax, material in ((coke, "coke"), (ore, "ore")):
+        gears = [g for g in result.angles if g.material == material]
+        assert len([line for line in ax.get_lines() if line.get_linestyle() == "--" and np.size(line.get_xdata()) > 2]) == (
+            len(gears))
+        assert sorted(t.get_text() for t in ax.texts) == sorted(
+            f"{g.gear}: {math.degrees(g.chute_angle):g}°→{math.degrees(g.corrected_angle):.2f}°" for g in gears)
+        assert not overlaps(ax.texts, drawn(figure))
+    assert "at a 4 m stock line (reference 1.4 m)" in figure.get_suptitle()
+
+
+def test_the_figure_needs_the_charge_profile():
+    chain = BurdenChain(CONFIG, Scene.build("improved", {}, ("angles", "layers")))
+    with pytest.raises(InvalidInput, match="profile"):
+        plots.charge_figure(chain.run(2.0), CONFIG)
 
 
 def test_presenters_are_json_safe_with_nulls_where_undefined():

@@ -1,5 +1,7 @@
 """``burden trajectory`` and ``burden correct`` as a process engineer uses them."""
 
+import csv
+import io
 import json
 import subprocess
 import sys
@@ -9,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from burden.service.cli import app
+from tests.paper import CONFIG
 
 runner = CliRunner()
 
@@ -26,7 +29,7 @@ def test_trajectory_reproduces_table_7_as_json():
 
 
 def test_trajectory_original_preset():
-    out = run("trajectory", "--preset", "original", "--angles", "45", "--json")
+    out = run("trajectory", "--preset", "original", "--stock-line", "2.0", "--angles", "45", "--json")
     assert json.loads(out.output)["results"][0]["falling_point_m"] == pytest.approx(3.07, abs=0.03)
 
 
@@ -41,6 +44,55 @@ def test_trajectory_json_has_no_nan():
     assert "NaN" not in out.output and "Infinity" not in out.output
     rows = json.loads(out.output)["results"]
     assert rows[1]["falling_point_m"] is None and rows[1]["status"] == "stalled"
+
+
+def test_trajectory_defaults_to_the_furnace_files_reference_stock_line(tmp_path):
+    assert json.loads(run("trajectory", "--json").output)["stock_line_m"] == CONFIG.reference_stock_line
+    text = (Path(__file__).parents[2] / "model" / "data" / "furnace_1080.toml").read_text()
+    moved = tmp_path / "furnace.toml"
+    moved.write_text(text.replace("reference_stock_line_m = 1.4", "reference_stock_line_m = 1.9"))
+    out = run("trajectory", "--furnace", str(moved))
+    assert out.exit_code == 0, out.output
+    assert out.output.startswith("sinter at a 1.9 m stock line")
+
+
+def corrections_at(line: float) -> list[float]:
+    return [g["corrected_angle_deg"] for g in json.loads(run("correct", "--stock-line", str(line), "--json").output)["gears"]]
+
+
+def test_correct_at_several_stock_lines_prints_one_table():
+    out = run("correct", "--stock-line", "2", "--stock-line", "3", "--stock-line", "4.5")
+    assert out.exit_code == 0, out.output
+    lines = out.output.splitlines()
+    assert lines[1].split() == ["gear", *[w for m, n in [("coke", g) for g in (9, 8, 7, 6, 5, 4)] +
+                                          [("ore", g) for g in (9, 8, 7, 6, 5)] for w in (m, str(n))]]
+    assert lines[2].split()[2:] == ["41.00", "39.00", "37.00", "34.00", "30.00", "25.00",
+                                    "42.00", "40.00", "38.00", "35.00", "31.00"]
+    rows = {float(line.split()[0]): [float(v) for v in line.split()[1:]] for line in lines[4:]}
+    assert list(rows) == [2.0, 3.0, 4.5]
+    for line, angles in rows.items():
+        assert angles == pytest.approx(corrections_at(line), abs=0.006)
+
+
+def test_a_range_of_stock_lines_goes_to_csv_on_stdout_or_to_a_file(tmp_path):
+    out = run("correct", "--stock-lines", "1.4:4.0:0.2", "--csv", "-")
+    assert out.exit_code == 0, out.output
+    rows = list(csv.DictReader(io.StringIO(out.output)))
+    assert [float(r["stock_line_m"]) for r in rows] == pytest.approx([1.4 + 0.2 * i for i in range(14)])
+    assert float(rows[0]["ore_9_deg"]) == pytest.approx(42.0, abs=1e-3)  # at the reference, the nominal angle
+    assert [float(rows[8][f"coke_{g}_deg"]) for g in (9, 8, 7, 6, 5, 4)] + [
+        float(rows[8][f"ore_{g}_deg"]) for g in (9, 8, 7, 6, 5)] == pytest.approx(corrections_at(3.0), abs=1e-4)
+    target = tmp_path / "table.csv"
+    written = run("correct", "--stock-lines", "1.4:2.0:0.3", "--stock-line", "3", "--csv", str(target))
+    assert written.exit_code == 0 and "table written to" in written.output
+    assert [r["stock_line_m"] for r in csv.DictReader(target.open())] == ["3", "1.4", "1.7", "2"]
+
+
+def test_correct_plots_nominal_against_corrected_or_the_table(tmp_path):
+    for args, name in ((("--stock-line", "4.0"), "one.png"), (("--stock-lines", "1.4:4.0:0.4"), "many.png")):
+        out = run("correct", *args, "--plot", str(tmp_path / name))
+        assert out.exit_code == 0, out.output
+        assert (tmp_path / name).read_bytes().startswith(b"\x89PNG") and "plot written to" in out.output
 
 
 def test_correct_at_3_m():
@@ -72,11 +124,17 @@ def test_correct_table_reports_the_solver():
     (("trajectory", "--angles", "20,abc"), "--angles"),
     (("trajectory", "--effect", "coriolis"), "key=value"),
     (("trajectory", "--effect", "landing=moon"), "scene.effects.landing"),
+    (("correct",), "error: --stock-line: give a stock line"),
+    (("correct", "--stock-lines", "1.4:4"), "error: --stock-lines: expected START:STOP:STEP"),
+    (("correct", "--stock-lines", "4:1.4:0.2"), "error: --stock-lines: needs finite numbers, STEP > 0"),
+    (("correct", "--stock-lines", "1:10:0.001"), "error: --stock-lines: gives 9001 stock lines"),
+    (("correct", "--stock-line", "2", "--stock-line", "3", "--json"), "error: --json: answers one stock line"),
+    (("correct", "--stock-line", "3", "--csv", "/nonexistent/t.csv"), "error: --csv: the folder"),
 ])
 def test_bad_input_exits_2_naming_the_field(args, message):
     out = run(*args)
     assert out.exit_code == 2
-    assert message in out.output
+    assert message in out.output and "Traceback" not in out.output
 
 
 def test_the_console_script_runs():

@@ -26,6 +26,7 @@ from burden.service.replay import (
     service_matrices,
 )
 from burden.service.replay_plot import replay_figure
+from tests.service.figure_checks import drawn, overlaps
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # Starlette's notice that its TestClient will move to httpx2
@@ -107,12 +108,25 @@ def test_a_speed_paces_the_rows_by_their_recorded_gaps(client, tmp_path):
 def test_the_figure_draws_the_stock_line_every_gear_and_the_refusals(client, tmp_path):
     report = Replayer(client, service_matrices(client)).play([read_trace(trace(tmp_path, "fig", MIXED))])
     fig = replay_figure(report)
-    depth, angle = fig.axes[:2]
+    _, depth, angle = fig.axes
     assert depth.yaxis_inverted()
     assert sorted(line.get_label() for line in angle.get_lines() if not line.get_label().startswith("_")) == sorted(
         [f"coke gear {g}" for g in (9, 8, 7, 6, 5, 4)] + [f"ore gear {g}" for g in (9, 8, 7, 6, 5)])
     assert len(depth.collections[0].get_segments()) == 3  # the 409, the NaN and the missing stock line
     assert list(depth.get_lines()[0].get_ydata()) == [1.40, 1.40, 2.6, 2.6, 1.40]
+
+
+def test_every_gear_line_has_its_own_colour_and_no_trace_name_overlaps_another(client, tmp_path):
+    long = trace(tmp_path, "long", ["0,{p}-1,coke,1.4,8800", "36000,{p}-2,ore,1.6,36000"], "long.csv")
+    short = [trace(tmp_path, f"s{n}", ["0,{p}-1,coke,1.5,8800"], f"short-{n}.csv") for n in range(3)]
+    report = Replayer(client, service_matrices(client)).play([read_trace(p) for p in (long, *short)])
+    fig = replay_figure(report)
+    band, _, angle = fig.axes
+    colours = [line.get_color() for line in angle.get_lines() if not line.get_label().startswith("_")]
+    assert len(colours) == 11 and len({tuple(c) for c in colours}) == 11
+    names = band.texts
+    assert [t.get_text() for t in names] == ["long.csv", "short-0.csv", "short-1.csv", "short-2.csv"]
+    assert not overlaps(names, drawn(fig))  # the three short traces start within 0.1 % of the axis
 
 
 @pytest.fixture(scope="module")
