@@ -1,4 +1,5 @@
-"""Figures of a charge and of a correction for the CLI and the API: matplotlib ``Figure`` objects, never pyplot state.
+"""Figures of a charge and of a correction for the CLI and the API: matplotlib ``Figure`` objects,
+never pyplot state.
 
 :func:`charge_figure` draws what a process engineer compares with the paper's Figs. 12-13: on
 the left the burden profile, the layers in the throat and upper stack shaded by age, the wall,
@@ -69,13 +70,13 @@ def charge_figure(result, config: FurnaceConfig) -> Figure:
                 loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8, frameon=False)
     _draw_ratio(right, result.ratio_profile)
     d = result.diagnostics
-    figure.suptitle(f"{config.name}: stock line {result.stock_line:g} m, reference {result.reference_stock_line:g} m\n"
-                    f"{scene_caption(d.preset, d.effects)}", fontsize=11)
+    figure.suptitle(f"{config.name}: stock line {result.stock_line:g} m, reference "
+                    f"{result.reference_stock_line:g} m\n{scene_caption(d.preset, d.effects)}", fontsize=11)
     return figure
 
 
 def correction_figure(result, config: FurnaceConfig) -> Figure:
-    """Each gear's stream at its nominal angle (dashed) and at its corrected angle (solid), one panel per material.
+    """Each gear's stream at its nominal angle (dashed) and at its corrected angle (solid), a panel per material.
 
     The nominal stream runs down to the deeper of the two stock lines and is marked where it
     meets the reference stock line (``L``, open circle); the corrected stream lands on the measured
@@ -112,9 +113,9 @@ def correction_figure(result, config: FurnaceConfig) -> Figure:
             ax.plot(corrected.radius[0], corrected.depth[0], color=colour, linewidth=1.5)
             ax.plot(g.falling_point, result.stock_line, "o", color=colour, ms=5)
             ax.plot([g.reference_falling_point, g.target_falling_point],
-                    [result.reference_stock_line, result.stock_line], color=colour, linestyle=":", linewidth=1.0)
-            labels.append((g.falling_point, result.stock_line, _angle_label(g.gear, g.chute_angle, g.corrected_angle),
-                           colour))
+                    [result.reference_stock_line, result.stock_line], color=colour, linestyle=":")
+            labels.append((g.falling_point, result.stock_line,
+                           _angle_label(g.gear, g.chute_angle, g.corrected_angle), colour))
         _label_streams(ax, labels)
         ax.set_title(material)
     for ax in axes[1:]:
@@ -152,8 +153,8 @@ def correction_table_figure(table, config: FurnaceConfig, scene: Scene) -> Figur
                     linewidth=1.2, label=f"gear {gear.number}, nominal {degrees(gear.chute_angle):g}°")
             ax.plot(table.reference_stock_line, degrees(gear.chute_angle), "*", color=colour, ms=9)
         ax.axvline(table.reference_stock_line, color="tab:green", linestyle=":", linewidth=1.0)
-        ax.set_title(f"{material}: corrected angle (* nominal at the reference {table.reference_stock_line:g} m)",
-                     fontsize=10)
+        ax.set_title(f"{material}: corrected angle (* nominal at the reference "
+                     f"{table.reference_stock_line:g} m)", fontsize=10)
         ax.set_xlabel("stock line [m]")
         ax.legend(fontsize=8, loc="upper right")
     axes[0].set_ylabel("corrected chute angle [deg]")
@@ -172,10 +173,10 @@ def png_bytes(figure: Figure, dpi: int = 100) -> bytes:
 def scene_caption(preset: str, effects) -> str:
     """The preset and every effect, by the names a scene gives them (``--effect`` on the CLI)."""
     k = f"k = {effects.constant_k:g}" if effects.attenuation == "constant" else f"k {effects.attenuation}"
+    landing = "burden surface" if effects.landing == "surface" else "flat stock line"
     return ", ".join([f"{preset} model: v0 {'from Eqs. 5-7' if effects.initial_velocity else '= 0'}", k,
                       f"chute rotation {effects.chute_rotation}",
-                      "Coriolis side-wall friction" if effects.coriolis else "no Coriolis",
-                      f"landing on the {'burden surface' if effects.landing == 'surface' else 'flat stock line'}"])
+                      "Coriolis side-wall friction" if effects.coriolis else "no Coriolis", f"landing on the {landing}"])
 
 
 def gear_hues(numbers) -> dict[int, int]:
@@ -226,11 +227,13 @@ def _draw_furnace(ax, config, stock_line, reference, structure=None, below: floa
     furnace = config.furnace
     top, bottom = furnace.chute.suspension_depth, max(stock_line, reference) + below
     if structure is not None:
-        top, bottom = min(top, float(np.min(structure.depth))), max(float(np.max(structure.depth[0])) + 0.3, bottom)
+        top = min(top, float(np.min(structure.depth)))
+        bottom = max(float(np.max(structure.depth[0])) + 0.3, bottom)
     z = np.linspace(top, bottom, 200)
     ax.plot(furnace.wall_radius(z), z, color="black", linewidth=2.0)
     ax.axvline(0.0, color="grey", linewidth=0.8, linestyle=":")
-    ax.axhline(stock_line, color="tab:blue", linestyle="--", linewidth=1.0, label=f"stock line {stock_line:g} m")
+    ax.axhline(stock_line, color="tab:blue", linestyle="--", linewidth=1.0,
+               label=f"stock line {stock_line:g} m")
     ax.axhline(reference, color="tab:green", linestyle=":", linewidth=1.0, label=f"reference {reference:g} m")
     ax.set_xlim(0.0, float(furnace.wall_radius(bottom)) * 1.04)
     ax.set_ylim(bottom, top)
@@ -261,7 +264,8 @@ def _draw_streams(ax, config, result) -> list[tuple]:
     if moved:
         handles.append((Line2D([], [], color="black", linewidth=0.9, linestyle="--", alpha=0.55),
                         "stream at the nominal angle"))
-    return handles + [(line, line.get_label()) for line in ax.get_lines() if line.get_label().startswith(("stock", "ref"))]
+    stock_lines = [line for line in ax.get_lines() if line.get_label().startswith(("stock line", "reference"))]
+    return handles + [(line, line.get_label()) for line in stock_lines]
 
 
 def _landing_depths(chain, config, result, material, rings) -> list[float]:
@@ -288,9 +292,9 @@ def _label_streams(ax, labels):
     (x0, x1), (bottom, top) = ax.get_xlim(), ax.get_ylim()
     xs = spread([x for x, *_ in labels], LABEL_GAP * (x1 - x0), x0, x1)
     for x, (r, z, text, colour) in zip(xs, labels):
-        ax.annotate(text, (r, z), xytext=(x, z + LABEL_DROP * (bottom - top)), rotation=90, ha="center", va="top",
-                    fontsize=7, color=colour, bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.85},
-                    arrowprops={"arrowstyle": "-", "color": colour, "linewidth": 0.5})
+        ax.annotate(text, (r, z), xytext=(x, z + LABEL_DROP * (bottom - top)), rotation=90, ha="center",
+                    va="top", fontsize=7, color=colour, arrowprops={"arrowstyle": "-", "color": colour, "linewidth": 0.5},
+                    bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.85})
 
 
 def _correction_legend():
@@ -299,7 +303,7 @@ def _correction_legend():
                    label="nominal angle, and its falling point L at the reference stock line"),
             Line2D([], [], color=grey, linewidth=1.5, marker="o",
                    label="corrected angle, and its falling point L' at the measured stock line"),
-            Line2D([], [], color=grey, linestyle=":", linewidth=1.0, label="L' = L + H_d / tan(beta_s) (Eq. 12)")]
+            Line2D([], [], color=grey, linestyle=":", label="L' = L + H_d / tan(beta_s) (Eq. 12)")]
 
 
 def _draw_ratio(ax, ratio):

@@ -69,4 +69,5 @@ def _mark_traces(report: Report, band, axes):
     for (name, hour), place in zip(starts.items(), places):
         band.annotate(name, (hour, 0.0), xycoords=("data", "axes fraction"), xytext=(place, 0.22),
                       textcoords=("data", "axes fraction"), rotation=90, ha="center", va="bottom",
-                      fontsize="x-small", color="dimgrey", arrowprops={"arrowstyle": "-", "color": "grey", "lw": 0.6})
+                      fontsize="x-small", color="dimgrey",
+                      arrowprops={"arrowstyle": "-", "color": "grey", "lw": 0.6})

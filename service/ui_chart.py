@@ -58,7 +58,7 @@ def nice_ticks(low: float, high: float, count: int = TICKS) -> list[float]:
     power = 10.0 ** math.floor(math.log10(raw))
     step = next(m * power for m in (1, 2, 5, 10) if m * power >= raw)
     first = math.floor(low / step) * step
-    return [round(first + i * step, 9) for i in range(int(math.ceil((high - first) / step)) + 1)]
+    return [round(first + i * step, 9) for i in range(math.ceil((high - first) / step) + 1)]
 
 
 def _label(value: float) -> str:

@@ -31,10 +31,10 @@ from .options import (
 StockLinesOption = Annotated[Optional[list[float]], typer.Option(
     "--stock-line", help="Measured stock line depth [m]. Repeat it for a table across stock lines.")]
 RangeOption = Annotated[Optional[str], typer.Option(
-    "--stock-lines", help="Stock lines START:STOP:STEP [m], STOP included, e.g. 1.4:4.0:0.2.", show_default=False)]
+    "--stock-lines", show_default=False, help="Stock lines START:STOP:STEP [m], STOP included, e.g. 1.4:4.0:0.2.")]
 CsvOption = Annotated[Optional[str], typer.Option(
-    "--csv", help="Write the corrected angles per stock line to this CSV file ('-': to stdout, instead of the table).",
-    show_default=False)]
+    "--csv", show_default=False,
+    help="Write the corrected angles per stock line to this CSV file ('-': to stdout, instead of the table).")]
 CorrectPlotOption = Annotated[Optional[Path], typer.Option(
     "--plot", help="Draw to this PNG: nominal against corrected streams at one stock line; the corrected angles "
                    "against the stock line for several.", show_default=False)]
@@ -147,8 +147,9 @@ def stock_line_range(text: str) -> list[float]:
     try:
         start, stop, step = (float(part) for part in text.split(":"))
     except ValueError:
-        raise BurdenError("--stock-lines", f"expected START:STOP:STEP in metres, e.g. 1.4:4.0:0.2, got {text!r}") from None
-    if not (math.isfinite(start) and math.isfinite(stop) and math.isfinite(step) and step > 0 and stop >= start):
+        raise BurdenError("--stock-lines",
+                          f"expected START:STOP:STEP in metres, e.g. 1.4:4.0:0.2, got {text!r}") from None
+    if not (all(map(math.isfinite, (start, stop, step))) and step > 0 and stop >= start):
         raise BurdenError("--stock-lines", "needs finite numbers, STEP > 0 and STOP >= START")
     count = math.floor((stop - start) / step + 1e-9) + 1
     if count > MAX_TABLE_LINES:
@@ -186,8 +187,9 @@ def _print_table(table, preset, furnace_name):
 
     typer.echo(f"corrected chute angles [deg], reference stock line {table.reference_stock_line:g} m, "
                f"{preset} model, {furnace_name}")
-    typer.echo(f"{'gear':>14} " + " ".join(f"{m + ' ' + str(g.number):>8}" for m, g in zip(table.materials, table.gears)))
-    typer.echo(f"{'nominal [deg]':>14} " + " ".join(f"{present.degrees(g.chute_angle):8.2f}" for g in table.gears))
+    columns = list(zip(table.materials, table.gears))
+    typer.echo(f"{'gear':>14} " + " ".join(f"{m + ' ' + str(g.number):>8}" for m, g in columns))
+    typer.echo(f"{'nominal [deg]':>14} " + " ".join(f"{present.degrees(g.chute_angle):8.2f}" for _, g in columns))
     typer.echo(f"{'stock line [m]':>14}")
     for line, angles, notes in _table_rows(table):
         typer.echo(f"{line:14.2f} " + " ".join(_number(a, 2, 8) for a in angles) + (f"  {'; '.join(notes)}"
@@ -198,7 +200,8 @@ def _csv_text(table) -> str:
     """The table as CSV: a row per stock line, a column per gear (empty where it has no angle), and notes."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    writer.writerow(["stock_line_m", *(f"{m}_{g.number}_deg" for m, g in zip(table.materials, table.gears)), "notes"])
+    gears = (f"{m}_{g.number}_deg" for m, g in zip(table.materials, table.gears))
+    writer.writerow(["stock_line_m", *gears, "notes"])
     for line, angles, notes in _table_rows(table):
         writer.writerow([f"{line:g}", *("" if a is None else f"{a:.4f}" for a in angles), "; ".join(notes)])
     return out.getvalue()

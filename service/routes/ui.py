@@ -52,7 +52,8 @@ async def asset(name: str):
     """A file of the page (its style, its script, its icon)."""
     if name not in ASSETS:
         raise ApiError(404, "name", f"no asset {name!r}", "not_found")
-    return FileResponse(str(PACKAGE / "static" / name), media_type=ASSETS[name], headers={"Cache-Control": "no-cache"})
+    return FileResponse(str(PACKAGE / "static" / name), media_type=ASSETS[name],
+                        headers={"Cache-Control": "no-cache"})
 
 
 def operator_view(request: Request, session) -> dict:
@@ -80,13 +81,17 @@ def gear_notes(gear: dict) -> list[str]:
         notes.append("wall collision" + (f" at {depth:.2f} m" if depth is not None else ""))
     if gear["attenuation_extrapolated"]:
         notes.append("k extrapolated beyond its fit")
-    return notes + [_text(w) for w in gear.get("warnings", [])]
+    return notes + [warning_text(w) for w in gear.get("warnings", [])]
 
 
-def _text(warning) -> str:
+def warning_text(warning) -> str:
+    """An item of a ``warnings`` list as a line of text, whether a string or an object."""
     if isinstance(warning, dict):
         return "; ".join(f"{key}: {value}" for key, value in warning.items())
     return str(warning)
+
+
+TEMPLATES.env.filters["warning_text"] = warning_text
 
 
 def history_charts(logged: list[dict]) -> list[Chart]:
@@ -94,7 +99,8 @@ def history_charts(logged: list[dict]) -> list[Chart]:
     if not logged:
         return []
     labels = [(a["measured_at"] or a["logged_at"])[11:16] for a in logged]
-    stock_line = Series("stock line [m]", "stock-line", list(enumerate(a["stock_line_m"] for a in logged)), True)
+    stock_line = Series("stock line [m]", "stock-line", list(enumerate(a["stock_line_m"] for a in logged)),
+                        markers=True)
     numbers = sorted({g["gear"] for a in logged for g in a["gears"]}, reverse=True)
     series = []
     for material in dict.fromkeys(a["material"] for a in logged):

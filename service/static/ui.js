@@ -34,7 +34,8 @@
       connection.textContent = "refreshed " + clock() + ", every " + period / 1000 + " s";
       connection.classList.remove("down");
     } catch (error) {
-      connection.textContent = "service unreachable at " + clock() + " (" + error.message + "); the figures below are older";
+      connection.textContent =
+        "service unreachable at " + clock() + " (" + error.message + "); the figures below are older";
       connection.classList.add("down");
     }
     setTimeout(refresh, period);

@@ -9,9 +9,11 @@ from urllib.parse import urljoin, urlsplit
 
 import pytest
 
+from burden.service import present
 from burden.service.config import Settings
-from burden.service.routes.ui import gear_notes
+from burden.service.routes.ui import REFRESH_S, TEMPLATES, gear_notes, history_charts
 from burden.service.ui_chart import Series, line_chart, nice_ticks
+from tests.paper import CONFIG
 from tests.service.api_bodies import charge_bodies, dump_body
 from tests.service.conftest import make_client
 
@@ -147,6 +149,19 @@ def test_gear_notes_name_the_status_the_wall_the_fit_and_any_warnings():
     assert noted == ["nominal past peak", "wall collision at 3.75 m", "k extrapolated beyond its fit"]
     assert gear_notes({**GEAR, "warnings": ["stock line jumped", {"code": "x", "message": "y"}]}) == [
         "stock line jumped", "code: x; message: y"]
+
+
+def test_a_warnings_list_in_a_logged_answer_is_shown_with_its_gear(logged):
+    _, answers = logged
+    latest = {**answers[-1], "warnings": ["stock line read twice"]}
+    latest["gears"] = [{**latest["gears"][0], "warnings": ["near the wall"]}, *latest["gears"][1:]]
+    ready = {"status": "ready", "database": "ok", "revision": "0001", "head": "0001", "dumps_logged": 3}
+    html = TEMPLATES.get_template("ui_live.html").render(
+        furnace=present.furnace_answer(CONFIG, "default", "k"), ready=ready, latest=latest, recent=[latest],
+        charts=history_charts([latest]), refresh_s=REFRESH_S, rendered_at="now", gear_notes=gear_notes)
+    assert '<p class="warning">stock line read twice</p>' in html
+    first_row = html.split('id="latest-gears"', 1)[1].split("</tr>", 2)[1]
+    assert '<td class="notes">near the wall</td>' in first_row and '<tr class="warn">' in first_row
 
 
 def test_ticks_are_round_cover_the_values_and_never_read_minus_zero():

@@ -25,7 +25,7 @@ import pytest
 import websocket
 
 from burden.service.bench.server import running_server
-from tests.service.api_bodies import charge_bodies, dump_body
+from tests.service.api_bodies import dump_body
 
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run")
@@ -47,11 +47,17 @@ def chromium(tmp_path) -> list[str]:
     return [found, *FLAGS, f"--user-data-dir={tmp_path / 'chromium-profile'}"]
 
 
+SHIFT = (1.5, 1.7, 2.1, 2.6, 3.0, 2.4, 1.9, 1.6, 2.2, 2.5)
+"""The stock line [m] of each dump of the log the page is shown, coke and ore in turn."""
+
+
 @pytest.fixture
 def served(tmp_path):
-    """A ``burden serve`` with an API key and a charge and a coke dump in its log."""
+    """A ``burden serve`` with an API key and ten dumps in its log, ten minutes apart."""
     with running_server(tmp_path / "server", api_key=KEY) as server:
-        answers = [post(server, body) for body in charge_bodies("shift", 1) + [dump_body("shift-1-coke", "coke", 2.4)]]
+        answers = [post(server, dump_body(f"shift-{i // 2 + 1}-{material}", material, line,
+                                          measured_at=f"2026-12-12T{8 + i // 6:02d}:{i * 10 % 60:02d}:00Z"))
+                   for i, (material, line) in enumerate(zip(("coke", "ore") * 5, SHIFT))]
         yield server, answers
 
 
@@ -177,7 +183,7 @@ def test_an_open_page_follows_a_new_dump_and_loads_its_picture_once(chromium, se
         page.call("Page.navigate", url=f"{server.url}/ui")
         shown = "document.getElementById('latest-dump-id')?.textContent"
         wait_until(lambda: page.evaluate(shown) == first)
-        new = post(server, dump_body("shift-2-ore", "ore", 2.4))
+        new = post(server, dump_body("shift-6-coke", "coke", 2.4))
         picture = "document.getElementById('profile')"
         wait_until(lambda: page.evaluate(f"{picture}.dataset.dumpId") == new["dump_id"])
         wait_until(lambda: page.evaluate(f"{picture}.complete && {picture}.naturalWidth > 0"))
