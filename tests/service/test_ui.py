@@ -3,8 +3,6 @@ asset they load is the service's own and answers 200."""
 
 from __future__ import annotations
 
-import re
-from html.parser import HTMLParser
 from urllib.parse import urljoin, urlsplit
 
 import pytest
@@ -16,42 +14,9 @@ from burden.service.ui_chart import Series, line_chart, nice_ticks
 from tests.paper import CONFIG
 from tests.service.api_bodies import charge_bodies, dump_body
 from tests.service.conftest import make_client
+from tests.service.page_assets import css_urls, loaded_urls
 
 PAGES = ("/ui", "/docs", "/redoc")
-LOADING_ATTRIBUTES = {("script", "src"), ("img", "src"), ("link", "href"), ("iframe", "src"), ("source", "src"),
-                      ("embed", "src"), ("object", "data"), ("video", "src"), ("audio", "src")}
-CSS_URL = re.compile(r"""url\(\s*['"]?([^'")]+)['"]?\s*\)|@import\s+['"]([^'"]+)['"]""")
-
-
-class _Loads(HTMLParser):
-    """The URLs a page makes the browser load: script, img, link... sources, and CSS urls in style."""
-
-    def __init__(self):
-        super().__init__()
-        self.urls: list[str] = []
-        self._in_style = False
-
-    def handle_starttag(self, tag, attrs):
-        for name, value in attrs:
-            if (tag, name) in LOADING_ATTRIBUTES and value:
-                self.urls.append(value)
-            if name == "style" and value:
-                self.urls += css_urls(value)
-        self._in_style = tag == "style"
-
-    def handle_data(self, data):
-        if self._in_style:
-            self.urls += css_urls(data)
-
-
-def css_urls(text: str) -> list[str]:
-    return [url or imported for url, imported in CSS_URL.findall(text) if not (url or "").startswith("data:")]
-
-
-def loaded_urls(html: str) -> list[str]:
-    parser = _Loads()
-    parser.feed(html)
-    return parser.urls
 
 
 def assets_of(client, page: str) -> dict[str, int]:

@@ -1,9 +1,9 @@
 """The operator page in a real browser: headless Chromium against a real ``burden serve``.
 
 Chromium renders ``/ui`` and runs its script; the tests read the DOM an operator would see. The
-first saves a screenshot, ``operator-page.png`` in its ``tmp_path``, to look at. The second
-drives the page over the DevTools protocol: it logs a dump while the page is open and waits for
-the page to show it. Without Chromium they fail under CI (``.ci/run`` installs it) and skip
+first saves a screenshot, ``operator-page.png`` in its ``tmp_path``, to look at. Another drives
+the page over the DevTools protocol: it logs a dump while the page is open and waits for the page
+to show it. ``/docs`` and ``/redoc`` must render their operations with nothing from another host. Without Chromium they fail under CI (``.ci/run`` installs it) and skip
 elsewhere with a warning that says the page was not tested.
 """
 
@@ -26,6 +26,7 @@ import websocket
 
 from burden.service.bench.server import running_server
 from tests.service.api_bodies import dump_body
+from tests.service.page_assets import loaded_urls
 
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run")
@@ -127,6 +128,17 @@ def test_chromium_shows_the_latest_dump_and_every_corrected_angle(chromium, serv
                     f"--screenshot={screenshot}", page], capture_output=True, timeout=BROWSER_TIMEOUT_S, check=True)
     assert screenshot.read_bytes().startswith(PNG)
     print(f"screenshot of the operator page: {screenshot}")
+
+
+@pytest.mark.parametrize("page, rendered", [("/docs", 'data-path="/v1/dumps/{dump_id}/plot.png"'),
+                                             ("/redoc", 'id="operation/post_dump_v1_dumps_post"')])
+def test_the_api_docs_render_with_nothing_from_another_host(chromium, tmp_path, page, rendered):
+    with running_server(tmp_path / "server") as server:
+        dom = subprocess.run([*chromium, "--virtual-time-budget=10000", "--dump-dom", f"{server.url}{page}"],
+                             capture_output=True, text=True, timeout=BROWSER_TIMEOUT_S, check=True).stdout
+    assert rendered in dom  # Swagger UI or ReDoc ran and drew the operations: not a white page
+    loads = loaded_urls(dom)
+    assert loads and all(url.startswith(("/", server.url)) for url in loads), loads
 
 
 class DevTools:
