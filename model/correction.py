@@ -1,8 +1,11 @@
 """Chute-angle correction for a fluctuating stock line (paper Sect. 3.4, Eq. 12, Fig. 11).
 
 For each gear: ``L`` is the falling point at the reference stock line with the nominal angle, the
-target is ``L' = L + H_d/tan(beta_s)`` with ``H_d = h - h_ref`` (Eq. 12), and the corrected angle
-is the one whose falling point at the measured stock line ``h`` is ``L'``.
+target ``L'`` is where that falling point should be at the measured stock line ``h``
+(:data:`TARGETS`: Eq. 12, or the uniform-descent path line), and the corrected angle is the one
+whose falling point at ``h`` is ``L'``. A gear below the contact angle falls down the axis at every
+stock line and keeps its angle; a corrected angle outside the chute's tilt range is held at the
+limit. The profile-matching correction is built on these in :mod:`burden.model.matching`.
 
 The falling point is not monotonic in the angle: it peaks (near 57-58 deg by default) and falls
 after that, so the paper's single solution in 0-90 deg does not exist in general. The search keeps
@@ -29,9 +32,9 @@ import numpy as np
 from .effects import Effects
 from .errors import BurdenError, InvalidInput, choose
 from .furnace import Furnace
-from .landing import SCALAR_MATH, FlatStockLine
+from .landing import SCALAR_MATH, BurdenSurface, FlatStockLine
 from .trajectory import (
-    NO_CHUTE_CONTACT,
+    AXIS_FALL,
     OK,
     STATUS_NAMES,
     Stream,
@@ -46,15 +49,27 @@ from .trajectory import (
     tip_launch,
 )
 
-GEAR_STATUS_NAMES = STATUS_NAMES + ("unreachable", "nominal_past_peak")
-"""Gear statuses: the trajectory statuses, plus
+GEAR_STATUS_NAMES = STATUS_NAMES + ("unreachable", "nominal_past_peak", "at_tilt_limit")
+"""Gear statuses: the trajectory statuses (``axis_fall``: the gear lies below the contact angle,
+keeps its nominal angle and charges the centre), plus
 
 - ``unreachable``: no angle on the rising branch lands on the target; the corrected angle is the
   nearest feasible one (the lowest angle that meets the chute, or the falling point's peak);
 - ``nominal_past_peak``: the nominal angle lies past the peak at the reference stock line; the
-  corrected angle is the rising-branch angle with the same falling point.
+  corrected angle is the rising-branch angle with the same falling point;
+- ``at_tilt_limit``: the corrected angle would leave the chute's tilt range; it is held at the
+  limit, and the falling point is the one reached there.
 """
-UNREACHABLE, NOMINAL_PAST_PEAK = len(STATUS_NAMES), len(STATUS_NAMES) + 1
+UNREACHABLE, NOMINAL_PAST_PEAK, AT_TILT_LIMIT = range(len(STATUS_NAMES), len(STATUS_NAMES) + 3)
+
+CORRECTIONS = {
+    "eq12": "the paper's Eq. 12: the reference falling point moved by the wall's own displacement",
+    "path_line": "the reference falling point carried along the uniform-descent path line, L r_w(h)/r_w(h_ref)",
+    "ratio_profile": "the angles whose ore/coke profile at the measured stock line best matches the reference "
+                     "profile (burden.model.matching)",
+}
+"""The chute-angle corrections a scene or a furnace file may name; the first two are closed-form
+targets (:data:`TARGETS`), the third an optimisation over charges."""
 
 
 @dataclass(frozen=True)
@@ -103,16 +118,18 @@ class Corrections:
     reference_falling_point : ndarray [m]
         ``L`` at the reference stock line and the nominal angle (read-only: shared with the cache).
     target_falling_point : ndarray [m]
-        ``L'`` of Eq. 12.
+        ``L'`` of the target (:data:`TARGETS`); 0 for a gear that falls down the axis.
     status_code : ndarray of int
         Index into :data:`GEAR_STATUS_NAMES`.
     residual : ndarray [m]
-        ``|L(alpha') - L'|`` reached by the search (0 where it did not run).
+        ``|L(alpha') - L'|`` reached (0 where no search ran: the nominal angle at the reference
+        stock line, a gear on the axis).
     reference_status_code : ndarray of int
         The trajectory status (:data:`burden.model.trajectory.STATUS_NAMES`) at the nominal angles and
         the reference stock line (read-only: shared with the cache).
     corrected : Trajectories
-        At the corrected angles (the nominal one where there is none) and the measured stock line.
+        At the corrected angles (the nominal one where there is none), landing on the measured
+        stock line or on the surface the correction was given.
     iterations : int
         Solver iterations used (the largest over the gears).
     converged : bool
@@ -137,32 +154,77 @@ class Corrections:
         return [GEAR_STATUS_NAMES[c] for c in self.status_code]
 
 
-def target_falling_point(reference_falling_point, stock_line, reference_stock_line, stack_angle):
-    """``L' = L + H_d/tan(beta_s)`` with ``H_d = h - h_ref`` (Eq. 12) [m].
+def eq12_target(reference_falling_point, stock_line, reference_stock_line, furnace: Furnace):
+    """``L' = L + (r_w(h) - r_w(h_ref))`` [m]: Eq. 12, the paper's target.
+
+    The reference falling point follows the wall: it moves by the wall's own displacement
+    between the two stock lines. Below the throat that is ``H_d/tan(beta_s)`` with ``H_d`` the
+    depth below ``max(h_ref, H_h)`` (the paper's ``L + H_d/tan(beta_s)``); inside the throat, on
+    either side of the reference, it is zero.
+
+    Parameters
+    ----------
+    reference_falling_point : float or ndarray [m]
+        ``L``, the nominal angle's falling point at the reference stock line.
+    stock_line : float or ndarray [m]
+        The measured stock line ``h``; broadcasts with ``reference_falling_point``.
+    reference_stock_line : float [m]
+    furnace : Furnace
+
+    Examples
+    --------
+    >>> round(float(eq12_target(2.0, 3.0, 1.4, Furnace())), 4)  # 2 + (3.0 - 1.7)/tan(83 deg)
+    2.1596
+    """
+    return reference_falling_point + (furnace.wall_radius(stock_line) - furnace.wall_radius(reference_stock_line))
+
+
+def path_line_target(reference_falling_point, stock_line, reference_stock_line, furnace: Furnace):
+    """``L' = L r_w(h)/r_w(h_ref)`` [m]: where uniform descent carries the reference falling point.
+
+    Uniform descent (Sect. 2.1.3) keeps every point's fractional radius ``r/r_w(z)``, so a point
+    at ``L`` moves out by only ``L/r_w`` of the wall's displacement: this is the path line of
+    the reference falling point, which Eq. 12 replaces by the wall's slope.
 
     Parameters
     ----------
     reference_falling_point : float or ndarray [m]
     stock_line : float or ndarray [m]
-        Broadcasts with ``reference_falling_point``.
     reference_stock_line : float [m]
-    stack_angle : float [rad]
+    furnace : Furnace
 
     Examples
     --------
-    >>> round(float(target_falling_point(2.0, 3.0, 1.4, np.radians(83))), 4)
-    2.1965
+    >>> round(float(path_line_target(2.0, 3.0, 1.4, Furnace())), 4)  # 2 (3 + 1.3/tan(83 deg))/3
+    2.1064
     """
-    return reference_falling_point + (stock_line - reference_stock_line) / np.tan(stack_angle)
+    return reference_falling_point * (furnace.wall_radius(stock_line) / furnace.wall_radius(reference_stock_line))
+
+
+TARGETS = {"eq12": eq12_target, "path_line": path_line_target}
+"""The closed-form targets of :data:`CORRECTIONS`: ``target(L, h, h_ref, furnace) -> L'`` [m],
+vectorised. Each gives back ``L`` exactly at ``h == h_ref``."""
+
+
+def target_falling_point(reference_falling_point, stock_line, reference_stock_line, furnace: Furnace,
+                         target: str = "eq12"):
+    """``L'`` [m] of the closed-form ``target`` (:data:`TARGETS`) for the reference falling points ``L`` [m]."""
+    return choose(TARGETS, target, "scene.correction")(reference_falling_point, stock_line, reference_stock_line,
+                                                       furnace)
 
 
 CACHE_SIZE = 256
 """Entries kept by each of the correction's caches (setups, reference falling points, grid launches)."""
 
 
+FULL_TILT = (0.0, math.pi / 2)
+"""A tilt range [rad] that holds every angle the trajectory model takes."""
+
+
 def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: float,
                    reference_stock_line: float, effects: Effects = Effects(),
-                   search: RootSearch | None = None, ode_rtol: float = 1e-8) -> Corrections:
+                   search: RootSearch | None = None, ode_rtol: float = 1e-8, target: str = "eq12",
+                   tilt_range: tuple[float, float] = FULL_TILT, surface: BurdenSurface | None = None) -> Corrections:
     """Correct each gear's chute angle for a measured stock line (Sect. 3.4).
 
     Parameters
@@ -177,18 +239,28 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     reference_stock_line : float [m]
         The specified stock line ``h_ref`` (1.4 m in the paper).
     effects : Effects
-        The falling points are taken on a flat stock line whatever ``effects.landing`` says:
-        Eq. 12 is defined on flat stock lines.
+        ``effects.landing`` is not read: where the falling points are taken is ``surface``'s to say.
     search : RootSearch, optional
         The defaults of :class:`RootSearch` when omitted.
     ode_rtol : float [-]
+    target : {"eq12", "path_line"}
+        The closed-form target of :data:`TARGETS`.
+    tilt_range : (float, float) [rad]
+        The chute's tilt range: a corrected angle outside is held at the limit (``at_tilt_limit``).
+    surface : BurdenSurface, optional
+        Aim at falling points on this burden surface (the bed descended to ``h``) rather than on
+        the flat stock line ``h``. The targets still come from the flat reference falling points:
+        Eq. 12 is defined on flat stock lines.
 
     Notes
     -----
-    A stock line above the reference gives ``H_d < 0``; the same formula applies. When every
-    gear's target lies on its rising branch (and without ``coriolis``), the search runs on
-    Python floats, scanning the grid only until every target is bracketed; otherwise it is the
-    search of :func:`correct_angles_table` for this one stock line. Both give the same answers.
+    A stock line above the reference moves the target inward (or not at all inside the throat).
+    At ``h == h_ref`` every gear on its rising branch keeps its nominal angle exactly, without a
+    search; a gear below the contact angle (``axis_fall``) keeps it at every stock line. When every
+    gear's target lies on its rising branch of a flat stock line (and without ``coriolis``), the
+    search runs on Python floats, scanning the grid only until every target is bracketed;
+    otherwise it is the search of :func:`correct_angles_table` for this one stock line. Both give
+    the same answers.
     """
     for name, value in (("stock_line", stock_line), ("reference_stock_line", reference_stock_line)):
         check_stock_line(furnace, value, name)
@@ -199,20 +271,30 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     setup = _setup(furnace, tuple(rows), tuple(nominal.tolist()), float(reference_stock_line), effects,
                    search.grid_step, ode_rtol)
     reference = setup.reference
-    target = target_falling_point(reference.falling_point, stock_line, reference_stock_line, furnace.stack_angle)
-    lean = _lean_roots(furnace, setup, target.tolist(), stock_line, effects, search, ode_rtol)
+    at_reference = stock_line == reference_stock_line
+    goal = target_falling_point(reference.falling_point, stock_line, reference_stock_line, furnace, target)
+    known = reference.kept_at_reference if at_reference else reference.kept
+    lean = None if surface is not None else _lean_roots(furnace, setup, goal.tolist(), at_reference, stock_line,
+                                                        effects, search, ode_rtol)
     if lean is None:
-        roots, corrected = _grid_roots(furnace, stream, setup, target[None, :], np.array([float(stock_line)]),
-                                       effects, search, ode_rtol), None
+        roots, corrected = (_surface_roots if surface is not None else _flat_roots)(
+            furnace, stream, setup, goal[None, :], known[None, :], surface or np.array([float(stock_line)]), effects,
+            search, ode_rtol), None
     else:
         roots, *work = lean
         corrected = flat_trajectories(furnace, *work, stock_line, effects)
     all_ok = corrected is not None
     angle = roots.angle[0] if all_ok else _angle_or_nominal(roots.angle[0], reference, nominal)
+    angle, at_limit = _held_in_tilt_range(angle, tilt_range)
+    if at_limit is not None:
+        corrected, all_ok = None, False
     if corrected is None:
-        flat = Effects(**{**vars(effects), "landing": "stock_line"})
-        corrected = solve_trajectories(furnace, stream, angle, FlatStockLine(stock_line), flat, ode_rtol)
-    outcome = _outcome(reference, target[None, :], roots, angle[None, :], corrected.status_code[None, :], all_ok)
+        corrected = solve_trajectories(furnace, stream, angle, surface or FlatStockLine(stock_line), effects, ode_rtol)
+    if at_limit is not None:
+        roots = roots._replace(residual=np.where(at_limit, np.abs(corrected.free_falling_point - goal),
+                                                 roots.residual[0])[None, :])
+    outcome = _outcome(reference, goal[None, :], roots, angle[None, :], corrected.status_code[None, :],
+                       None if at_limit is None else at_limit[None, :], all_ok)
     return Corrections(
         nominal_angle=nominal,
         corrected_angle=outcome.corrected_angle[0],
@@ -226,6 +308,57 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
         converged=bool(outcome.converged[0]),
         search=search,
     )
+
+
+def corrections_at(furnace: Furnace, stream: Stream, nominal_angle, corrected_angle, stock_line: float,
+                   reference_stock_line: float, effects: Effects = Effects(), ode_rtol: float = 1e-8,
+                   tilt_range: tuple[float, float] = FULL_TILT, surface: BurdenSurface | None = None,
+                   search: RootSearch | None = None) -> Corrections:
+    """The :class:`Corrections` of gears set at ``corrected_angle`` [rad] by another rule (the
+    profile match of :mod:`burden.model.matching`), as :func:`correct_angles` reports them.
+
+    Each gear's target is the free falling point it reaches at its angle (so its residual is 0);
+    a gear on the axis keeps its nominal angle; a gear on a limit of ``tilt_range`` [rad] is
+    ``at_tilt_limit``. The other arguments are those of :func:`correct_angles`.
+    """
+    search = search or DEFAULT_SEARCH
+    nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
+    stream = stream.broadcast(nominal.size)
+    reference = _setup(furnace, tuple(stream.rows()), tuple(nominal.tolist()), float(reference_stock_line), effects,
+                       search.grid_step, ode_rtol).reference
+    angle = np.where(np.isfinite(reference.kept), reference.kept, np.asarray(corrected_angle, dtype=float))
+    corrected = solve_trajectories(furnace, stream, angle, surface or FlatStockLine(stock_line), effects, ode_rtol)
+    none = np.zeros((1, nominal.size), dtype=bool)
+    roots = _Roots(angle[None, :], np.zeros((1, nominal.size)), np.zeros((1, nominal.size), dtype=int), none, none)
+    at_limit = ((angle <= tilt_range[0]) | (angle >= tilt_range[1])) & np.isnan(reference.kept)
+    outcome = _outcome(reference, corrected.free_falling_point[None, :], roots, angle[None, :],
+                       corrected.status_code[None, :], at_limit[None, :])
+    return Corrections(nominal, outcome.corrected_angle[0], reference.falling_point, outcome.target_falling_point[0],
+                       outcome.status_code[0], outcome.residual[0], reference.status_code, corrected, 0, True, search)
+
+
+def rising_branch_range(furnace: Furnace, stream: Stream, stock_line: float, effects: Effects = Effects(),
+                        search: RootSearch | None = None, ode_rtol: float = 1e-8):
+    """The first and the last angle [rad] of the rising branch of each stream entry's falling
+    point at the flat ``stock_line`` [m], on the correction's bracketing grid (so the peak is
+    the grid point below it: conservative). NaN where no angle on the grid lands."""
+    search = search or DEFAULT_SEARCH
+    rows = tuple(stream.rows())
+    launches = _grid_launches(furnace, rows, effects, search.grid_step, ode_rtol)
+    values = flat_landing(*launches.columns, stock_line, furnace.gravity)[1]
+    branch = _rising_branch(launches.angles, values)
+    found = np.isfinite(branch.start_value)
+    return (np.where(found, launches.angles[branch.start], np.nan),
+            np.where(found, launches.angles[branch.end], np.nan))
+
+
+def _held_in_tilt_range(angle, tilt_range):
+    """The angles [rad] clipped to ``tilt_range``, and where they were (None when none was)."""
+    low, high = tilt_range
+    outside = (angle < low) | (angle > high)
+    if not outside.any():
+        return angle, None
+    return np.clip(angle, low, high), outside
 
 
 @dataclass(frozen=True)
@@ -243,7 +376,7 @@ class CorrectionTable:
     reference_falling_point : ndarray [m], shape ``(n,)``
         ``L`` at the reference stock line and the nominal angle.
     target_falling_point : ndarray [m], shape ``(m, n)``
-        ``L'`` of Eq. 12.
+        ``L'`` of the target (:data:`TARGETS`); 0 for a gear that falls down the axis.
     residual : ndarray [m], shape ``(m, n)``
         ``|L(alpha') - L'|`` reached by the search (0 where it did not run).
     reference_status_code : ndarray of int, shape ``(n,)``
@@ -274,7 +407,8 @@ class CorrectionTable:
 
 def correct_angles_table(furnace: Furnace, stream: Stream, nominal_angle, stock_lines,
                          reference_stock_line: float, effects: Effects = Effects(),
-                         search: RootSearch | None = None, ode_rtol: float = 1e-8) -> CorrectionTable:
+                         search: RootSearch | None = None, ode_rtol: float = 1e-8, target: str = "eq12",
+                         tilt_range: tuple[float, float] = FULL_TILT) -> CorrectionTable:
     """Correct each gear's chute angle for each of many stock lines at once (Sect. 3.4, Eq. 12).
 
     The answers are those of :func:`correct_angles` at each stock line; the work is vectorised
@@ -297,6 +431,10 @@ def correct_angles_table(furnace: Furnace, stream: Stream, nominal_angle, stock_
         The defaults of :class:`RootSearch` when omitted.
     ode_rtol : float [-]
         Relative tolerance of the integrated chute motion (``effects.coriolis`` only).
+    target : {"eq12", "path_line"}
+        The closed-form target of :data:`TARGETS`.
+    tilt_range : (float, float) [rad]
+        The chute's tilt range: a corrected angle outside is held at the limit.
 
     Returns
     -------
@@ -324,12 +462,18 @@ def correct_angles_table(furnace: Furnace, stream: Stream, nominal_angle, stock_
     setup = _setup(furnace, tuple(stream.rows()), tuple(nominal.tolist()), float(reference_stock_line), effects,
                    search.grid_step, ode_rtol)
     reference = setup.reference
-    target = target_falling_point(reference.falling_point, depths[:, None], reference_stock_line,
-                                  furnace.stack_angle)
-    roots = _grid_roots(furnace, stream, setup, target, depths, effects, search, ode_rtol)
-    angle = _angle_or_nominal(roots.angle, reference, nominal)
+    goal = target_falling_point(reference.falling_point, depths[:, None], reference_stock_line, furnace, target)
+    known = np.where(depths[:, None] == reference_stock_line, reference.kept_at_reference, reference.kept)
+    roots = _flat_roots(furnace, stream, setup, goal, known, depths, effects, search, ode_rtol)
+    angle, at_limit = _held_in_tilt_range(_angle_or_nominal(roots.angle, reference, nominal), tilt_range)
+    if at_limit is not None:
+        rows, gears = np.nonzero(at_limit)
+        reached = free_falling_point(furnace, stream.take(gears), angle[rows, gears], depths[rows], effects, ode_rtol)
+        residual = roots.residual.copy()
+        residual[rows, gears] = np.abs(reached - goal[rows, gears])
+        roots = roots._replace(residual=residual)
     status = status_on_stock_line(furnace, stream, angle, depths[:, None], effects, ode_rtol)
-    outcome = _outcome(reference, target, roots, angle, status)
+    outcome = _outcome(reference, goal, roots, angle, status, at_limit)
     return CorrectionTable(depths, nominal, outcome.corrected_angle, outcome.status_code, reference.falling_point,
                            outcome.target_falling_point, outcome.residual, reference.status_code, outcome.iterations,
                            outcome.converged, search)
@@ -342,6 +486,11 @@ class _Reference(NamedTuple):
     past_peak: np.ndarray
     status_code: np.ndarray
     all_ok: bool
+    kept: np.ndarray
+    """The angle [rad] each gear keeps at every stock line without a search (the nominal one of
+    a gear on the axis), NaN for the others."""
+    kept_at_reference: np.ndarray
+    """The same at the reference stock line, where every gear on its rising branch keeps its nominal angle."""
 
 
 @lru_cache(maxsize=CACHE_SIZE)
@@ -357,14 +506,18 @@ def _reference(furnace, rows, nominal, reference_stock_line, effects, ode_rtol) 
                                                                                             np.pi / 2)]),
                                 reference_stock_line, effects, ode_rtol)
     falling_point, past_peak = values[:n], values[n:] < values[:n]
-    status = np.where(angles <= furnace.chute.contact_angle, NO_CHUTE_CONTACT, OK)
+    status = np.where(angles <= furnace.chute.contact_angle, AXIS_FALL, OK)
     missing = np.isnan(falling_point)
     if missing.any():
         status[missing] = solve_trajectories(furnace, stream.take(missing), angles[missing],
                                              FlatStockLine(reference_stock_line), effects, ode_rtol).status_code
-    for array in (falling_point, past_peak, status):
+    axis = status == AXIS_FALL
+    kept = np.where(axis, angles, np.nan)
+    kept_at_reference = np.where(axis | ((status == OK) & ~past_peak), angles, np.nan)
+    for array in (falling_point, past_peak, status, kept, kept_at_reference):
         array.flags.writeable = False
-    return _Reference(falling_point, past_peak, status, bool(np.all(status == OK) and not past_peak.any()))
+    return _Reference(falling_point, past_peak, status, bool(np.all(status == OK) and not past_peak.any()), kept,
+                      kept_at_reference)
 
 
 class _GridLaunches(NamedTuple):
@@ -420,24 +573,25 @@ class _Roots(NamedTuple):
     unreachable: np.ndarray
 
 
-def _lean_roots(furnace, setup: _Setup, target, stock_line, effects, search, ode_rtol):
+def _lean_roots(furnace, setup: _Setup, target, at_reference, stock_line, effects, search, ode_rtol):
     """:func:`_scalar_roots` where it applies: every reference trajectory ``ok``, no nominal
     angle past the peak, no ``coriolis``; ``None`` elsewhere."""
     if effects.coriolis or not setup.reference.all_ok:
         return None
     try:
-        return _scalar_roots(furnace, setup, target, stock_line, effects, search, ode_rtol)
+        return _scalar_roots(furnace, setup, target, at_reference, stock_line, effects, search, ode_rtol)
     except BurdenError:
         raise
     except ValueError:  # a square root below zero on floats: a stall or a buried tip inside a bracket
         return None
 
 
-def _scalar_roots(furnace, setup: _Setup, target, stock_line, effects, search, ode_rtol):
+def _scalar_roots(furnace, setup: _Setup, target, at_reference, stock_line, effects, search, ode_rtol):
     """The root search on Python floats, for one stock line with every target on its rising
     branch: the roots, and each gear's stream, last :class:`burden.model.trajectory.Slide` and
     flight; or ``None`` when a target is not on its branch (the vectorised search handles it).
 
+    At the reference stock line (``at_reference``) each gear's root is its nominal angle: no search.
     The flights to the stock line are evaluated on the whole grid in one vectorised pass from
     the cached launches (cheaper than point by point, docs/speed.md); each distinct stream's
     grid is then scanned only up to the first point at or above its largest target, and each
@@ -456,24 +610,29 @@ def _scalar_roots(furnace, setup: _Setup, target, stock_line, effects, search, o
         branches.append((stream_values, *scanned, stream))
     step, error_estimate = choose(ROOT_METHODS, search.method, "numerics.root_method")
     grid = launches.angle_list
+    nominal = setup.reference.kept_at_reference.tolist() if at_reference else None
     answers, streams, work = [], [], []
-    for d, goal in zip(setup.which, target):
+    for i, (d, goal) in enumerate(zip(setup.which, target)):
         stream_values, start, reach, stream = branches[d]
-        if goal < stream_values[start]:
-            return None
-        hi = bisect.bisect_left(stream_values, goal, start, reach + 1)  # values rise from start to reach
-        lo = max(hi - 1, start)
 
         def miss(angle, stream=stream, goal=goal):
             s = chute_slide(furnace, stream, angle, effects, ode_rtol, False, SCALAR_MATH)
             flight = flat_flight(furnace, s, stock_line, False, SCALAR_MATH)
             return flight[-1] - goal, (s, flight)
 
-        *answer, state = _refine(miss, grid[lo], grid[hi], stream_values[lo] - goal, stream_values[hi] - goal,
-                                 search, step, error_estimate)
-        answers.append(answer)
+        if nominal is not None:
+            answers.append((nominal[i], 0.0, 0, False))
+            work.append(miss(nominal[i])[1])
+        else:
+            if goal < stream_values[start]:
+                return None
+            hi = bisect.bisect_left(stream_values, goal, start, reach + 1)  # values rise from start to reach
+            lo = max(hi - 1, start)
+            *answer, state = _refine(miss, grid[lo], grid[hi], stream_values[lo] - goal, stream_values[hi] - goal,
+                                     search, step, error_estimate)
+            answers.append(answer)
+            work.append(state or miss(grid[hi])[1])
         streams.append(stream)
-        work.append(state or miss(grid[hi])[1])
     angle, residual, iterations, unconverged = (np.array([column]) for column in zip(*answers))
     return _Roots(angle, residual, iterations, unconverged, np.zeros_like(unconverged)), streams, *zip(*work)
 
@@ -524,23 +683,45 @@ def _refine(miss, lo, hi, f_lo, f_hi, search, step, error_estimate):
     return angle, abs(f_angle), iterations, active, state
 
 
-def _grid_roots(furnace, stream, setup: _Setup, target, stock_lines, effects, search, ode_rtol) -> _Roots:
-    """The root search vectorised over stock lines and gears, on the whole bracketing grid.
+def _flat_roots(furnace, stream, setup: _Setup, target, known, stock_lines, effects, search, ode_rtol) -> _Roots:
+    """The root search vectorised over flat stock lines [m] and gears, on the whole bracketing grid.
 
-    ``target`` is shaped (stock lines, gears); the grid is evaluated once per distinct stream.
+    ``target`` and ``known`` (an angle known without a search, or NaN) are shaped (stock lines,
+    gears); the grid is evaluated once per distinct stream.
     """
+    values = flat_landing(*setup.launches.columns, stock_lines[:, None, None], furnace.gravity)[1]
+    streams, depths = stream.tile(stock_lines.size), np.repeat(stock_lines, target.shape[1])
+    return _grid_roots(setup, target, known, values, lambda rows, angles: free_falling_point(
+        furnace, streams.take(rows).expanded(), angles, depths[rows, None], effects, ode_rtol), lambda a: free_falling_point(
+        furnace, streams, a, depths, effects, ode_rtol, checked=False), search)
+
+
+def _surface_roots(furnace, stream, setup: _Setup, target, known, surface, effects, search, ode_rtol) -> _Roots:
+    """The root search of :func:`_flat_roots` for one stock line, on the free falling points of
+    the flights to a burden ``surface`` (:class:`burden.model.landing.BurdenSurface`)."""
+    def landing(streams, angles):
+        return solve_trajectories(furnace, streams, angles, surface, effects, ode_rtol).free_falling_point
+
+    firsts = [setup.which.index(d) for d in range(len(setup.launches.streams))]
+    values = landing(stream.take(firsts).expanded(), setup.launches.angles)
+    return _grid_roots(setup, target, known, values[None], lambda rows, angles: landing(
+        stream.take(rows).expanded(), angles), lambda a: landing(stream, a), search)
+
+
+def _grid_roots(setup: _Setup, target, known, values, stencil, trial, search) -> _Roots:
+    """The rising branch of each row of ``values`` (falling points on the grid, shaped (stock
+    lines, distinct streams, grid)), the peaks refined with ``stencil(rows, angles)`` where a
+    target lies above them, and the roots refined with ``trial(angles)`` (one angle per gear of
+    each stock line). Gears with a ``known`` angle take it without a search."""
     m, n = target.shape
-    launches = setup.launches
-    values = flat_landing(*launches.columns, stock_lines[:, None, None], furnace.gravity)[1]
     distinct = values.shape[1]
-    branch = _rising_branch(launches.angles, values.reshape(m * distinct, -1))
+    branch = _rising_branch(setup.launches.angles, values.reshape(m * distinct, -1))
     branch = branch.take((np.arange(m)[:, None] * distinct + np.array(setup.which)).ravel())
-    streams, depths, target = stream.tile(m), np.repeat(stock_lines, n), target.ravel()
-    unreachable = branch.unreachable(target)
-    branch = _refine_peaks(branch, target > branch.peak_value, lambda rows, angles: free_falling_point(
-        furnace, streams.take(rows).expanded(), angles, depths[rows, None], effects, ode_rtol))
-    answers = _solve(branch, target, ~unreachable, search, lambda a: free_falling_point(
-        furnace, streams, a, depths, effects, ode_rtol, checked=False))
+    target, known = target.ravel(), known.ravel()
+    given = np.isfinite(known)
+    unreachable = branch.unreachable(target) & ~given
+    branch = _refine_peaks(branch, (target > branch.peak_value) & ~given, stencil)
+    answers = _solve(branch, target, ~unreachable, known, search, trial)
     return _Roots(*(x.reshape(m, n) for x in (*answers, unreachable)))
 
 
@@ -558,9 +739,12 @@ class _Outcome(NamedTuple):
     converged: np.ndarray
 
 
-def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_status, all_ok=False) -> _Outcome:
-    """The gear statuses, in order: the reference trajectory's, the corrected trajectory's,
-    ``unreachable``, ``nominal_past_peak``; angles and residuals only where both trajectories are ``ok``.
+def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_status, at_limit=None,
+             all_ok=False) -> _Outcome:
+    """The gear statuses, in order: the reference trajectory's (a gear on the axis takes its
+    corrected trajectory's), the corrected trajectory's, ``at_tilt_limit``, ``unreachable``,
+    ``nominal_past_peak``; angles and residuals only where the gear is charged: both trajectories
+    ``ok``, or both on the axis.
 
     ``all_ok`` says that every one of these is known to be ``ok`` (the scalar search's case).
     """
@@ -568,16 +752,19 @@ def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_sta
     if all_ok:
         return _Outcome(angle, target, np.full(angle.shape, OK), roots.residual, iterations, converged)
     reference_status = reference.status_code
-    reachable = (trajectory_status == OK) & (reference_status == OK)
-    status = np.where(reference_status != OK, reference_status,
+    axis = reference_status == AXIS_FALL
+    charged = np.where(axis, trajectory_status == AXIS_FALL, (trajectory_status == OK) & (reference_status == OK))
+    held = np.zeros(angle.shape, dtype=bool) if at_limit is None else at_limit
+    status = np.where((reference_status != OK) & ~axis, reference_status,
                       np.where(trajectory_status != OK, trajectory_status,
-                               np.where(roots.unreachable, UNREACHABLE,
-                                        np.where(reference.past_peak, NOMINAL_PAST_PEAK, OK))))
+                               np.where(held, AT_TILT_LIMIT,
+                                        np.where(roots.unreachable, UNREACHABLE,
+                                                 np.where(reference.past_peak, NOMINAL_PAST_PEAK, OK)))))
     return _Outcome(
-        corrected_angle=np.where(reachable, angle, np.nan),
-        target_falling_point=np.where(np.isfinite(reference.falling_point), target, np.nan),
+        corrected_angle=np.where(charged, angle, np.nan),
+        target_falling_point=np.where(axis, 0.0, np.where(np.isfinite(reference.falling_point), target, np.nan)),
         status_code=status,
-        residual=np.where(reachable, roots.residual, np.nan),
+        residual=np.where(charged, roots.residual, np.nan),
         iterations=iterations,
         converged=converged,
     )
@@ -651,11 +838,12 @@ def _refine_peaks(branch: _Branch, wanted, falling_point) -> _Branch:
     return _Branch(branch.grid, branch.values, branch.start, branch.end, branch.start_value, peak, value)
 
 
-def _solve(branch: _Branch, target, reachable, search: RootSearch, falling_point):
+def _solve(branch: _Branch, target, reachable, known, search: RootSearch, falling_point):
     """Bracket each reachable target on the grid, then refine it with the chosen method.
 
     Returns the angles [rad], the residuals ``|L - L'|`` [m], the iterations each row used and
-    whether each is still short of the tolerance. Unreachable targets get the nearest feasible angle.
+    whether each is still short of the tolerance. Unreachable targets get the nearest feasible
+    angle; rows with a ``known`` angle (not NaN) take it, with no iteration and a residual of 0.
     """
     values, grid = branch.values, branch.grid
     rows = np.arange(values.shape[0])
@@ -673,7 +861,8 @@ def _solve(branch: _Branch, target, reachable, search: RootSearch, falling_point
 
     step, error_estimate = choose(ROOT_METHODS, search.method, "numerics.root_method")
     angle, f_angle = hi, f_hi
-    active = reachable & (f_lo < 0) & (f_hi > 0)
+    given = np.isfinite(known)
+    active = reachable & ~given & (f_lo < 0) & (f_hi > 0)
     last_side = np.zeros(rows.size)
     iterations = np.zeros(rows.size, dtype=int)
     while active.any() and iterations.max() < search.max_iterations:
@@ -695,8 +884,8 @@ def _solve(branch: _Branch, target, reachable, search: RootSearch, falling_point
         active = active & ~(error < search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
 
     nearest = np.where(target < branch.start_value, grid[branch.start], branch.peak)
-    angle = np.where(reachable, angle, nearest)
-    residual = np.where(reachable, np.abs(f_angle), 0.0)
+    angle = np.where(given, known, np.where(reachable, angle, nearest))
+    residual = np.where(reachable & ~given, np.abs(f_angle), 0.0)
     return angle, residual, iterations, active
 
 

@@ -84,7 +84,8 @@ class Furnace:
     throat_radius : float [m]
         ``R = D0/2``.
     throat_height : float [m]
-        ``H_h``, the depth at which the cylindrical throat ends and the stack widens.
+        ``H_h``, the depth at which the cylindrical throat ends and the stack widens: a furnace
+        dimension, not the specified stock line (an operating setting of the furnace file).
     stack_angle : float [rad]
         ``beta_s``, the stack wall angle from the horizontal.
     stack_height : float [m]
@@ -96,7 +97,7 @@ class Furnace:
     """
 
     throat_radius: float = 3.0
-    throat_height: float = 1.4
+    throat_height: float = 1.7
     stack_angle: float = np.radians(83.0)
     stack_height: float = 12.6
     stock_rod_radius: float = 2.7
@@ -134,7 +135,7 @@ class Furnace:
 
         Examples
         --------
-        >>> round(float(Furnace().wall_radius(2.4)), 6)  # 3 + 1/tan(83 deg)
+        >>> round(float(Furnace().wall_radius(2.7)), 6)  # 3 + 1/tan(83 deg)
         3.122785
         """
         below_throat = np.maximum(np.asarray(depth, dtype=float) - self.throat_height, 0.0)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from .charging import ChargingMatrix, Gear
+from .correction import CORRECTIONS
 from .errors import BurdenError, InvalidInput, choose
 from .furnace import Chute, Feeder, Furnace
 from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngles, blend
@@ -71,6 +72,9 @@ class FurnaceConfig:
         The furnace's plausible operating stock lines: corrections and charges outside are refused.
     batch_mass_band : tuple of float [-]
         A charged batch must lie within these multiples of the material's nominal batch.
+    correction : str
+        The chute-angle correction a scene uses when it names none (one of
+        :data:`burden.model.correction.CORRECTIONS`; ``eq12``, the paper's, when the file names none).
     """
 
     name: str
@@ -84,6 +88,7 @@ class FurnaceConfig:
     tilt_range: tuple[float, float]
     stock_line_range: tuple[float, float]
     batch_mass_band: tuple[float, float]
+    correction: str = "eq12"
 
     def material(self, name: str) -> Material:
         return choose(self.materials, name, "material")
@@ -179,6 +184,7 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
     reference = charging.number("reference_stock_line_m")
     stock_lines = tuple(charging.numbers("stock_line_range_m", 2))
     band = tuple(charging.numbers("batch_mass_band", 2))
+    correction = charging.name("correction", CORRECTIONS, "eq12")
     charging.done()
     layers = top.table("layers")
     memory_depth = layers.number("memory_depth_m")
@@ -214,7 +220,7 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
     if problems:
         raise FurnaceFileInvalid(problems)
     config = FurnaceConfig(name, furnace, materials, matrix, batch_mass, reference, memory_depth, gears, tilt,
-                           stock_lines, band)
+                           stock_lines, band, correction)
     built(lambda: config.check_matrix(matrix), lambda field: field.replace("matrix.", "charging.", 1))
     if not stock_lines[0] <= reference <= stock_lines[1]:
         problems.append(("charging.reference_stock_line_m", "must lie inside charging.stock_line_range_m"))
@@ -326,6 +332,14 @@ class _Table:
         if not isinstance(value, kind) or isinstance(value, bool):
             self.problems.append((self._key(key), f"must be a {kind.__name__}, got {value!r}"))
             return None
+        return value
+
+    def name(self, key, table: Mapping, default=_MISSING) -> str | None:
+        """A name that must be a key of the dispatch ``table``; an unknown one lists the valid names."""
+        value = self.take(key, str, default)
+        if value is not None and value not in table:
+            self.problems.append((self._key(key), f"unknown value {value!r}; valid values are "
+                                                  f"{', '.join(sorted(table))}"))
         return value
 
     def number(self, key, default=_MISSING) -> float:

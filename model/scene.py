@@ -33,20 +33,25 @@ from .charging import (
     warm_up,
 )
 from .correction import (
+    AT_TILT_LIMIT,
+    CORRECTIONS,
+    TARGETS,
     Corrections,
     CorrectionTable,
     RootSearch,
     check_stock_line,
     correct_angles,
     correct_angles_table,
+    corrections_at,
+    rising_branch_range,
 )
-from .descent import BurdenBed, LayerStructure, layer_structure
+from .descent import BurdenBed, LayerStructure, descend_to_stock_line, layer_structure
 from .effects import Effects
 from .errors import InvalidInput, UnknownName, choose
 from .furnace_file import FurnaceConfig
 from .profile import MAX_HEAP_ITERATIONS, grid_nodes
 from .ratio import RatioProfile, top_charge_ratio
-from .trajectory import STATUS_NAMES, Stream, Trajectories, solve_trajectories, trajectory_points
+from .trajectory import OK, STATUS_NAMES, Stream, Trajectories, solve_trajectories, trajectory_points
 
 PRESETS = {
     "original": Effects(initial_velocity=False, attenuation="constant", constant_k=0.8, chute_rotation="paper"),
@@ -155,7 +160,8 @@ class GearAngle:
     reference_falling_point : float [m]
         ``L``: nominal angle, reference stock line.
     target_falling_point : float [m]
-        ``L'`` of Eq. 12.
+        ``L'``, the target of the scene's correction (for ``ratio_profile`` the falling point the
+        match settled on; 0 on the axis).
     wall_collision : bool
         At the corrected angle and the measured stock line.
     collision_depth : float [m]
@@ -193,6 +199,9 @@ class GearAngle:
         said = {
             "attenuation_extrapolated": f"{where}: k is extrapolated at {math.degrees(self.corrected_angle):.2f} deg",
             "wall_collision": f"{where}: the stream hits the wall at {self.collision_depth:.2f} m depth",
+            "at_tilt_limit": f"{where}: held at {math.degrees(self.corrected_angle):.2f} deg, the limit of the "
+                             f"chute's tilt range; it lands at {self.falling_point:.2f} m instead of "
+                             f"{self.target_falling_point:.2f} m",
         }
         return tuple(RunWarning(kind, said.get(kind, f"{where}: {WARNINGS[kind]}"), self.material, self.gear)
                      for kind in self.warnings)
@@ -220,11 +229,13 @@ class StageRecord:
 
 @dataclass(frozen=True)
 class Diagnostics:
-    """The models a chain used (the preset and every effect) and the stages it ran, in order."""
+    """The models a chain used (the preset, every effect and the correction) and the stages it
+    ran, in order."""
 
     preset: str
     effects: Effects
     stages: tuple[StageRecord, ...]
+    correction: str = "eq12"
 
 
 @dataclass(frozen=True)
@@ -319,6 +330,11 @@ class RunState:
     bed_after: BurdenBed | None = None
     warnings: list[RunWarning] = field(default_factory=list)
 
+    def landing_surface(self, furnace) -> landing_models.BurdenSurface | None:
+        """The burden surface a gear aims at with ``landing: surface``: the bed given, descended to
+        the stock line; None for a what-if (its bed is warmed up only in the charge stage)."""
+        return None if self.bed is None else descend_to_stock_line(self.bed, furnace, self.stock_line)[0].surface(furnace)
+
 
 StageReport = tuple[dict[str, float], dict[str, float]]
 """A stage's tolerances and residuals, by name with the unit in the name."""
@@ -334,24 +350,70 @@ class Stage:
 
 
 def _correction(chain: BurdenChain, state: RunState) -> StageReport:
-    rows = state.matrix.rows()
-    search = chain.search
-    result = correct_angles(chain.config.furnace, chain.stream([m for m, _ in rows]),
-                            np.array([g.chute_angle for _, g in rows]), state.stock_line, state.reference_stock_line,
-                            chain.scene.effects, search, chain.scene.numerics.ode_rtol)
-    state.corrections = result
-    state.angles = _gear_angles(rows, result)
+    """The scene's correction (:data:`CORRECTION_RUNS`), its gears and their warnings."""
+    tolerances, residuals = CORRECTION_RUNS[chain.correction](chain, state)
+    state.angles = _gear_angles(state.matrix.rows(), state.corrections)
     state.warnings.extend(w for a in state.angles for w in a.warned())
+    search = chain.search
+    return ({"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
+             "angle_grid_step_rad": search.grid_step, **chain.flight_tolerances(), **tolerances}, residuals)
+
+
+def _aimed(chain: BurdenChain, state: RunState) -> StageReport:
+    """A closed-form target (:data:`burden.model.correction.TARGETS`): each gear aims at its
+    falling point, on the surface of the bed given when the landing is ``surface``."""
+    state.corrections = chain.correct(state, chain.correction)
+    return {}, _search_residuals(state.corrections)
+
+
+def _matched(chain: BurdenChain, state: RunState) -> StageReport:
+    """``ratio_profile``: the angles whose steady-state charge best matches the reference profile
+    (:mod:`burden.model.matching`), started from the path line; the charge machinery runs here."""
+    from .matching import DIFF_STEP, match_ratio_profile
+
+    steady, matrix = chain.steady_charge(state)
+    start = chain.correct(replace(state, matrix=matrix), "path_line")
+    rows = matrix.rows()
+    nominal = np.array([g.chute_angle for _, g in rows])
+    free = np.isin(start.status_code, (OK, AT_TILT_LIMIT))
+    match = match_ratio_profile(steady, chain.reference_profile(steady, matrix, state.reference_stock_line),
+                                np.where(free, start.corrected_angle, nominal), free,
+                                chain.match_bounds(steady, state.stock_line), nominal, state.stock_line,
+                                MATCH_TOLERANCE)
+    position = {row: i for i, row in reversed(list(enumerate(rows)))}
+    state.corrections = chain.correct(state, "path_line", match.angles[[position[r] for r in state.matrix.rows()]])
+    tolerances = {"match_tolerance": MATCH_TOLERANCE, "match_diff_step": DIFF_STEP}
+    residuals = {**_search_residuals(start), "match_iterations": float(match.iterations),
+                 "charge_evaluations": float(match.evaluations), "ore_fraction_rms_start": match.start_rms,
+                 "ore_fraction_rms": match.rms, "match_converged": float(match.converged)}
+    return tolerances, residuals
+
+
+def _search_residuals(result: Corrections) -> dict[str, float]:
     residual = float(np.nanmax(result.residual)) if np.isfinite(result.residual).any() else 0.0
-    tolerances = {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
-                  "angle_grid_step_rad": search.grid_step, **chain.flight_tolerances()}
-    return tolerances, {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
-                        "converged": float(result.converged)}
+    return {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
+            "converged": float(result.converged)}
+
+
+CORRECTION_RUNS = {**{name: _aimed for name in TARGETS}, "ratio_profile": _matched}
+"""How the correction stage runs each correction of :data:`burden.model.correction.CORRECTIONS`."""
+MATCH_TOLERANCE = 3e-3
+"""``ftol`` and ``xtol`` of the profile match (:func:`burden.model.matching.match_ratio_profile`)."""
 
 
 def _trajectories(chain: BurdenChain, state: RunState) -> StageReport:
+    """Each gear's stream, down to the flat stock line, or with ``landing: surface`` to the burden
+    surface drawn with it: after the charge when one was laid, else the bed given."""
     furnace = chain.config.furnace
-    radius, depth = trajectory_points(state.corrections.corrected, furnace.chute, furnace.gravity)
+    corrected = state.corrections.corrected
+    if chain.scene.effects.landing == "surface":
+        surface = state.bed_after.surface(furnace) if state.bed_after is not None else state.landing_surface(furnace)
+        if surface is not None:
+            rows = state.matrix.rows()
+            corrected = solve_trajectories(furnace, chain.stream([m for m, _ in rows]),
+                                           state.corrections.corrected.chute_angle, surface, chain.scene.effects,
+                                           chain.scene.numerics.ode_rtol)
+    radius, depth = trajectory_points(corrected, furnace.chute, furnace.gravity)
     state.paths = tuple(TrajectoryPath(a.material, a.gear, radius[i], depth[i]) for i, a in enumerate(state.angles))
     return chain.flight_tolerances(), {}
 
@@ -406,12 +468,13 @@ def _layers(chain: BurdenChain, state: RunState) -> StageReport:
 
 STAGES = (
     Stage("correction", (), _correction),
-    Stage("trajectories", ("correction",), _trajectories),
     Stage("charge", ("correction",), _charge),
+    Stage("trajectories", ("correction",), _trajectories),
     Stage("ratio", ("charge",), _ratio),
     Stage("layers", ("charge",), _layers),
 )
-"""The chain's stages in the order they run, each with the stages it needs."""
+"""The chain's stages in the order they run, each with the stages it needs. The trajectories run
+after the charge (when there is one) so that with ``landing: surface`` they end on its surface."""
 
 OUTPUTS = {"angles": "correction", "trajectories": "trajectories", "profile": "charge",
            "ratio_profile": "ratio", "layers": "layers"}
@@ -433,16 +496,22 @@ def stages_for(outputs: Iterable[str]) -> tuple[Stage, ...]:
 
 @dataclass(frozen=True)
 class Scene:
-    """A preset, the effects it overrides, the outputs asked for and the numerics."""
+    """A preset, the effects it overrides, the outputs asked for, the numerics and the correction.
+
+    ``correction`` names one of :data:`burden.model.correction.CORRECTIONS`; None takes the
+    furnace file's (``charging.correction``).
+    """
 
     preset: str = "improved"
     effects: Effects = field(default_factory=Effects)
     outputs: tuple[str, ...] = ("angles",)
     numerics: Numerics = field(default_factory=Numerics)
+    correction: str | None = None
 
     @classmethod
     def build(cls, preset: str = "improved", effects: Mapping | None = None,
-              outputs: Iterable[str] = ("angles",), numerics: Mapping | None = None) -> Scene:
+              outputs: Iterable[str] = ("angles",), numerics: Mapping | None = None,
+              correction: str | None = None) -> Scene:
         """A validated scene; every unknown name raises an error that lists the valid ones."""
         base = choose(PRESETS, preset, "scene.preset")
         outputs = tuple(dict.fromkeys(outputs))
@@ -450,8 +519,10 @@ class Scene:
             raise InvalidInput("scene.outputs", f"must name at least one of {', '.join(OUTPUTS)}")
         for name in outputs:
             choose(OUTPUTS, name, "scene.outputs")
+        if correction is not None:
+            choose(CORRECTIONS, correction, "scene.correction")
         return cls(preset, replace(base, **_known(effects, Effects, "scene.effects")), outputs,
-                   Numerics(**_known(numerics, Numerics, "scene.numerics")))
+                   Numerics(**_known(numerics, Numerics, "scene.numerics")), correction)
 
     @property
     def stages(self) -> tuple[str, ...]:
@@ -486,10 +557,12 @@ class BurdenChain:
     def __init__(self, config: FurnaceConfig, scene: Scene | None = None):
         self.config = config
         self.scene = scene or Scene()
+        self.correction = self.scene.correction or config.correction
         self.search = self.scene.numerics.root_search()
         self._stages = stages_for(self.scene.outputs)
         self._streams: dict[tuple[str, ...], Stream] = {}
         self._warm_beds: OrderedDict[tuple, WarmUp] = OrderedDict()
+        self._reference_profiles: OrderedDict[tuple, np.ndarray] = OrderedDict()
         self._lock = threading.Lock()
 
     def stream(self, materials: Sequence[str]) -> Stream:
@@ -501,7 +574,67 @@ class BurdenChain:
         return self._streams[key]
 
     def diagnostics(self, records: Sequence[StageRecord]) -> Diagnostics:
-        return Diagnostics(self.scene.preset, self.scene.effects, tuple(records))
+        return Diagnostics(self.scene.preset, self.scene.effects, tuple(records), self.correction)
+
+    def correct(self, state: RunState, target: str, angles=None) -> Corrections:
+        """The run's matrix corrected for its stock line with the closed-form ``target``, or set at
+        ``angles`` [rad] (one per gear); aimed at the bed given with ``landing: surface``."""
+        rows = state.matrix.rows()
+        furnace, effects, numerics = self.config.furnace, self.scene.effects, self.scene.numerics
+        surface = state.landing_surface(furnace) if effects.landing == "surface" else None
+        stream, nominal = self.stream([m for m, _ in rows]), np.array([g.chute_angle for _, g in rows])
+        if angles is not None:
+            return corrections_at(furnace, stream, nominal, angles, state.stock_line, state.reference_stock_line,
+                                  effects, numerics.ode_rtol, self.config.tilt_range, surface, self.search)
+        return correct_angles(furnace, stream, nominal, state.stock_line, state.reference_stock_line, effects,
+                              self.search, numerics.ode_rtol, target, self.config.tilt_range, surface)
+
+    def steady_charge(self, state: RunState):
+        """What the profile match lays: the run's matrix in its sequence, with the run's batch masses
+        where it gives them, else the furnace file's. A dump (a bed given) charges one material: its
+        gears replace the furnace file's in the file's matrix."""
+        from .matching import SteadyCharge
+
+        config, numerics = self.config, self.scene.numerics
+        matrix = state.matrix if state.bed is None else config.matrix.with_gears(state.matrix.gears)
+        masses = {**config.batch_mass, **dict(state.batches or ())}
+        batches = charge_batches(matrix, masses, [(m, masses[m]) for m in matrix.sequence if m in masses])
+        steady = SteadyCharge(
+            config.furnace, tuple((config.material(m), matrix.gears[m], mass) for m, mass in batches),
+            tuple(self.stream([m] * len(matrix.gears[m])) for m, _ in batches), self.scene.effects, numerics.ode_rtol,
+            numerics.grid_cells, numerics.warmup_charges, config.memory_depth, numerics.volume_tolerance,
+            closing_kind((matrix.sequence, config.matrix.sequence), config.materials), numerics.min_coke_thickness)
+        return steady, matrix
+
+    def reference_profile(self, steady, matrix: ChargingMatrix, reference_stock_line: float) -> np.ndarray:
+        """The ore fraction [-] of the nominal angles' steady-state charge at the reference stock
+        line (kept per matrix, batches and reference, as the warmed-up beds are)."""
+        from .matching import ore_fraction_profile
+
+        key = (reference_stock_line, tuple(matrix.rows()), tuple(mass for _, _, mass in steady.batches))
+        with self._lock:
+            if key in self._reference_profiles:
+                self._reference_profiles.move_to_end(key)
+                return self._reference_profiles[key]
+        nominal = [g.chute_angle for _, g in matrix.rows()]
+        fraction = ore_fraction_profile(steady, nominal, reference_stock_line)
+        fraction.flags.writeable = False
+        with self._lock:
+            self._reference_profiles[key] = fraction
+            while len(self._reference_profiles) > WARM_BEDS_KEPT:
+                self._reference_profiles.popitem(last=False)
+        return fraction
+
+    def match_bounds(self, steady, stock_line: float) -> list[tuple[float, float]]:
+        """Each batch's range of angles [rad] for the profile match: the chute's tilt range, kept
+        to the rising branch of its falling point at ``stock_line`` [m]."""
+        low, high = self.config.tilt_range
+        bounds = []
+        for stream in steady.streams:
+            first, peak = rising_branch_range(self.config.furnace, stream.take([0]), stock_line, self.scene.effects,
+                                              self.search, self.scene.numerics.ode_rtol)
+            bounds.append((max(low, float(first[0])), min(high, float(peak[0]))))
+        return bounds
 
     def trajectories(self, material: str, chute_angle, stock_line: float, surface=None) -> TrajectoryRun:
         """Trajectories of ``material`` at ``chute_angle`` [rad] down to ``stock_line`` [m].
@@ -568,10 +701,15 @@ class BurdenChain:
         for i, line in enumerate(lines[1:], 1):
             self._checked(line, reference_stock_line, matrix, f"stock_lines[{i}]")
         reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
+        if self.correction not in TARGETS:
+            raise InvalidInput("scene.correction", f"a correction table needs a closed-form target "
+                                                   f"({', '.join(TARGETS)}): {self.correction} matches the charged "
+                                                   f"profile at one stock line, a charge at each line of the table")
         rows = matrix.rows()
         search = self.search
         table = correct_angles_table(furnace, self.stream([m for m, _ in rows]), [g.chute_angle for _, g in rows],
-                                     lines, reference, self.scene.effects, search, self.scene.numerics.ode_rtol)
+                                     lines, reference, self.scene.effects, search, self.scene.numerics.ode_rtol,
+                                     self.correction, self.config.tilt_range)
         residual = float(np.nanmax(table.residual)) if np.isfinite(table.residual).any() else 0.0
         record = StageRecord("correction", time.perf_counter() - started,
                              {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
@@ -643,8 +781,9 @@ def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
 
 
 def _gear_warnings(values) -> tuple[str, ...]:
-    _, _, _, _, _, collision, _, extrapolated, _, _ = values
-    return tuple(kind for kind, on in (("attenuation_extrapolated", extrapolated), ("wall_collision", collision)) if on)
+    _, _, _, _, _, collision, _, extrapolated, _, status = values
+    return tuple(kind for kind, on in (("attenuation_extrapolated", extrapolated), ("at_tilt_limit", status == "at_tilt_limit"),
+                                       ("wall_collision", collision)) if on)
 
 
 __all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "WARNINGS", "BurdenChain", "ChainResult",

@@ -20,20 +20,21 @@ from . import chute_ode
 from .effects import ATTENUATION_MODELS, ROTATION_TERMS, Effects
 from .errors import InvalidInput, choose
 from .furnace import Chute, Furnace, chute_geometry
-from .landing import FlatStockLine, Launch, fall_time, flight_depth, flight_radius, land
+from .landing import Launch, fall_time, flight_depth, flight_radius, land
 from .materials import Material, initial_velocity, outside_fit
 
-STATUS_NAMES = ("ok", "no_chute_contact", "tip_buried", "attenuation_nonpositive", "stalled")
+STATUS_NAMES = ("ok", "axis_fall", "tip_buried", "attenuation_nonpositive", "stalled")
 """Trajectory statuses, indexed by :attr:`Trajectories.status_code`.
 
 - ``ok``: the stream slides down the chute and flies to the landing.
-- ``no_chute_contact``: ``l_beta <= 0`` (below ``atan(e/l)``); the stream falls down the axis.
+- ``axis_fall``: ``l_beta <= 0`` (below ``atan(e/l)``): the stream misses the chute and falls
+  down the axis, so its falling point is 0 at every stock line (centre charging).
 - ``tip_buried``: the burden surface is at or above the chute tip; nothing can be charged.
 - ``attenuation_nonpositive``: the attenuation fit gives ``k <= 0`` at this (extrapolated) angle.
 - ``stalled``: the speed on the chute reaches zero (``v^2 <= 0``): the burden stays on the chute.
 """
-OK, NO_CHUTE_CONTACT, TIP_BURIED, ATTENUATION_NONPOSITIVE, STALLED = range(len(STATUS_NAMES))
-MOVING = (OK, NO_CHUTE_CONTACT)
+OK, AXIS_FALL, TIP_BURIED, ATTENUATION_NONPOSITIVE, STALLED = range(len(STATUS_NAMES))
+MOVING = (OK, AXIS_FALL)
 
 
 @dataclass(frozen=True)
@@ -209,7 +210,7 @@ def _stalls(v1_squared, a, b, effective_length):
 class Trajectories:
     """The trajectory of each stream, one entry per chute angle.
 
-    Where ``status`` is neither ``ok`` nor ``no_chute_contact`` the quantities after the failing
+    Where ``status`` is neither ``ok`` nor ``axis_fall`` the quantities after the failing
     step are NaN; the edges of the program turn them into nulls with the status beside them.
 
     Attributes
@@ -265,7 +266,7 @@ class Trajectories:
 
     @property
     def moving(self) -> np.ndarray:
-        """True where the stream reaches the burden (``ok`` or ``no_chute_contact``)."""
+        """True where the stream reaches the burden (``ok`` or ``axis_fall``)."""
         return np.isin(self.status_code, MOVING)
 
 
@@ -435,7 +436,7 @@ def flat_flight(furnace: Furnace, s: Slide, stock_line, checked: bool = True, xp
                                    checked, xp)
 
 
-def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=None,
+def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing,
                        effects: Effects = Effects(), ode_rtol: float = 1e-8) -> Trajectories:
     """Trajectories from the throttle valve to the landing, for each chute angle.
 
@@ -447,8 +448,8 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=No
     chute_angle : float or ndarray [rad]
         In [0, pi/2].
     landing : FlatStockLine or BurdenSurface
-        Where the trajectory ends; a flat stock line at the furnace's throat height by default.
-        A flat stock line's depth may be an array that broadcasts with the angles.
+        Where the trajectory ends. A flat stock line's depth may be an array that broadcasts
+        with the angles.
     effects : Effects
     ode_rtol : float [-]
         Relative tolerance of the integrated chute motion (``effects.coriolis`` only).
@@ -459,13 +460,11 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=No
     are statuses (:data:`STATUS_NAMES`), checked in that order: the tip buried under the surface,
     then ``k <= 0``, then a stall on the chute.
     """
-    if landing is None:
-        landing = FlatStockLine(furnace.throat_height)
     s = chute_slide(furnace, stream, chute_angle, effects, ode_rtol)
     buried = landing.depth_at(s.tip_radius) <= s.tip_depth
     contact = s.contact
     status = _status(s, buried)
-    moving = (status == OK) | (status == NO_CHUTE_CONTACT)
+    moving = (status == OK) | (status == AXIS_FALL)
     v2 = np.where(contact & moving, np.sqrt(np.maximum(s.tip_speed_squared, 0.0)), np.nan)
     launch = _launch(furnace.chute, s, moving, v2, stream.initial_velocity)
     arrival = land(furnace, launch, landing)
@@ -496,7 +495,7 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing=No
 def _status(s: Slide, buried):
     """The status codes (:data:`STATUS_NAMES`) in the order the hard regimes are checked."""
     return np.where(buried, TIP_BURIED,
-                    np.where(~s.contact, NO_CHUTE_CONTACT,
+                    np.where(~s.contact, AXIS_FALL,
                              np.where(s.attenuation <= 0, ATTENUATION_NONPOSITIVE,
                                       np.where(s.stalled, STALLED, OK))))
 

@@ -12,7 +12,7 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from burden.model.correction import GEAR_STATUS_NAMES
+from burden.model.correction import CORRECTIONS, GEAR_STATUS_NAMES
 from burden.model.effects import ATTENUATION_MODELS, LANDINGS, ROTATION_TERMS
 from burden.model.materials import LAYER_KINDS
 from burden.model.scene import PRESETS, STAGES, WARNINGS
@@ -39,7 +39,9 @@ class GearAnswer(Answer):
     corrected_angle_deg: Nullable = Field(description="null where the stream cannot reach the burden")
     falling_point_m: Nullable = Field(description="At the corrected angle and the measured stock line.")
     reference_falling_point_m: Nullable = Field(description="L: nominal angle, reference stock line.")
-    target_falling_point_m: Nullable = Field(description="L' of Eq. 12.")
+    target_falling_point_m: Nullable = Field(description="L': the target of the scene's correction (Eq. 12 by "
+                                                         "default; for ratio_profile the falling point matched; 0 "
+                                                         "on the axis).")
     wall_collision: bool
     collision_depth_m: Nullable
     attenuation_extrapolated: bool = Field(description="k used outside its fitted 20-45 deg (Eqs. 9-11).")
@@ -93,9 +95,10 @@ class GearPath(Answer):
 
 
 class ModelsAnswer(Answer):
-    """The preset and every effect the run used."""
+    """The preset, every effect and the chute-angle correction the run used."""
 
     preset: names(PRESETS)
+    correction: names(CORRECTIONS)
     initial_velocity: bool
     attenuation: names(ATTENUATION_MODELS)
     constant_k: Number
@@ -118,6 +121,8 @@ class StageTolerances(Answer):
     heap_iteration_cap: Nullable = None
     min_coke_thickness_m: Nullable = None
     memory_depth_m: Nullable = None
+    match_tolerance: Nullable = Field(None, description="ftol and xtol of the ratio_profile least squares.")
+    match_diff_step: Nullable = Field(None, description="Its finite-difference step, relative to parameters in [0, 1].")
 
 
 class StageResiduals(Answer):
@@ -136,6 +141,12 @@ class StageResiduals(Answer):
     undefined_ore_to_coke_points: Nullable = None
     layers_kept: Nullable = None
     layers_dropped: Nullable = None
+    match_iterations: Nullable = Field(None, description="ratio_profile: Jacobian evaluations of the least squares.")
+    charge_evaluations: Nullable = Field(None, description="ratio_profile: steady-state charges evaluated.")
+    ore_fraction_rms_start: Nullable = Field(None, description="ratio_profile: RMS ore-fraction distance from the "
+                                                               "reference profile at the path-line start.")
+    ore_fraction_rms: Nullable = Field(None, description="ratio_profile: the same at the answer.")
+    match_converged: Nullable = Field(None, description="1 when the match stopped on its tolerance.")
 
 
 class StageAnswer(Answer):

@@ -93,7 +93,8 @@ def _stage(s: StageRecord) -> answers.StageAnswer:
 
 
 def diagnostics(d: Diagnostics) -> answers.DiagnosticsAnswer:
-    return answers.DiagnosticsAnswer(models=answers.ModelsAnswer(preset=d.preset, **vars(d.effects)),
+    return answers.DiagnosticsAnswer(models=answers.ModelsAnswer(preset=d.preset, correction=d.correction,
+                                                                 **vars(d.effects)),
                                      stages=[_stage(s) for s in d.stages])
 
 

@@ -14,6 +14,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
+from burden.model.correction import CORRECTIONS
 from burden.model.effects import ATTENUATION_MODELS, CONSTANT_K_RANGE, LANDINGS, ROTATION_TERMS
 from burden.model.scene import MAX_TABLE_LINES, OUTPUTS, PRESETS
 
@@ -97,7 +98,13 @@ class TrajectoryScene(RequestModel):
     effects: EffectsRequest = Field(default_factory=EffectsRequest)
 
 
-class CorrectionScene(TrajectoryScene):
+class TableScene(TrajectoryScene):
+    correction: names(CORRECTIONS) | None = Field(
+        None, description="The chute-angle correction: eq12 (the paper's), path_line or ratio_profile (not for a "
+                          "table); the furnace file's when omitted.")
+
+
+class CorrectionScene(TableScene):
     outputs: list[names(OUTPUTS)] = Field(["angles"], min_length=1, max_length=len(OUTPUTS))
 
 
@@ -127,7 +134,7 @@ class CorrectionTableRequest(RequestModel):
                                            description="The stock lines of the table's rows [m].")
     reference_stock_line_m: StockLine | None = Field(None, description="The furnace file's when omitted.")
     matrix: Matrix
-    scene: TrajectoryScene = Field(default_factory=TrajectoryScene)
+    scene: TableScene = Field(default_factory=TableScene)
 
     model_config = ConfigDict(json_schema_extra={"examples": [
         {"stock_lines_m": [1.4, 1.6, 1.8, 2.0, 2.5, 3.0, 3.5, 4.0], "matrix": MATRIX_EXAMPLE}]})

@@ -12,6 +12,7 @@ from burden.model.errors import BurdenError
 from .app import app
 from .options import (
     CokeOption,
+    CorrectionOption,
     EffectOption,
     FurnaceOption,
     JsonOption,
@@ -48,6 +49,7 @@ def charge(
     effect: EffectOption = None,
     furnace: FurnaceOption = None,
     as_json: JsonOption = False,
+    correction: CorrectionOption = None,
 ):
     """Burden profile, radial ore/coke ratio and layers of a charge at a stock line (paper Figs. 12-13)."""
     from burden.model.scene import OUTPUTS
@@ -57,7 +59,7 @@ def charge(
     numerics = {k: v for k, v in (("grid_cells", cells), ("warmup_charges", warmup)) if v is not None}
     try:
         output_file(plot, "--plot")
-        chain = make_chain(furnace, preset, effect, tuple(OUTPUTS), numerics)
+        chain = make_chain(furnace, preset, effect, tuple(OUTPUTS), numerics, correction)
         matrix = matrix_option(chain.config, ore, coke)
         masses = {**chain.config.batch_mass, **{m: v for m, v in (("ore", ore_mass), ("coke", coke_mass))
                                                 if v is not None}}

@@ -12,6 +12,7 @@ from burden.model.errors import BurdenError
 from .app import app
 from .options import (
     CokeOption,
+    CorrectionOption,
     EffectOption,
     FurnaceOption,
     JsonOption,
@@ -74,12 +75,13 @@ def correct(
     effect: EffectOption = None,
     furnace: FurnaceOption = None,
     as_json: JsonOption = False,
+    correction: CorrectionOption = None,
 ):
     """Corrected chute angles per gear for a measured stock line (paper Sect. 3.4, Eq. 12)."""
     from .. import present
 
     try:
-        chain = make_chain(furnace, preset, effect, ("angles",))
+        chain = make_chain(furnace, preset, effect, ("angles",), correction=correction)
         result = chain.run(stock_line, reference, matrix_option(chain.config, ore, coke))
     except BurdenError as exc:
         fail(exc)

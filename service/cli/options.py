@@ -28,6 +28,7 @@ StockLineOption = Annotated[float, typer.Option("--stock-line", help="Measured s
 ReferenceOption = Annotated[Optional[float], typer.Option("--reference", help="Specified stock line [m]; the furnace file's by default.")]
 OreOption = Annotated[Optional[str], typer.Option("--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")]
 CokeOption = Annotated[Optional[str], typer.Option("--coke", help="Coke matrix, same notation.")]
+CorrectionOption = Annotated[Optional[str], typer.Option("--correction", help="Chute-angle correction: eq12 (the paper's), path_line or ratio_profile; the furnace file's by default.")]
 
 
 def load_config(path: Path | None) -> FurnaceConfig:
@@ -51,10 +52,10 @@ def parse_effects(items: list[str] | None) -> dict:
 
 
 def make_chain(furnace: Path | None, preset: str, effects: list[str] | None, outputs=("angles",),
-               numerics: dict | None = None) -> BurdenChain:
+               numerics: dict | None = None, correction: str | None = None) -> BurdenChain:
     from burden.model import BurdenChain, Scene
 
-    return BurdenChain(load_config(furnace), Scene.build(preset, parse_effects(effects), outputs, numerics))
+    return BurdenChain(load_config(furnace), Scene.build(preset, parse_effects(effects), outputs, numerics, correction))
 
 
 def matrix_option(config: FurnaceConfig, ore: str | None, coke: str | None) -> ChargingMatrix:

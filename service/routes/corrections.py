@@ -5,6 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 from starlette.concurrency import run_in_threadpool
 
+from burden.model.correction import TARGETS
+
 from .. import present
 from ..answers import CorrectionAnswer
 from ..matrix import to_gears
@@ -22,7 +24,8 @@ def charging_matrix(config, matrix: Matrix):
 INLINE_STAGES = frozenset({"correction", "trajectories"})
 """Stages cheap enough to run on the event loop: without the Coriolis ODE they take about 1 ms,
 less than the hops to and from the thread pool cost on a 2-core machine (about 1.5 ms, measured:
-docs/service.md). Heavier scenes are handed to the thread pool."""
+docs/service.md), with a closed-form correction target. Heavier scenes (``ratio_profile`` lays
+about a hundred charges) are handed to the thread pool."""
 
 
 @router.post("/v1/corrections", response_model=CorrectionAnswer, response_model_exclude_unset=True,
@@ -36,7 +39,8 @@ async def corrections(body: CorrectionRequest, request: Request):
     touched). A gear that cannot be charged (stall, buried tip) has its status and null angles.
     """
     chain = chain_for(request, body.scene, tuple(body.scene.outputs))
-    if INLINE_STAGES.issuperset(chain.scene.stages) and not chain.scene.effects.coriolis:
+    if INLINE_STAGES.issuperset(chain.scene.stages) and not chain.scene.effects.coriolis \
+            and chain.correction in TARGETS:
         return correct(body, request, chain)
     return await run_in_threadpool(correct, body, request, chain)
 

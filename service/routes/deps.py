@@ -69,10 +69,12 @@ def chain_for(request: Request, scene: TrajectoryScene, outputs=("angles",)) -> 
     every request; past :data:`KEPT_CHAINS` scenes the cache starts afresh.
     """
     overrides = scene.effects.overrides()
-    key = (scene.preset, tuple(sorted(overrides.items())), tuple(outputs))
+    correction = getattr(scene, "correction", None)
+    key = (scene.preset, tuple(sorted(overrides.items())), tuple(outputs), correction)
     chains = request.app.state.chains
     if key not in chains:
         if len(chains) >= KEPT_CHAINS:
             chains.clear()
-        chains[key] = BurdenChain(request.app.state.config, Scene.build(scene.preset, overrides, outputs))
+        chains[key] = BurdenChain(request.app.state.config,
+                                  Scene.build(scene.preset, overrides, outputs, correction=correction))
     return chains[key]

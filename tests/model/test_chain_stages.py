@@ -20,15 +20,16 @@ def dump(c, material, bed, stock_line=2.0):
     return c.run(stock_line, matrix=matrix, batches=[(material, CONFIG.batch_mass[material])], bed=bed)
 
 
-def test_angles_alone_never_reach_the_profile_model():
-    # a gear below atan(e/l) cannot be charged; asking for angles only must not try to charge it
-    matrix = ChargingMatrix({"ore": (Gear(9, np.radians(10.0), 2),), "coke": CONFIG.matrix.gears["coke"]})
-    result = chain("angles").run(2.0, matrix=matrix)
+def test_angles_alone_never_reach_the_profile_model(tmp_path):
+    # a gear that stalls on the chute cannot be charged; asking for angles only must not try to charge it
+    steep = load_furnace(furnace_file(tmp_path / "f.toml", ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 75.0]")))
+    matrix = ChargingMatrix({"ore": (Gear(9, np.radians(70.0), 2),), "coke": CONFIG.matrix.gears["coke"]})
+    result = BurdenChain(steep, Scene.build(outputs=("angles",))).run(2.0, matrix=matrix)
     assert [s.name for s in result.diagnostics.stages] == ["correction"]
     assert result.bed is None and result.profile is None and result.layers is None
     with pytest.raises(PhysicallyImpossible) as caught:
-        chain("profile").run(2.0, matrix=matrix)
-    assert caught.value.field == "matrix.ore.gear_9" and "no_chute_contact" in caught.value.reason
+        BurdenChain(steep, Scene.build(outputs=("profile",))).run(2.0, matrix=matrix)
+    assert caught.value.field == "matrix.ore.gear_9" and "stalled" in caught.value.reason
 
 
 @pytest.mark.parametrize("outputs, stages", [
@@ -36,7 +37,7 @@ def test_angles_alone_never_reach_the_profile_model():
     (("ratio_profile",), ["correction", "charge", "ratio"]),
     (("layers",), ["correction", "charge", "layers"]),
     (("angles", "trajectories", "profile", "ratio_profile", "layers"),
-     ["correction", "trajectories", "charge", "ratio", "layers"]),
+     ["correction", "charge", "trajectories", "ratio", "layers"]),
 ])
 def test_each_stage_reports_its_time_tolerances_and_residuals(outputs, stages):
     result = chain(*outputs).run(3.0)

@@ -1,4 +1,4 @@
-"""The chute-angle correction (Sect. 3.4, Eq. 12; SPEC 5)."""
+"""The chute-angle correction (Sect. 3.4, Eq. 12; docs/model.md, "Correction")."""
 
 import math
 
@@ -7,7 +7,14 @@ import pytest
 from scipy.optimize import brentq
 
 from burden.model import default_furnace
-from burden.model.correction import RootSearch, correct_angles, target_falling_point
+from burden.model.correction import (
+    TARGETS,
+    RootSearch,
+    correct_angles,
+    eq12_target,
+    path_line_target,
+    target_falling_point,
+)
 from burden.model.effects import Effects
 from burden.model.errors import InvalidInput, UnknownName
 from burden.model.trajectory import Stream, free_falling_point
@@ -27,26 +34,69 @@ def matrix(config):
     return stream, np.array([g.chute_angle for _, g in rows])
 
 
-def test_eq_12_target_falling_point():
-    # L' = L + H_d/tan(beta_s): 2.0 + 1.6 * cot(83 deg)
-    assert target_falling_point(2.0, 3.0, 1.4, math.radians(83)) == pytest.approx(2.0 + 1.6 * COT_83, rel=1e-12)
+def test_eq_12_target_falling_point(config):
+    # L' = L + r_w(h) - r_w(h_ref): 2.0 + (3.0 - H_h) cot(83 deg) with H_h = 1.7 m and h_ref = 1.4 m in the throat
+    furnace = config.furnace
+    assert eq12_target(2.0, 3.0, 1.4, furnace) == pytest.approx(2.0 + 1.3 * COT_83, rel=1e-12)
+    assert target_falling_point(2.0, 3.0, 1.4, furnace) == eq12_target(2.0, 3.0, 1.4, furnace)
 
 
-def test_eq_12_with_a_stock_line_above_the_reference():
-    assert target_falling_point(2.0, 1.0, 1.4, math.radians(83)) == pytest.approx(2.0 - 0.4 * COT_83, rel=1e-12)
+@pytest.mark.parametrize("stock_line", [0.2, 1.0, 1.4, 1.6, 1.7])
+def test_eq_12_moves_no_target_inside_the_throat_on_either_side_of_the_reference(config, stock_line):
+    assert eq12_target(2.0, stock_line, 1.4, config.furnace) == 2.0
 
 
-def test_the_reference_stock_line_gives_back_the_nominal_angles(config, matrix):
+@pytest.mark.parametrize("stock_line, reference", [(3.0, 1.4), (4.0, 1.4), (4.0, 1.0), (2.5, 2.0), (6.0, 3.0)])
+def test_eq_12_shift_below_the_throat_is_the_papers_hd_over_tan_beta(config, stock_line, reference):
+    # L + H_d/tan(beta_s), with H_d measured from the lower of the reference and the throat bottom
+    furnace = config.furnace
+    shift = (stock_line - max(reference, furnace.throat_height)) / math.tan(furnace.stack_angle)
+    assert eq12_target(2.0, stock_line, reference, furnace) - 2.0 == pytest.approx(shift, rel=1e-12)
+
+
+def test_the_path_line_target_by_hand(config):
+    # L' = L r_w(h)/r_w(h_ref) = 2.0 (3 + 1.3 cot 83 deg)/3
+    furnace = config.furnace
+    assert path_line_target(2.0, 3.0, 1.4, furnace) == pytest.approx(2.0 * (3.0 + 1.3 * COT_83) / 3.0, rel=1e-12)
+    assert path_line_target(0.0, 3.0, 1.4, furnace) == 0.0  # the axis stays on the axis
+    assert path_line_target(2.0, 1.0, 1.4, furnace) == 2.0
+
+
+@pytest.mark.parametrize("name", sorted(TARGETS))
+def test_every_target_gives_back_the_reference_falling_point_at_the_reference(config, name):
+    falling_points = np.array([0.0, 0.61, 1.7, 2.9])
+    for reference in (0.5, 1.4, 2.0, 3.5):
+        assert np.array_equal(TARGETS[name](falling_points, reference, reference, config.furnace), falling_points)
+
+
+def test_an_unknown_target_lists_the_valid_ones(config):
+    with pytest.raises(UnknownName, match="eq12, path_line"):
+        target_falling_point(2.0, 3.0, 1.4, config.furnace, "wall")
+
+
+@pytest.mark.parametrize("name", sorted(TARGETS))
+def test_the_reference_stock_line_gives_back_the_nominal_angles_bit_for_bit(config, matrix, name):
     stream, nominal = matrix
-    c = correct_angles(config.furnace, stream, nominal, 1.4, 1.4)
-    assert c.corrected_angle == pytest.approx(nominal, abs=RootSearch().tolerance)
-    assert c.status == ["ok"] * nominal.size
+    c = correct_angles(config.furnace, stream, nominal, 1.4, 1.4, target=name)
+    assert np.array_equal(c.corrected_angle, nominal)
+    assert c.status == ["ok"] * nominal.size and c.iterations == 0 and not c.residual.any()
+    assert not c.corrected.attenuation_extrapolated.any()  # 45 deg is inside the fit, not 45.00000538 deg
 
 
-@pytest.mark.parametrize("stock_line", [0.5, 2.0, 3.0, 4.0, 8.0])
-def test_corrected_falling_points_hit_the_eq_12_target(config, matrix, stock_line):
+def test_a_nominal_angle_of_45_deg_is_not_flagged_as_extrapolated_at_the_reference(config):
+    coke = Stream.of(config.material("coke"), config.furnace, Effects())
+    c = correct_angles(config.furnace, coke, np.radians([45.0, 20.0]), 1.4, 1.4)
+    assert c.corrected_angle.tolist() == np.radians([45.0, 20.0]).tolist()
+    assert c.corrected.attenuation_extrapolated.tolist() == [False, False]
+
+
+@pytest.mark.parametrize("stock_line, name", [(h, "eq12") for h in (0.5, 2.0, 3.0, 4.0, 8.0)]
+                         + [(h, "path_line") for h in (0.5, 2.0, 3.0, 4.0)])
+def test_corrected_falling_points_hit_the_target(config, matrix, stock_line, name):
     stream, nominal = matrix
-    c = correct_angles(config.furnace, stream, nominal, stock_line, 1.4)
+    c = correct_angles(config.furnace, stream, nominal, stock_line, 1.4, target=name)
+    assert c.target_falling_point == pytest.approx(TARGETS[name](c.reference_falling_point, stock_line, 1.4,
+                                                                 config.furnace), abs=1e-12)
     assert c.status == ["ok"] * nominal.size
     landed = free_falling_point(config.furnace, stream, c.corrected_angle, stock_line)
     assert landed == pytest.approx(c.target_falling_point, abs=1e-5)
@@ -62,7 +112,7 @@ def test_agrees_with_an_independent_brentq_on_each_gear(config, matrix, stock_li
     for i, angle in enumerate(nominal):
         one = Stream(*(np.asarray(v)[i] for v in vars(stream).values()))
         reference = free_falling_point(config.furnace, one, angle, 1.4)
-        target = reference + (stock_line - 1.4) * COT_83
+        target = reference + (stock_line - 1.7) * COT_83  # below the 1.7 m throat
         root = brentq(lambda a: free_falling_point(config.furnace, one, a, stock_line) - target,
                       math.radians(17.2), math.radians(55.0), xtol=1e-12)
         assert c.corrected_angle[i] == pytest.approx(root, abs=2e-6)
@@ -139,3 +189,35 @@ def test_stock_lines_outside_the_furnace_are_refused(config, matrix, stock_line)
 def test_an_unknown_root_method_lists_the_valid_ones():
     with pytest.raises(UnknownName, match="bisection, illinois"):
         RootSearch(method="newton")
+
+
+@pytest.mark.parametrize("stock_line", [0.5, 1.4, 3.0, 6.0])
+def test_a_gear_below_the_contact_angle_falls_down_the_axis_and_keeps_its_angle(config, stock_line):
+    coke = Stream.of(config.material("coke"), config.furnace, Effects())
+    nominal = np.radians([10.0, 34.0])
+    c = correct_angles(config.furnace, coke, nominal, stock_line, 1.4)
+    assert c.status[0] == "axis_fall"
+    assert c.corrected_angle[0] == nominal[0]
+    assert (c.corrected.falling_point[0], c.target_falling_point[0], c.residual[0]) == (0.0, 0.0, 0.0)
+    assert c.status[1] == "ok" and np.isfinite(c.corrected_angle[1])
+
+
+def test_a_corrected_angle_beyond_the_tilt_range_is_held_at_the_limit(config):
+    coke = Stream.of(config.material("coke"), config.furnace, Effects())
+    free = correct_angles(config.furnace, coke, np.radians([41.0, 30.0]), 0.3, 1.4)
+    assert free.corrected_angle[0] > math.radians(44.0)
+    held = correct_angles(config.furnace, coke, np.radians([41.0, 30.0]), 0.3, 1.4, tilt_range=(0.0, math.radians(44.0)))
+    assert held.status == ["at_tilt_limit", "ok"]
+    assert held.corrected_angle[0] == math.radians(44.0) and held.corrected_angle[1] == free.corrected_angle[1]
+    reached = free_falling_point(config.furnace, coke, math.radians(44.0), 0.3)
+    assert held.corrected.falling_point[0] == pytest.approx(reached, abs=1e-12)
+    assert held.residual[0] == pytest.approx(held.target_falling_point[0] - reached, abs=1e-12)
+
+
+def test_a_path_line_target_inside_the_jump_past_the_contact_angle_is_unreachable(config):
+    # at 8 m the shortest flight that meets the chute lands beyond L r_w(h)/r_w(h_ref) of a 25 deg coke gear
+    coke = Stream.of(config.material("coke"), config.furnace, Effects())
+    c = correct_angles(config.furnace, coke, np.radians([25.0]), 8.0, 1.4, target="path_line")
+    assert c.status == ["unreachable"]
+    assert c.corrected_angle[0] == pytest.approx(config.furnace.chute.contact_angle, abs=1e-5)
+    assert c.corrected.falling_point[0] > c.target_falling_point[0]

@@ -54,9 +54,9 @@ def test_descent_in_the_throat_moves_straight_down_by_volume_over_area():
 
 
 def test_descent_into_the_stack_keeps_the_fractional_radius():
-    # a level boundary at 1.4 m descends by the frustum volume to 3.0 m: (pi/3c)((R + 1.6c)^3 - R^3)
-    bed = flat_bed(FURNACE, 1.4, 20)
-    moved = descend(bed, np.pi / (3 * C) * ((R + 1.6 * C) ** 3 - R**3))
+    # a level boundary at H_h = 1.7 m descends by the frustum volume to 3.0 m: (pi/3c)((R + 1.3c)^3 - R^3)
+    bed = flat_bed(FURNACE, 1.7, 20)
+    moved = descend(bed, np.pi / (3 * C) * ((R + 1.3 * C) ** 3 - R**3))
     surface = moved.surface(FURNACE)
     assert surface.depth == pytest.approx(np.full(21, 3.0), abs=1e-12)
     assert surface.radius / FURNACE.wall_radius(3.0) == pytest.approx(grid_nodes(20), abs=1e-14)

@@ -60,11 +60,15 @@ def test_the_scalar_search_equals_the_search_on_the_whole_grid(matrix, method):
     search = RootSearch(method=method)
     setup = correction._setup(FURNACE, tuple(stream.rows()), tuple(nominal.tolist()), 1.4, Effects(),
                               search.grid_step, 1e-8)
-    for h in STOCK_LINES:
-        target = correction.target_falling_point(setup.reference.falling_point, h, 1.4, FURNACE.stack_angle)
-        lean = correction._scalar_roots(FURNACE, setup, target.tolist(), h, Effects(), search, 1e-8)
-        assert lean is not None, h
-        full = correction._grid_roots(FURNACE, stream, setup, target[None, :], np.array([h]), Effects(), search, 1e-8)
+    for h, name in ((h, name) for h in STOCK_LINES for name in correction.TARGETS):
+        target = correction.target_falling_point(setup.reference.falling_point, h, 1.4, FURNACE, name)
+        if name == "path_line" and h > 4.25:
+            continue  # the 25 deg coke gear's target lies below its branch (test_correction.py)
+        lean = correction._scalar_roots(FURNACE, setup, target.tolist(), h == 1.4, h, Effects(), search, 1e-8)
+        assert lean is not None, (h, name)
+        known = setup.reference.kept_at_reference if h == 1.4 else setup.reference.kept
+        full = correction._flat_roots(FURNACE, stream, setup, target[None, :], known[None, :], np.array([h]),
+                                      Effects(), search, 1e-8)
         scalar = lean[0]
         assert scalar.angle == pytest.approx(full.angle, abs=1e-12, rel=0)
         assert scalar.residual == pytest.approx(full.residual, abs=1e-12, rel=0)
@@ -76,7 +80,7 @@ def test_the_scalar_search_hands_over_targets_off_the_rising_branch(sinter):
     # At 0.2 m the 56 deg gear's target lies past the peak: the vectorised search answers it.
     setup = correction._setup(FURNACE, tuple(sinter.broadcast(1).rows()), (math.radians(56.0),), 1.4, Effects(),
                               RootSearch().grid_step, 1e-8)
-    assert correction._scalar_roots(FURNACE, setup, [10.0], 0.2, Effects(), RootSearch(), 1e-8) is None
+    assert correction._scalar_roots(FURNACE, setup, [10.0], False, 0.2, Effects(), RootSearch(), 1e-8) is None
     assert correct_angles(FURNACE, sinter, np.radians([56.0]), 0.2, 1.4).status == ["unreachable"]
 
 
@@ -133,7 +137,7 @@ def test_the_table_equals_single_calls_for_the_paper_matrix(matrix):
 def test_the_table_equals_single_calls_in_every_hard_case(sinter):
     table = correct_angles_table(FURNACE, sinter, HARD_ANGLES, STOCK_LINES, 1.4)
     seen = {s for row in table.status for s in row}
-    assert seen == {"no_chute_contact", "ok", "unreachable", "nominal_past_peak", "stalled"}
+    assert seen == {"axis_fall", "ok", "unreachable", "nominal_past_peak", "stalled"}
     walls = [correct_angles(FURNACE, sinter, HARD_ANGLES, h, 1.4).corrected.wall_collision.any() for h in (1.5, 3.0)]
     assert all(walls)
     assert_table_equals_single_calls(table, sinter, HARD_ANGLES, STOCK_LINES)
@@ -206,12 +210,16 @@ RECORDED_HEAPS = [
 ]
 
 
+RELEASE_FURNACE = replace(FURNACE, throat_height=1.4)
+"""The default furnace of release 5d862a8, whose throat ended at the 1.4 m stock line."""
+
+
 def test_heaps_are_those_of_the_previous_release():
     rho = np.linspace(0, 1, 121)
     z = 2.5 + 0.3 * np.sin(9 * rho)
-    W = FURNACE.volume_above(z)
+    W = RELEASE_FURNACE.volume_above(z)
     for (r_f, volume, inner, outer), (apex, iterations, total) in RECORDED_HEAPS:
-        heap = lay_heap(FURNACE, W, z, volume, r_f, math.radians(inner), math.radians(outer))
+        heap = lay_heap(RELEASE_FURNACE, W, z, volume, r_f, math.radians(inner), math.radians(outer))
         assert heap.apex_depth == pytest.approx(apex, abs=1e-12, rel=0)
         assert heap.iterations == iterations
         assert float(np.sum(heap.depth)) == pytest.approx(total, abs=121e-12, rel=0)
@@ -223,11 +231,12 @@ def test_a_charge_on_a_warmed_bed_is_that_of_the_previous_release():
     recorded = [2.5966355171176723, 2.3807395030665326, 2.203227606070711, 2.0834331937286192, 2.041281567604555,
                 1.9200029921453026, 2.5925043960134855, 2.317758802777492, 2.104894785626187, 1.9164482917865644,
                 1.7975783067536646]
-    chain = BurdenChain(CONFIG, Scene.build(outputs=("angles", "profile")))
+    chain = BurdenChain(replace(CONFIG, furnace=RELEASE_FURNACE), Scene.build(outputs=("angles", "profile")))
     result = chain.run(3.0, bed=chain.run(3.0).bed)
     apexes = [ring.apex_depth for batch in result.profile.batches for ring in batch.rings]
     assert apexes == pytest.approx(recorded, abs=1e-12, rel=0)
-    assert float(np.sum(FURNACE.depth_of_volume(result.bed.top))) == pytest.approx(266.7039730081507, abs=121e-12)
+    assert float(np.sum(RELEASE_FURNACE.depth_of_volume(result.bed.top))) == pytest.approx(266.7039730081507,
+                                                                                           abs=121e-12)
 
 
 def test_a_domain_error_on_floats_hands_the_search_to_the_vectorised_path(matrix, monkeypatch):

@@ -16,16 +16,16 @@ def default_text():
     return resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text()
 
 
-def test_the_default_furnace_is_spec_9():
+def test_the_default_furnace_is_the_papers_with_its_stated_assumptions():
     c = default_furnace()
     f = c.furnace
-    assert (f.throat_radius, f.throat_height, f.stack_height, f.stock_rod_radius) == (3.0, 1.4, 12.6, 2.7)
+    assert (f.throat_radius, f.throat_height, f.stack_height, f.stock_rod_radius) == (3.0, 1.7, 12.6, 2.7)
     assert math.degrees(f.stack_angle) == pytest.approx(83.0)
     ch = f.chute
     assert (ch.length, ch.offset, ch.tip_clearance, ch.valve_height) == (2.6, 0.8, 0.25, 4.15)
     assert ch.rotation_speed == pytest.approx(2 * math.pi * 8 / 60)
     assert math.degrees(f.feeder.throttle_opening) == pytest.approx(45.0) and f.feeder.pipe_diameter == 0.6
-    assert c.reference_stock_line == 1.4
+    assert c.reference_stock_line == 1.4 and c.correction == "eq12"
     assert c.batch_mass == {"coke": 8800.0, "ore": 36000.0}
     assert [round(math.degrees(g.chute_angle)) for g in c.matrix.gears["ore"]] == [42, 40, 38, 35, 31]
     assert [g.rings for g in c.matrix.gears["coke"]] == [3, 3, 3, 3, 2, 2]
@@ -59,7 +59,7 @@ def test_a_furnace_file_may_add_a_material(tmp_path):
     ("length_m = 2.6", "length_m = 2.6\ncolour = 1", "chute.colour"),
     ("offset_m = 0.8 ", "offset_m = 'wide' ", "chute.offset_m"),
     ("stack_height_m = 12.6", "stack_height_m = nan", "geometry.stack_height_m"),
-    ("throat_height_m = 1.4", "", "geometry.throat_height_m"),
+    ("throat_height_m = 1.7", "", "geometry.throat_height_m"),
     ("blend = { sinter = 0.75, pellet = 0.20 }", "blend = { sinter = 0.75, slag = 0.20 }", "materials.ore.blend"),
     ('sequence = ["coke", "ore"]', 'sequence = ["coke", "ore", "coal"]', "charging.coal"),
     ("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 9, angle_deg = 42.0, rings = 0 }", "matrix.ore[0].rings"),
@@ -129,3 +129,20 @@ def test_every_plausible_range_is_documented():
     docs = (Path(__file__).resolve().parents[2] / "docs" / "model.md").read_text()
     for key, r in RANGES.items():
         assert f"| `{key}` | {r.low:g} to {r.high:g} {r.unit} |" in docs, key
+
+
+def test_the_correction_is_a_key_of_the_furnace_file_checked_by_name(tmp_path):
+    path_line = load_furnace(edited(tmp_path, ('correction = "eq12"', 'correction = "path_line"')))
+    assert path_line.correction == "path_line"
+    with pytest.raises(FurnaceFileInvalid) as caught:
+        load_furnace(edited(tmp_path, ('correction = "eq12"', 'correction = "eq_12"')))
+    assert dict(caught.value.problems)["charging.correction"] == (
+        "unknown value 'eq_12'; valid values are eq12, path_line, ratio_profile")
+    # a plant's file written before the key existed keeps the paper's correction
+    assert load_furnace(edited(tmp_path, ('correction = "eq12"', ''))).correction == "eq12"
+
+
+def test_the_throat_height_and_the_specified_stock_line_are_separate_keys(tmp_path):
+    config = load_furnace(edited(tmp_path, ("throat_height_m = 1.7", "throat_height_m = 2.2"),
+                                 ("reference_stock_line_m = 1.4", "reference_stock_line_m = 1.2")))
+    assert (config.furnace.throat_height, config.reference_stock_line) == (2.2, 1.2)

@@ -13,27 +13,29 @@ COT_83 = 0.1227845609029046  # 1/tan(83 deg)
 
 def test_wall_radius_is_the_throat_radius_down_to_the_throat_height():
     furnace = Furnace()
+    assert furnace.throat_height == 1.7
     assert furnace.wall_radius(-1.0) == 3.0
-    assert furnace.wall_radius(1.4) == 3.0
+    assert furnace.wall_radius(1.4) == 3.0  # the specified stock line lies inside the throat
+    assert furnace.wall_radius(1.7) == 3.0
 
 
 def test_wall_radius_widens_at_the_stack_angle():
-    # r_w = R + (z - H_h)/tan(beta_s) = 3 + 1.0 * 0.12278456 at z = 2.4 m
-    assert Furnace().wall_radius(2.4) == pytest.approx(3.0 + COT_83, rel=1e-12)
+    # r_w = R + (z - H_h)/tan(beta_s) = 3 + 1.0 * 0.12278456 at z = 2.7 m
+    assert Furnace().wall_radius(2.7) == pytest.approx(3.0 + COT_83, rel=1e-12)
 
 
 def test_depth_of_wall_radius_inverts_wall_radius():
     furnace = Furnace()
-    z = np.array([1.4, 2.0, 7.5, 14.0])
+    z = np.array([1.7, 2.0, 7.5, 14.0])
     assert furnace.depth_of_wall_radius(furnace.wall_radius(z)) == pytest.approx(z, rel=1e-12)
 
 
 def test_volume_above_a_stack_depth_by_hand():
-    # W(2.4) = pi R^2 H_h + pi (R^2 x + R c x^2 + c^2 x^3 / 3) with x = 1, c = cot 83 deg
-    assert Furnace().volume_above(2.4) == pytest.approx(69.0314061420221, rel=1e-12)
+    # W(2.7) = pi R^2 H_h + pi (R^2 x + R c x^2 + c^2 x^3 / 3) with H_h = 1.7, x = 1, c = cot 83 deg
+    assert Furnace().volume_above(2.7) == pytest.approx(77.51370630671455, rel=1e-12)
 
 
-@pytest.mark.parametrize("depth", [-2.0, 0.0, 0.7, 1.4, 1.4000001, 3.0, 9.0, 14.0])
+@pytest.mark.parametrize("depth", [-2.0, 0.0, 0.7, 1.4, 1.7, 1.7000001, 3.0, 9.0, 14.0])
 def test_depth_of_volume_inverts_volume_above(depth):
     furnace = Furnace()
     assert furnace.depth_of_volume(furnace.volume_above(depth)) == pytest.approx(depth, abs=1e-9)

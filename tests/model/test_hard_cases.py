@@ -33,7 +33,7 @@ def assert_finite_or_status(t):
         if status == "ok":
             assert all(np.isfinite(v) for v in values.values()), (status, values)
             assert values["falling_point"] >= 0
-        elif status == "no_chute_contact":
+        elif status == "axis_fall":
             assert values["falling_point"] == 0.0 and np.isfinite(values["fall_time"])
         else:
             assert all(np.isnan(values[f]) for f in DOWNSTREAM_OF_SLIDING)
@@ -42,7 +42,7 @@ def assert_finite_or_status(t):
 @pytest.mark.parametrize("angle", [0.0, 1e-12, 1e-6, 0.5, 10.0])
 def test_vertical_and_near_vertical_chutes_miss_the_chute_and_fall_down_the_axis(angle):
     t = solve(angle, 2.0)
-    assert t.status == ["no_chute_contact"]
+    assert t.status == ["axis_fall"]
     assert t.falling_point[0] == 0.0
     assert_finite_or_status(t)
 
@@ -50,7 +50,7 @@ def test_vertical_and_near_vertical_chutes_miss_the_chute_and_fall_down_the_axis
 def test_the_l_beta_sign_change_near_17_deg():
     contact = math.degrees(Chute().contact_angle)
     t = solve([contact - 1e-7, contact + 1e-7, contact + 0.01], 2.0)
-    assert t.status == ["no_chute_contact", "ok", "ok"]
+    assert t.status == ["axis_fall", "ok", "ok"]
     # Just past the contact angle the stream is deflected at the tip: the falling point jumps.
     assert t.falling_point[0] == 0.0
     assert 0.5 < t.falling_point[1] < 0.7

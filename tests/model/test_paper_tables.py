@@ -12,8 +12,10 @@ DEM = [0.82, 1.22, 1.61, 2.03, 2.42, 2.74]
 
 
 def falling_points(preset):
+    """Eq. 3's free falling points on the flat 2 m stock line: Table 7 ignores the wall (the
+    original model's 45 deg stream, 3.07 m out, meets the stack wall 3.04 m from the axis there)."""
     chain = BurdenChain(default_furnace(), Scene.build(preset, outputs=("trajectories",)))
-    return chain.trajectories("sinter", ANGLES, 2.0).trajectories.falling_point
+    return chain.trajectories("sinter", ANGLES, 2.0).trajectories.free_falling_point
 
 
 def test_table_7_improved_model_within_3_cm():

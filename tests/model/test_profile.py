@@ -40,10 +40,10 @@ def test_grid_weights_integrate_d_rho_squared_exactly():
 def test_volume_between_level_surfaces_is_the_furnace_volume_between_them():
     upper, _ = level(1.0)
     lower, _ = level(3.0)
-    # throat cylinder 1.0-1.4 m, then the frustum 1.4-3.0 m
+    # throat cylinder 1.0-1.7 m, then the frustum 1.7-3.0 m
     c = 1 / np.tan(np.radians(83.0))
-    frustum = np.pi / (3 * c) * ((R + 1.6 * c) ** 3 - R**3)
-    assert volume_between(lower, upper, 120) == pytest.approx(np.pi * R**2 * 0.4 + frustum, rel=1e-12)
+    frustum = np.pi / (3 * c) * ((R + 1.3 * c) ** 3 - R**3)
+    assert volume_between(lower, upper, 120) == pytest.approx(np.pi * R**2 * 0.7 + frustum, rel=1e-12)
 
 
 def test_heap_depth_in_the_throat_by_hand():

@@ -60,7 +60,7 @@ def test_corrected_angles_fall_as_the_stock_line_deepens(material, nominal_deg, 
 def test_the_correction_always_answers_with_a_status_and_finite_angles(material, nominal_deg, stock_line, reference):
     stream = Stream.of(CONFIG.material(material), FURNACE, Effects())
     c = correct_angles(FURNACE, stream, np.radians([nominal_deg]), stock_line, reference)
-    if c.status[0] in ("ok", "unreachable", "nominal_past_peak"):
+    if c.status[0] in ("ok", "unreachable", "nominal_past_peak", "axis_fall"):
         assert math.isfinite(c.corrected_angle[0])
         assert 0 <= c.corrected_angle[0] <= math.pi / 2
         assert math.isfinite(c.corrected.falling_point[0])

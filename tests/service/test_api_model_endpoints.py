@@ -37,7 +37,7 @@ def test_hard_regimes_are_statuses_with_null_not_nan(client):
     body = {"material": "sinter", "stock_line_m": 2.0, "angles_deg": [10, 70], "points": True}
     answer = client.post("/v1/trajectories", json=body)
     rows = answer.json()["results"]
-    assert [r["status"] for r in rows] == ["no_chute_contact", "stalled"]
+    assert [r["status"] for r in rows] == ["axis_fall", "stalled"]
     assert rows[1]["falling_point_m"] is None
     assert "NaN" not in answer.text and "Infinity" not in answer.text
     buried = client.post("/v1/trajectories", json={**body, "stock_line_m": -0.5, "angles_deg": [40]}).json()

@@ -33,7 +33,7 @@ def test_trajectory_original_preset():
 def test_trajectory_table_names_statuses_and_collisions():
     out = run("trajectory", "--angles", "10,45,70", "--stock-line", "8")
     assert out.exit_code == 0, out.output
-    assert "no_chute_contact" in out.output and "stalled" in out.output and "wall collision" in out.output
+    assert "axis_fall" in out.output and "stalled" in out.output and "wall collision" in out.output
 
 
 def test_trajectory_json_has_no_nan():
