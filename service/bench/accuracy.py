@@ -184,11 +184,14 @@ def volume_tolerance(quick: bool) -> list[Point]:
 
 
 def landing(quick: bool) -> list[Point]:
-    """The paper's flat stock line against landing on the current surface, on the same bed.
+    """The paper's flat stock line against the level the burden has, and against the surface, on the same bed.
 
-    The paper puts the flat assumption's error at about 6 %; this measures ours: how far the
-    ring falling points of one charge move when each ring lands on the surface the rings before
-    it left, and what that does to the ore fraction.
+    The paper puts the flat stock line's error at about 6 % (Sect. 2.1.1): the level rises while a
+    dump is laid, and descends before it, so each ring meets a flat line that is no longer at the
+    measured depth. ``level`` measures that: each ring's falling point on the flat measured stock
+    line against its falling point on a flat line at the level the burden has (read at the stock
+    rod) when the ring lands. ``surface`` is a different quantity: the flat falling points
+    against those on the heap-shaped surface the rings before each ring left.
     """
     points = []
     for stock_line in ((3.0,) if quick else (2.0, 3.0, 4.0)):
@@ -198,19 +201,102 @@ def landing(quick: bool) -> list[Point]:
                 for name, c in (("stock_line", flat), ("surface", surface))}
         timings = time_calls(runs, rounds=_rounds(quick))
         results = {name: run() for name, run in runs.items()}
-        rings = {name: np.repeat([r.falling_point for b in res.profile.batches for r in b.rings],
-                                 [r.rings for b in res.profile.batches for r in b.rings])
-                 for name, res in results.items()}
+        rings = {name: _ring_falling_points(res) for name, res in results.items()}
         moved = np.abs(rings["stock_line"] / rings["surface"] - 1.0) * 100.0
         fraction = _rms(_ore_fraction(results["stock_line"]), _ore_fraction(results["surface"]))
+        series = f"flat stock line at {stock_line:g} m"
+        rose = _level_error(flat, bed, stock_line)
+        points.append(Point("landing", f"stock_line, {stock_line:g} m", "mean |L_h/L_level - 1| over the rings "
+                            "(the paper's 6 %)", rose, "%", timings["stock_line"], series=series + " vs level"))
         for name in runs:
             reference = name == "surface"
             points.append(Point("landing", f"{name}, {stock_line:g} m", "mean |L_flat/L_surface - 1| over the rings",
-                                0.0 if reference else float(np.mean(moved)), "%", timings[name], reference,
-                                f"flat stock line at {stock_line:g} m"))
+                                0.0 if reference else float(np.mean(moved)), "%", timings[name], reference, series))
             points.append(Point("landing", f"{name}, {stock_line:g} m", "RMS ore fraction vs surface landing",
-                                0.0 if reference else fraction, "-", timings[name], reference,
-                                f"flat stock line at {stock_line:g} m"))
+                                0.0 if reference else fraction, "-", timings[name], reference, series))
+    return points
+
+
+def _ring_falling_points(result) -> np.ndarray:
+    """The falling point [m] of every ring of a charge, in charging order."""
+    return np.repeat([r.falling_point for b in result.profile.batches for r in b.rings],
+                     [r.rings for b in result.profile.batches for r in b.rings])
+
+
+def _level_error(chain, bed, stock_line: float) -> float:
+    """Mean ``|L_h/L_level - 1|`` [%] over the rings of one charge on ``bed``: each ring's free
+    falling point (Eq. 3) on the flat stock line ``h`` [m] against the one on a flat line at the
+    level [m] the burden has at the stock rod when the ring lands (after the descent, raised by
+    the rings before it)."""
+    from burden.model.charging import BatchPlan, charge, charge_batches
+    from burden.model.descent import boundary_points
+    from burden.model.trajectory import free_falling_point
+
+    config, effects = chain.config, chain.scene.effects
+    furnace = config.furnace
+    gears = chain.run(stock_line, bed=bed).angles
+    plans, landed = [], []
+    for material, mass in charge_batches(config.matrix, config.batch_mass):
+        own = [a for a in gears if a.material == material]
+        falling = np.repeat([a.falling_point for a in own], [a.rings for a in own])
+        angles = np.repeat([a.corrected_angle for a in own], [a.rings for a in own])
+
+        def aim(ring, top, falling=falling, angles=angles, material=material):
+            radius, depth = boundary_points(furnace, bed.rho, top)
+            landed.append((material, angles[ring], float(np.interp(furnace.stock_rod_radius, radius, depth))))
+            return float(falling[ring])
+
+        plans.append(BatchPlan(config.material(material), config.matrix.gears[material],
+                               np.array([a.corrected_angle for a in own]), mass, aim))
+    charge(furnace, bed, plans, stock_line, config.memory_depth, chain.scene.numerics.volume_tolerance)
+    errors = []
+    for material in dict.fromkeys(m for m, _, _ in landed):
+        angles, levels = (np.array(column) for column in list(zip(*[(a, z) for m, a, z in landed if m == material])))
+        stream = Stream.of(config.material(material), furnace, effects)
+        at_h, at_level = (free_falling_point(furnace, stream, angles, depth, effects) for depth in (stock_line, levels))
+        errors.extend(np.abs(at_h / at_level - 1.0) * 100.0)
+    return float(np.mean(errors))
+
+
+CORRECTION_STOCK_LINES = (3.0, 4.0)
+"""The measured stock lines [m] of the correction study: the paper's low stock lines (Sect. 3.4)."""
+
+
+def correction_target(quick: bool) -> list[Point]:
+    """What each correction keeps of the ore/coke profile, and what it costs.
+
+    The error is the RMS distance of the ore fraction of a what-if charge at the measured stock
+    line from that at the reference stock line, against the fractional radius; the time is one
+    correction (the ``angles`` output alone). The nominal angles are charged without a correction.
+    """
+    from burden.model import BurdenChain, Scene
+    from burden.model.correction import CORRECTIONS
+    from burden.model.matching import ore_fraction_profile
+    from burden.model.profile import grid_nodes
+    from burden.model.scene import RunState
+
+    config = default_furnace()
+
+    def chain(name, outputs):
+        return BurdenChain(config, Scene.build(outputs=outputs, correction=name))
+
+    reference = _ore_fraction(chain("eq12", ("ratio_profile",)).run(config.reference_stock_line))
+    points = []
+    for stock_line in CORRECTION_STOCK_LINES:
+        plain = chain("eq12", ("angles",))
+        steady, matrix = plain.steady_charge(RunState(stock_line, config.reference_stock_line, config.matrix, None,
+                                                      None))
+        fraction = ore_fraction_profile(steady, [g.chute_angle for _, g in matrix.rows()], stock_line)
+        profiles = {"nominal angles": np.interp(COMMON_RADII, grid_nodes(steady.cells), fraction)}
+        runs: dict[str, Callable[[], object]] = {"nominal angles": lambda: None}
+        for name in CORRECTIONS:
+            profiles[name] = _ore_fraction(chain(name, ("ratio_profile",)).run(stock_line))
+            runs[name] = lambda c=chain(name, ("angles",)), h=stock_line: c.run(h)
+        timings = time_calls(runs, rounds=3 if quick else 7, warmup=1)
+        for name, profile in profiles.items():
+            points.append(Point("correction", f"{name}, {stock_line:g} m",
+                                f"RMS ore fraction vs the {config.reference_stock_line:g} m profile", _rms(profile, reference),
+                                "-", timings[name], series=f"{stock_line:g} m stock line"))
     return points
 
 
@@ -225,5 +311,6 @@ STUDIES: dict[str, Callable[[bool], list[Point]]] = {
     "chute motion": chute_motion,
     "trajectory model": trajectory_models,
     "landing": landing,
+    "correction": correction_target,
 }
 """Knob studies by name; each returns its points, reference included."""

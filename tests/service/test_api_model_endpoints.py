@@ -30,7 +30,9 @@ def test_trajectories_reproduce_table_7(client):
 def test_trajectories_with_the_original_preset(client):
     body = {**TRAJECTORY, "scene": {"preset": "original"}}
     rows = client.post("/v1/trajectories", json=body).json()["results"]
-    assert [r["falling_point_m"] for r in rows] == pytest.approx(TABLE_7_ORIGINAL, abs=0.03)
+    # Table 7 is Eq. 3's free flight: at 45 deg the original model's stream meets the wall first
+    assert [r["free_falling_point_m"] for r in rows] == pytest.approx(TABLE_7_ORIGINAL, abs=0.03)
+    assert [r["wall_collision"] for r in rows] == [False] * 5 + [True]
 
 
 def test_hard_regimes_are_statuses_with_null_not_nan(client):
