@@ -449,7 +449,7 @@ def correct_angles_table(furnace: Furnace, stream: Stream, nominal_angle, stock_
     >>> sinter = Stream.of(config.material("sinter"), config.furnace, Effects())
     >>> table = correct_angles_table(config.furnace, sinter, np.radians([42.0, 35.0]), [1.4, 3.0], 1.4)
     >>> np.degrees(table.corrected_angle).round(2).tolist()
-    [[42.0, 35.0], [35.62, 29.66]]
+    [[42.0, 35.0], [35.18, 29.25]]
     """
     depths = np.atleast_1d(np.asarray(stock_lines, dtype=float))
     if depths.ndim != 1 or depths.size == 0:

@@ -393,6 +393,7 @@ class FeederAnswer(Answer):
 
 class ChargingAnswer(Answer):
     reference_stock_line_m: Number
+    correction: names(CORRECTIONS) = Field(description="The correction a scene that names none uses.")
     stock_line_range_m: list[Number] = Field(description="Operating stock lines: corrections and dumps outside "
                                                          "are refused.")
     batch_mass_band: list[Number] = Field(description="A batch must lie within these multiples of its nominal mass.")

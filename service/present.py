@@ -243,7 +243,7 @@ def furnace_answer(config: FurnaceConfig, source: str, state_key: str) -> answer
                                   contact_angle_deg=math.degrees(chute.contact_angle)),
         feeder=answers.FeederAnswer(throttle_opening_deg=math.degrees(feeder.throttle_opening),
                                     pipe_diameter_mm=feeder.pipe_diameter * 1000.0),
-        charging=answers.ChargingAnswer(reference_stock_line_m=config.reference_stock_line,
+        charging=answers.ChargingAnswer(reference_stock_line_m=config.reference_stock_line, correction=config.correction,
                                         stock_line_range_m=list(config.stock_line_range),
                                         batch_mass_band=list(config.batch_mass_band),
                                         sequence=list(config.matrix.sequence), batch_mass_kg=dict(config.batch_mass),

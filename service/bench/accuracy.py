@@ -118,7 +118,7 @@ def trajectory_models(quick: bool) -> list[Point]:
     timings = time_calls({p: (lambda e=e: solve("sinter", e)) for p, e in PRESETS.items()}, rounds=_rounds(quick))
     points = []
     for preset, effects in PRESETS.items():
-        relative = np.max(np.abs(solve("sinter", effects).falling_point / TABLE_7_DEM - 1.0)) * 100.0
+        relative = np.max(np.abs(solve("sinter", effects).free_falling_point / TABLE_7_DEM - 1.0)) * 100.0
         points.append(Point("trajectory model", preset, "max |L/L_DEM - 1|, Table 7", float(relative), "%",
                             timings[preset], series="Table 7"))
         speeds = max(np.max(np.abs(solve(m, effects).impact_speed / np.array(dem) - 1.0))

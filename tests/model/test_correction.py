@@ -221,3 +221,32 @@ def test_a_path_line_target_inside_the_jump_past_the_contact_angle_is_unreachabl
     assert c.status == ["unreachable"]
     assert c.corrected_angle[0] == pytest.approx(config.furnace.chute.contact_angle, abs=1e-5)
     assert c.corrected.falling_point[0] > c.target_falling_point[0]
+
+
+def test_a_surface_correction_lands_on_the_bed_at_the_flat_target(config):
+    """With landing: surface and a bed, each corrected stream meets the bed's surface at the target
+    computed from the flat reference falling point."""
+    from burden.model import BurdenChain, Scene
+    from burden.model.landing import BurdenSurface
+    from burden.model.landing import FlatStockLine as Flat
+    from burden.model.trajectory import solve_trajectories
+
+    bed = BurdenChain(config, Scene.build(outputs=("profile",))).run(3.0).bed
+    chain = BurdenChain(config, Scene.build(effects={"landing": "surface"}, outputs=("angles", "trajectories"),
+                                            correction="path_line"))
+    flat = BurdenChain(config, Scene.build(outputs=("angles",), correction="path_line")).run(3.0)
+    result = chain.run(3.0, bed=bed)
+    from burden.model.descent import descend_to_stock_line
+
+    surface: BurdenSurface = descend_to_stock_line(bed, config.furnace, 3.0)[0].surface(config.furnace)
+    rows = config.matrix.rows()
+    stream = Stream.of([config.material(m) for m, _ in rows], config.furnace, Effects())
+    angles = np.array([a.corrected_angle for a in result.angles])
+    landed = solve_trajectories(config.furnace, stream, angles, surface).free_falling_point
+    assert landed == pytest.approx([a.target_falling_point for a in result.angles], abs=1e-4)
+    assert [a.target_falling_point for a in result.angles] == [a.target_falling_point for a in flat.angles]
+    assert not np.allclose(angles, [a.corrected_angle for a in flat.angles], atol=1e-3)
+    # the streams are drawn down to the surface they land on, not to the flat stock line
+    ends = np.array([p.depth[-1] for p in result.trajectories])
+    assert ends == pytest.approx(surface.depth_at(np.array([p.radius[-1] for p in result.trajectories])), abs=1e-6)
+    assert Flat(3.0).depth == 3.0

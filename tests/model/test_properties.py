@@ -66,3 +66,40 @@ def test_the_correction_always_answers_with_a_status_and_finite_angles(material,
         assert math.isfinite(c.corrected.falling_point[0])
     else:
         assert math.isnan(c.corrected_angle[0])
+
+
+tilt_limits = st.tuples(st.floats(0.0, 30.0), st.floats(30.0, 75.0))
+
+
+@given(st.sampled_from(["ore", "coke"]), st.lists(st.floats(0.0, 1.0), min_size=1, max_size=6), stock_lines,
+       st.sampled_from(["eq12", "path_line"]), tilt_limits)
+def test_every_target_centre_gear_and_tilt_limit_answers_with_a_status_and_no_nan(material, shares, stock_line,
+                                                                                    target, tilt_deg):
+    """Nominal angles anywhere in the tilt range (a chain refuses others), centre gears included."""
+    stream = Stream.of(CONFIG.material(material), FURNACE, Effects())
+    low, high = np.radians(tilt_deg)
+    nominal_deg = [tilt_deg[0] + share * (tilt_deg[1] - tilt_deg[0]) for share in shares]
+    c = correct_angles(FURNACE, stream, np.radians(nominal_deg), stock_line, 1.4, target=target, tilt_range=(low, high))
+    for i, status in enumerate(c.status):
+        if status in ("ok", "unreachable", "nominal_past_peak", "at_tilt_limit"):
+            assert low <= c.corrected_angle[i] <= high
+            assert math.isfinite(c.corrected.falling_point[i]) and math.isfinite(c.target_falling_point[i])
+        elif status == "axis_fall":
+            assert c.corrected_angle[i] == np.radians(nominal_deg[i])
+            assert c.corrected.falling_point[i] == 0.0 and c.target_falling_point[i] == 0.0
+        else:
+            assert math.isnan(c.corrected_angle[i])
+        assert (status == "at_tilt_limit") <= (c.corrected_angle[i] in (low, high))
+
+
+@given(st.sampled_from(["ore", "coke"]), st.lists(st.floats(18.0, 50.0), min_size=1, max_size=6),
+       st.sampled_from(["eq12", "path_line"]), st.floats(0.5, 3.0))
+def test_both_searches_agree_for_every_target(material, nominal_deg, target, stock_line):
+    from burden.model.correction import correct_angles_table
+
+    stream = Stream.of(CONFIG.material(material), FURNACE, Effects())
+    nominal = np.radians(nominal_deg)
+    single = correct_angles(FURNACE, stream, nominal, stock_line, 1.4, target=target)
+    table = correct_angles_table(FURNACE, stream, nominal, [stock_line], 1.4, target=target)
+    assert single.status == table.status[0]
+    np.testing.assert_allclose(single.corrected_angle, table.corrected_angle[0], rtol=0, atol=1e-12)

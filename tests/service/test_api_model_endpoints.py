@@ -80,7 +80,7 @@ def test_corrections_run_only_the_stages_the_outputs_need(client):
     assert stages[0]["residuals"]["max_falling_point_residual_m"] < 1e-3
     body = {**CORRECTION, "scene": {"outputs": ["angles", "trajectories", "ratio_profile"]}}
     answer = client.post("/v1/corrections", json=body).json()
-    assert [s["name"] for s in answer["diagnostics"]["stages"]] == ["correction", "trajectories", "charge", "ratio"]
+    assert [s["name"] for s in answer["diagnostics"]["stages"]] == ["correction", "charge", "trajectories", "ratio"]
     assert {"trajectories", "ratio_profile"} <= set(answer) and "layers" not in answer and "profile" not in answer
     ratio = answer["ratio_profile"]
     assert {"r_m", "r_over_R", "ore_fraction", "ore_to_coke"} <= set(ratio)

@@ -94,6 +94,7 @@ def test_the_furnace_in_use_has_the_furnace_files_values(client):
     assert furnace["chute"]["gears"] == toml["chute"]["gears"]
     assert furnace["charging"]["batch_mass_kg"] == toml["charging"]["batch_mass_kg"]
     assert furnace["materials"]["sinter"]["attenuation"]["fit_range_deg"] == pytest.approx([20.0, 45.0])
-    assert furnace["geometric_stock_line_range_m"] == pytest.approx([-2.85, 14.0])
+    assert furnace["geometric_stock_line_range_m"] == pytest.approx([-2.85, 14.3])  # H_h + H_s
     assert furnace["charging"]["stock_line_range_m"] == toml["charging"]["stock_line_range_m"]
+    assert furnace["charging"]["correction"] == toml["charging"]["correction"] == "eq12"
     assert furnace["state_key"] == client.get("/v1/state").json()["state_key"]

@@ -41,8 +41,19 @@ def test_volume_tolerance_reference_is_converged():
 
 def test_landing_study_measures_the_flat_assumption():
     points = STUDIES["landing"](True)
-    moved = [p.error for p in points if p.setting.startswith("stock_line") and p.unit == "%"]
+    rose = [p.error for p in points if p.setting.startswith("stock_line") and "level" in p.error_name]
+    moved = [p.error for p in points if p.setting.startswith("stock_line") and "L_surface" in p.error_name]
+    assert len(rose) == 1 and 1.0 < rose[0] < 20.0  # the paper's "about 6 %": the level rises during a dump
     assert len(moved) == 1 and 1.0 < moved[0] < 50.0
+
+
+def test_the_correction_study_compares_every_correction_at_3_and_4_m():
+    points = STUDIES["correction"](True)
+    e = {p.setting: p.error for p in points}
+    assert set(e) == {f"{name}, {h:g} m" for name in ("nominal angles", "eq12", "path_line", "ratio_profile")
+                      for h in (3.0, 4.0)}
+    for h in ("3 m", "4 m"):
+        assert e[f"ratio_profile, {h}"] < e[f"path_line, {h}"] < e[f"eq12, {h}"] < e[f"nominal angles, {h}"]
 
 
 def test_the_improved_model_is_closer_to_the_dem_than_the_original():

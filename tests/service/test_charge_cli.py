@@ -40,7 +40,7 @@ def test_charge_json_carries_the_profile_ratio_and_layers():
     assert batches[1]["laid_volume_m3"] == pytest.approx(20.0, rel=1e-6)
     assert [layer["kind"] for layer in data["layers"]["layers"]][-2:] == ["coke", "ore"]
     stages = [s["name"] for s in data["diagnostics"]["stages"]]
-    assert stages == ["correction", "trajectories", "charge", "ratio", "layers"]
+    assert stages == ["correction", "charge", "trajectories", "ratio", "layers"]
 
 
 def test_charge_table_prints_profile_ratio_layers_and_stages():

@@ -22,7 +22,7 @@ EFFECTS = [f.name for f in dataclasses.fields(Effects)]
 
 def test_every_effect_is_a_request_field_and_an_answer_field():
     assert set(EffectsRequest.model_fields) == set(EFFECTS)
-    assert set(answers.ModelsAnswer.model_fields) == {"preset", *EFFECTS}
+    assert set(answers.ModelsAnswer.model_fields) == {"preset", "correction", *EFFECTS}
 
 
 def test_every_output_has_its_stage_a_result_field_and_an_answer_key():

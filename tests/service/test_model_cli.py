@@ -27,7 +27,9 @@ def test_trajectory_reproduces_table_7_as_json():
 
 def test_trajectory_original_preset():
     out = run("trajectory", "--preset", "original", "--angles", "45", "--json")
-    assert json.loads(out.output)["results"][0]["falling_point_m"] == pytest.approx(3.07, abs=0.03)
+    # Table 7's 3.07 m is Eq. 3's free flight; the stream meets the wall 3.04 m out first
+    result = json.loads(out.output)["results"][0]
+    assert result["free_falling_point_m"] == pytest.approx(3.07, abs=0.03) and result["wall_collision"]
 
 
 def test_trajectory_table_names_statuses_and_collisions():
