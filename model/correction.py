@@ -355,6 +355,10 @@ def rising_branch_range(furnace: Furnace, stream: Stream, stock_line: float, eff
 def _held_in_tilt_range(angle, tilt_range):
     """The angles [rad] clipped to ``tilt_range``, and where they were (None when none was)."""
     low, high = tilt_range
+    if angle.ndim == 1:
+        values = angle.tolist()  # a few gears: Python's min and max cost less than numpy's
+        if low <= min(values) and max(values) <= high:
+            return angle, None
     outside = (angle < low) | (angle > high)
     if not outside.any():
         return angle, None
@@ -691,9 +695,13 @@ def _flat_roots(furnace, stream, setup: _Setup, target, known, stock_lines, effe
     """
     values = flat_landing(*setup.launches.columns, stock_lines[:, None, None], furnace.gravity)[1]
     streams, depths = stream.tile(stock_lines.size), np.repeat(stock_lines, target.shape[1])
-    return _grid_roots(setup, target, known, values, lambda rows, angles: free_falling_point(
-        furnace, streams.take(rows).expanded(), angles, depths[rows, None], effects, ode_rtol), lambda a: free_falling_point(
-        furnace, streams, a, depths, effects, ode_rtol, checked=False), search)
+    def stencil(rows, angles):
+        return free_falling_point(furnace, streams.take(rows).expanded(), angles, depths[rows, None], effects, ode_rtol)
+
+    def trial(angles):
+        return free_falling_point(furnace, streams, angles, depths, effects, ode_rtol, checked=False)
+
+    return _grid_roots(setup, target, known, values, stencil, trial, search)
 
 
 def _surface_roots(furnace, stream, setup: _Setup, target, known, surface, effects, search, ode_rtol) -> _Roots:

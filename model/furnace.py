@@ -7,6 +7,7 @@ distance from the furnace axis [m]. The model is axisymmetric. Angles are in rad
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -121,10 +122,10 @@ class Furnace:
         """``H_h + H_s`` [m], the deepest point the model describes."""
         return self.throat_height + self.stack_height
 
-    @property
+    @cached_property
     def wall_slope(self) -> float:
         """``dr_w/dz = 1/tan(beta_s)`` [-] of the stack wall."""
-        return 1.0 / np.tan(self.stack_angle)
+        return float(1.0 / np.tan(self.stack_angle))
 
     def wall_radius(self, depth):
         """Wall radius ``r_w(z)`` [m] at ``depth`` [m] (docs/model.md, "Coordinates and furnace geometry":
@@ -138,8 +139,9 @@ class Furnace:
         >>> round(float(Furnace().wall_radius(2.7)), 6)  # 3 + 1/tan(83 deg)
         3.122785
         """
-        below_throat = np.maximum(np.asarray(depth, dtype=float) - self.throat_height, 0.0)
-        return self.throat_radius + below_throat * self.wall_slope
+        below = (np.asarray(depth, dtype=float) if isinstance(depth, (list, tuple)) else depth) - self.throat_height
+        # (x + |x|)/2 is max(x, 0) exactly, and costs no numpy call on a float (the correction's targets).
+        return self.throat_radius + (below + abs(below)) * 0.5 * self.wall_slope
 
     def depth_of_wall_radius(self, radius):
         """Inverse of :meth:`wall_radius` for radii beyond the throat [m]."""

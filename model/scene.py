@@ -333,7 +333,9 @@ class RunState:
     def landing_surface(self, furnace) -> landing_models.BurdenSurface | None:
         """The burden surface a gear aims at with ``landing: surface``: the bed given, descended to
         the stock line; None for a what-if (its bed is warmed up only in the charge stage)."""
-        return None if self.bed is None else descend_to_stock_line(self.bed, furnace, self.stock_line)[0].surface(furnace)
+        if self.bed is None:
+            return None
+        return descend_to_stock_line(self.bed, furnace, self.stock_line)[0].surface(furnace)
 
 
 StageReport = tuple[dict[str, float], dict[str, float]]
@@ -782,8 +784,9 @@ def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
 
 def _gear_warnings(values) -> tuple[str, ...]:
     _, _, _, _, _, collision, _, extrapolated, _, status = values
-    return tuple(kind for kind, on in (("attenuation_extrapolated", extrapolated), ("at_tilt_limit", status == "at_tilt_limit"),
-                                       ("wall_collision", collision)) if on)
+    kinds = (("attenuation_extrapolated", extrapolated), ("at_tilt_limit", status == "at_tilt_limit"),
+             ("wall_collision", collision))
+    return tuple(kind for kind, on in kinds if on)
 
 
 __all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "WARNINGS", "BurdenChain", "ChainResult",

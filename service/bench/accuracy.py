@@ -295,8 +295,8 @@ def correction_target(quick: bool) -> list[Point]:
         timings = time_calls(runs, rounds=3 if quick else 7, warmup=1)
         for name, profile in profiles.items():
             points.append(Point("correction", f"{name}, {stock_line:g} m",
-                                f"RMS ore fraction vs the {config.reference_stock_line:g} m profile", _rms(profile, reference),
-                                "-", timings[name], series=f"{stock_line:g} m stock line"))
+                                f"RMS ore fraction vs the {config.reference_stock_line:g} m profile",
+                                _rms(profile, reference), "-", timings[name], series=f"{stock_line:g} m stock line"))
     return points
 
 

@@ -213,3 +213,12 @@ def test_a_warm_up_that_has_not_settled_is_a_warning():
     assert [w.kind for w in settled.warnings] == []
     assert [w.kind for w in unsettled.warnings] == ["warmup_not_settled"]
     assert "more warmup_charges settle it" in unsettled.warnings[0].message
+
+
+def test_a_gear_held_at_the_tilt_limit_says_so(tmp_path):
+    narrow = load_furnace(furnace_file(tmp_path / "f.toml", ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 44.0]")))
+    result = BurdenChain(narrow, Scene.build(outputs=("angles",))).run(0.3)
+    held = [a for a in result.angles if a.status == "at_tilt_limit"]
+    assert held and all(a.corrected_angle == np.radians(44.0) and "at_tilt_limit" in a.warnings for a in held)
+    said = [w for w in result.warnings if w.kind == "at_tilt_limit"]
+    assert len(said) == len(held) and "the limit of the chute's tilt range" in said[0].message
