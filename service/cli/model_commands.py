@@ -15,6 +15,7 @@ from burden.model.errors import BurdenError
 from .app import app
 from .options import (
     CokeOption,
+    CorrectionOption,
     EffectOption,
     FurnaceOption,
     JsonOption,
@@ -94,6 +95,7 @@ def correct(
     csv_path: CsvOption = None,
     plot: CorrectPlotOption = None,
     as_json: JsonOption = False,
+    correction: CorrectionOption = None,
 ):
     """Corrected chute angles per gear for a measured stock line (paper Sect. 3.4, Eq. 12).
 
@@ -111,10 +113,10 @@ def correct(
             raise BurdenError("--json", "answers one stock line; for several, use --csv")
         output_file(plot, "--plot")
         output_file(None if csv_path in (None, "-") else Path(csv_path), "--csv")
-        chain = make_chain(furnace, preset, effect, ("angles",))
+        chain = make_chain(furnace, preset, effect, ("angles",), correction=correction)
         matrix = matrix_option(chain.config, ore, coke)
-        table = chain.correction_table(lines, reference, matrix)
         result = chain.run(lines[0], reference, matrix) if len(lines) == 1 else None
+        table = chain.correction_table(lines, reference, matrix) if result is None or csv_path else None
         if plot is not None:
             from .. import plots
 
@@ -158,9 +160,8 @@ def stock_line_range(text: str) -> list[float]:
 
 
 def _print_gears(result, answer, preset):
-    shift = result.stock_line - result.reference_stock_line
-    typer.echo(f"stock line {result.stock_line:g} m, reference {result.reference_stock_line:g} m "
-               f"(H_d = {shift:+.3f} m), {preset} model")
+    typer.echo(f"stock line {result.stock_line:g} m, reference {result.reference_stock_line:g} m, "
+               f"{result.diagnostics.correction} correction, {preset} model")
     typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corrected':>9} {'L_ref':>7} {'target':>7} {'L':>7}  status")
     for g in answer.gears:
         note = g.status + (" wall collision" if g.wall_collision else "")

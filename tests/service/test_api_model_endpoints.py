@@ -30,14 +30,16 @@ def test_trajectories_reproduce_table_7(client):
 def test_trajectories_with_the_original_preset(client):
     body = {**TRAJECTORY, "scene": {"preset": "original"}}
     rows = client.post("/v1/trajectories", json=body).json()["results"]
-    assert [r["falling_point_m"] for r in rows] == pytest.approx(TABLE_7_ORIGINAL, abs=0.03)
+    # Table 7 is Eq. 3's free flight: at 45 deg the original model's stream meets the wall first
+    assert [r["free_falling_point_m"] for r in rows] == pytest.approx(TABLE_7_ORIGINAL, abs=0.03)
+    assert [r["wall_collision"] for r in rows] == [False] * 5 + [True]
 
 
 def test_hard_regimes_are_statuses_with_null_not_nan(client):
     body = {"material": "sinter", "stock_line_m": 2.0, "angles_deg": [10, 70], "points": True}
     answer = client.post("/v1/trajectories", json=body)
     rows = answer.json()["results"]
-    assert [r["status"] for r in rows] == ["no_chute_contact", "stalled"]
+    assert [r["status"] for r in rows] == ["axis_fall", "stalled"]
     assert rows[1]["falling_point_m"] is None
     assert "NaN" not in answer.text and "Infinity" not in answer.text
     buried = client.post("/v1/trajectories", json={**body, "stock_line_m": -0.5, "angles_deg": [40]}).json()
@@ -78,7 +80,7 @@ def test_corrections_run_only_the_stages_the_outputs_need(client):
     assert stages[0]["residuals"]["max_falling_point_residual_m"] < 1e-3
     body = {**CORRECTION, "scene": {"outputs": ["angles", "trajectories", "ratio_profile"]}}
     answer = client.post("/v1/corrections", json=body).json()
-    assert [s["name"] for s in answer["diagnostics"]["stages"]] == ["correction", "trajectories", "charge", "ratio"]
+    assert [s["name"] for s in answer["diagnostics"]["stages"]] == ["correction", "charge", "trajectories", "ratio"]
     assert {"trajectories", "ratio_profile"} <= set(answer) and "layers" not in answer and "profile" not in answer
     ratio = answer["ratio_profile"]
     assert {"r_m", "r_over_R", "ore_fraction", "ore_to_coke"} <= set(ratio)

@@ -30,13 +30,15 @@ def test_trajectory_reproduces_table_7_as_json():
 
 def test_trajectory_original_preset():
     out = run("trajectory", "--preset", "original", "--stock-line", "2.0", "--angles", "45", "--json")
-    assert json.loads(out.output)["results"][0]["falling_point_m"] == pytest.approx(3.07, abs=0.03)
+    # Table 7's 3.07 m is Eq. 3's free flight; the stream meets the wall 3.04 m out first
+    result = json.loads(out.output)["results"][0]
+    assert result["free_falling_point_m"] == pytest.approx(3.07, abs=0.03) and result["wall_collision"]
 
 
 def test_trajectory_table_names_statuses_and_collisions():
     out = run("trajectory", "--angles", "10,45,70", "--stock-line", "8")
     assert out.exit_code == 0, out.output
-    assert "no_chute_contact" in out.output and "stalled" in out.output and "wall collision" in out.output
+    assert "axis_fall" in out.output and "stalled" in out.output and "wall collision" in out.output
 
 
 def test_trajectory_json_has_no_nan():
