@@ -21,10 +21,12 @@ from .options import (
     ReferenceOption,
     StockLineOption,
     fail,
+    gear_note,
     make_chain,
     matrix_option,
     output_file,
     print_json,
+    print_warnings,
 )
 
 SAMPLES = 13
@@ -89,7 +91,8 @@ def _print_tables(chain, result, answer, preset):
     typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corr.':>7} {'L [m]':>7} {'rings':>5}")
     for g in answer.gears:
         typer.echo(f"{g.material:>8} {g.gear:4d} {g.angle_deg:7.2f} {_cell(g.corrected_angle_deg, 2)} "
-                   f"{_cell(g.falling_point_m)} {g.rings:5d}  {g.status}")
+                   f"{_cell(g.falling_point_m)} {g.rings:5d}  {gear_note(g)}")
+    print_warnings(answer)
     typer.echo("\nburden profile: surface depth z [m] after the charge")
     rows = np.linspace(0, len(p.surface.radius) - 1, SAMPLES).round().astype(int)
     typer.echo("  r [m] " + " ".join(f"{p.surface.radius[i]:6.2f}" for i in rows))

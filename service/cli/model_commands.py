@@ -23,10 +23,12 @@ from .options import (
     PresetOption,
     ReferenceOption,
     fail,
+    gear_note,
     make_chain,
     matrix_option,
     output_file,
     print_json,
+    print_warnings,
 )
 
 StockLinesOption = Annotated[Optional[list[float]], typer.Option(
@@ -164,10 +166,10 @@ def _print_gears(result, answer, preset):
                f"{result.diagnostics.correction} correction, {preset} model")
     typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corrected':>9} {'L_ref':>7} {'target':>7} {'L':>7}  status")
     for g in answer.gears:
-        note = g.status + (" wall collision" if g.wall_collision else "")
         typer.echo(f"{g.material:>8} {g.gear:4d} {g.angle_deg:7.2f} {_number(g.corrected_angle_deg, 2, 9)} "
                    f"{_number(g.reference_falling_point_m, 3, 7)} {_number(g.target_falling_point_m, 3, 7)} "
-                   f"{_number(g.falling_point_m, 3, 7)}  {note}")
+                   f"{_number(g.falling_point_m, 3, 7)}  {gear_note(g)}")
+    print_warnings(answer)
     stage = result.diagnostics.stages[0]
     typer.echo(f"root search: {int(stage.residuals['iterations'])} iterations, tolerance "
                f"{math.degrees(stage.tolerances['angle_tolerance_rad']):.1e} deg, max residual "

@@ -77,6 +77,17 @@ def output_file(path: Path | None, option: str) -> Path | None:
     return path
 
 
+def gear_note(gear) -> str:
+    """A gear's status and warnings for a table row (``ok``, ``ok; wall_collision``)."""
+    return "; ".join([gear.status, *gear.warnings])
+
+
+def print_warnings(answer):
+    """The answer's warnings as sentences below a table, so that an operator sees them."""
+    for warning in answer.warnings:
+        typer.echo(f"warning: {warning.message}")
+
+
 def print_json(answer: BaseModel):
     """An answer model as the service sends it."""
     typer.echo(answer.model_dump_json(indent=2, exclude_unset=True))

@@ -165,3 +165,12 @@ def test_a_furnace_file_that_is_not_utf8_is_refused(tmp_path):
     path.write_bytes(b'name = "caf\xe9"\n')
     done = run("correct", "--stock-line", "3.0", "--furnace", str(path))
     assert done.exit_code == 2 and "not UTF-8" in done.output
+
+
+def test_warnings_are_shown_in_the_tables_where_operators_look():
+    out = run("correct", "--stock-line", "1.4", "--ore", "46,40/3,3")
+    assert out.exit_code == 0, out.output
+    assert "ok; attenuation_extrapolated" in out.output
+    assert "warning: ore gear 9: k is extrapolated at 46.00 deg" in out.output
+    charge = run("charge", "--stock-line", "3", "--warmup", "1")
+    assert "warning: the surface under the reported charge still moved" in charge.output
