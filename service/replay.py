@@ -34,6 +34,9 @@ ACCEPTED, MISSING_VALUE, UNPARSEABLE = "accepted", "client:missing_value", "clie
 INVALID_ANSWER, UNCLEAR_REFUSAL, TRANSPORT = "invalid_answer", "unclear_refusal", "transport"
 PERCENTILES = (50, 95, 99)
 STOCK_LINE_BIN_M = 0.1
+LARGEST_TIME_S = 1e10
+"""A ``time_s`` beyond this many seconds (about 317 years) from zero, or not finite, refuses the
+trace: the replay's clock runs on through every later row and trace, and it would be lost."""
 
 
 @dataclass(frozen=True)
@@ -106,15 +109,22 @@ def read_trace(path) -> Trace:
     """
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
+        lines = path.read_text(encoding="utf-8").splitlines()
     except OSError as exc:
-        raise InvalidInput(str(path), f"cannot read the trace: {exc}") from None
+        raise InvalidInput(str(path), f"cannot read the trace: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise InvalidInput(str(path), f"not UTF-8 text ({exc.reason} at byte {exc.start}); save the trace as "
+                                      "UTF-8 CSV") from None
     numbered = [(n, text) for n, text in enumerate(lines, 1) if text.strip() and not text.startswith("#")]
     if not numbered:
         raise InvalidInput(str(path), "the trace is empty")
     reader = csv.DictReader(text for _, text in numbered)
-    _check_columns(path, reader.fieldnames or [])
-    rows = [_row(path.name, numbered[i + 1][0], record) for i, record in enumerate(reader)]
+    try:
+        _check_columns(path, reader.fieldnames or [])
+        rows = [_row(path.name, numbered[i + 1][0], record) for i, record in enumerate(reader)]
+    except csv.Error as exc:  # a field over csv.field_size_limit(), a stray NUL
+        raise InvalidInput(f"{path}:{numbered[min(reader.line_num, len(numbered) - 1)][0]}",
+                           f"not a CSV row: {exc}") from None
     start = next((r.time_s for r in rows if r.time_s is not None), 0.0)
     return Trace(path.name, tuple(_since(r, start) for r in rows))
 
@@ -141,6 +151,9 @@ def _row(trace: str, line: int, record: Mapping[str, str]) -> TraceRow:
     values = {}
     for name in ("stock_line_m", "batch_mass_kg", "time_s"):
         values[name] = _number(text.get(name, ""), name, problems)
+    if values["time_s"] is not None and not abs(values["time_s"]) <= LARGEST_TIME_S:  # NaN fails too
+        raise InvalidInput(f"{trace}:{line}.time_s", f"must be a finite number of seconds within "
+                                                     f"+-{LARGEST_TIME_S:.0e}, got {text['time_s']!r}")
     measured_at, clock = _iso_time(text.get("time", ""), problems)
     matrix = _matrix(text.get("matrix", ""), problems)
     return TraceRow(trace, line, values["time_s"] if "time_s" in text else clock, measured_at or None,
@@ -162,10 +175,14 @@ def _iso_time(value: str, problems: list) -> tuple[str, float | None]:
     if not value:
         return "", None
     try:
-        return value, datetime.fromisoformat(value).timestamp()
+        moment = datetime.fromisoformat(value)
     except ValueError:
         problems.append((UNPARSEABLE, f"time: not an ISO 8601 time: {value!r}"))
         return "", None
+    if moment.tzinfo is None:
+        problems.append((UNPARSEABLE, f"time: needs a UTC offset (Z or +01:00), as the service requires: {value!r}"))
+        return "", None
+    return value, moment.timestamp()
 
 
 def _matrix(value: str, problems: list) -> list[dict] | None:

@@ -55,6 +55,14 @@ def test_an_iso_time_column_is_sent_as_measured_at_and_paces_the_trace(tmp_path)
     assert dump_body(rows[1], {"ore": []})["measured_at"] == "2024-03-04T06:04:30Z"
 
 
+def test_an_iso_time_without_an_offset_is_a_row_that_cannot_be_sent(tmp_path):
+    path = write(tmp_path, "time,dump_id,material,stock_line_m,batch_mass_kg,expect\n"
+                           "2024-03-04T06:00:00,n-1,coke,1.4,8800,client\n2024-03-04T06:04:30+01:00,n-2,ore,1.4,36000,\n")
+    naive, aware = read_trace(path).rows
+    assert naive.problem[0] == UNPARSEABLE and "UTC offset" in naive.problem[1] and naive.measured_at is None
+    assert aware.problem is None and aware.measured_at == "2024-03-04T06:04:30+01:00"
+
+
 def test_a_matrix_override_is_read_in_the_cli_notation_with_exact_degrees(tmp_path):
     path = write(tmp_path, HEADER + '0,c-1,ore,1.4,36000,"42.1,40,38/3,3,2",ok\n0,c-2,coke,1.4,8800,"41,39/3,3/7,6",\n')
     first, second = read_trace(path).rows

@@ -1,0 +1,69 @@
+"""The CLI never ends in a traceback: each bad input is ``error: <what>: <why>`` and exit status 2."""
+
+from __future__ import annotations
+
+import pytest
+from typer.testing import CliRunner
+
+from burden.service.bench.server import free_port, running_server
+from burden.service.cli import app
+
+HEADER = "time_s,dump_id,material,stock_line_m,batch_mass_kg\n"
+
+
+def run(*args):
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def refused(result, *words):
+    assert result.exit_code == 2, result.output
+    assert result.output.startswith("error: ") and "Traceback" not in result.output, result.output
+    for word in words:
+        assert word in result.output, result.output
+    return result.output
+
+
+@pytest.mark.parametrize("value", ["nan", "abc", "inf"])
+@pytest.mark.parametrize("command", [["correct", "--stock-line", "3"], ["trajectory"], ["charge", "--stock-line", "3"]])
+def test_a_constant_k_that_is_no_number_in_range_is_refused(command, value):
+    refused(run(*command, "--effect", "attenuation=constant", "--effect", f"constant_k={value}"),
+            "scene.effects.constant_k")
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    with running_server(tmp_path_factory.mktemp("cli-errors")) as server:
+        yield server
+
+
+def trace(tmp_path, text: str | bytes):
+    path = tmp_path / "trace.csv"
+    (path.write_bytes if isinstance(text, bytes) else path.write_text)(text)
+    return path
+
+
+def test_a_trace_that_is_not_utf8_is_refused(tmp_path):
+    path = trace(tmp_path, (HEADER + "0,caf\xe9,coke,1.4,8800\n").encode("latin-1"))
+    refused(run("replay", path, "--url", f"http://127.0.0.1:{free_port()}"), str(path), "not UTF-8")
+
+
+def test_a_field_over_the_csv_limit_is_refused_naming_its_line(tmp_path):
+    path = trace(tmp_path, HEADER + "0,a,coke,1.4,8800\n" + "1,b,coke,1.4," + "9" * 131_073 + "\n")
+    refused(run("replay", path, "--url", f"http://127.0.0.1:{free_port()}"), f"{path}:3", "field limit")
+
+
+@pytest.mark.parametrize("time_s", ["1e308", "inf", "-inf", "nan"])
+def test_a_time_off_any_clock_refuses_the_trace_before_anything_is_sent(served, tmp_path, time_s):
+    before = len(served.log_lines())
+    path = trace(tmp_path, HEADER + "0,t-1,coke,1.4,8800\n" + f"{time_s},t-2,coke,1.4,8800\n")
+    refused(run("replay", path, "--url", served.url), "trace.csv:3.time_s", "finite")
+    assert not [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
+
+
+@pytest.mark.parametrize("option", ["--report", "--plot"])
+@pytest.mark.parametrize("where", ["missing/out", "."])
+def test_an_output_that_cannot_be_written_is_refused_before_any_dump_is_sent(served, tmp_path, option, where):
+    before = len(served.log_lines())
+    path = trace(tmp_path, HEADER + "0,o-1,coke,1.4,8800\n")
+    refused(run("replay", path, "--url", served.url, option, tmp_path / where), option)
+    assert not [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
