@@ -312,12 +312,39 @@ class HealthAnswer(Answer):
     status: Literal["ok"]
 
 
+class FaultAnswer(Answer):
+    """A fault of the dump log's storage, since when and why."""
+
+    kind: Literal["storage_fault", "log_corrupt"] = Field(description="storage_fault lasts until a write commits "
+                                                                      "again; log_corrupt until a restart.")
+    reason: str
+    since: str = Field(description="When the fault began (UTC, ISO 8601).")
+
+
+class SkippedRow(Answer):
+    seq: int
+    reason: str
+
+
+class ReplayAnswer(Answer):
+    """What rebuilding the burden state from the log at start used and skipped."""
+
+    from_seq: int = Field(description="The snapshot the replay started from (0: from the first dump).")
+    replayed: int = Field(description="Logged dumps laid on the bed by the replay.")
+    rows_skipped: int = Field(description="Logged dumps the replay could not use (no longer valid, or refused "
+                                          "by the model): the state lacks them.")
+    skipped: list[SkippedRow] = Field(description="The first 20 skipped rows and why.")
+    snapshots_refused: list[int] = Field(description="Snapshots (by seq) that did not parse; an older one was used.")
+
+
 class ReadyAnswer(Answer):
     status: Literal["ready", "not_ready"]
     database: str
     revision: str | None
     head: str
     dumps_logged: int | None
+    fault: FaultAnswer | None = Field(description="The storage fault that makes the service not ready, if any.")
+    replay: ReplayAnswer
 
 
 class GeometryAnswer(Answer):
@@ -402,6 +429,11 @@ class ErrorItem(Answer):
     model_field: str | None = Field(None, description="The model's name of the field, where the model refused it.")
     valid: list[str] | None = Field(None, description="The valid names, where a name was not known.")
     differing: list[str] | None = Field(None, description="The fields that differ from the logged body (409).")
+    since: str | None = Field(None, description="When a fault of the service began (503; UTC, ISO 8601).")
+    retry_after_s: int | None = Field(None, description="As the Retry-After header (503), where a retry can help.")
+    fields: list[str] | None = Field(None, description="The fields a what-if's cost comes from (422 too_costly).")
+    cost: float | None = Field(None, description="The estimated cost of the what-if (about ms of CPU).")
+    limit: float | None = Field(None, description="The cap the cost is over (BURDEN_WHATIF_MAX_COST).")
 
 
 class ErrorAnswer(Answer):

@@ -11,7 +11,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 ENV_PREFIX = "BURDEN_"
@@ -36,6 +36,23 @@ class Settings(BaseSettings):
     dump_effects: dict[str, Any] = Field(default_factory=dict, description="Effects overridden for dumps (JSON).")
     dump_numerics: dict[str, Any] = Field(default_factory=dict, description="Numerics overridden for dumps (JSON).")
     log_level: str = Field("info", pattern="^(debug|info|warning|error)$")
+    whatif_workers: int = Field(2, ge=1, le=64, description="What-ifs computed at once (their own threads).")
+    whatif_queue: int = Field(8, ge=0, le=1000, description="What-ifs waiting for a worker; more get 503.")
+    whatif_max_cost: float = Field(5000.0, gt=0, allow_inf_nan=False,
+                                   description="Largest estimated cost of one what-if (about ms of CPU); more is a 422.")
+    plots_kept: int = Field(16, ge=0, le=1000, description="Dump plots kept in memory (about 100 kB each).")
+    header_timeout_s: float = Field(10.0, gt=0, le=600, allow_inf_nan=False,
+                                    description="A connection must send a whole request head within this time.")
+    max_connections: int = Field(512, ge=1, le=100_000, description="Open connections; more are answered 503 "
+                                                                    "and closed at once.")
+
+    @field_validator("api_key")
+    @classmethod
+    def _not_blank(cls, key: SecretStr | None) -> SecretStr | None:
+        if key is not None and not key.get_secret_value().strip():
+            raise ValueError("is set but empty, which would refuse every dump: give the key, or unset the "
+                             "variable to take dumps without one")
+        return key
 
     def database_url(self) -> str:
         """A SQLAlchemy URL: ``db`` itself when it is one, else a SQLite file URL."""

@@ -4,17 +4,29 @@ SQLite (the embedded default) runs in WAL mode with ``synchronous=FULL`` and a b
 write transactions start with ``BEGIN IMMEDIATE``, so a writer takes the lock before it reads
 and can never fail half-way with "database is locked". Any other SQLAlchemy URL (PostgreSQL for
 a plant-wide installation) is used as it is. Alembic owns the schema (``service/migrations``).
+
+:func:`open_log` is how the service opens its log: one process per SQLite file (an OS file lock
+beside it), the file checked (``PRAGMA quick_check``, a burden schema) and migrated. Every
+database error that is a fault of the storage rather than of the code (an I/O error, a full
+disk, a damaged file, a lock held too long) is raised as a
+:class:`~burden.service.errors.ServiceFault` and remembered in :class:`StorageHealth` for
+``/readyz``.
 """
 
 from __future__ import annotations
 
+import fcntl
+import os
+import socket
+import sqlite3
+import threading
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from functools import lru_cache
 from importlib import resources
 from pathlib import Path
-from typing import ClassVar
+from typing import IO, ClassVar
 
 from alembic import command
 from alembic.config import Config
@@ -34,11 +46,31 @@ from sqlalchemy import (
     select,
     text,
 )
+from sqlalchemy.engine import ExceptionContext, make_url
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+from .errors import LogBusy, LogCorrupt, LogRefused, ServiceFault, StorageFault
 
 BEGIN_OPTION = "burden_begin"
 REPLAY_BATCH = 500
 """Logged requests read per round trip while the state is rebuilt (memory stays flat)."""
+LARGEST_SEQ = 2**63 - 1
+"""SQLite's largest integer, so the largest ``seq`` a query can name."""
+FAULT_OF_CODE = {
+    sqlite3.SQLITE_IOERR: StorageFault, sqlite3.SQLITE_FULL: StorageFault, sqlite3.SQLITE_CANTOPEN: StorageFault,
+    sqlite3.SQLITE_READONLY: StorageFault, sqlite3.SQLITE_PROTOCOL: StorageFault,
+    sqlite3.SQLITE_CORRUPT: LogCorrupt, sqlite3.SQLITE_NOTADB: LogCorrupt,
+    sqlite3.SQLITE_BUSY: LogBusy, sqlite3.SQLITE_LOCKED: LogBusy,
+}
+"""The fault each SQLite primary result code is (other codes are errors of the code, answered 500)."""
+FAULT_OF_MESSAGE = (
+    ("disk I/O error", StorageFault), ("database or disk is full", StorageFault),
+    ("unable to open database file", StorageFault), ("readonly database", StorageFault),
+    ("malformed", LogCorrupt), ("file is not a database", LogCorrupt), ("Could not decode to UTF-8", LogCorrupt),
+    ("database is locked", LogBusy),
+)
+"""The same by message, for the errors Python's sqlite3 module raises without a result code."""
+QUICK_CHECK_LISTED = 3
 
 
 class Base(DeclarativeBase):
@@ -100,15 +132,98 @@ def make_engine(url: str, busy_timeout_ms: int = 30_000) -> Engine:
     return engine
 
 
-class Database:
-    """The engine, a session factory for reads and one for writes (``BEGIN IMMEDIATE`` on SQLite)."""
+def fault_of(error: BaseException | None) -> type[ServiceFault] | None:
+    """The fault a DBAPI error is, or ``None`` for an error of the code (a missing table, a constraint)."""
+    if not isinstance(error, sqlite3.Error):
+        return None
+    code = getattr(error, "sqlite_errorcode", None)
+    if code is not None:
+        return FAULT_OF_CODE.get(code & 0xFF)
+    return next((kind for words, kind in FAULT_OF_MESSAGE if words in str(error)), None)
 
-    def __init__(self, url: str, busy_timeout_ms: int = 30_000):
+
+FAULT_REASONS = {
+    StorageFault: "the storage of the dump log failed: {}; check the disk that holds the database",
+    LogCorrupt: "the dump log's file is damaged: {}; restore it from a backup and restart the service",
+    LogBusy: "another program has held the database's write lock longer than the busy timeout: {}",
+}
+"""What each fault says, for an answer and for a refusal at start; ``{}`` is the database's error."""
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A storage fault: its kind, the latest error and when the fault began (UTC, ISO 8601)."""
+
+    kind: type[ServiceFault]
+    reason: str
+    since: str
+
+
+class StorageHealth:
+    """The fault the database is in, for ``/readyz``: noted by any operation that meets one.
+
+    A storage fault lasts until a write commits again; a damaged file until the process ends
+    (start-up refuses it). A lock held by another program is answered but is no fault.
+    """
+
+    def __init__(self):
+        self.fault: Fault | None = None
+        self._lock = threading.Lock()
+
+    def note(self, kind: type[ServiceFault], reason: str) -> Fault:
+        with self._lock:
+            current = self.fault
+            if current is not None and current.kind is LogCorrupt:
+                return current
+            if current is not None and current.kind is kind:
+                self.fault = replace(current, reason=reason)
+            else:
+                self.fault = Fault(kind, reason, utc_now())
+            return self.fault
+
+    def committed(self):
+        with self._lock:
+            if self.fault is not None and self.fault.kind is StorageFault:
+                self.fault = None
+
+    def refuse_if_corrupt(self):
+        fault = self.fault
+        if fault is not None and fault.kind is LogCorrupt:
+            raise LogCorrupt("database", FAULT_REASONS[LogCorrupt].format(fault.reason), fault.since)
+
+
+class Database:
+    """The engine, a session factory for reads and one for writes (``BEGIN IMMEDIATE`` on SQLite).
+
+    ``lock`` (from :func:`open_log`) is released by :meth:`dispose`.
+    """
+
+    def __init__(self, url: str, busy_timeout_ms: int = 30_000, lock: LogLock | None = None):
         self.url = url
         self.engine = make_engine(url, busy_timeout_ms)
         self.writer = self.engine.execution_options(**{BEGIN_OPTION: "IMMEDIATE"})
         self.read_session = sessionmaker(self.engine, expire_on_commit=False)
         self.write_session = sessionmaker(self.writer, expire_on_commit=False)
+        self.health = StorageHealth()
+        self.lock = lock
+        event.listen(self.engine, "handle_error", self._raise_fault)
+        event.listen(self.write_session, "after_commit", lambda _session: self.health.committed())
+
+    @property
+    def name(self) -> str:
+        return log_name(self.url)
+
+    def _raise_fault(self, context: ExceptionContext):
+        """Raise a storage fault as the :class:`ServiceFault` it is; leave other errors alone."""
+        kind = fault_of(context.original_exception) or (StorageFault if context.is_disconnect else None)
+        if kind is None:
+            return
+        error = str(context.original_exception)
+        since = None
+        if kind is not LogBusy:
+            context.is_disconnect = True  # the pool's connections are replaced: none is reused after a fault
+            since = self.health.note(kind, error).since
+        raise kind("database", FAULT_REASONS[kind].format(error), since)
 
     def upgrade(self):
         """Bring the schema to the newest Alembic revision (idempotent)."""
@@ -128,8 +243,131 @@ class Database:
         with self.engine.connect() as connection:
             connection.execute(text("SELECT 1"))
 
+    def quick_check(self) -> list[str]:
+        """``PRAGMA quick_check``'s findings (SQLite): empty when the file is sound."""
+        with self.engine.connect() as connection:
+            found = [row[0] for row in connection.exec_driver_sql("PRAGMA quick_check")]
+        return [] if found == ["ok"] else found
+
     def dispose(self):
         self.engine.dispose()
+        if self.lock is not None:
+            self.lock.release()
+
+
+class LogLock:
+    """An exclusive ``flock`` on ``<database>.lock`` beside a SQLite file, for the process's life.
+
+    One ``burden serve`` per dump log: a second one is refused at start. The operating system
+    releases the lock when the holder ends in any way (``kill -9``, a crash, a power cut), so a
+    standby that starts after that takes the log over. The file names the holder.
+    """
+
+    def __init__(self, database: Path):
+        self.path = database.with_name(database.name + ".lock")
+        self._file: IO[str] | None = None
+
+    def hold(self):
+        try:
+            file = open(self.path, "a+")  # noqa: SIM115 - held open for the process's life
+        except OSError as exc:
+            raise LogRefused(str(self.path), f"cannot open the lock file: {exc.strerror}") from None
+        try:
+            fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            file.seek(0)
+            holder = file.read().strip() or "a process"
+            file.close()
+            raise LogRefused(str(self.path.with_name(self.path.name.removesuffix(".lock"))),
+                             f"the dump log is held by another burden serve ({holder}; lock file {self.path}); "
+                             "one process serves a log: stop that one, or run this one as a standby that "
+                             "starts when the lock is free (docs/service.md, 'One process per log')") from None
+        file.seek(0)
+        file.truncate()
+        file.write(f"pid {os.getpid()} on {socket.gethostname()} since {utc_now()}\n")
+        file.flush()
+        self._file = file
+
+    def release(self):
+        if self._file is not None:
+            self._file.close()  # closing the descriptor releases the flock
+            self._file = None
+
+
+def sqlite_file(url: str) -> Path | None:
+    """The file of a SQLite URL (``None`` for another database or an in-memory one)."""
+    parsed = make_url(url)
+    if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
+        return None
+    return Path(parsed.database)
+
+
+def redacted(url: str) -> str:
+    """A database URL without its password."""
+    return make_url(url).render_as_string(hide_password=True)
+
+
+def log_name(url: str) -> str:
+    """How messages name a log: its SQLite file, or its URL without the password."""
+    path = sqlite_file(url)
+    return str(path) if path else redacted(url)
+
+
+def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
+    """The dump log at ``url`` held, checked and migrated to the code's head revision.
+
+    Raises :class:`LogRefused`, naming the file (or the URL without its password) and why: the
+    folder is missing, another process holds the log, the file is damaged or is no burden log,
+    its schema is one this version does not know, or the storage fails.
+    """
+    path, name, lock = sqlite_file(url), log_name(url), None
+    if path is not None:
+        if not path.parent.is_dir():
+            raise LogRefused(name, f"the folder {path.parent} does not exist; create it first "
+                                   "(the service never creates folders)")
+        if path.is_dir():
+            raise LogRefused(name, "is a folder; BURDEN_DB names the database file")
+        lock = LogLock(path)
+        lock.hold()
+    db = Database(url, busy_timeout_ms, lock)
+    try:
+        if path is not None:
+            _check_sqlite_file(db, name)
+        _check_schema(db, name)
+        db.upgrade()
+    except ServiceFault as exc:
+        db.dispose()
+        raise LogRefused(name, exc.reason) from None
+    except LogRefused:
+        db.dispose()
+        raise
+    return db
+
+
+def _check_sqlite_file(db: Database, name: str):
+    try:
+        problems = db.quick_check()
+    except LogCorrupt as exc:
+        raise LogRefused(name, exc.reason) from None
+    if problems:
+        listed = "; ".join(problems[:QUICK_CHECK_LISTED])
+        more = f" and {len(problems) - QUICK_CHECK_LISTED} more" if len(problems) > QUICK_CHECK_LISTED else ""
+        raise LogRefused(name, f"the file is damaged: PRAGMA quick_check found {listed}{more}; restore the log "
+                               "from a backup")
+
+
+def _check_schema(db: Database, name: str):
+    with db.engine.connect() as connection:
+        tables = sorted(inspect(connection).get_table_names())
+    revision = db.revision()
+    if tables and revision is None:
+        raise LogRefused(name, f"is not a burden dump log: it holds the tables {', '.join(tables)} and no "
+                               "schema revision (alembic_version)")
+    known = {script.revision for script in ScriptDirectory.from_config(alembic_config()).walk_revisions()}
+    if revision is not None and revision not in known:
+        raise LogRefused(name, f"its schema is at revision {revision!r}, which this version of burden does not "
+                               f"know (it knows {', '.join(sorted(known))}): a newer version, or another program, "
+                               "wrote it")
 
 
 def alembic_config() -> Config:
@@ -180,11 +418,11 @@ def dump_page(session: Session, limit: int, before: int | None) -> tuple[list[di
     return page, page[-1]["seq"] if len(rows) > limit else None
 
 
-def latest_snapshot(session: Session, state_key: str, before_seq: int) -> SnapshotRecord | None:
-    """The newest snapshot under ``state_key`` taken before dump ``before_seq``."""
-    return session.scalar(select(SnapshotRecord).where(SnapshotRecord.state_key == state_key,
-                                                       SnapshotRecord.seq < before_seq)
-                          .order_by(SnapshotRecord.seq.desc()).limit(1))
+def snapshots_before(session: Session, state_key: str, before_seq: int) -> Iterator[SnapshotRecord]:
+    """The snapshots under ``state_key`` taken before dump ``before_seq``, newest first, streamed."""
+    return session.scalars(select(SnapshotRecord).where(SnapshotRecord.state_key == state_key,
+                                                        SnapshotRecord.seq < before_seq)
+                           .order_by(SnapshotRecord.seq.desc()).execution_options(yield_per=1))
 
 
 def logged_requests(session: Session, after_seq: int, before_seq: int):

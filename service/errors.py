@@ -6,7 +6,10 @@ NaN or an infinity, which JSON cannot carry (FastAPI's default 422 echoes it and
 
 Domain errors (the model's :class:`~burden.model.errors.BurdenError` and the dump log's
 :class:`LogConflict` and :class:`NotInLog`) carry no HTTP status: :data:`STATUS_OF` maps each
-kind to one here, so routes and the state only raise them.
+kind to one here, so routes and the state only raise them. Faults of the service itself (the
+storage, a corrupt log, the what-if executor at capacity) are :class:`ServiceFault` errors, answered
+503 with ``Retry-After`` where a retry can help. :class:`LogRefused` is what start-up raises
+when the dump log cannot be served; ``burden serve`` prints it and exits with status 2.
 """
 
 from __future__ import annotations
@@ -35,6 +38,12 @@ MODEL_FIELDS = [
 """How the model names the fields of a request (``stock_line``) and how the request names them."""
 DUMP_FIELDS = [(re.compile(r"^matrix\.(ore|coke)"), "matrix")]
 """A dump's matrix is one material's gear list."""
+TYPE_REASONS = {
+    "float_type": "must be a JSON number such as 3.0 (not text, not true or false)",
+    "int_type": "must be a JSON integer such as 3 (not text, not true or false)",
+    "string_type": "must be a JSON string",
+}
+"""Reasons that say what to send instead, for pydantic's type errors (a dump's types are strict)."""
 
 
 class LogConflict(BurdenError):
@@ -52,6 +61,59 @@ class NotInLog(BurdenError):
 STATUS_OF = {LogConflict: (409, "conflict"), NotInLog: (404, "not_found")}
 """HTTP status and error type of the domain errors that are not a 422."""
 
+MAX_ITEMS = 20
+"""Error items listed in one answer; the rest are counted in a last item (a body with 60,000
+unknown fields must not get a 10 MB answer)."""
+MAX_FIELD_CHARS = 200
+"""A field name longer than this is cut in an error item (a key can be as long as the body)."""
+
+
+class ServiceFault(Exception):
+    """A fault of the service, not of the request: answered 503.
+
+    ``retry_after_s`` becomes the ``Retry-After`` header; ``None`` where a retry cannot help.
+    ``since`` is when the fault began (UTC, ISO 8601), where it lasts.
+    """
+
+    kind = "service_fault"
+    retry_after_s: int | None = None
+
+    def __init__(self, field: str, reason: str, since: str | None = None):
+        super().__init__(f"{field}: {reason}")
+        self.field, self.reason, self.since = field, reason, since
+
+
+class StorageFault(ServiceFault):
+    """The dump log cannot be read or written (an I/O error, a full disk, a file that cannot be opened)."""
+
+    kind, retry_after_s = "storage_fault", 5
+
+
+class LogCorrupt(ServiceFault):
+    """The dump log's file is damaged: retrying cannot help, restoring it from a backup can."""
+
+    kind = "log_corrupt"
+
+
+class LogBusy(ServiceFault):
+    """Another program holds the database's write lock for longer than the busy timeout."""
+
+    kind, retry_after_s = "log_busy", 1
+
+
+class WhatIfsBusy(ServiceFault):
+    """Every what-if worker is busy and the queue is full."""
+
+    kind, retry_after_s = "what_ifs_busy", 1
+
+
+class LogRefused(Exception):
+    """The dump log cannot be served (held by another process, corrupt, foreign, unreachable)."""
+
+    def __init__(self, what: str, why: str):
+        super().__init__(f"{what}: {why}")
+        self.what, self.why = what, why
+
 
 class ApiError(Exception):
     """A refusal of the HTTP layer itself (401, or a 422 on a setting's limit)."""
@@ -65,14 +127,32 @@ def request_id(request: Request) -> str | None:
     return getattr(request.state, "request_id", None)
 
 
-def error_answer(request: Request, status_code: int, items: list[dict], kind: str) -> JSONResponse:
+def error_answer(request: Request, status_code: int, items: list[dict], kind: str,
+                 headers: dict[str, str] | None = None) -> JSONResponse:
     """The error answer; counts rejected inputs and notes the refusal for the request's log line."""
+    items = capped(items)
     if status_code in (409, 413, 422):
         route = getattr(request.scope.get("route"), "path", "unmatched")
         for item in items:
             request.app.state.metrics.rejected.labels(route, item["type"]).inc()
     request.state.refused = {"reason": kind, "fields": [item["field"] for item in items]}
-    return JSONResponse({"detail": items, "request_id": request_id(request)}, status_code=status_code)
+    return JSONResponse({"detail": items, "request_id": request_id(request)}, status_code=status_code,
+                        headers=headers)
+
+
+def capped(items: list[dict]) -> list[dict]:
+    """At most :data:`MAX_ITEMS` items, the last saying how many more there were; long field names cut."""
+    listed = [{**item, "field": _cut(item["field"]),
+               **({"loc": [_cut(p) if isinstance(p, str) else p for p in item["loc"]]} if "loc" in item else {})}
+              for item in items[:MAX_ITEMS]]
+    if len(items) > MAX_ITEMS:
+        listed.append({"field": "body", "reason": f"{len(items) - MAX_ITEMS:,} more problems of the same "
+                       "request are not listed", "type": "more_errors"})
+    return listed
+
+
+def _cut(field: str) -> str:
+    return field if len(field) <= MAX_FIELD_CHARS else field[:MAX_FIELD_CHARS] + "..."
 
 
 def field_path(loc) -> str:
@@ -122,7 +202,8 @@ def valid_fields(request: Request, loc) -> list[str] | None:
 def _validation_item(request: Request, error: dict) -> dict:
     loc = list(error.get("loc", ()))
     ctx = error.get("ctx") or {}
-    reason = str(ctx["error"]) if error["type"] in ("value_error", "json_invalid") and "error" in ctx else error["msg"]
+    reason = str(ctx["error"]) if error["type"] in ("value_error", "json_invalid") and "error" in ctx else \
+        TYPE_REASONS.get(error["type"], error["msg"])
     if error["type"] == "json_invalid":
         reason = f"body is not valid JSON: {reason} at character {loc[-1] if len(loc) > 1 else 0}"
         loc = ["body"]
@@ -162,12 +243,24 @@ async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
     field = "body" if exc.status_code == 413 else "path"
     reason = (f"the body exceeds {request.app.state.settings.max_body_bytes} bytes" if exc.status_code == 413
               else str(exc.detail))
-    answer = error_answer(request, exc.status_code, [{"field": field, "reason": reason, "type": kind}], kind)
-    answer.headers.update(exc.headers or {})
-    return answer
+    return error_answer(request, exc.status_code, [{"field": field, "reason": reason, "type": kind}], kind,
+                        exc.headers)
 
 
-async def internal_error(request: Request, exc: Exception) -> JSONResponse:
+async def service_faulted(request: Request, exc: ServiceFault) -> JSONResponse:
+    item = {"field": exc.field, "reason": exc.reason, "type": exc.kind, "since": exc.since,
+            "retry_after_s": exc.retry_after_s}
+    item = {k: v for k, v in item.items() if v is not None}
+    headers = None if exc.retry_after_s is None else {"Retry-After": str(exc.retry_after_s)}
+    log.warning("service_fault", request_id=request_id(request), kind=exc.kind, reason=exc.reason)
+    request.app.state.metrics.faults.labels(exc.kind).inc()
+    return error_answer(request, 503, [item], exc.kind, headers)
+
+
+def internal_error(request: Request, exc: Exception) -> JSONResponse:
+    """The 500 of an unexpected exception, logged with its traceback. Sent by the request-log
+    middleware (:mod:`burden.service.logs`), so that it carries the request id and the connection
+    is kept like after any other answer."""
     log.error("internal_error", request_id=request_id(request), path=request.url.path, exc_info=exc)
     item = {"field": "body", "reason": "internal error; see the service log", "type": "internal_error"}
     return JSONResponse({"detail": [item], "request_id": request_id(request)}, status_code=500)
@@ -176,6 +269,6 @@ async def internal_error(request: Request, exc: Exception) -> JSONResponse:
 def install(app: FastAPI):
     app.add_exception_handler(RequestValidationError, validation_failed)
     app.add_exception_handler(BurdenError, domain_refused)
+    app.add_exception_handler(ServiceFault, service_faulted)
     app.add_exception_handler(ApiError, api_refused)
     app.add_exception_handler(HTTPException, http_refused)
-    app.add_exception_handler(Exception, internal_error)

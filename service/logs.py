@@ -14,7 +14,9 @@ import uuid
 
 import structlog
 from starlette.datastructures import MutableHeaders
+from starlette.requests import Request
 
+from . import errors
 from .metrics import Metrics
 
 REQUEST_ID_HEADER = "X-Request-ID"
@@ -74,7 +76,12 @@ def _request_id(scope) -> str:
 
 
 class RequestLog:
-    """Pure ASGI middleware: request id (taken from X-Request-ID or made), metrics, one log line."""
+    """Pure ASGI middleware: request id (taken from X-Request-ID or made), metrics, one log line.
+
+    It also answers an unexpected exception (500 ``internal_error``) before the response has
+    started, so that the 500 carries the request id and the connection is kept as after any
+    answer (Starlette's outermost error middleware would answer and then let uvicorn drop it).
+    """
 
     def __init__(self, app, metrics: Metrics):
         self.app, self.metrics = app, metrics
@@ -85,8 +92,7 @@ class RequestLog:
             return
         request_id = _request_id(scope)
         scope.setdefault("state", {})["request_id"] = request_id
-        status = 500
-        started = time.perf_counter()
+        status, started, method = None, time.perf_counter(), scope["method"]
 
         async def send_with_id(message):
             nonlocal status
@@ -97,11 +103,16 @@ class RequestLog:
 
         try:
             await self.app(scope, receive, send_with_id)
+        except Exception as exc:
+            if status is not None:
+                raise  # the answer has begun: only closing the connection can tell the client
+            await errors.internal_error(Request(scope), exc)(scope, receive, send_with_id)
         finally:
             elapsed = time.perf_counter() - started
             route = getattr(scope.get("route"), "path", "unmatched")
-            self.metrics.observe_request(scope["method"], route, status, elapsed)
+            status = 500 if status is None else status
+            self.metrics.observe_request(method, route, status, elapsed)
             client = scope.get("client")
-            log.info("request", request_id=request_id, method=scope["method"], path=scope["path"], route=route,
+            log.info("request", request_id=request_id, method=method, path=scope["path"], route=route,
                      status=status, duration_ms=round(elapsed * 1000.0, 3), client=client[0] if client else None,
                      refused=scope["state"].get("refused"))

@@ -8,6 +8,9 @@ from __future__ import annotations
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 
+HTTP_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "DELETE", "PATCH", "OPTIONS"})
+"""Methods with a label of their own; any other is counted as ``OTHER`` (a client can send any
+token as a method, and each label value is a new series)."""
 LATENCY_BUCKETS = (0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
 CONTENT_TYPE = CONTENT_TYPE_LATEST
 
@@ -31,8 +34,13 @@ class Metrics:
         self.replay_failures = Gauge("burden_state_replay_failures",
                                      "Logged dumps the model refused while rebuilding the state.", registry=r)
         self.dumps_in_log = Gauge("burden_dumps_in_log", "Dumps in the log.", registry=r)
+        self.whatifs_admitted = Gauge("burden_whatifs_admitted", "What-ifs running or waiting for a worker.",
+                                      registry=r)
+        self.faults = Counter("burden_service_faults", "Requests answered 503 for a fault of the service.", ["kind"],
+                              registry=r)
 
     def observe_request(self, method: str, route: str, status: int, seconds: float):
+        method = method if method in HTTP_METHODS else "OTHER"
         self.requests.labels(method, route, str(status)).inc()
         self.latency.labels(method, route).observe(seconds)
 

@@ -9,10 +9,11 @@ Answers are :mod:`burden.service.answers`.
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo, model_validator
+from pydantic_core import PydanticCustomError
 
 from burden.model.effects import ATTENUATION_MODELS, CONSTANT_K_RANGE, LANDINGS, ROTATION_TERMS
 from burden.model.scene import OUTPUTS, PRESETS
@@ -25,6 +26,8 @@ MAX_GEARS = 32
 MAX_ANGLES = 1000
 MAX_BATCH_MASS_KG = 1.0e6
 DUMP_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
+FROM_LOG = "from_log"
+"""Validation context key: the body is one the log holds (see :meth:`DumpRequest.from_log`)."""
 MATRIX_EXAMPLE = {
     "ore": [{"gear": 9, "angle_deg": 42.0, "rings": 3}, {"gear": 8, "angle_deg": 40.0, "rings": 3},
             {"gear": 7, "angle_deg": 38.0, "rings": 3}, {"gear": 6, "angle_deg": 35.0, "rings": 3},
@@ -60,6 +63,43 @@ def _distinct_gears(rows: list[GearRow]) -> list[GearRow]:
 
 
 Gears = Annotated[list[GearRow], Field(min_length=1, max_length=MAX_GEARS), AfterValidator(_distinct_gears)]
+
+
+class DumpGearRow(GearRow):
+    """A gear of a dump: exact JSON types (``"gear": 9``, not ``9.0``, ``true`` or ``"9"``)."""
+
+    model_config = ConfigDict(strict=True)
+
+
+DumpGears = Annotated[list[DumpGearRow], Field(min_length=1, max_length=MAX_GEARS),
+                      AfterValidator(_distinct_gears)]
+
+
+def _aware_time(text: str, info: ValidationInfo) -> str:
+    """``text`` if it is an ISO 8601 time with a UTC offset (kept as written)."""
+    try:
+        moment = datetime.fromisoformat(text)
+    except ValueError:
+        raise PydanticCustomError("datetime_parsing", "must be an ISO 8601 time such as 2026-12-12T08:00:00Z "
+                                                      "or 2026-12-12T09:00:00+01:00") from None
+    if moment.tzinfo is None and not (info.context or {}).get(FROM_LOG):
+        raise PydanticCustomError("timezone_aware", "needs a UTC offset (Z or +01:00): without one the "
+                                                    "instant is ambiguous, e.g. 2026-12-12T08:00:00Z")
+    return text
+
+
+MeasuredAt = Annotated[str, Field(max_length=64, json_schema_extra={"format": "date-time"}),
+                       AfterValidator(_aware_time)]
+
+
+def utc_instant(text: str | None) -> str | None:
+    """An ISO 8601 time as the same instant in UTC (``...Z``); a time without an offset as it is."""
+    if text is None:
+        return None
+    moment = datetime.fromisoformat(text)
+    if moment.tzinfo is None:
+        return moment.isoformat()
+    return moment.astimezone(UTC).isoformat().replace("+00:00", "Z")
 
 
 class Matrix(RequestModel):
@@ -123,17 +163,32 @@ class CorrectionRequest(RequestModel):
 
 
 class DumpRequest(RequestModel):
+    """A dump, as the log keeps it: strict JSON types (no ``true`` for a number, no ``"3.0"``; a
+    number where a float belongs may be written ``3``) and ``measured_at`` with its UTC offset."""
+
     dump_id: str = Field(pattern=DUMP_ID_PATTERN, description="Unique per dump; a retry reuses it.")
     material: Literal["ore", "coke"]
     stock_line_m: StockLine
     batch_mass_kg: float = Field(gt=0.0, le=MAX_BATCH_MASS_KG, allow_inf_nan=False)
-    matrix: Gears
-    measured_at: datetime | None = Field(None, description="When the stock line was measured (ISO 8601).")
+    matrix: DumpGears
+    measured_at: MeasuredAt | None = Field(None, description="When the stock line was measured: ISO 8601 with a "
+                                                             "UTC offset (Z or +01:00).")
 
-    model_config = ConfigDict(json_schema_extra={"examples": [
+    model_config = ConfigDict(strict=True, json_schema_extra={"examples": [
         {"dump_id": "2026-12-12T08:00:00Z-coke", "material": "coke", "stock_line_m": 1.6,
          "batch_mass_kg": 8800.0, "matrix": MATRIX_EXAMPLE["coke"], "measured_at": "2026-12-12T08:00:00Z"}]})
 
+    @classmethod
+    def from_log(cls, text: str) -> DumpRequest:
+        """A logged request (``request_json``); an earlier version may have logged a time without an offset."""
+        return cls.model_validate_json(text, context={FROM_LOG: True})
+
     def canonical(self) -> dict[str, Any]:
-        """The body as logged and compared for retries: validated, defaults filled, sorted."""
-        return self.model_dump(mode="json")
+        """The body as logged and compared for retries: validated, defaults filled, ``measured_at``
+        as the same instant in UTC (so a retry in another offset is the same body)."""
+        return canonical_body(self.model_dump(mode="json"))
+
+
+def canonical_body(body: dict[str, Any]) -> dict[str, Any]:
+    """A dump body (validated, or as an earlier version logged it) with ``measured_at`` in UTC."""
+    return {**body, "measured_at": utc_instant(body.get("measured_at"))}

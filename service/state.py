@@ -7,6 +7,10 @@ chain (deterministic); a snapshot of the bed every ``snapshot_every`` dumps shor
 Nothing per dump is kept in memory: the state is one immutable bed and a few counters. The
 queries are :mod:`burden.service.db`'s, the answers :mod:`burden.service.present`'s; refusals
 are domain errors that :mod:`burden.service.errors` turns into HTTP answers.
+
+A replay skips what it cannot use rather than refusing to start: a logged row that no longer
+validates or that the model refuses, and a snapshot that does not parse (an older one is used);
+:class:`ReplayReport` says what was skipped, for ``/readyz``.
 """
 
 from __future__ import annotations
@@ -14,15 +18,16 @@ from __future__ import annotations
 import hashlib
 import json
 import threading
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from importlib import metadata
 
 import structlog
+from pydantic import ValidationError
 from sqlalchemy.exc import IntegrityError
 
 from burden.model.charging import ChargingMatrix
 from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed
-from burden.model.errors import BurdenError
+from burden.model.errors import BurdenError, InvalidInput
 from burden.model.furnace_file import FurnaceConfig
 from burden.model.landing import BurdenSurface
 from burden.model.scene import OUTPUTS, BurdenChain, ChainResult, Scene
@@ -31,13 +36,16 @@ from . import db as log_db
 from . import present
 from .answers import DumpAnswer, DumpSummary, StateAnswer
 from .db import Database, DumpRecord, SnapshotRecord, utc_now
-from .errors import LogConflict, NotInLog
+from .errors import LogConflict, NotInLog, ServiceFault
 from .matrix import to_gears
 from .metrics import Metrics
-from .schemas import DumpRequest
+from .schemas import DumpRequest, canonical_body
 
 DUMP_OUTPUTS = ("angles", "ratio_profile", "layers")
 """What a dump computes: the corrected gears, the ratio after an ore dump, the layers."""
+
+LISTED_SKIPS = 20
+"""Skipped rows listed by :class:`ReplayReport` (all are counted and logged)."""
 
 log = structlog.get_logger("burden.service")
 
@@ -67,6 +75,25 @@ class StateView:
     dumps_logged: int
 
 
+@dataclass
+class ReplayReport:
+    """What a replay used and skipped: the snapshot it started from (0: none), the dumps replayed,
+    the logged rows skipped with the reason (the first :data:`LISTED_SKIPS`) and the snapshots
+    that did not parse."""
+
+    from_seq: int = 0
+    replayed: int = 0
+    rows_skipped: int = 0
+    skipped: list[tuple[int, str]] = field(default_factory=list)
+    snapshots_refused: list[int] = field(default_factory=list)
+
+    def skip(self, seq: int, reason: str):
+        self.rows_skipped += 1
+        if len(self.skipped) < LISTED_SKIPS:
+            self.skipped.append((seq, reason))
+        log.error("replay_refused", seq=seq, reason=reason)
+
+
 class FurnaceState:
     """The one furnace this process serves: its chain, its current bed and the dump lock.
 
@@ -89,6 +116,9 @@ class FurnaceState:
         self.metrics = metrics
         self.lock = threading.Lock()
         self.view = StateView(self.initial_bed(), 0, None, 0)
+        self.replay = ReplayReport()
+        self.unsure = False
+        """A write failed: whether it reached the log is checked before the next dump."""
 
     def initial_bed(self) -> BurdenBed:
         """A level bed at the reference stock line: the state before the first dump."""
@@ -110,6 +140,9 @@ class FurnaceState:
         body = request.canonical()
         digest = hashlib.sha256(canonical_json(body).encode()).hexdigest()
         with self.lock:
+            db.health.refuse_if_corrupt()
+            if self.unsure:
+                self._catch_up(db)
             stored = self._stored(db, request.dump_id, body, digest)
             if stored is not None:
                 return stored, True
@@ -119,6 +152,9 @@ class FurnaceState:
                 answer, seq = self._commit(db, request, body, digest, result)
             except IntegrityError:  # the same dump_id committed by another process meanwhile
                 return self._stored(db, request.dump_id, body, digest), True
+            except ServiceFault:
+                self.unsure = True
+                raise
             self.view = StateView(result.bed, seq, request.dump_id, view.dumps_logged + 1)
             self.metrics.dumps_in_log.set(self.view.dumps_logged)
         self.metrics.dumps.labels(request.material).inc()
@@ -131,17 +167,27 @@ class FurnaceState:
         if row is None:
             return None
         if row.request_sha256 != digest:
-            logged = json.loads(row.request_json)
+            logged = canonical_body(json.loads(row.request_json))  # as an earlier version may have logged it
             differing = sorted(k for k in set(logged) | set(body) if logged.get(k) != body.get(k))
-            raise LogConflict("dump_id", f"dump {dump_id!r} was logged with another body; differing fields: "
-                                         f"{', '.join(differing)}", differing)
+            if differing:
+                raise LogConflict("dump_id", f"dump {dump_id!r} was logged with another body; differing fields: "
+                                             f"{', '.join(differing)}", differing)
         self.metrics.retries.inc()
         return json.loads(row.answer_json)
+
+    def _catch_up(self, db: Database):
+        """After a failed write: rebuild the state if that dump reached the log after all."""
+        with db.read_session() as session:
+            extent = log_db.log_extent(session)
+        if extent.last_seq != self.view.last_seq:
+            log.warning("state_catching_up", logged_seq=extent.last_seq, state_seq=self.view.last_seq)
+            self.rebuild(db)
+        self.unsure = False
 
     def _commit(self, db: Database, request: DumpRequest, body: dict, digest: str, result: ChainResult):
         with db.write_session() as session, session.begin():
             row = DumpRecord(dump_id=request.dump_id, material=request.material, stock_line_m=request.stock_line_m,
-                             batch_mass_kg=request.batch_mass_kg, measured_at=body["measured_at"],
+                             batch_mass_kg=request.batch_mass_kg, measured_at=request.measured_at,
                              logged_at=utc_now(), request_sha256=digest, request_json=canonical_json(body),
                              answer_json="")
             session.add(row)
@@ -161,34 +207,49 @@ class FurnaceState:
         """Replay the log (from the newest usable snapshot) into the state; returns dumps replayed."""
         with db.read_session() as session:
             extent = log_db.log_extent(session)
-        bed, start, replayed = self.bed_before(db, extent.last_seq + 1)
+        bed, report = self.bed_before(db, extent.last_seq + 1)
         self.view = StateView(bed, extent.last_seq, extent.last_dump_id, extent.count)
-        self.metrics.replayed.set(replayed)
+        self.replay = report
+        self.metrics.replayed.set(report.replayed)
+        self.metrics.replay_failures.set(report.rows_skipped)
         self.metrics.dumps_in_log.set(extent.count)
-        if self.snapshot_every and replayed >= self.snapshot_every:
+        if self.snapshot_every and report.replayed >= self.snapshot_every:
             with db.write_session() as session, session.begin():
                 session.merge(self._snapshot(extent.last_seq, bed))
-        log.info("state_rebuilt", dumps_logged=extent.count, replayed=replayed, from_seq=start, state_key=self.key)
-        return replayed
+        log.info("state_rebuilt", dumps_logged=extent.count, replayed=report.replayed, from_seq=report.from_seq,
+                 rows_skipped=report.rows_skipped, snapshots_refused=report.snapshots_refused, state_key=self.key)
+        return report.replayed
 
-    def bed_before(self, db: Database, seq: int) -> tuple[BurdenBed, int, int]:
-        """The bed just before dump ``seq``, the seq of the snapshot it was replayed from (0: none)
-        and how many dumps were replayed."""
+    def bed_before(self, db: Database, seq: int) -> tuple[BurdenBed, ReplayReport]:
+        """The bed just before dump ``seq``, and what the replay to it used and skipped."""
+        report = ReplayReport()
         with db.read_session() as session:
-            snapshot = log_db.latest_snapshot(session, self.key, seq)
-            bed = BurdenBed.from_dict(json.loads(snapshot.bed_json)) if snapshot else self.initial_bed()
-            start = snapshot.seq if snapshot else 0
-            replayed = failures = 0
-            for row in log_db.logged_requests(session, start, seq):
-                replayed += 1
+            bed = self._newest_snapshot(session, seq, report)
+            for row in log_db.logged_requests(session, report.from_seq, seq):
                 try:
-                    bed = self.run(DumpRequest.model_validate_json(row.request_json), bed).bed
+                    bed = self.run(DumpRequest.from_log(row.request_json), bed).bed
+                except ValidationError as exc:
+                    report.skip(row.seq, f"no longer a valid dump: {exc.errors()[0]['msg']} "
+                                         f"({'.'.join(map(str, exc.errors()[0]['loc']))})")
                 except BurdenError as exc:
-                    failures += 1
-                    log.error("replay_refused", seq=row.seq, field=exc.field, reason=exc.reason)
-        if failures:
-            self.metrics.replay_failures.set(failures)
-        return bed, start, replayed
+                    report.skip(row.seq, f"refused by the model: {exc}")
+                else:
+                    report.replayed += 1
+        return bed, report
+
+    def _newest_snapshot(self, session, seq: int, report: ReplayReport) -> BurdenBed:
+        """The bed of the newest snapshot before ``seq`` that parses (noting those that do not),
+        else the initial bed."""
+        for snapshot in log_db.snapshots_before(session, self.key, seq):
+            try:
+                bed = BurdenBed.from_dict(json.loads(snapshot.bed_json))
+            except ValueError as exc:  # a JSON error or a bed that is not one (InvalidInput)
+                report.snapshots_refused.append(snapshot.seq)
+                log.error("snapshot_refused", seq=snapshot.seq, reason=str(exc))
+                continue
+            report.from_seq = snapshot.seq
+            return bed
+        return self.initial_bed()
 
     def replay_for_plot(self, db: Database, dump_id: str) -> ChainResult:
         """Dump ``dump_id`` computed again on the bed it was laid on, with every output."""
@@ -196,8 +257,12 @@ class FurnaceState:
             row = log_db.find_dump(session, dump_id)
         if row is None:
             raise not_in_log(dump_id)
-        bed = self.bed_before(db, row.seq)[0]
-        return self.run(DumpRequest.model_validate_json(row.request_json), bed, self.plot_chain)
+        try:
+            request = DumpRequest.from_log(row.request_json)
+        except ValidationError:
+            raise InvalidInput("dump_id", f"dump {dump_id!r} cannot be drawn: its logged request is not one this "
+                                          "version reads (the replay at start skipped it too)") from None
+        return self.run(request, self.bed_before(db, row.seq)[0], self.plot_chain)
 
     def surface(self, bed: BurdenBed, stock_line: float) -> BurdenSurface:
         """The current burden surface descended to ``stock_line`` [m], as the next dump would meet it."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Annotated
 
@@ -19,13 +20,21 @@ def serve(
     db: Annotated[str | None, typer.Option("--db", help="SQLite file or SQLAlchemy URL [BURDEN_DB, burden.db].")] = None,
     furnace: Annotated[Path | None, typer.Option("--furnace", help="Furnace TOML file [BURDEN_FURNACE_FILE].")] = None,
 ):
-    """Serve the REST API; every setting can also come from a BURDEN_* variable (see docs/service.md)."""
+    """Serve the REST API; every setting can also come from a BURDEN_* variable (see docs/service.md).
+
+    The dump log is held, checked and replayed before the port is opened: a setting, a furnace
+    file or a log that cannot be used ends the command with "error: <what>: <why>" and status 2.
+    """
     import uvicorn
     from pydantic import ValidationError
+    from pydantic_settings import SettingsError
 
     from ..app import create_app
     from ..config import Settings
+    from ..connections import guarded_protocol
+    from ..errors import LogRefused
     from ..logs import configure_logging
+    from ..startup import open_service
 
     overrides = {k: v for k, v in {"host": host, "port": port, "db": db, "furnace_file": furnace}.items()
                  if v is not None}
@@ -34,12 +43,19 @@ def serve(
         secret = settings.api_key.get_secret_value() if settings.api_key else None
         configure_logging(settings.log_level, secrets=[secret])
         web = create_app(settings)
+        open_service(web)
     except ValidationError as exc:
         problems = "; ".join(f"BURDEN_{'.'.join(map(str, e['loc'])).upper()}: {e['msg']}" for e in exc.errors())
-        typer.echo(f"error: bad setting: {problems}", err=True)
-        raise typer.Exit(2)
-    except BurdenError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2)
+        fail(f"bad setting: {problems}")
+    except SettingsError as exc:  # a JSON-valued setting that is not JSON
+        named = re.search(r'field "(\w+)"', str(exc))
+        fail(f"bad setting: BURDEN_{named[1].upper() if named else '?'}: not valid JSON: {exc.__cause__ or exc}")
+    except (BurdenError, LogRefused) as exc:
+        fail(str(exc))
     uvicorn.run(web, host=settings.host, port=settings.port, log_config=None, access_log=False,
-                timeout_graceful_shutdown=10)
+                timeout_graceful_shutdown=10, http=guarded_protocol(settings.header_timeout_s, settings.max_connections))
+
+
+def fail(message: str):
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)

@@ -1,13 +1,15 @@
-"""Dependencies shared by the routers: the app's state, its database and the API key check.
+"""Dependencies shared by the routers: the app's state, its database, and the API key check of writes.
 
 The trivial ones are ``async`` so that FastAPI does not hand them to the thread pool."""
 
 from __future__ import annotations
 
 import hmac
-from typing import Annotated
+from collections.abc import Callable, Coroutine
+from typing import Annotated, Any
 
-from fastapi import Depends, Request, Security
+from fastapi import Depends, Request, Response
+from fastapi.routing import APIRoute
 from fastapi.security import APIKeyHeader
 from sqlalchemy.orm import Session
 
@@ -28,6 +30,8 @@ REFUSALS = {
     409: "This dump_id was logged with another body; the reason names the differing fields.",
     413: "The body exceeds the configured size (BURDEN_MAX_BODY_BYTES).",
     422: "Invalid input, or refused by the model: the field and the reason.",
+    503: "A fault of the service, not of the request (the dump log's storage, a damaged log, the what-if "
+         "executor full); Retry-After where a retry can help.",
 }
 
 
@@ -49,13 +53,29 @@ Db = Annotated[Database, Depends(database)]
 ReadSession = Annotated[Session, Depends(read_session)]
 
 
-async def require_api_key(request: Request, key: Annotated[str | None, Security(api_key_header)]):
+def check_api_key(request: Request):
     """With an API key configured, refuse a request without it (compared in constant time)."""
     expected = request.app.state.settings.api_key
     if expected is None:
         return
+    key = request.headers.get(api_key_header.model.name)
     if key is None or not hmac.compare_digest(key.encode(), expected.get_secret_value().encode()):
         raise ApiError(401, "X-API-Key", "missing or wrong API key", "unauthorized")
+
+
+class KeyedWrite(APIRoute):
+    """A write route: its API key is checked before its body is read, so that a caller without the
+    key costs no parsing and learns nothing about the body. Declare ``Security(api_key_header)``
+    on the route for the OpenAPI document."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+
+        async def keyed(request: Request) -> Response:
+            check_api_key(request)
+            return await handler(request)
+
+        return keyed
 
 
 KEPT_CHAINS = 64

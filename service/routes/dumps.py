@@ -5,23 +5,24 @@ from __future__ import annotations
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Path, Query, Request, Response
+from fastapi import APIRouter, Path, Query, Request, Response, Security
 
 from .. import db as log_db
 from ..answers import DumpAnswer, DumpDetail, DumpList
-from ..errors import ApiError
+from ..errors import ApiError, LogCorrupt
 from ..schemas import DUMP_ID_PATTERN, DumpRequest
-from ..state import not_in_log
-from .deps import Db, ReadSession, State, refusals, require_api_key
+from ..state import FurnaceState, not_in_log
+from .deps import Db, KeyedWrite, ReadSession, State, api_key_header, refusals
 
+writes = APIRouter(tags=["dumps"], route_class=KeyedWrite)
 router = APIRouter(tags=["dumps"])
 DumpId = Annotated[str, Path(pattern=DUMP_ID_PATTERN, description="The dump_id the dump was logged with.")]
 RETRY_HEADER = "X-Idempotent-Replay"
 
 
-@router.post("/v1/dumps", status_code=201, response_model=DumpAnswer, response_model_exclude_unset=True,
-             dependencies=[Depends(require_api_key)],
-             responses={**refusals(401, 409, 413, 422),
+@writes.post("/v1/dumps", status_code=201, response_model=DumpAnswer, response_model_exclude_unset=True,
+             dependencies=[Security(api_key_header)],
+             responses={**refusals(401, 409, 413, 422, 503),
                         201: {"description": "Logged (or, for a retry, the answer stored when it was logged; "
                                              f"then `{RETRY_HEADER}: true`)."}})
 def post_dump(body: DumpRequest, response: Response, state: State, db: Db):
@@ -30,17 +31,20 @@ def post_dump(body: DumpRequest, response: Response, state: State, db: Db):
     The dump and its answer are committed to the log before the answer is sent. A retry with the
     same ``dump_id`` and body gets the stored answer and logs nothing; the same ``dump_id`` with
     another body gets 409. A gear that cannot be charged at this stock line (stall, buried tip)
-    gets 422 naming the physics, and nothing is logged.
+    gets 422 naming the physics, and nothing is logged. A fault of the log's storage is a 503
+    with ``Retry-After``: retry with the same body (a dump that was logged after all is then
+    answered from the log).
     """
     answer, retry = state.record(db, body)
     response.headers[RETRY_HEADER] = "true" if retry else "false"
     return answer
 
 
-@router.get("/v1/dumps", response_model=DumpList, responses=refusals(422))
+@router.get("/v1/dumps", response_model=DumpList, responses=refusals(422, 503))
 def list_dumps(request: Request, session: ReadSession,
                limit: Annotated[int, Query(ge=1, description="Dumps per page (at most BURDEN_MAX_PAGE).")] = 50,
-               before: Annotated[int | None, Query(ge=1, description="Only dumps logged before this `seq`.")] = None):
+               before: Annotated[int | None, Query(ge=1, le=log_db.LARGEST_SEQ,
+                                                   description="Only dumps logged before this `seq`.")] = None):
     """The logged dumps, newest first; follow ``next_before`` for older pages."""
     largest = request.app.state.settings.max_page
     if limit > largest:
@@ -50,22 +54,40 @@ def list_dumps(request: Request, session: ReadSession,
 
 
 @router.get("/v1/dumps/{dump_id}", response_model=DumpDetail, response_model_exclude_unset=True,
-            responses=refusals(404, 422))
+            responses=refusals(404, 422, 503))
 def get_dump(dump_id: DumpId, session: ReadSession):
-    """The logged request (as validated) and the answer it was given."""
+    """The logged request (as validated, ``measured_at`` in UTC) and the answer it was given."""
     row = log_db.find_dump(session, dump_id)
     if row is None:
         raise not_in_log(dump_id)
-    return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
-            "request": json.loads(row.request_json), "answer": json.loads(row.answer_json)}
+    try:
+        request, answer = json.loads(row.request_json), json.loads(row.answer_json)
+    except ValueError as exc:  # the file's pages hold text that is not the JSON written
+        raise LogCorrupt("dump_id", f"dump {dump_id!r} is damaged in the log ({exc}); restore the log from a "
+                                    "backup") from None
+    return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at, "request": request,
+            "answer": answer}
 
 
 @router.get("/v1/dumps/{dump_id}/plot.png", response_class=Response, responses={
-    **refusals(404, 422), 200: {"content": {"image/png": {}}, "description": "The burden profile with the "
-                                "trajectories and layers, and the ore/coke ratio beside it."}})
-def plot_dump(dump_id: DumpId, state: State, db: Db):
-    """The dump drawn again from the log: profile, trajectories, layers and ratio."""
+    **refusals(404, 422, 503), 200: {"content": {"image/png": {}}, "description": "The burden profile with the "
+                                     "trajectories and layers, and the ore/coke ratio beside it."}})
+async def plot_dump(dump_id: DumpId, request: Request, state: State, db: Db):
+    """The dump drawn again from the log: profile, trajectories, layers and ratio.
+
+    Drawn in the what-if executor (a 503 with ``Retry-After`` when it is full); the last
+    ``BURDEN_PLOTS_KEPT`` plots are kept and sent again without being drawn.
+    """
+    plots = request.app.state.plots
+    png = plots.get(dump_id)
+    if png is None:
+        png = await request.app.state.whatifs.run(draw, state, db, dump_id)
+        plots.put(dump_id, png)
+    return Response(png, media_type="image/png")
+
+
+def draw(state: FurnaceState, db, dump_id: str) -> bytes:
+    """The PNG of a dump, replayed from the log."""
     from ..plots import charge_figure, png_bytes  # matplotlib is loaded only when a plot is asked for
 
-    result = state.replay_for_plot(db, dump_id)
-    return Response(png_bytes(charge_figure(result, state.config)), media_type="image/png")
+    return png_bytes(charge_figure(state.replay_for_plot(db, dump_id), state.config))

@@ -1,4 +1,4 @@
-"""Operations: GET /healthz (liveness), GET /readyz (database and schema), GET /metrics (Prometheus)."""
+"""Operations: GET /healthz (liveness), GET /readyz (database, schema, storage faults, replay), GET /metrics."""
 
 from __future__ import annotations
 
@@ -7,8 +7,10 @@ from fastapi.responses import JSONResponse
 from sqlalchemy.exc import SQLAlchemyError
 
 from ..answers import HealthAnswer, ReadyAnswer
-from ..db import head_revision
+from ..db import FAULT_REASONS, Database, head_revision
+from ..errors import ServiceFault
 from ..metrics import CONTENT_TYPE
+from ..state import ReplayReport
 
 router = APIRouter(tags=["operations"])
 
@@ -19,20 +21,38 @@ async def healthz():
     return {"status": "ok"}
 
 
-@router.get("/readyz", response_model=ReadyAnswer,
-            responses={503: {"model": ReadyAnswer, "description": "Database unreachable or schema not at head."}})
+@router.get("/readyz", response_model=ReadyAnswer, responses={503: {
+    "model": ReadyAnswer, "description": "Database unreachable, schema not at head, or a storage fault."}})
 def readyz(request: Request):
-    """Readiness: the database answers and its schema is at the revision this code needs."""
-    db, head = request.app.state.db, head_revision()
+    """Readiness: the database answers, its schema is at the revision this code needs, and no
+    storage fault is open: one lasts until a dump commits again (the level-2 system retries after
+    ``Retry-After``), a damaged file until a restart. ``replay`` says what rebuilding the state at
+    start skipped."""
+    db, state, head = request.app.state.db, request.app.state.furnace_state, head_revision()
     try:
         db.ping()
         revision, database = db.revision(), "ok"
-    except SQLAlchemyError as exc:
+    except (SQLAlchemyError, ServiceFault) as exc:
         revision, database = None, f"error: {type(exc).__name__}"
-    ready = database == "ok" and revision == head
+    fault = fault_answer(db)
+    ready = database == "ok" and revision == head and fault is None
     answer = {"status": "ready" if ready else "not_ready", "database": database, "revision": revision,
-              "head": head, "dumps_logged": request.app.state.furnace_state.view.dumps_logged}
+              "head": head, "dumps_logged": state.view.dumps_logged, "fault": fault,
+              "replay": replay_answer(state.replay)}
     return answer if ready else JSONResponse(answer, status_code=503)
+
+
+def fault_answer(db: Database) -> dict | None:
+    fault = db.health.fault
+    if fault is None:
+        return None
+    return {"kind": fault.kind.kind, "reason": FAULT_REASONS[fault.kind].format(fault.reason), "since": fault.since}
+
+
+def replay_answer(report: ReplayReport) -> dict:
+    return {"from_seq": report.from_seq, "replayed": report.replayed, "rows_skipped": report.rows_skipped,
+            "skipped": [{"seq": seq, "reason": reason} for seq, reason in report.skipped],
+            "snapshots_refused": report.snapshots_refused}
 
 
 @router.get("/metrics", response_class=Response,

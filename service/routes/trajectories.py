@@ -16,14 +16,19 @@ router = APIRouter(tags=["model"])
 
 
 @router.post("/v1/trajectories", response_model=TrajectoryAnswer, response_model_exclude_unset=True,
-             responses=refusals(413, 422))
-def trajectories(body: TrajectoryRequest, request: Request, state: State):
+             responses=refusals(413, 422, 503))
+async def trajectories(body: TrajectoryRequest, request: Request, state: State):
     """Trajectory of ``material`` at each of ``angles_deg`` down to a flat stock line (paper Table 7).
 
     With the effect ``landing: surface`` the stream lands on the furnace's current burden
-    surface, descended to ``stock_line_m`` as the next dump would find it.
+    surface, descended to ``stock_line_m`` as the next dump would find it. Computed in the
+    what-if executor (a 503 with ``Retry-After`` when it is full).
     """
     chain = chain_for(request, body.scene, ("trajectories",))
+    return await request.app.state.whatifs.run(trajectory_answer, body, request, state, chain)
+
+
+def trajectory_answer(body: TrajectoryRequest, request: Request, state, chain) -> TrajectoryAnswer:
     surface = None
     if chain.scene.effects.landing == "surface":
         check_stock_line(state.config.furnace, body.stock_line_m)

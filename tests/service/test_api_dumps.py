@@ -154,3 +154,27 @@ def test_any_valid_dump_is_logged_or_refused_for_its_physics(shared_client, body
         assert answer.status_code == 422, answer.text
         assert answer.json()["detail"][0]["type"] in ("physically_impossible", "invalid_input")
         assert shared_client.get("/v1/state").json()["dumps_logged"] == logged
+
+
+def test_the_same_instant_in_another_offset_is_a_retry_and_the_log_keeps_the_time_as_sent(client, api_settings):
+    first = client.post("/v1/dumps", json=dump_body("tz", "coke", measured_at="2026-12-12T09:00:00+01:00"))
+    assert first.status_code == 201 and first.json()["measured_at"] == "2026-12-12T09:00:00+01:00"
+    retry = client.post("/v1/dumps", json=dump_body("tz", "coke", measured_at="2026-12-12T08:00:00Z"))
+    assert retry.status_code == 201 and retry.headers["X-Idempotent-Replay"] == "true"
+    assert retry.content == first.content
+    later = client.post("/v1/dumps", json=dump_body("tz", "coke", measured_at="2026-12-12T08:00:01Z"))
+    assert later.status_code == 409 and later.json()["detail"][0]["differing"] == ["measured_at"]
+    assert client.get("/v1/dumps/tz").json()["request"]["measured_at"] == "2026-12-12T08:00:00Z"
+    with sqlite3.connect(api_settings.db) as connection:
+        assert connection.execute("SELECT measured_at FROM dumps").fetchall() == [("2026-12-12T09:00:00+01:00",)]
+
+
+def test_a_retry_of_a_dump_an_earlier_version_logged_with_an_offset_is_still_a_retry(client, api_settings):
+    """Earlier versions logged ``measured_at`` with the offset it was sent in, not in UTC."""
+    client.post("/v1/dumps", json=dump_body("old-tz", "coke", measured_at="2026-12-12T08:00:00Z"))
+    with sqlite3.connect(api_settings.db) as connection:
+        (text,) = connection.execute("SELECT request_json FROM dumps").fetchone()
+        as_before = json.loads(text) | {"measured_at": "2026-12-12T10:00:00+02:00"}
+        connection.execute("UPDATE dumps SET request_json = ?, request_sha256 = 'earlier'", (json.dumps(as_before),))
+    retry = client.post("/v1/dumps", json=dump_body("old-tz", "coke", measured_at="2026-12-12T10:00:00+02:00"))
+    assert retry.status_code == 201 and retry.headers["X-Idempotent-Replay"] == "true"

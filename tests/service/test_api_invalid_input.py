@@ -117,7 +117,13 @@ def test_non_finite_numbers_are_refused_with_the_field(shared_client, path, body
     ("/v1/dumps", DUMP, "material", "sinter", "literal_error"),
     ("/v1/dumps", DUMP, "dump_id", "a/b", "string_pattern_mismatch"),
     ("/v1/dumps", DUMP, "dump_id", "", "string_pattern_mismatch"),
-    ("/v1/dumps", DUMP, "measured_at", "yesterday", "datetime_from_date_parsing"),
+    ("/v1/dumps", DUMP, "measured_at", "yesterday", "datetime_parsing"),
+    ("/v1/dumps", DUMP, "measured_at", "2026-12-12T08:00:00", "timezone_aware"),
+    ("/v1/dumps", DUMP, "measured_at", 3, "string_type"),
+    ("/v1/dumps", DUMP, "stock_line_m", "3.0", "float_type"),
+    ("/v1/dumps", DUMP, "batch_mass_kg", True, "float_type"),
+    ("/v1/dumps", DUMP, "matrix[0].gear", True, "int_type"),
+    ("/v1/dumps", DUMP, "matrix[0].rings", 3.0, "int_type"),
     ("/v1/dumps", DUMP, "stock_line_m", 15.0, "invalid_input"),
 ])
 def test_out_of_range_and_unknown_values_are_refused(shared_client, path, body, field, value, kind):

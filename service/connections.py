@@ -1,0 +1,101 @@
+"""Slow and surplus clients: uvicorn's h11 protocol with a request-head timeout and a connection cap.
+
+uvicorn bounds the time between requests on a kept connection (``timeout_keep_alive``) and the
+size of a request head (h11's ``max_incomplete_event_size``), but not the time a client may take
+to send the head: a connection that sends half a request holds a file descriptor for ever, and
+enough of them exhaust the process's descriptors so that no client is served. Here:
+
+- a connection that has not sent a whole request head ``header_timeout`` seconds after it was
+  opened, or after its last answer, is answered 408 and closed (a connection waiting for its
+  answer or sending its body is left alone);
+- a connection beyond ``max_connections`` open ones is answered 503 with ``Retry-After`` as
+  soon as it is accepted and closed, so that descriptors stay below the cap (keep the cap under
+  the process's descriptor limit, systemd's ``LimitNOFILE``, with room for the database's).
+
+Either answer is followed by a lingering close: the sending side is shut, what the client still
+sends is read and dropped until it closes or :data:`LINGER_S` passes. Closing at once with
+unread data would send a reset, and the client's TCP stack would then drop the answer unread.
+
+uvicorn's own ``limit_concurrency`` would answer a 503 only once a request head is complete,
+which half-sent requests never are.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import json
+
+import h11
+from uvicorn.protocols.http.h11_impl import H11Protocol
+
+RETRY_AFTER_S = 1
+LINGER_S = 2.0
+
+
+def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[str, str]) -> bytes:
+    """A whole HTTP/1.1 answer in the service's error shape, for a connection h11 has no request on."""
+    body = json.dumps({"detail": [{"field": "connection", "reason": reason, "type": type_}],
+                       "request_id": None}).encode()
+    lines = [f"HTTP/1.1 {status} {phrase}", "Content-Type: application/json", f"Content-Length: {len(body)}",
+             "Connection: close", *(f"{k}: {v}" for k, v in headers.items())]
+    return ("\r\n".join(lines) + "\r\n\r\n").encode() + body
+
+
+class GuardedH11Protocol(H11Protocol):
+    """uvicorn's h11 protocol, with the head timeout and the connection cap of this module."""
+
+    def __init__(self, *args, header_timeout: float, max_connections: int, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.header_timeout, self.max_connections = header_timeout, max_connections
+        self.header_timer: asyncio.TimerHandle | None = None
+        self.refused = False
+
+    def connection_made(self, transport):
+        super().connection_made(transport)
+        if len(self.connections) > self.max_connections:
+            self._refuse(raw_answer(503, "Service Unavailable", f"more than {self.max_connections} connections "
+                                    "are open (BURDEN_MAX_CONNECTIONS); retry", "too_many_connections",
+                                    {"Retry-After": str(RETRY_AFTER_S)}))
+            return
+        self._await_head()
+
+    def data_received(self, data: bytes):
+        if not self.refused:
+            super().data_received(data)
+
+    def on_response_complete(self):
+        super().on_response_complete()
+        if not self.transport.is_closing():
+            self._await_head()
+
+    def connection_lost(self, exc):
+        self._stop_waiting()
+        super().connection_lost(exc)
+
+    def _await_head(self):
+        self._stop_waiting()
+        self.header_timer = self.loop.call_later(self.header_timeout, self._head_timed_out)
+
+    def _stop_waiting(self):
+        if self.header_timer is not None:
+            self.header_timer.cancel()
+            self.header_timer = None
+
+    def _head_timed_out(self):
+        self.header_timer = None
+        if self.conn.their_state is h11.IDLE and not self.transport.is_closing():
+            self._refuse(raw_answer(408, "Request Timeout", f"no whole request head within "
+                                    f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "header_timeout", {}))
+
+    def _refuse(self, answer: bytes):
+        """Send ``answer`` and close lingering (see the module's docstring)."""
+        self.refused = True
+        self.transport.write(answer)
+        self.transport.write_eof()
+        self.loop.call_later(LINGER_S, self.transport.close)
+
+
+def guarded_protocol(header_timeout: float, max_connections: int):
+    """The protocol factory for ``uvicorn.run(http=...)``."""
+    return functools.partial(GuardedH11Protocol, header_timeout=header_timeout, max_connections=max_connections)

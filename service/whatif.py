@@ -1,0 +1,128 @@
+"""What-ifs apart from dumps: a bounded executor, a cost cap per request and the last plots.
+
+A what-if (``/v1/trajectories``, a ``/v1/corrections`` scene too heavy for the event loop, a
+dump's plot) runs in :class:`WhatIfs`: at most ``workers`` at once in threads of their own
+(an anyio capacity limiter, so they never take the default thread pool's tokens, which dumps
+and reads use), at most ``queue`` more waiting; beyond that the request is refused at once with
+503 and ``Retry-After``. Before it is queued, a correction's cost is estimated
+(:func:`correction_cost`) and one over the cap is refused with 422, naming what makes it costly.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TypeVar
+
+import anyio
+
+from burden.model import BurdenChain
+from burden.model.charging import ChargingMatrix
+
+from .errors import ApiError, WhatIfsBusy
+from .metrics import Metrics
+
+T = TypeVar("T")
+
+CORIOLIS_CORRECTION_COST = 170.0
+"""The correction's root search with the Coriolis ODE: about 170 ms, whatever the gears."""
+GEAR_COST = 0.05
+"""Each gear of the correction without the ODE."""
+CHARGE_COST = 5.0
+"""A charge's fixed part (descent, grid, ratio, layers)."""
+RING_COST = {"stock_line": 0.01, "surface": 0.6}
+"""Each ring laid, by landing: on the flat stock line, or on the burden surface (each ring's
+streams are followed to their crossing with the surface as it grows)."""
+CORIOLIS_RING_FACTOR = 2.5
+"""A ring laid on the surface with the Coriolis ODE costs this many times more."""
+
+
+@dataclass(frozen=True)
+class Cost:
+    """The estimated cost of a what-if, in milliseconds of one core of the project's 2-core
+    machine (measured; docs/service.md, "What-ifs apart from dumps"), and what it comes from."""
+
+    units: float
+    gears: int
+    rings_laid: int
+    fields: tuple[str, ...]
+
+
+def correction_cost(chain: BurdenChain, matrix: ChargingMatrix) -> Cost:
+    """The cost of ``chain.run`` on ``matrix``: the correction, and the charge where the outputs need one
+    (every ring of the matrix, laid once per warm-up charge and once more)."""
+    effects, scene = chain.scene.effects, chain.scene
+    gears = [g for rows in matrix.gears.values() for g in rows]
+    units = GEAR_COST * len(gears) + (CORIOLIS_CORRECTION_COST if effects.coriolis else 0.0)
+    fields = ["matrix"] + (["scene.effects.coriolis"] if effects.coriolis else [])
+    rings_laid = 0
+    if "charge" in scene.stages:
+        rings_laid = sum(g.rings for g in gears) * (scene.numerics.warmup_charges + 1)
+        per_ring = RING_COST[effects.landing]
+        if effects.landing == "surface":
+            per_ring *= CORIOLIS_RING_FACTOR if effects.coriolis else 1.0
+            fields.append("scene.effects.landing")
+        units += CHARGE_COST + per_ring * rings_laid
+        fields.append("scene.outputs")
+    return Cost(units, len(gears), rings_laid, tuple(fields))
+
+
+def check_cost(cost: Cost, limit: float):
+    """Refuse a what-if over ``limit`` (``BURDEN_WHATIF_MAX_COST``) with 422 naming what it comes from."""
+    if cost.units <= limit:
+        return
+    laid = f", {cost.rings_laid:,} rings laid (warm-up charges included)" if cost.rings_laid else ""
+    raise ApiError(422, "matrix", f"this what-if would cost about {cost.units:,.0f} units (ms of CPU) for "
+                                  f"{cost.gears} gears{laid}, from {', '.join(cost.fields)}; the cap is "
+                                  f"{limit:,.0f} (BURDEN_WHATIF_MAX_COST): send fewer gears or rings, or switch "
+                                  "off coriolis or landing=surface", "too_costly",
+                   fields=list(cost.fields), cost=round(cost.units), limit=limit)
+
+
+class WhatIfs:
+    """The what-if executor: ``workers`` threads at once, ``queue`` more waiting, the rest refused."""
+
+    def __init__(self, workers: int, queue: int, metrics: Metrics):
+        self.workers, self.queue, self.metrics = workers, queue, metrics
+        self.admitted = 0  # running and waiting; changed on the event loop only
+        self._limiter = anyio.CapacityLimiter(workers)
+
+    async def run(self, func: Callable[..., T], *args) -> T:
+        """``func(*args)`` in a what-if thread, or :class:`WhatIfsBusy` when workers and queue are full."""
+        if self.admitted >= self.workers + self.queue:
+            raise WhatIfsBusy("body", f"{self.workers} what-ifs are running and {self.queue} waiting "
+                                      "(BURDEN_WHATIF_WORKERS, BURDEN_WHATIF_QUEUE); retry after the "
+                                      "Retry-After seconds")
+        self.admitted += 1
+        self.metrics.whatifs_admitted.set(self.admitted)
+        try:
+            return await anyio.to_thread.run_sync(func, *args, limiter=self._limiter)
+        finally:
+            self.admitted -= 1
+            self.metrics.whatifs_admitted.set(self.admitted)
+
+
+class RecentPlots:
+    """The PNGs of the last ``kept`` dumps drawn, by dump id (a dump's plot never changes: the
+    log is append-only and the replay deterministic)."""
+
+    def __init__(self, kept: int):
+        self.kept = kept
+        self._plots: OrderedDict[str, bytes] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, dump_id: str) -> bytes | None:
+        with self._lock:
+            png = self._plots.get(dump_id)
+            if png is not None:
+                self._plots.move_to_end(dump_id)
+            return png
+
+    def put(self, dump_id: str, png: bytes):
+        with self._lock:
+            self._plots[dump_id] = png
+            self._plots.move_to_end(dump_id)
+            while len(self._plots) > self.kept:
+                self._plots.popitem(last=False)

@@ -1,0 +1,35 @@
+"""HTTP/1.1 over a raw socket, for tests that must control what a client sends and when."""
+
+from __future__ import annotations
+
+import socket
+
+
+def read_head(sock: socket.socket) -> tuple[str, dict[str, str], bytes]:
+    """An answer's status line and headers, and what has arrived of its body."""
+    data = b""
+    while b"\r\n\r\n" not in data:
+        chunk = sock.recv(65536)
+        assert chunk, f"connection closed after {data!r}"
+        data += chunk
+    head, rest = data.split(b"\r\n\r\n", 1)
+    status, *lines = head.decode("latin-1").split("\r\n")
+    return status, {k.lower(): v.strip() for k, v in (line.split(":", 1) for line in lines)}, rest
+
+
+def read_answer(sock: socket.socket) -> tuple[str, dict[str, str], bytes]:
+    """One answer framed by its Content-Length: status line, headers, body."""
+    status, headers, body = read_head(sock)
+    while len(body) < int(headers.get("content-length", 0)):
+        chunk = sock.recv(65536)
+        assert chunk, "connection closed inside the body"
+        body += chunk
+    return status, headers, body
+
+
+def read_until_closed(sock: socket.socket) -> bytes:
+    """All the server sends until it closes the connection."""
+    data = b""
+    while chunk := sock.recv(65536):
+        data += chunk
+    return data

@@ -1,0 +1,121 @@
+"""Faults reported as faults: a damaged log and a failing disk are 503s with a reason and make
+``/readyz`` fail, never 500s; a logged row or snapshot the replay cannot use is skipped and said."""
+
+from __future__ import annotations
+
+import json
+import resource
+import sqlite3
+
+import httpx
+import pytest
+
+from burden.service.bench.server import running_server
+from burden.service.config import Settings
+from burden.service.db import fault_of
+from burden.service.errors import LogBusy, LogCorrupt, StorageFault
+from tests.log_pages import whole_log
+from tests.service.api_bodies import charge_bodies, dump_body
+from tests.service.conftest import make_client
+from tests.service.test_api_start import corrupt
+
+MAX_DUMPS_TO_FILL = 200
+
+
+@pytest.mark.parametrize("error, kind", [
+    (sqlite3.OperationalError("disk I/O error"), StorageFault),
+    (sqlite3.OperationalError("database or disk is full"), StorageFault),
+    (sqlite3.DatabaseError("database disk image is malformed"), LogCorrupt),
+    (sqlite3.OperationalError("database is locked"), LogBusy),
+    (sqlite3.OperationalError("attempt to write a readonly database"), StorageFault),
+    (sqlite3.OperationalError("no such table: dumps"), None),
+    (ValueError("disk I/O error"), None),
+])
+def test_sqlite_errors_are_sorted_into_faults_and_errors_of_the_code(error, kind):
+    """Errors made by hand carry no SQLite result code: they are sorted by their message."""
+    assert fault_of(error) is kind
+
+
+def test_a_read_that_meets_a_damaged_log_is_a_503_and_readiness_fails(tmp_path):
+    settings = Settings(db=str(tmp_path / "burden.db"))
+    with make_client(settings) as client:
+        for body in charge_bodies("c", 8):
+            assert client.post("/v1/dumps", json=body).status_code == 201
+        with sqlite3.connect(settings.db) as connection:
+            connection.execute("PRAGMA wal_checkpoint(TRUNCATE)")  # every page in the file itself
+        corrupt(settings.db)
+        # A pooled connection keeps the pages it has read; a new one reads the file as it now is.
+        client.app.state.db.engine.dispose()
+        answers = [client.get(f"/v1/dumps/{b['dump_id']}") for b in charge_bodies("c", 8)]
+        answers.append(client.get("/v1/dumps", params={"limit": 1000}))
+        assert {a.status_code for a in answers} <= {200, 503}
+        damaged = [a for a in answers if a.status_code == 503]
+        assert damaged, "the garbage was read without being noticed"
+        item = damaged[0].json()["detail"][0]
+        assert item["type"] == "log_corrupt" and "damaged" in item["reason"] and "Retry-After" not in damaged[0].headers
+        ready = client.get("/readyz")
+        assert ready.status_code == 503 and ready.json()["fault"]["kind"] == "log_corrupt"
+        refused = client.post("/v1/dumps", json=dump_body("after", "coke"))
+        assert refused.status_code == 503 and refused.json()["detail"][0]["type"] == "log_corrupt"
+
+
+def test_a_disk_that_fails_writes_is_a_503_until_writes_succeed_again(tmp_path):
+    """A real fault: the server's file size limit (RLIMIT_FSIZE, which binds root too) is lowered
+    under the size its write-ahead log is growing to, so that SQLite's write fails with EFBIG
+    ("disk I/O error"), as on a full or failing disk; then it is raised again."""
+    with running_server(tmp_path) as server, httpx.Client(base_url=server.url, timeout=30) as http:
+        assert http.post("/v1/dumps", json=dump_body("f-0", "coke")).status_code == 201
+        sizes = [p.stat().st_size for p in (server.db_path, server.db_path.with_name("burden.db-wal"), server.log_path)]
+        limit = max(sizes) + 256 * 1024
+        resource.prlimit(server.process.pid, resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
+        bodies = [dump_body(f"f-{n}", ("ore", "coke")[n % 2], 1.5 + 0.05 * (n % 9)) for n in range(1, MAX_DUMPS_TO_FILL)]
+        answers = []
+        for body in bodies:
+            answers.append(http.post("/v1/dumps", json=body))
+            if answers[-1].status_code != 201:
+                break
+        failed = answers[-1]
+        assert failed.status_code == 503, f"{len(answers)} dumps logged under a {limit} B limit: {failed.text}"
+        item = failed.json()["detail"][0]
+        assert item["type"] == "storage_fault" and "disk I/O error" in item["reason"]
+        assert failed.headers["Retry-After"] == str(item["retry_after_s"]) and item["since"]
+        ready = http.get("/readyz")
+        assert ready.status_code == 503
+        assert ready.json()["fault"]["kind"] == "storage_fault" and ready.json()["fault"]["since"] == item["since"]
+        assert http.get("/v1/dumps").status_code == 200  # reads go on
+
+        resource.prlimit(server.process.pid, resource.RLIMIT_FSIZE, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
+        assert http.get("/readyz").status_code == 503  # until a write succeeds again
+        retried = http.post("/v1/dumps", json=bodies[len(answers) - 1])
+        assert retried.status_code == 201, retried.text
+        assert http.get("/readyz").status_code == 200
+        logged = [d["dump_id"] for d in whole_log(http)]
+        assert sorted(logged) == sorted(["f-0"] + [b["dump_id"] for b in bodies[:len(answers)]])
+        assert http.get("/v1/state").json()["dumps_logged"] == len(logged)
+
+
+def test_a_row_or_snapshot_the_replay_cannot_use_is_skipped_logged_and_said_in_readyz(tmp_path):
+    with running_server(tmp_path, snapshot_every=2) as server:
+        for body in charge_bodies("old", 3):  # 6 dumps, snapshots after 2, 4 and 6
+            assert httpx.post(f"{server.url}/v1/dumps", json=body, timeout=30).status_code == 201
+    with sqlite3.connect(server.db_path) as connection:
+        (row,) = connection.execute("SELECT request_json FROM dumps WHERE seq = 5").fetchone()
+        newer = {**json.loads(row), "moisture_pct": 4.2}  # a field of a version that does not exist yet
+        connection.execute("UPDATE dumps SET request_json = ? WHERE seq = 5", (json.dumps(newer),))
+        (row,) = connection.execute("SELECT request_json FROM dumps WHERE seq = 3").fetchone()
+        naive = {**json.loads(row), "measured_at": "2026-12-12T08:00:00"}  # as an earlier version logged it
+        connection.execute("UPDATE dumps SET request_json = ? WHERE seq = 3", (json.dumps(naive),))
+        connection.execute("UPDATE snapshots SET bed_json = '{\"cells\": \"many\"' WHERE seq = 6")
+    server.start()
+    try:
+        ready = httpx.get(f"{server.url}/readyz").json()
+        assert ready["status"] == "ready"
+        replay = ready["replay"]
+        assert (replay["from_seq"], replay["replayed"], replay["rows_skipped"]) == (4, 1, 1)
+        assert replay["snapshots_refused"] == [6]
+        assert replay["skipped"][0]["seq"] == 5 and "moisture_pct" in replay["skipped"][0]["reason"]
+        events = {line.get("event") for line in server.log_lines()}
+        assert {"replay_refused", "snapshot_refused"} <= events
+        assert httpx.get(f"{server.url}/v1/state").json()["dumps_logged"] == 6
+    finally:
+        server.stop()

@@ -1,0 +1,129 @@
+"""Start-up against real ``burden serve`` processes: one process per dump log, and every log or
+setting it cannot use refused with ``error: <what>: <why>`` and exit status 2, never a traceback."""
+
+from __future__ import annotations
+
+import sqlite3
+import subprocess
+
+import httpx
+import pytest
+
+from burden.service.bench.server import Server, burden_command, environment, running_server
+from burden.service.config import Settings
+from burden.service.errors import LogRefused
+from tests.service.api_bodies import charge_bodies
+from tests.service.conftest import make_client
+
+START_TIMEOUT_S = 60
+
+
+def serve(db, **settings) -> subprocess.CompletedProcess:
+    """``burden serve`` that is expected to refuse to start (it would listen on port 1 otherwise)."""
+    return subprocess.run(burden_command() + ["serve", "--port", "1", "--db", str(db)], env=environment(settings),
+                          capture_output=True, text=True, timeout=START_TIMEOUT_S, check=False)
+
+
+def assert_refused(done: subprocess.CompletedProcess, *words: str):
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr and "Traceback" not in done.stdout, done.stderr
+    error = [line for line in done.stderr.splitlines() if line.startswith("error: ")]
+    assert error, done.stderr
+    for word in words:
+        assert word in error[0], error[0]
+
+
+def test_a_second_server_on_a_held_log_is_refused_and_a_standby_takes_over_after_a_kill_9(tmp_path):
+    with running_server(tmp_path, snapshot_every=4) as first:
+        for body in charge_bodies("own", 3):
+            assert httpx.post(f"{first.url}/v1/dumps", json=body, timeout=30).status_code == 201
+        assert_refused(serve(first.db_path), str(first.db_path), "held by another burden serve",
+                       f"pid {first.process.pid}")
+        first.kill9()  # the OS releases the lock of a killed process
+        standby = Server(db_path=first.db_path, log_path=tmp_path / "standby.log").start()
+        try:
+            state = httpx.get(f"{standby.url}/v1/state").json()
+            assert (state["dumps_logged"], state["last_dump_id"]) == (6, "own-2-ore")
+        finally:
+            standby.stop()
+
+
+def test_two_apps_in_one_process_cannot_hold_one_log(tmp_path):
+    settings = Settings(db=str(tmp_path / "held.db"))
+    with make_client(settings), pytest.raises(LogRefused, match="held by another burden serve"), \
+            make_client(settings):
+        pass
+    with make_client(settings) as again:  # released when the first app stopped
+        assert again.get("/readyz").status_code == 200
+
+
+def corrupt(path, offset: int = 8192, size: int = 16384):
+    """Garbage over part of a SQLite file, as a failing disk or a stray write leaves it."""
+    with open(path, "r+b") as file:
+        file.seek(offset)
+        file.write(bytes(range(256)) * (size // 256))
+
+
+def logged(path, charges: int = 0):
+    """A dump log at ``path`` with ``charges`` coke-and-ore pairs, written by an in-process app."""
+    with make_client(Settings(db=str(path))) as client:
+        for body in charge_bodies("log", charges):
+            assert client.post("/v1/dumps", json=body).status_code == 201
+    return path
+
+
+def test_a_corrupted_log_is_refused_at_start_naming_the_file(tmp_path):
+    path = logged(tmp_path / "burden.db", 8)
+    corrupt(path)
+    assert_refused(serve(path), str(path), "damaged", "restore it from a backup")
+
+
+@pytest.mark.parametrize("content, words", [
+    (b"not a database at all, a text file" * 200, ("damaged", "file is not a database")),
+    (None, ("not a burden dump log", "readings")),
+])
+def test_a_foreign_file_is_refused_naming_it(tmp_path, content, words):
+    path = tmp_path / "other.db"
+    if content is None:
+        with sqlite3.connect(path) as connection:
+            connection.execute("CREATE TABLE readings (t TEXT, value REAL)")
+    else:
+        path.write_bytes(content)
+    assert_refused(serve(path), str(path), *words)
+
+
+def test_a_log_of_a_schema_this_version_does_not_know_is_refused(tmp_path):
+    with sqlite3.connect(logged(tmp_path / "burden.db")) as connection:
+        connection.execute("UPDATE alembic_version SET version_num = '0099'")
+    assert_refused(serve(tmp_path / "burden.db"), "revision '0099'", "does not know")
+
+
+def test_a_missing_folder_or_a_folder_as_the_database_is_refused(tmp_path):
+    assert_refused(serve(tmp_path / "nowhere" / "burden.db"), str(tmp_path / "nowhere"), "does not exist")
+    assert_refused(serve(tmp_path), str(tmp_path), "is a folder")
+
+
+def test_a_log_whose_storage_fails_at_start_is_refused(tmp_path):
+    """A real fault: the WAL's path is a folder, so SQLite cannot open the log's write-ahead log."""
+    (tmp_path / "burden.db-wal").mkdir()
+    assert_refused(serve(tmp_path / "burden.db"), str(tmp_path / "burden.db"), "storage")
+
+
+def test_an_empty_api_key_is_refused(tmp_path):
+    assert_refused(serve(tmp_path / "k.db", api_key=""), "BURDEN_API_KEY", "empty")
+    assert_refused(serve(tmp_path / "k.db", api_key="   "), "BURDEN_API_KEY", "empty")
+
+
+def test_a_furnace_file_that_is_not_utf8_is_refused_by_burden_serve(tmp_path):
+    furnace = tmp_path / "furnace.toml"
+    furnace.write_bytes(b'name = "Hochofen \xfc"\n')
+    assert_refused(serve(tmp_path / "f.db", furnace_file=str(furnace)), str(furnace), "not UTF-8")
+
+
+@pytest.mark.parametrize("effects, words", [
+    ("{landing: surface", ("BURDEN_DUMP_EFFECTS", "not valid JSON")),
+    ('["landing"]', ("BURDEN_DUMP_EFFECTS", "dictionary")),
+    ('{"coriolis": "maybe"}', ("scene.effects.coriolis",)),
+])
+def test_bad_dump_effects_are_refused_naming_the_setting(tmp_path, effects, words):
+    assert_refused(serve(tmp_path / "e.db", dump_effects=effects), *words)

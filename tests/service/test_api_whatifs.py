@@ -1,0 +1,108 @@
+"""What-ifs apart from dumps: a bounded executor (503 with Retry-After beyond it) that dumps never
+wait for, a cost cap per request, and the last plots kept.
+
+The executor is saturated deterministically: the what-ifs it runs wait on an event the test
+holds (the route's computing function is wrapped), so no assertion depends on timing."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from burden.service.config import Settings
+from burden.service.routes import corrections, dumps
+from burden.service.schemas import MATRIX_EXAMPLE
+from tests.service.api_bodies import CORRECTION, TRAJECTORY, charge_bodies, dump_body
+from tests.service.conftest import make_client
+
+HELD = {**CORRECTION, "scene": {"outputs": ["angles", "profile"]}}
+"""A correction that charges, so it runs in the executor, not on the event loop."""
+PATIENCE_S = 60
+"""Only a hung test waits this long for the what-ifs to be admitted."""
+
+
+@pytest.fixture
+def small(tmp_path):
+    settings = Settings(db=str(tmp_path / "w.db"), whatif_workers=1, whatif_queue=1)
+    with make_client(settings) as client:
+        yield client
+
+
+def wait_until(condition):
+    deadline = time.monotonic() + PATIENCE_S
+    while not condition():
+        assert time.monotonic() < deadline, "the what-ifs were never admitted"
+        time.sleep(0.01)
+
+
+def test_a_full_executor_refuses_what_ifs_with_retry_after_and_dumps_go_on(small, monkeypatch):
+    release, held = threading.Event(), corrections.correct
+
+    def held_correct(body, request, chain, matrix):
+        if "charge" in chain.scene.stages:  # the executor's what-ifs, not those on the event loop
+            release.wait(PATIENCE_S)
+        return held(body, request, chain, matrix)
+
+    monkeypatch.setattr(corrections, "correct", held_correct)
+    for body in charge_bodies("w", 1):
+        assert small.post("/v1/dumps", json=body).status_code == 201
+    assert small.get("/v1/dumps/w-0-ore/plot.png").status_code == 200  # drawn now, kept for later
+    whatifs = small.app.state.whatifs
+    answers = []
+    threads = [threading.Thread(target=lambda: answers.append(small.post("/v1/corrections", json=HELD)))
+               for _ in range(whatifs.workers + whatifs.queue)]
+    for thread in threads:
+        thread.start()
+    try:
+        wait_until(lambda: whatifs.admitted == whatifs.workers + whatifs.queue)
+        for refused in (small.post("/v1/corrections", json=HELD), small.post("/v1/trajectories", json=TRAJECTORY),
+                        small.get("/v1/dumps/w-0-coke/plot.png")):
+            assert refused.status_code == 503, refused.text
+            item = refused.json()["detail"][0]
+            assert item["type"] == "what_ifs_busy" and refused.headers["Retry-After"] == str(item["retry_after_s"])
+        assert small.post("/v1/dumps", json=dump_body("w-during", "coke")).status_code == 201
+        assert small.get("/healthz").status_code == 200
+        assert small.post("/v1/corrections", json=CORRECTION).status_code == 200  # angles only: on the event loop
+        assert small.get("/v1/dumps/w-0-ore/plot.png").status_code == 200  # kept: not drawn again
+    finally:
+        release.set()
+        for thread in threads:
+            thread.join(PATIENCE_S)
+    assert [a.status_code for a in answers] == [200] * len(threads)
+    assert 'burden_service_faults_total{kind="what_ifs_busy"} 3.0' in small.get("/metrics").text
+
+
+def test_the_last_plots_are_kept_and_not_drawn_again(small, monkeypatch):
+    drawn = []
+    monkeypatch.setattr(dumps, "draw", lambda *args: drawn.append(args[-1]) or b"\x89PNG kept")
+    for body in charge_bodies("p", 1):
+        small.post("/v1/dumps", json=body)
+    for _ in range(3):
+        assert small.get("/v1/dumps/p-0-ore/plot.png").content == b"\x89PNG kept"
+    assert drawn == ["p-0-ore"]
+
+
+def gears(count: int, rings: int) -> list[dict]:
+    return [{"gear": 40 - i, "angle_deg": 20.0 + 0.8 * i, "rings": rings} for i in range(count)]
+
+
+def test_a_what_if_over_the_cost_cap_is_a_422_naming_what_makes_it_costly(shared_client):
+    costly = {"stock_line_m": 2.0, "matrix": {"ore": gears(32, 100), "coke": gears(32, 100)},
+              "scene": {"effects": {"coriolis": True, "landing": "surface"}, "outputs": ["angles", "profile"]}}
+    answer = shared_client.post("/v1/corrections", json=costly)
+    assert answer.status_code == 422
+    item = answer.json()["detail"][0]
+    assert item["type"] == "too_costly" and item["field"] == "matrix" and item["cost"] > item["limit"] == 5000
+    assert set(item["fields"]) == {"matrix", "scene.effects.coriolis", "scene.effects.landing", "scene.outputs"}
+    assert "BURDEN_WHATIF_MAX_COST" in item["reason"] and "19,200 rings laid" in item["reason"]
+    cheaper = {**costly, "scene": {"effects": {"coriolis": True}, "outputs": ["angles", "profile"]}}
+    assert shared_client.post("/v1/corrections", json=cheaper).status_code == 200  # flat landing: rings are cheap
+
+
+def test_the_papers_matrix_with_every_effect_and_output_is_within_the_cap(shared_client):
+    body = {"stock_line_m": 2.0, "matrix": MATRIX_EXAMPLE,
+            "scene": {"effects": {"coriolis": True, "landing": "surface"},
+                      "outputs": ["angles", "trajectories", "profile", "ratio_profile", "layers"]}}
+    assert shared_client.post("/v1/corrections", json=body).status_code == 200
