@@ -32,10 +32,10 @@ GEAR_COST = 0.05
 """Each gear of the correction without the ODE."""
 CHARGE_COST = 5.0
 """A charge's fixed part (descent, grid, ratio, layers)."""
-RING_COST = {"stock_line": 0.01, "surface": 0.6}
+RING_COST = {"stock_line": 0.01, "surface": 0.5}
 """Each ring laid, by landing: on the flat stock line, or on the burden surface (each ring's
 streams are followed to their crossing with the surface as it grows)."""
-CORIOLIS_RING_FACTOR = 2.5
+CORIOLIS_RING_FACTOR = 1.9
 """A ring laid on the surface with the Coriolis ODE costs this many times more."""
 
 

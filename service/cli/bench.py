@@ -60,3 +60,22 @@ def speed(
     if json_path:
         json_path.write_text(json.dumps({"targets": [dict(plain(t), met=t.met) for t in targets],
                                          "timings_s": plain(timings), "resident_mib": plain(sizes)}, indent=2))
+
+
+@bench.command()
+def isolation(
+    whatifs: Annotated[int, typer.Option("--whatifs", min=1, max=200, help="Clients posting costly what-ifs at once.")] = 24,
+    samples: Annotated[int, typer.Option("--samples", min=1, max=1000, help="Dumps and /healthz calls timed, idle and loaded.")] = 30,
+    retry_after: Annotated[bool, typer.Option("--retry-after/--no-retry-after", help="Whether the what-if clients wait the Retry-After of a 503.")] = True,
+    json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the latencies here.")] = None,
+):
+    """A dump's and /healthz's latency while costly what-ifs run, against a real burden serve."""
+    import dataclasses
+    import json
+
+    from ..bench import isolation as isolation_bench
+
+    result = isolation_bench.run(whatifs, samples, retry_after)
+    typer.echo(isolation_bench.table(result))
+    if json_path:
+        json_path.write_text(json.dumps(dataclasses.asdict(result), indent=2))

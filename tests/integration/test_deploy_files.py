@@ -26,6 +26,7 @@ from burden.service.bench.server import (
     environment,
     free_port,
 )
+from burden.service.config import Settings
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
@@ -222,6 +223,12 @@ def test_the_systemd_unit_runs_burden_serve_as_its_own_user_with_state_under_var
     assert service["KillSignal"] == "SIGTERM" and service["Restart"] == "on-failure"
     assert service["ProtectSystem"] == "strict"
     assert unit()["Install"]["WantedBy"] == "multi-user.target"
+
+
+def test_the_unit_gives_the_connection_cap_room_below_its_descriptor_limit():
+    """Connections beyond BURDEN_MAX_CONNECTIONS are refused, so they cannot exhaust the
+    descriptors, as long as the limit leaves room for the database's and the interpreter's."""
+    assert int(unit()["Service"]["LimitNOFILE"]) >= Settings.model_fields["max_connections"].default + 1024
 
 
 def test_the_traces_are_what_their_generator_writes():

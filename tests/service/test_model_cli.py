@@ -86,8 +86,8 @@ def test_the_console_script_runs():
     assert "ore" in done.stdout and "coke" in done.stdout
 
 
-@pytest.mark.parametrize("command", [[], ["trajectory"], ["correct"], ["charge"], ["serve"], ["replay"],
-                                     ["bench"], ["bench", "accuracy"], ["bench", "speed"]])
+@pytest.mark.parametrize("command", [[], ["trajectory"], ["correct"], ["charge"], ["serve"], ["replay"], ["bench"],
+                                     ["bench", "accuracy"], ["bench", "speed"], ["bench", "isolation"]])
 def test_every_help_text_renders(command):
     out = run(*command, "--help")
     assert out.exit_code == 0, out.output
