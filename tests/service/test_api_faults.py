@@ -119,3 +119,24 @@ def test_a_row_or_snapshot_the_replay_cannot_use_is_skipped_logged_and_said_in_r
         assert httpx.get(f"{server.url}/v1/state").json()["dumps_logged"] == 6
     finally:
         server.stop()
+
+
+def test_a_dump_whose_write_failed_after_reaching_the_log_is_caught_up_and_retried_from_the_log(client, monkeypatch):
+    """Simulated: the commit succeeds and the fault is raised after it (as when the disk reports an
+    error for a write it did complete), which no real fault here can be timed to do."""
+    state = client.app.state.furnace_state
+    committed = state._commit
+
+    def commit_then_fail(*args):
+        committed(*args)
+        raise StorageFault("database", "the storage of the dump log failed: disk I/O error")
+
+    monkeypatch.setattr(state, "_commit", commit_then_fail)
+    failed = client.post("/v1/dumps", json=dump_body("u-1", "coke"))
+    assert failed.status_code == 503 and state.view.dumps_logged == 0
+    monkeypatch.undo()
+    assert client.post("/v1/dumps", json=dump_body("u-2", "ore")).status_code == 201
+    assert client.get("/v1/state").json()["dumps_logged"] == 2  # u-1 was in the log: the state caught up
+    retry = client.post("/v1/dumps", json=dump_body("u-1", "coke"))
+    assert retry.status_code == 201 and retry.headers["X-Idempotent-Replay"] == "true"
+    assert [d["dump_id"] for d in client.get("/v1/dumps").json()["dumps"]] == ["u-2", "u-1"]
