@@ -16,6 +16,7 @@ disk, a damaged file, a lock held too long) is raised as a
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import socket
 import sqlite3
@@ -152,10 +153,10 @@ FAULT_REASONS = {
 
 @dataclass(frozen=True)
 class Fault:
-    """A storage fault: its kind, the latest error and when the fault began (UTC, ISO 8601)."""
+    """A storage fault: its kind, the database's latest error and when the fault began (UTC, ISO 8601)."""
 
     kind: type[ServiceFault]
-    reason: str
+    error: str
     since: str
 
 
@@ -170,15 +171,15 @@ class StorageHealth:
         self.fault: Fault | None = None
         self._lock = threading.Lock()
 
-    def note(self, kind: type[ServiceFault], reason: str) -> Fault:
+    def note(self, kind: type[ServiceFault], error: str) -> Fault:
         with self._lock:
             current = self.fault
             if current is not None and current.kind is LogCorrupt:
                 return current
             if current is not None and current.kind is kind:
-                self.fault = replace(current, reason=reason)
+                self.fault = replace(current, error=error)
             else:
-                self.fault = Fault(kind, reason, utc_now())
+                self.fault = Fault(kind, error, utc_now())
             return self.fault
 
     def committed(self):
@@ -189,7 +190,7 @@ class StorageHealth:
     def refuse_if_corrupt(self):
         fault = self.fault
         if fault is not None and fault.kind is LogCorrupt:
-            raise LogCorrupt("database", FAULT_REASONS[LogCorrupt].format(fault.reason), fault.since)
+            raise LogCorrupt("database", FAULT_REASONS[LogCorrupt].format(fault.error), fault.since)
 
 
 class Database:
@@ -243,6 +244,15 @@ class Database:
         with self.engine.connect() as connection:
             connection.execute(text("SELECT 1"))
 
+    def logged_json(self, text: str, dump_id: str):
+        """A JSON column of a logged dump: text that does not parse means the file is damaged
+        (the log only ever holds JSON it wrote), a fault like any other damage."""
+        try:
+            return json.loads(text)
+        except ValueError as exc:
+            fault = self.health.note(LogCorrupt, f"dump {dump_id!r} does not parse ({exc})")
+            raise LogCorrupt("dump_id", FAULT_REASONS[LogCorrupt].format(fault.error), fault.since) from None
+
     def quick_check(self) -> list[str]:
         """``PRAGMA quick_check``'s findings (SQLite): empty when the file is sound."""
         with self.engine.connect() as connection:
@@ -264,7 +274,7 @@ class LogLock:
     """
 
     def __init__(self, database: Path):
-        self.path = database.with_name(database.name + ".lock")
+        self.database, self.path = database, database.with_name(database.name + ".lock")
         self._file: IO[str] | None = None
 
     def hold(self):
@@ -278,8 +288,7 @@ class LogLock:
             file.seek(0)
             holder = file.read().strip() or "a process"
             file.close()
-            raise LogRefused(str(self.path.with_name(self.path.name.removesuffix(".lock"))),
-                             f"the dump log is held by another burden serve ({holder}; lock file {self.path}); "
+            raise LogRefused(str(self.database), f"the dump log is held by another burden serve ({holder}; lock file {self.path}); "
                              "one process serves a log: stop that one, or run this one as a standby that "
                              "starts when the lock is free (docs/service.md, 'One process per log')") from None
         file.seek(0)

@@ -167,13 +167,14 @@ class FurnaceState:
         if row is None:
             return None
         if row.request_sha256 != digest:
-            logged = canonical_body(json.loads(row.request_json))  # as an earlier version may have logged it
+            # compared as canonical: an earlier version logged measured_at in the offset it was sent in
+            logged = canonical_body(db.logged_json(row.request_json, dump_id))
             differing = sorted(k for k in set(logged) | set(body) if logged.get(k) != body.get(k))
             if differing:
                 raise LogConflict("dump_id", f"dump {dump_id!r} was logged with another body; differing fields: "
                                              f"{', '.join(differing)}", differing)
         self.metrics.retries.inc()
-        return json.loads(row.answer_json)
+        return db.logged_json(row.answer_json, dump_id)
 
     def _catch_up(self, db: Database):
         """After a failed write: rebuild the state if that dump reached the log after all."""

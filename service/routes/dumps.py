@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Request, Response, Security
 
 from .. import db as log_db
 from ..answers import DumpAnswer, DumpDetail, DumpList
-from ..errors import ApiError, LogCorrupt
+from ..errors import ApiError
 from ..schemas import DUMP_ID_PATTERN, DumpRequest
 from ..state import FurnaceState, not_in_log
 from .deps import Db, KeyedWrite, ReadSession, State, api_key_header, refusals
@@ -55,18 +54,14 @@ def list_dumps(request: Request, session: ReadSession,
 
 @router.get("/v1/dumps/{dump_id}", response_model=DumpDetail, response_model_exclude_unset=True,
             responses=refusals(404, 422, 503))
-def get_dump(dump_id: DumpId, session: ReadSession):
+def get_dump(dump_id: DumpId, session: ReadSession, db: Db):
     """The logged request (as validated, ``measured_at`` in UTC) and the answer it was given."""
     row = log_db.find_dump(session, dump_id)
     if row is None:
         raise not_in_log(dump_id)
-    try:
-        request, answer = json.loads(row.request_json), json.loads(row.answer_json)
-    except ValueError as exc:  # the file's pages hold text that is not the JSON written
-        raise LogCorrupt("dump_id", f"dump {dump_id!r} is damaged in the log ({exc}); restore the log from a "
-                                    "backup") from None
-    return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at, "request": request,
-            "answer": answer}
+    return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
+            "request": db.logged_json(row.request_json, dump_id),
+            "answer": db.logged_json(row.answer_json, dump_id)}
 
 
 @router.get("/v1/dumps/{dump_id}/plot.png", response_class=Response, responses={

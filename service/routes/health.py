@@ -26,8 +26,8 @@ async def healthz():
 def readyz(request: Request):
     """Readiness: the database answers, its schema is at the revision this code needs, and no
     storage fault is open: one lasts until a dump commits again (the level-2 system retries after
-    ``Retry-After``), a damaged file until a restart. ``replay`` says what rebuilding the state at
-    start skipped."""
+    ``Retry-After``), a damaged file until a restart. ``replay`` says what the last rebuild of the
+    state from the log (at start) skipped."""
     db, state, head = request.app.state.db, request.app.state.furnace_state, head_revision()
     try:
         db.ping()
@@ -46,7 +46,7 @@ def fault_answer(db: Database) -> dict | None:
     fault = db.health.fault
     if fault is None:
         return None
-    return {"kind": fault.kind.kind, "reason": FAULT_REASONS[fault.kind].format(fault.reason), "since": fault.since}
+    return {"kind": fault.kind.kind, "reason": FAULT_REASONS[fault.kind].format(fault.error), "since": fault.since}
 
 
 def replay_answer(report: ReplayReport) -> dict:
