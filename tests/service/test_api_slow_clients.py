@@ -14,8 +14,10 @@ from tests.service.raw_http import read_answer, read_until_closed
 
 CAP = 20
 HALF_SENT = CAP + 10
+HEAD_TIMEOUT_S = 2
+"""The server's head timeout: far longer than opening the test's connections takes."""
 SOCKET_TIMEOUT_S = 30
-"""Only a hung server makes a read wait this long; the head timeout of the server is 1 s."""
+"""Only a hung server makes a read wait this long."""
 GET_HEALTHZ = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
 
 
@@ -26,7 +28,7 @@ def status_and_body(answer: bytes) -> tuple[int, dict]:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory):
-    with running_server(tmp_path_factory.mktemp("slow"), header_timeout_s=1, max_connections=CAP) as s:
+    with running_server(tmp_path_factory.mktemp("slow"), header_timeout_s=HEAD_TIMEOUT_S, max_connections=CAP) as s:
         yield s
 
 
@@ -42,7 +44,7 @@ def test_half_sent_requests_are_closed_and_connections_over_the_cap_get_503(serv
         with connect(server) as normal:
             normal.sendall(GET_HEALTHZ)
             status, _ = status_and_body(read_until_closed(normal))
-            assert status == 503  # the half-sent ones hold the cap: a clean 503, not a hang
+            assert status == 503  # the half-sent ones hold every place: a clean 503, not a hang
         answers = [status_and_body(read_until_closed(sock)) for sock in half_sent]
     finally:
         for sock in half_sent:
