@@ -84,19 +84,20 @@ def test_the_last_plots_are_kept_and_not_drawn_again(small, monkeypatch):
     assert drawn == ["p-0-ore"]
 
 
-def gears(count: int, rings: int) -> list[dict]:
-    return [{"gear": 40 - i, "angle_deg": 20.0 + 0.8 * i, "rings": rings} for i in range(count)]
+def gears(rings: int) -> list[dict]:
+    """The paper's nine gears (9, outermost, to 1), each of ``rings`` rings."""
+    return [{"gear": 9 - i, "angle_deg": 44.0 - 3.0 * i, "rings": rings} for i in range(9)]
 
 
 def test_a_what_if_over_the_cost_cap_is_a_422_naming_what_makes_it_costly(shared_client):
-    costly = {"stock_line_m": 2.0, "matrix": {"ore": gears(32, 100), "coke": gears(32, 100)},
+    costly = {"stock_line_m": 2.0, "matrix": {"ore": gears(100), "coke": gears(100)},
               "scene": {"effects": {"coriolis": True, "landing": "surface"}, "outputs": ["angles", "profile"]}}
     answer = shared_client.post("/v1/corrections", json=costly)
     assert answer.status_code == 422
     item = answer.json()["detail"][0]
     assert item["type"] == "too_costly" and item["field"] == "matrix" and item["cost"] > item["limit"] == 5000
     assert set(item["fields"]) == {"matrix", "scene.effects.coriolis", "scene.effects.landing", "scene.outputs"}
-    assert "BURDEN_WHATIF_MAX_COST" in item["reason"] and "19,200 rings laid" in item["reason"]
+    assert "BURDEN_WHATIF_MAX_COST" in item["reason"] and "5,400 rings laid" in item["reason"]
     cheaper = {**costly, "scene": {"effects": {"coriolis": True}, "outputs": ["angles", "profile"]}}
     assert shared_client.post("/v1/corrections", json=cheaper).status_code == 200  # flat landing: rings are cheap
 
