@@ -37,6 +37,12 @@ RING_COST = {"stock_line": 0.01, "surface": 0.5}
 streams are followed to their crossing with the surface as it grows)."""
 CORIOLIS_RING_FACTOR = 1.9
 """A ring laid on the surface with the Coriolis ODE costs this many times more."""
+MATCH_CHARGES_PER_GEAR = 10
+"""The profile-matching correction (``ratio_profile``) lays about this many steady-state charges
+per gear (a warm-up and the charge each; 90-115 for the paper's 11 gears, docs/model.md)."""
+TABLE_LINE_COST = {False: 0.02, True: 0.06}
+"""Each stock line of a correction table, without and with the Coriolis ODE (20 and 60 ms for
+1,000 lines, measured)."""
 
 
 @dataclass(frozen=True)
@@ -57,16 +63,27 @@ def correction_cost(chain: BurdenChain, matrix: ChargingMatrix) -> Cost:
     gears = [g for rows in matrix.gears.values() for g in rows]
     units = GEAR_COST * len(gears) + (CORIOLIS_CORRECTION_COST if effects.coriolis else 0.0)
     fields = ["matrix"] + (["scene.effects.coriolis"] if effects.coriolis else [])
-    rings_laid = 0
-    if "charge" in scene.stages:
-        rings_laid = sum(g.rings for g in gears) * (scene.numerics.warmup_charges + 1)
-        per_ring = RING_COST[effects.landing]
-        if effects.landing == "surface":
-            per_ring *= CORIOLIS_RING_FACTOR if effects.coriolis else 1.0
-            fields.append("scene.effects.landing")
-        units += CHARGE_COST + per_ring * rings_laid
+    rings_per_charge = sum(g.rings for g in gears) * (scene.numerics.warmup_charges + 1)
+    per_ring = RING_COST[effects.landing] * (CORIOLIS_RING_FACTOR if effects.coriolis and effects.landing == "surface"
+                                             else 1.0)
+    if effects.landing == "surface" and "charge" in scene.stages:
+        fields.append("scene.effects.landing")
+    charges = (1 if "charge" in scene.stages else 0) + (
+        MATCH_CHARGES_PER_GEAR * len(gears) if chain.correction == "ratio_profile" else 0)
+    if chain.correction == "ratio_profile":
+        fields.append("scene.correction")
+    elif charges:
         fields.append("scene.outputs")
-    return Cost(units, len(gears), rings_laid, tuple(fields))
+    units += charges * (CHARGE_COST + per_ring * rings_per_charge)
+    return Cost(units, len(gears), charges * rings_per_charge, tuple(fields))
+
+
+def table_cost(chain: BurdenChain, matrix: ChargingMatrix, lines: int) -> Cost:
+    """The cost of ``chain.correction_table`` on ``matrix`` for ``lines`` stock lines."""
+    coriolis = chain.scene.effects.coriolis
+    gears = sum(len(rows) for rows in matrix.gears.values())
+    units = lines * TABLE_LINE_COST[coriolis] + GEAR_COST * gears + (CORIOLIS_CORRECTION_COST if coriolis else 0.0)
+    return Cost(units, gears, 0, ("stock_lines_m", "matrix") + (("scene.effects.coriolis",) if coriolis else ()))
 
 
 def check_cost(cost: Cost, limit: float):

@@ -57,8 +57,9 @@ def test_a_full_executor_refuses_what_ifs_with_retry_after_and_dumps_go_on(small
         thread.start()
     try:
         wait_until(lambda: whatifs.admitted == whatifs.workers + whatifs.queue)
+        table = {"stock_lines_m": [2.0, 3.0], "matrix": MATRIX_EXAMPLE}
         for refused in (small.post("/v1/corrections", json=HELD), small.post("/v1/trajectories", json=TRAJECTORY),
-                        small.get("/v1/dumps/w-0-coke/plot.png")):
+                        small.get("/v1/dumps/w-0-coke/plot.png"), small.post("/v1/corrections/table", json=table)):
             assert refused.status_code == 503, refused.text
             item = refused.json()["detail"][0]
             assert item["type"] == "what_ifs_busy" and refused.headers["Retry-After"] == str(item["retry_after_s"])
@@ -71,7 +72,7 @@ def test_a_full_executor_refuses_what_ifs_with_retry_after_and_dumps_go_on(small
         for thread in threads:
             thread.join(PATIENCE_S)
     assert [a.status_code for a in answers] == [200] * len(threads)
-    assert 'burden_service_faults_total{kind="what_ifs_busy"} 3.0' in small.get("/metrics").text
+    assert 'burden_service_faults_total{kind="what_ifs_busy"} 4.0' in small.get("/metrics").text
 
 
 def test_the_last_plots_are_kept_and_not_drawn_again(small, monkeypatch):
@@ -107,3 +108,17 @@ def test_the_papers_matrix_with_every_effect_and_output_is_within_the_cap(shared
             "scene": {"effects": {"coriolis": True, "landing": "surface"},
                       "outputs": ["angles", "trajectories", "profile", "ratio_profile", "layers"]}}
     assert shared_client.post("/v1/corrections", json=body).status_code == 200
+
+
+def test_the_profile_matching_correction_is_costed_by_the_charges_it_lays():
+    from burden.model import BurdenChain, Scene
+    from burden.service.whatif import correction_cost, table_cost
+    from tests.paper import CONFIG
+
+    eq12 = correction_cost(BurdenChain(CONFIG, Scene.build()), CONFIG.matrix)
+    matched = correction_cost(BurdenChain(CONFIG, Scene.build(correction="ratio_profile")), CONFIG.matrix)
+    assert eq12.rings_laid == 0 and "scene.correction" not in eq12.fields
+    assert matched.rings_laid == 110 * 30 * 3 and "scene.correction" in matched.fields
+    assert 300 < matched.units < 1500  # 0.4-0.7 s measured for this matrix
+    table = table_cost(BurdenChain(CONFIG, Scene.build()), CONFIG.matrix, 1000)
+    assert table.units < 50 and "stock_lines_m" in table.fields  # 20 ms measured
