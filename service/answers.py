@@ -316,8 +316,12 @@ class DumpSummary(Answer):
     logged_at: str
 
 
+class DumpListItem(DumpSummary):
+    voided: bool = Field(description="Declared void: logged, but not in the burden state.")
+
+
 class DumpList(Answer):
-    dumps: list[DumpSummary]
+    dumps: list[DumpListItem]
     next_before: int | None = Field(description="Pass as `before` for the next (older) page; null at the end.")
 
 
@@ -338,18 +342,29 @@ class LoggedRequest(Answer):
     measured_at: str | None
 
 
+class VoidAnswer(Answer):
+    """A void record: the dump stays in the log, and the burden state is rebuilt without it."""
+
+    dump_id: str
+    seq: int = Field(description="The void dump's position in the log.")
+    reason: str
+    voided_at: str
+
+
 class DumpDetail(Answer):
     seq: int
     dump_id: str
     logged_at: str
     request: LoggedRequest
     answer: DumpAnswer
+    void: VoidAnswer | None = Field(description="The void record, when the dump is void; else null.")
 
 
 class StateAnswer(Answer):
-    dumps_logged: int
-    last_seq: int
-    last_dump_id: str | None
+    dumps_logged: int = Field(description="Dumps in the log, void ones included.")
+    dumps_voided: int = Field(description="Dumps declared void: in the log, not in the burden state.")
+    last_seq: int = Field(description="The log's last dump, void or not.")
+    last_dump_id: str | None = Field(description="The last dump charged (not void): the state is the bed after it.")
     state_key: str = Field(description="Fingerprint of what the burden state depends on.")
     surface: SurfaceAnswer
     layers: LayersAnswer

@@ -41,6 +41,7 @@ from sqlalchemy import (
     String,
     Text,
     create_engine,
+    delete,
     event,
     func,
     inspect,
@@ -94,6 +95,19 @@ class DumpRecord(Base):
     request_sha256: Mapped[str] = mapped_column(String(64), nullable=False)
     request_json: Mapped[str] = mapped_column(Text, nullable=False)
     answer_json: Mapped[str] = mapped_column(Text, nullable=False)
+
+
+class VoidRecord(Base):
+    """A dump declared void: it stays in the log, and the burden state is the log without it.
+
+    Appended only, as the dumps are; at most one per dump.
+    """
+
+    __tablename__ = "voids"
+
+    dump_seq: Mapped[int] = mapped_column(Integer, ForeignKey("dumps.seq"), primary_key=True)
+    reason: Mapped[str] = mapped_column(Text, nullable=False)
+    voided_at: Mapped[str] = mapped_column(String(64), nullable=False)
 
 
 class SnapshotRecord(Base):
@@ -395,21 +409,32 @@ def head_revision() -> str:
 
 @dataclass(frozen=True)
 class LogExtent:
-    """How many dumps the log holds and which is the last."""
+    """How many dumps the log holds, how many of them are void, which is the last, and which is
+    the last one charged (not void)."""
 
     count: int
+    voided: int
     last_seq: int
-    last_dump_id: str | None
+    last_charged: DumpRecord | None
 
 
 def find_dump(session: Session, dump_id: str) -> DumpRecord | None:
     return session.scalar(select(DumpRecord).where(DumpRecord.dump_id == dump_id))
 
 
+def find_void(session: Session, seq: int) -> VoidRecord | None:
+    return session.get(VoidRecord, seq)
+
+
+_NOT_VOID = ~select(VoidRecord.dump_seq).where(VoidRecord.dump_seq == DumpRecord.seq).exists()
+
+
 def log_extent(session: Session) -> LogExtent:
     count = session.scalar(select(func.count()).select_from(DumpRecord)) or 0
-    last = session.execute(select(DumpRecord.seq, DumpRecord.dump_id).order_by(DumpRecord.seq.desc()).limit(1)).first()
-    return LogExtent(count, last.seq if last else 0, last.dump_id if last else None)
+    voided = session.scalar(select(func.count()).select_from(VoidRecord)) or 0
+    last_seq = session.scalar(select(func.max(DumpRecord.seq))) or 0
+    last_charged = session.scalar(select(DumpRecord).where(_NOT_VOID).order_by(DumpRecord.seq.desc()).limit(1))
+    return LogExtent(count, voided, last_seq, last_charged)
 
 
 SUMMARY_COLUMNS = (DumpRecord.seq, DumpRecord.dump_id, DumpRecord.material, DumpRecord.stock_line_m,
@@ -417,9 +442,9 @@ SUMMARY_COLUMNS = (DumpRecord.seq, DumpRecord.dump_id, DumpRecord.material, Dump
 
 
 def dump_page(session: Session, limit: int, before: int | None) -> tuple[list[dict], int | None]:
-    """Up to ``limit`` dump summaries logged before ``seq`` ``before``, newest first, and the
-    ``before`` of the next (older) page, None at the end."""
-    query = select(*SUMMARY_COLUMNS)
+    """Up to ``limit`` dump summaries logged before ``seq`` ``before``, newest first, each saying
+    whether it is void, and the ``before`` of the next (older) page, None at the end."""
+    query = select(*SUMMARY_COLUMNS, (~_NOT_VOID).label("voided"))
     if before is not None:
         query = query.where(DumpRecord.seq < before)
     rows = session.execute(query.order_by(DumpRecord.seq.desc()).limit(limit + 1)).mappings().all()
@@ -435,10 +460,19 @@ def snapshots_before(session: Session, state_key: str, before_seq: int) -> Itera
 
 
 def logged_requests(session: Session, after_seq: int, before_seq: int):
-    """``(seq, request_json)`` of the dumps logged between the two, in log order, streamed."""
+    """``(seq, request_json)`` of the dumps logged between the two and not void, in log order, streamed."""
     return session.execute(select(DumpRecord.seq, DumpRecord.request_json)
-                           .where(DumpRecord.seq > after_seq, DumpRecord.seq < before_seq)
+                           .where(DumpRecord.seq > after_seq, DumpRecord.seq < before_seq, _NOT_VOID)
                            .order_by(DumpRecord.seq).execution_options(yield_per=REPLAY_BATCH))
+
+
+def add_void(session: Session, seq: int, reason: str) -> VoidRecord:
+    """Void dump ``seq`` and drop the snapshots it makes stale (those taken at or after it: a
+    snapshot is a cache of the state, not part of the log)."""
+    void = VoidRecord(dump_seq=seq, reason=reason, voided_at=utc_now())
+    session.add(void)
+    session.execute(delete(SnapshotRecord).where(SnapshotRecord.seq >= seq))
+    return void
 
 
 def read_session(request: Request) -> Iterator[Session]:

@@ -38,6 +38,16 @@ class Metrics:
                                       registry=r)
         self.faults = Counter("burden_service_faults", "Requests answered 503 for a fault of the service.", ["kind"],
                               registry=r)
+        self.dumps_voided = Gauge("burden_dumps_voided", "Dumps declared void in the log.", registry=r)
+        self.latest_stock_line = Gauge("burden_latest_stock_line_m", "Stock line of the latest dump logged.",
+                                       registry=r)
+        self.latest_angle = Gauge("burden_latest_corrected_angle_deg", "Corrected chute angle of each gear of "
+                                  "the latest dump of each material (NaN where the gear has none).",
+                                  ["material", "gear"], registry=r)
+        self.at_tilt_limit = Gauge("burden_latest_gears_at_tilt_limit", "Gears of the latest dump held at the "
+                                   "chute's tilt limit.", registry=r)
+        self.warnings = Counter("burden_dump_warnings", "Warnings given in dump answers.", ["kind"], registry=r)
+        self._gears: dict[str, set[str]] = {}
 
     def observe_request(self, method: str, route: str, status: int, seconds: float):
         method = method if method in HTTP_METHODS else "OTHER"
@@ -47,6 +57,19 @@ class Metrics:
     def observe_stages(self, diagnostics):
         for stage in diagnostics.stages:
             self.solver.labels(stage.name).observe(stage.seconds)
+
+    def observe_dump(self, stock_line: float, answer):
+        """The process gauges of a dump answer (:class:`burden.service.answers.DumpAnswer`)."""
+        self.latest_stock_line.set(stock_line)
+        gears = {str(g.gear): g.corrected_angle_deg for g in answer.gears}
+        for stale in self._gears.get(answer.material, set()) - set(gears):
+            self.latest_angle.remove(answer.material, stale)
+        self._gears[answer.material] = set(gears)
+        for gear, angle in gears.items():
+            self.latest_angle.labels(answer.material, gear).set(float("nan") if angle is None else angle)
+        self.at_tilt_limit.set(sum(g.status == "at_tilt_limit" for g in answer.gears))
+        for warning in answer.warnings:
+            self.warnings.labels(warning.kind).inc()
 
     def render(self) -> bytes:
         return generate_latest(self.registry)

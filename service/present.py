@@ -138,12 +138,19 @@ def dump_answer(logged: answers.DumpSummary, result: ChainResult, said=()) -> an
                               warnings=warnings((*result.warnings, *said)), diagnostics=diagnostics(result.diagnostics))
 
 
-def state_answer(bed: BurdenBed, config: FurnaceConfig, dumps_logged: int, last_seq: int,
-                 last_dump_id: str | None, state_key: str) -> answers.StateAnswer:
-    """The furnace's burden state (``/v1/state``)."""
-    return answers.StateAnswer(dumps_logged=dumps_logged, last_seq=last_seq, last_dump_id=last_dump_id,
-                               state_key=state_key, surface=surface(bed.surface(config.furnace)),
+def state_answer(view, config: FurnaceConfig, state_key: str) -> answers.StateAnswer:
+    """The furnace's burden state (``/v1/state``) from the state's view
+    (:class:`burden.service.state.StateView`)."""
+    bed = view.bed
+    return answers.StateAnswer(dumps_logged=view.dumps_logged, dumps_voided=view.dumps_voided,
+                               last_seq=view.last_seq, last_dump_id=view.last_dump_id, state_key=state_key,
+                               surface=surface(bed.surface(config.furnace)),
                                layers=layers(layer_structure(bed, config.furnace, config.memory_depth)))
+
+
+def void_answer(row, void) -> answers.VoidAnswer:
+    """A void record of the log, with the dump it voids (``DumpRecord``, ``VoidRecord``)."""
+    return answers.VoidAnswer(dump_id=row.dump_id, seq=row.seq, reason=void.reason, voided_at=void.voided_at)
 
 
 def plain(value):

@@ -180,6 +180,13 @@ class CorrectionTableRequest(RequestModel):
         {"stock_lines_m": [1.4, 1.6, 1.8, 2.0, 2.5, 3.0, 3.5, 4.0], "matrix": MATRIX_EXAMPLE}]})
 
 
+class VoidRequest(RequestModel):
+    reason: str = Field(min_length=1, max_length=500, pattern=r"\S",
+                        description="Why the dump is void, for the log (e.g. 'coke dump logged as ore').")
+
+    model_config = ConfigDict(json_schema_extra={"examples": [{"reason": "batch mass typed in t, not kg"}]})
+
+
 class DumpRequest(RequestModel):
     """A dump, as the log keeps it: strict JSON types (no ``true`` for a number, no ``"3.0"``; a
     number where a float belongs may be written ``3``) and ``measured_at`` with its UTC offset."""

@@ -11,6 +11,10 @@ are domain errors that :mod:`burden.service.errors` turns into HTTP answers.
 A replay skips what it cannot use rather than refusing to start: a logged row that no longer
 validates or that the model refuses, and a snapshot that does not parse (an older one is used);
 :class:`ReplayReport` says what was skipped, for ``/readyz``.
+
+A dump declared void (:meth:`FurnaceState.void`) stays in the log; a void record is appended,
+the snapshots it makes stale are dropped in the same transaction, and the state is rebuilt
+without it: it equals the state of a log that never held that dump. Nothing is deleted from the log.
 """
 
 from __future__ import annotations
@@ -30,11 +34,11 @@ from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed
 from burden.model.errors import BurdenError, InvalidInput
 from burden.model.furnace_file import FurnaceConfig
 from burden.model.landing import BurdenSurface
-from burden.model.scene import OUTPUTS, BurdenChain, ChainResult, Scene
+from burden.model.scene import OUTPUTS, BurdenChain, ChainResult, RunWarning, Scene
 
 from . import db as log_db
 from . import present
-from .answers import DumpAnswer, DumpSummary, StateAnswer
+from .answers import DumpAnswer, DumpSummary, StateAnswer, VoidAnswer
 from .db import Database, DumpRecord, SnapshotRecord, utc_now
 from .errors import LogConflict, NotInLog, ServiceFault
 from .matrix import to_gears
@@ -55,24 +59,35 @@ def canonical_json(value, sort_keys: bool = True) -> str:
     return json.dumps(value, sort_keys=sort_keys, separators=(",", ":"), allow_nan=False)
 
 
-def state_key(config: FurnaceConfig, scene: Scene) -> str:
-    """Fingerprint of what a replay depends on: furnace, dump scene and model version.
+def state_key(chain: BurdenChain) -> str:
+    """Fingerprint of what the burden state depends on: the furnace's geometry, materials and
+    charging limits, the dump scene (its correction included) and the model version.
 
-    A snapshot is used only under the same key; otherwise the log is replayed from the start.
+    Not the furnace file's name nor its nominal matrix: every dump carries its own gears, so an
+    edit of the default matrix keeps the snapshots. A snapshot is used only under the same key;
+    otherwise the log is replayed from the start.
     """
-    described = {"furnace": present.plain(config), "scene": present.plain(scene),
+    furnace = {**present.plain(chain.config), "matrix": list(chain.config.matrix.sequence)}
+    furnace.pop("name")
+    described = {"furnace": furnace, "scene": present.plain(chain.scene), "correction": chain.correction,
                  "version": metadata.version("burden")}
     return hashlib.sha256(canonical_json(described).encode()).hexdigest()
 
 
 @dataclass(frozen=True)
 class StateView:
-    """The state as one immutable value, swapped whole after each committed dump."""
+    """The state as one immutable value, swapped whole after each committed dump or void.
+
+    ``last_seq`` is the log's last dump, void or not; ``last_dump_id`` and ``last_material`` are
+    those of the last dump charged (not void), whose bed ``bed`` is.
+    """
 
     bed: BurdenBed
     last_seq: int
-    last_dump_id: str | None
     dumps_logged: int
+    dumps_voided: int = 0
+    last_dump_id: str | None = None
+    last_material: str | None = None
 
 
 @dataclass
@@ -111,11 +126,11 @@ class FurnaceState:
         self.config = config
         self.chain = BurdenChain(config, replace(scene, outputs=DUMP_OUTPUTS))
         self.plot_chain = BurdenChain(config, replace(scene, outputs=tuple(OUTPUTS)))
-        self.key = state_key(config, self.chain.scene)
+        self.key = state_key(self.chain)
         self.snapshot_every = snapshot_every
         self.metrics = metrics
         self.lock = threading.Lock()
-        self.view = StateView(self.initial_bed(), 0, None, 0)
+        self.view = StateView(self.initial_bed(), 0, 0)
         self.replay = ReplayReport()
         self.unsure = False
         """A write failed: whether it reached the log is checked before the next dump."""
@@ -140,32 +155,80 @@ class FurnaceState:
         body = request.canonical()
         digest = hashlib.sha256(canonical_json(body).encode()).hexdigest()
         with self.lock:
-            db.health.refuse_if_corrupt()
-            if self.unsure:
-                self._catch_up(db)
+            self._ready(db)
             stored = self._stored(db, request.dump_id, body, digest)
             if stored is not None:
                 return stored, True
             view = self.view
             result = self.run(request, view.bed)
             try:
-                answer, seq = self._commit(db, request, body, digest, result)
+                answer, seq = self._commit(db, request, body, digest, result, self._sequence_warnings(request))
             except IntegrityError:  # the same dump_id committed by another process meanwhile
                 return self._stored(db, request.dump_id, body, digest), True
             except ServiceFault:
                 self.unsure = True
                 raise
-            self.view = StateView(result.bed, seq, request.dump_id, view.dumps_logged + 1)
+            self.view = replace(view, bed=result.bed, last_seq=seq, dumps_logged=view.dumps_logged + 1,
+                                last_dump_id=request.dump_id, last_material=request.material)
             self.metrics.dumps_in_log.set(self.view.dumps_logged)
         self.metrics.dumps.labels(request.material).inc()
         self.metrics.observe_stages(result.diagnostics)
+        self.metrics.observe_dump(request.stock_line_m, answer)
         return answer, False
+
+    def _ready(self, db: Database):
+        """Before a write: refuse a damaged log, and catch up after a write whose fate is unknown."""
+        db.health.refuse_if_corrupt()
+        if self.unsure:
+            self._catch_up(db)
+
+    def _sequence_warnings(self, request: DumpRequest) -> tuple[RunWarning, ...]:
+        """A material charged twice in a row against a charging sequence that alternates."""
+        view, sequence = self.view, self.config.matrix.sequence
+        if view.last_material != request.material or len(set(sequence)) < 2:
+            return ()
+        return (RunWarning("charged_twice", (
+            f"{request.material} is charged twice in a row (dump {view.last_dump_id} before it was "
+            f"{request.material} too) against the furnace's sequence {', '.join(sequence)}: is a dump missing "
+            "or mislabelled?"), request.material),)
+
+    def void(self, db: Database, dump_id: str, reason: str) -> tuple[VoidAnswer, bool]:
+        """Declare dump ``dump_id`` void for ``reason``: append a void record, drop the snapshots it
+        makes stale, rebuild the state without it. Returns the void and whether it was one already
+        (a retry with the same reason). Raises :class:`NotInLog`, or :class:`LogConflict` for a dump
+        voided for another reason."""
+        with self.lock:
+            self._ready(db)
+            with db.read_session() as session:
+                row = log_db.find_dump(session, dump_id)
+                void = log_db.find_void(session, row.seq) if row is not None else None
+            if row is None:
+                raise not_in_log(dump_id)
+            if void is not None:
+                if void.reason != reason:
+                    raise LogConflict("reason", f"dump {dump_id!r} was voided at {void.voided_at} for another reason: "
+                                                f"{void.reason!r}", ["reason"])
+                return present.void_answer(row, void), True
+            try:
+                with db.write_session() as session, session.begin():
+                    void = log_db.add_void(session, row.seq, reason)
+            except ServiceFault:
+                self.unsure = True
+                raise
+            self.rebuild(db)
+        log.info("dump_voided", dump_id=dump_id, seq=row.seq, reason=reason)
+        return present.void_answer(row, void), False
 
     def _stored(self, db: Database, dump_id: str, body: dict, digest: str) -> dict | None:
         with db.read_session() as session:
             row = log_db.find_dump(session, dump_id)
         if row is None:
             return None
+        with db.read_session() as session:
+            void = log_db.find_void(session, row.seq)
+        if void is not None:
+            raise LogConflict("dump_id", f"dump {dump_id!r} was voided at {void.voided_at} ({void.reason}); a void "
+                                         "dump is not charged again: send the charge under a new dump_id", [])
         if row.request_sha256 != digest:
             # compared as canonical: an earlier version logged measured_at in the offset it was sent in
             logged = canonical_body(db.logged_json(row.request_json, dump_id))
@@ -180,12 +243,13 @@ class FurnaceState:
         """After a failed write: rebuild the state if that dump reached the log after all."""
         with db.read_session() as session:
             extent = log_db.log_extent(session)
-        if extent.last_seq != self.view.last_seq:
+        if (extent.last_seq, extent.voided) != (self.view.last_seq, self.view.dumps_voided):
             log.warning("state_catching_up", logged_seq=extent.last_seq, state_seq=self.view.last_seq)
             self.rebuild(db)
         self.unsure = False
 
-    def _commit(self, db: Database, request: DumpRequest, body: dict, digest: str, result: ChainResult):
+    def _commit(self, db: Database, request: DumpRequest, body: dict, digest: str, result: ChainResult,
+                said: tuple[RunWarning, ...]):
         with db.write_session() as session, session.begin():
             row = DumpRecord(dump_id=request.dump_id, material=request.material, stock_line_m=request.stock_line_m,
                              batch_mass_kg=request.batch_mass_kg, measured_at=request.measured_at,
@@ -194,7 +258,7 @@ class FurnaceState:
             session.add(row)
             session.flush()
             summary = DumpSummary.model_validate(row, from_attributes=True)
-            answer = present.dump_answer(summary, result)
+            answer = present.dump_answer(summary, result, said)
             # sort_keys=False: a retry's answer reads the same as the first
             row.answer_json = canonical_json(answer.model_dump(mode="json", exclude_unset=True), sort_keys=False)
             if self.snapshot_every and row.seq % self.snapshot_every == 0:
@@ -209,11 +273,14 @@ class FurnaceState:
         with db.read_session() as session:
             extent = log_db.log_extent(session)
         bed, report = self.bed_before(db, extent.last_seq + 1)
-        self.view = StateView(bed, extent.last_seq, extent.last_dump_id, extent.count)
+        charged = extent.last_charged
+        self.view = StateView(bed, extent.last_seq, extent.count, extent.voided, charged and charged.dump_id,
+                              charged and charged.material)
         self.replay = report
         self.metrics.replayed.set(report.replayed)
         self.metrics.replay_failures.set(report.rows_skipped)
         self.metrics.dumps_in_log.set(extent.count)
+        self.metrics.dumps_voided.set(extent.voided)
         if self.snapshot_every and report.replayed >= self.snapshot_every:
             with db.write_session() as session, session.begin():
                 session.merge(self._snapshot(extent.last_seq, bed))
@@ -271,9 +338,7 @@ class FurnaceState:
 
     def describe(self) -> StateAnswer:
         """The current state for GET /v1/state."""
-        view = self.view
-        return present.state_answer(view.bed, self.config, view.dumps_logged, view.last_seq, view.last_dump_id,
-                                    self.key)
+        return present.state_answer(self.view, self.config, self.key)
 
 
 def not_in_log(dump_id: str) -> NotInLog:

@@ -1,4 +1,4 @@
-"""The dump log: POST /v1/dumps, GET /v1/dumps, GET /v1/dumps/{dump_id} and its plot."""
+"""The dump log: POST /v1/dumps, its void, GET /v1/dumps, GET /v1/dumps/{dump_id} and its plot."""
 
 from __future__ import annotations
 
@@ -7,9 +7,10 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, Request, Response, Security
 
 from .. import db as log_db
-from ..answers import DumpAnswer, DumpDetail, DumpList
+from .. import present
+from ..answers import DumpAnswer, DumpDetail, DumpList, VoidAnswer
 from ..errors import ApiError
-from ..schemas import DUMP_ID_PATTERN, DumpRequest
+from ..schemas import DUMP_ID_PATTERN, DumpRequest, VoidRequest
 from ..state import FurnaceState, not_in_log
 from .deps import Db, KeyedWrite, ReadSession, State, api_key_header, refusals
 
@@ -39,6 +40,25 @@ def post_dump(body: DumpRequest, response: Response, state: State, db: Db):
     return answer
 
 
+@writes.post("/v1/dumps/{dump_id}/void", status_code=201, response_model=VoidAnswer,
+             dependencies=[Security(api_key_header)],
+             responses={**refusals(401, 404, 409, 413, 422, 503),
+                        201: {"description": "Voided (or, for a retry with the same reason, the void already "
+                                             f"logged; then `{RETRY_HEADER}: true`)."}})
+def void_dump(dump_id: DumpId, body: VoidRequest, response: Response, state: State, db: Db):
+    """Declare a logged dump void: a mistaken dump (a unit slip, a dump logged twice) is taken out
+    of the burden state without deleting anything.
+
+    A void record is appended to the log; ``GET /v1/dumps/{dump_id}`` still shows the dump, with
+    the void; ``/v1/state`` is rebuilt without it and equals the state of a log that never had it.
+    A retry with the same reason logs nothing; another reason gets 409. A void dump is not
+    charged again: a dump with its ``dump_id`` gets 409.
+    """
+    answer, retry = state.void(db, dump_id, body.reason)
+    response.headers[RETRY_HEADER] = "true" if retry else "false"
+    return answer
+
+
 @router.get("/v1/dumps", response_model=DumpList, responses=refusals(422, 503))
 def list_dumps(request: Request, session: ReadSession,
                limit: Annotated[int, Query(ge=1, description="Dumps per page (at most BURDEN_MAX_PAGE).")] = 50,
@@ -59,9 +79,11 @@ def get_dump(dump_id: DumpId, session: ReadSession, db: Db):
     row = log_db.find_dump(session, dump_id)
     if row is None:
         raise not_in_log(dump_id)
+    void = log_db.find_void(session, row.seq)
     return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
             "request": db.logged_json(row.request_json, dump_id),
-            "answer": db.logged_json(row.answer_json, dump_id)}
+            "answer": db.logged_json(row.answer_json, dump_id),
+            "void": None if void is None else present.void_answer(row, void)}
 
 
 @router.get("/v1/dumps/{dump_id}/plot.png", response_class=Response, responses={

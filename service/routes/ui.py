@@ -72,23 +72,25 @@ def readiness(request: Request) -> dict:
     return json.loads(answer.body) if isinstance(answer, Response) else answer
 
 
+GEAR_NOTES = {"wall_collision": "wall collision", "attenuation_extrapolated": "k extrapolated beyond its fit",
+              "at_tilt_limit": "held at the tilt limit"}
+"""How the page says each warning kind of a gear."""
+
+
 def gear_notes(gear: dict) -> list[str]:
-    """What an operator should know of a gear: a status other than ok, a wall collision, ``k`` used
-    outside its fit, and each of the gear's ``warnings`` where the answer has them."""
+    """What an operator should know of a gear: a status other than ok, and each of its warnings."""
     notes = [] if gear["status"] == "ok" else [gear["status"].replace("_", " ")]
-    if gear["wall_collision"]:
-        depth = gear.get("collision_depth_m")
-        notes.append("wall collision" + (f" at {depth:.2f} m" if depth is not None else ""))
-    if gear["attenuation_extrapolated"]:
-        notes.append("k extrapolated beyond its fit")
-    return notes + [warning_text(w) for w in gear.get("warnings", [])]
+    for kind in gear.get("warnings", []):
+        if kind == gear["status"]:
+            continue
+        depth = gear.get("collision_depth_m") if kind == "wall_collision" else None
+        notes.append(GEAR_NOTES.get(kind, kind.replace("_", " ")) + (f" at {depth:.2f} m" if depth is not None else ""))
+    return notes
 
 
 def warning_text(warning) -> str:
-    """An item of a ``warnings`` list as a line of text, whether a string or an object."""
-    if isinstance(warning, dict):
-        return "; ".join(f"{key}: {value}" for key, value in warning.items())
-    return str(warning)
+    """An answer's warning as a line of text: its sentence (``message``)."""
+    return warning["message"] if isinstance(warning, dict) else str(warning)
 
 
 TEMPLATES.env.filters["warning_text"] = warning_text

@@ -19,7 +19,7 @@ def test_healthz(client):
 
 def test_readyz_checks_the_database_and_the_schema_revision(client):
     ready = client.get("/readyz").json()
-    assert ready["status"] == "ready" and ready["revision"] == ready["head"] == "0001"
+    assert ready["status"] == "ready" and ready["revision"] == ready["head"] == "0002"
     config = alembic_config()
     with client.app.state.db.writer.connect() as connection:
         config.attributes["connection"] = connection
@@ -70,7 +70,7 @@ def test_every_operation_is_documented_with_an_example_body(client):
                 ref = body["content"]["application/json"]["schema"]["$ref"].split("/")[-1]
                 assert components[ref].get("examples"), f"{method} {path} has no example body"
     assert set(schema["paths"]) == {"/v1/trajectories", "/v1/corrections", "/v1/corrections/table", "/v1/dumps",
-                                    "/v1/dumps/{dump_id}",
+                                    "/v1/dumps/{dump_id}", "/v1/dumps/{dump_id}/void",
                                     "/v1/dumps/{dump_id}/plot.png", "/v1/state", "/v1/furnace", "/healthz",
                                     "/readyz", "/metrics"}
 

@@ -107,26 +107,28 @@ def test_an_unknown_asset_is_a_404(logged):
 GEAR = {"status": "ok", "wall_collision": False, "collision_depth_m": None, "attenuation_extrapolated": False}
 
 
-def test_gear_notes_name_the_status_the_wall_the_fit_and_any_warnings():
+def test_gear_notes_name_the_status_and_each_warning():
     assert gear_notes(GEAR) == []
     noted = gear_notes({**GEAR, "status": "nominal_past_peak", "wall_collision": True, "collision_depth_m": 3.75,
-                        "attenuation_extrapolated": True})
+                        "attenuation_extrapolated": True, "warnings": ["wall_collision", "attenuation_extrapolated"]})
     assert noted == ["nominal past peak", "wall collision at 3.75 m", "k extrapolated beyond its fit"]
-    assert gear_notes({**GEAR, "warnings": ["stock line jumped", {"code": "x", "message": "y"}]}) == [
-        "stock line jumped", "code: x; message: y"]
+    held = gear_notes({**GEAR, "status": "at_tilt_limit", "warnings": ["at_tilt_limit", "charged_twice"]})
+    assert held == ["at tilt limit", "charged twice"]
 
 
 def test_a_warnings_list_in_a_logged_answer_is_shown_with_its_gear(logged):
     _, answers = logged
-    latest = {**answers[-1], "warnings": ["stock line read twice"]}
-    latest["gears"] = [{**latest["gears"][0], "warnings": ["near the wall"]}, *latest["gears"][1:]]
-    ready = {"status": "ready", "database": "ok", "revision": "0001", "head": "0001", "dumps_logged": 3}
+    latest = {**answers[-1], "warnings": [{"kind": "charged_twice", "message": "ore is charged twice in a row",
+                                           "material": "ore", "gear": None}]}
+    latest["gears"] = [{**latest["gears"][0], "warnings": ["wall_collision"], "collision_depth_m": 3.6},
+                       *latest["gears"][1:]]
+    ready = {"status": "ready", "database": "ok", "revision": "0002", "head": "0002", "dumps_logged": 3}
     html = TEMPLATES.get_template("ui_live.html").render(
         furnace=present.furnace_answer(CONFIG, "default", "k"), ready=ready, latest=latest, recent=[latest],
         charts=history_charts([latest]), refresh_s=REFRESH_S, rendered_at="now", gear_notes=gear_notes)
-    assert '<p class="warning">stock line read twice</p>' in html
+    assert '<p class="warning">ore is charged twice in a row</p>' in html
     first_row = html.split('id="latest-gears"', 1)[1].split("</tr>", 2)[1]
-    assert '<td class="notes">near the wall</td>' in first_row and '<tr class="warn">' in first_row
+    assert '<td class="notes">wall collision at 3.60 m</td>' in first_row and '<tr class="warn">' in first_row
 
 
 def test_ticks_are_round_cover_the_values_and_never_read_minus_zero():
