@@ -22,6 +22,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from burden.model import default_furnace
 from burden.model.errors import BurdenError, InvalidInput
 
 from . import present
@@ -34,8 +35,6 @@ ACCEPTED, MISSING_VALUE, UNPARSEABLE = "accepted", "client:missing_value", "clie
 INVALID_ANSWER, UNCLEAR_REFUSAL, TRANSPORT = "invalid_answer", "unclear_refusal", "transport"
 PERCENTILES = (50, 95, 99)
 STOCK_LINE_BIN_M = 0.1
-PAPER_GEARS = (9, 8, 7, 6, 5, 4, 3, 2, 1)
-"""A trace's ``matrix`` without gear numbers numbers its gears from the paper's outermost, 9, down."""
 LARGEST_TIME_S = 1e10
 """A ``time_s`` beyond this many seconds (about 317 years) from zero, or not finite, refuses the
 trace: the replay's clock runs on through every later row and trace, and it would be lost."""
@@ -103,13 +102,16 @@ class Outcome:
     gears: list[dict] = field(default_factory=list)
 
 
-def read_trace(path) -> Trace:
+def read_trace(path, gears: Sequence[int] | None = None) -> Trace:
     """Read a trace CSV; a malformed header raises :class:`InvalidInput`, a malformed row does not.
 
-    Lines starting with ``#`` are comments. A row with a missing or unparseable value comes back
-    with its ``problem`` set, so that the replay can report it and go on.
+    ``gears`` (outermost first) number the gears of a ``matrix`` written without them: the furnace's
+    own, the default furnace's when omitted. Lines starting with ``#`` are comments. A row with a
+    missing or unparseable value comes back with its ``problem`` set, so that the replay can report
+    it and go on.
     """
     path = Path(path)
+    gears = default_furnace().gears if gears is None else gears
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
     except OSError as exc:
@@ -123,7 +125,7 @@ def read_trace(path) -> Trace:
     reader = csv.DictReader(text for _, text in numbered)
     try:
         _check_columns(path, reader.fieldnames or [])
-        rows = [_row(path.name, numbered[i + 1][0], record) for i, record in enumerate(reader)]
+        rows = [_row(path.name, numbered[i + 1][0], record, gears) for i, record in enumerate(reader)]
     except csv.Error as exc:  # a field over csv.field_size_limit(), a stray NUL
         raise InvalidInput(f"{path}:{numbered[min(reader.line_num, len(numbered) - 1)][0]}",
                            f"not a CSV row: {exc}") from None
@@ -142,7 +144,7 @@ def _check_columns(path: Path, columns: Sequence[str]):
                                       f"unknown: {', '.join(unknown) or 'none'}")
 
 
-def _row(trace: str, line: int, record: Mapping[str, str]) -> TraceRow:
+def _row(trace: str, line: int, record: Mapping[str, str], gears: Sequence[int]) -> TraceRow:
     text = {k: (v or "").strip() for k, v in record.items() if k is not None}
     expect = text.get("expect") or "ok"
     if not (expect in ("ok", "client") or (expect.isdigit() and 400 <= int(expect) < 500)):
@@ -157,7 +159,7 @@ def _row(trace: str, line: int, record: Mapping[str, str]) -> TraceRow:
         raise InvalidInput(f"{trace}:{line}.time_s", f"must be a finite number of seconds within "
                                                      f"+-{LARGEST_TIME_S:.0e}, got {text['time_s']!r}")
     measured_at, clock = _iso_time(text.get("time", ""), problems)
-    matrix = _matrix(text.get("matrix", ""), problems)
+    matrix = _matrix(text.get("matrix", ""), gears, problems)
     return TraceRow(trace, line, values["time_s"] if "time_s" in text else clock, measured_at or None,
                     text["dump_id"], text["material"], values["stock_line_m"], values["batch_mass_kg"],
                     matrix, expect, problems[0] if problems else None)
@@ -187,11 +189,11 @@ def _iso_time(value: str, problems: list) -> tuple[str, float | None]:
     return value, moment.timestamp()
 
 
-def _matrix(value: str, problems: list) -> list[dict] | None:
+def _matrix(value: str, gears: Sequence[int], problems: list) -> list[dict] | None:
     if not value:
         return None
     try:
-        return to_rows(parse_notation(value, "matrix", PAPER_GEARS))
+        return to_rows(parse_notation(value, "matrix", gears))
     except BurdenError as exc:
         problems.append((UNPARSEABLE, str(exc)))
         return None
@@ -206,6 +208,16 @@ def _since(row: TraceRow, start: float) -> TraceRow:
 def furnace_matrices(config) -> dict[str, list[dict]]:
     """The request matrix per material of a :class:`model.FurnaceConfig`."""
     return {m: to_rows(gears) for m, gears in config.matrix.gears.items()}
+
+
+def service_gears(client: httpx.Client) -> tuple[int, ...]:
+    """The gears of the service's furnace, outermost first (``GET /v1/furnace``)."""
+    try:
+        response = client.get("/v1/furnace")
+        response.raise_for_status()
+        return tuple(response.json()["chute"]["gears"])
+    except (httpx.HTTPError, ValueError, KeyError, TypeError) as exc:
+        raise InvalidInput("--url", f"cannot read the furnace's gears from {client.base_url}: {exc}") from None
 
 
 def service_matrices(client: httpx.Client) -> dict[str, list[dict]]:

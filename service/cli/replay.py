@@ -45,10 +45,13 @@ def replay(
     try:
         output_file(report, "--report")
         output_file(plot, "--plot")
-        loaded = [engine.read_trace(path) for path in traces]
         with httpx.Client(base_url=url, timeout=timeout) as client:
-            matrices = (engine.furnace_matrices(load_config(furnace)) if furnace
-                        else engine.service_matrices(client))
+            if furnace:
+                config = load_config(furnace)
+                matrices, gears = engine.furnace_matrices(config), config.gears
+            else:
+                matrices, gears = engine.service_matrices(client), engine.service_gears(client)
+            loaded = [engine.read_trace(path, gears) for path in traces]
             total = sum(len(t.rows) for t in loaded)
             with tqdm(total=total, unit="dump", file=sys.stderr,
                       disable=not sys.stderr.isatty() or total < LONG_TRACE_ROWS) as bar:

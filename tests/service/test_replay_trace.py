@@ -227,3 +227,9 @@ def test_the_report_is_strict_json_even_for_a_nan_stock_line():
     report = Report(["t.csv"], [_outcome("http_422", True, stock_line=math.nan)])
     data = json.loads(json.dumps(report.to_dict(), allow_nan=False))
     assert data["outcomes"][0]["stock_line_m"] is None and data["ok"] is True
+
+
+def test_a_matrix_without_gear_numbers_takes_the_furnaces_own(tmp_path):
+    path = write(tmp_path, HEADER + '0,g-1,ore,1.4,36000,"42,40/3,3",ok\n')
+    assert [g["gear"] for g in read_trace(path).rows[0].matrix] == [9, 8]
+    assert [g["gear"] for g in read_trace(path, (11, 10, 9)).rows[0].matrix] == [11, 10]
