@@ -15,7 +15,7 @@ from dataclasses import asdict, is_dataclass
 import numpy as np
 
 from burden.model.charging import BatchRecord, ChargeProfile, Ring
-from burden.model.descent import BurdenBed, LayerStructure, layer_structure
+from burden.model.descent import LayerStructure, layer_structure
 from burden.model.furnace_file import FurnaceConfig
 from burden.model.landing import BurdenSurface
 from burden.model.materials import Material
