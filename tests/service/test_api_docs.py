@@ -29,7 +29,7 @@ def test_the_curl_section_covers_every_endpoint():
     text = "\n".join(curl_commands())
     for path in ("/healthz", "/readyz", "/metrics", "/v1/furnace", "/v1/state", "/v1/trajectories",
                  "/v1/corrections", "-X POST http://127.0.0.1:8000/v1/dumps", "/v1/dumps?limit",
-                 "/v1/dumps/charge-1-ore", "/plot.png"):
+                 "/v1/dumps/charge-1-ore", "/plot.png", "/v1/corrections/table", "/void"):
         assert path in text, path
 
 
