@@ -80,8 +80,9 @@ def correction_figure(result, config: FurnaceConfig) -> Figure:
 
     The nominal stream runs down to the deeper of the two stock lines and is marked where it
     meets the reference stock line (``L``, open circle); the corrected stream lands on the measured
-    stock line at the target ``L'`` (filled circle). The dotted segment from ``L`` to ``L'`` is
-    Eq. 12's shift along the burden slope. A gear without a corrected angle has its status as label.
+    stock line at the target ``L'`` (filled circle). The dotted segment from ``L`` to ``L'`` is the
+    correction's shift of the target (Eq. 12's by default). A gear without a corrected angle has its
+    status as label.
 
     Parameters
     ----------
@@ -120,10 +121,11 @@ def correction_figure(result, config: FurnaceConfig) -> Figure:
         ax.set_title(material)
     for ax in axes[1:]:
         ax.set_ylabel("")
-    figure.legend(handles=_correction_legend(), loc="outside lower center", ncol=3, fontsize=9, frameon=False)
+    figure.legend(handles=_correction_legend(d.correction), loc="outside lower center", ncol=3, fontsize=9,
+                  frameon=False)
     figure.suptitle(f"{config.name}: nominal against corrected chute angles at a {result.stock_line:g} m stock "
-                    f"line (reference {result.reference_stock_line:g} m)\n{scene_caption(d.preset, d.effects)}",
-                    fontsize=11)
+                    f"line (reference {result.reference_stock_line:g} m), {d.correction} correction\n"
+                    f"{scene_caption(d.preset, d.effects)}", fontsize=11)
     return figure
 
 
@@ -298,13 +300,18 @@ def _label_streams(ax, labels):
                     bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.85})
 
 
-def _correction_legend():
+TARGET_LABELS = {"eq12": "L' = L + r_w(h) - r_w(h_ref) (Eq. 12)", "path_line": "L' = L r_w(h)/r_w(h_ref) (path line)",
+                 "ratio_profile": "L' where the charge matches the reference ore/coke profile"}
+"""How the legend names each correction's target."""
+
+
+def _correction_legend(correction: str):
     grey = "dimgrey"
     return [Line2D([], [], color=grey, linestyle="--", linewidth=0.9, marker="o", mfc="white", mec=grey,
                    label="nominal angle, and its falling point L at the reference stock line"),
             Line2D([], [], color=grey, linewidth=1.5, marker="o",
                    label="corrected angle, and its falling point L' at the measured stock line"),
-            Line2D([], [], color=grey, linestyle=":", label="L' = L + H_d / tan(beta_s) (Eq. 12)")]
+            Line2D([], [], color=grey, linestyle=":", label=TARGET_LABELS[correction])]
 
 
 def _draw_ratio(ax, ratio):
