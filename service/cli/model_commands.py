@@ -190,7 +190,7 @@ def _print_table(table, preset, furnace_name):
     from .. import present
 
     typer.echo(f"corrected chute angles [deg], reference stock line {table.reference_stock_line:g} m, "
-               f"{preset} model, {furnace_name}")
+               f"{table.diagnostics.correction} correction, {preset} model, {furnace_name}")
     columns = list(zip(table.materials, table.gears))
     typer.echo(f"{'gear':>14} " + " ".join(f"{m + ' ' + str(g.number):>8}" for m, g in columns))
     typer.echo(f"{'nominal [deg]':>14} " + " ".join(f"{present.degrees(g.chute_angle):8.2f}" for _, g in columns))
