@@ -1,4 +1,4 @@
-"""The burden profile model: heap geometry and volume conservation (Eq. 4; SPEC 6)."""
+"""The burden profile model: heap geometry and volume conservation (Eq. 4; docs/profile.md, "Heaps")."""
 
 import numpy as np
 import pytest

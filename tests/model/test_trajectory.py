@@ -1,4 +1,4 @@
-"""The trajectory equations (Eqs. 1-3, SPEC 3) one by one, against hand-computed values.
+"""The trajectory equations (Eqs. 1-3; docs/model.md, "Trajectory") one by one, against hand-computed values.
 
 The reference numbers come from evaluating each formula step by step in plain ``math`` for
 sinter at 30 deg and a 2 m stock line with the default furnace (v0 = 2.11965 m/s, k = 0.593).
@@ -57,7 +57,7 @@ def test_tip_speed_eq_2_paper_rotation_term():
 
 
 def test_tip_speed_eq_2_physical_rotation_term():
-    # the rotating-frame form Omega^2 l_beta^2 (sin^2 + mu sin cos) (SPEC 3)
+    # the rotating-frame form Omega^2 l_beta^2 (sin^2 + mu sin cos) (docs/model.md, "Errata")
     w = tip_speed_squared(V1_30, A30, 0.52, L_BETA_30, OMEGA, 9.81, "physical")
     assert w == pytest.approx(45.86919409894452, rel=1e-12)
 
