@@ -612,7 +612,7 @@ def _scalar_roots(furnace, setup: _Setup, target, at_reference, stock_line, effe
         if scanned is None:
             return None
         branches.append((stream_values, *scanned, stream))
-    step, error_estimate = choose(ROOT_METHODS, search.method, "numerics.root_method")
+    step, error_estimate, first_rule = choose(ROOT_METHODS, search.method, "numerics.root_method")
     grid = launches.angle_list
     nominal = setup.reference.kept_at_reference.tolist() if at_reference else None
     answers, streams, work = [], [], []
@@ -632,8 +632,13 @@ def _scalar_roots(furnace, setup: _Setup, target, at_reference, stock_line, effe
                 return None
             hi = bisect.bisect_left(stream_values, goal, start, reach + 1)  # values rise from start to reach
             lo = max(hi - 1, start)
-            *answer, state = _refine(miss, grid[lo], grid[hi], stream_values[lo] - goal, stream_values[hi] - goal,
-                                     search, step, error_estimate)
+            f_lo, f_hi = stream_values[lo] - goal, stream_values[hi] - goal
+            first = None
+            # The window of the first trial lies on the rising branch: it rises from start to hi + 1.
+            if first_rule and start < lo and hi + 1 < len(grid) and stream_values[hi + 1] > stream_values[hi]:
+                first = _first_trial(first_rule, grid[lo - 1:hi + 2], stream_values[lo - 1:hi + 2], goal, grid[lo],
+                                     grid[hi], f_lo, f_hi, step, SCALAR_MATH)
+            *answer, state = _refine(miss, grid[lo], grid[hi], f_lo, f_hi, search, step, error_estimate, first)
             answers.append(answer)
             work.append(state or miss(grid[hi])[1])
         streams.append(stream)
@@ -657,10 +662,11 @@ def _scan_rising_branch(values, goal):
     return None
 
 
-def _refine(miss, lo, hi, f_lo, f_hi, search, step, error_estimate):
+def _refine(miss, lo, hi, f_lo, f_hi, search, step, error_estimate, first=None):
     """One gear's bracket refined on Python floats, as :func:`_solve` does for arrays.
 
-    ``miss(angle)`` gives ``L - L'`` [m] and what it computed on the way. Returns the angle
+    ``miss(angle)`` gives ``L - L'`` [m] and what it computed on the way; ``first`` is the first
+    trial [rad] (:func:`_first_trial`), None for the method's step. Returns the angle
     [rad], ``|L - L'|`` [m] there, the iterations, whether it is still short of the tolerance,
     and what ``miss`` computed at the angle (None without an iteration).
     """
@@ -670,7 +676,7 @@ def _refine(miss, lo, hi, f_lo, f_hi, search, step, error_estimate):
     iterations = 0
     while active and iterations < search.max_iterations:
         iterations += 1
-        trial = step(lo, hi, f_lo, f_hi, SCALAR_MATH)
+        trial = first if iterations == 1 and first is not None else step(lo, hi, f_lo, f_hi, SCALAR_MATH)
         f_trial, state = miss(trial)
         if f_trial < 0:
             # Illinois: when the same end is replaced twice running, halve the value at the other.
@@ -867,16 +873,24 @@ def _solve(branch: _Branch, target, reachable, known, search: RootSearch, fallin
     f_lo = np.where(on_grid, values[rows, lo_index], values[rows, branch.end]) - target
     f_hi = np.where(on_grid, values[rows, hi_index], branch.peak_value) - target
 
-    step, error_estimate = choose(ROOT_METHODS, search.method, "numerics.root_method")
+    step, error_estimate, first_rule = choose(ROOT_METHODS, search.method, "numerics.root_method")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        first = step(lo, hi, f_lo, f_hi)
+        if first_rule:
+            # Four grid points around a grid bracket, all on the rising branch (the scalar search's rule).
+            windowed = on_grid & (lo_index > branch.start) & (hi_index < branch.end)
+            window = np.clip(lo_index[:, None] + np.arange(-1, 3), 0, grid.size - 1)
+            first = np.where(windowed, _first_trial(first_rule, grid[window].T, values[rows[:, None], window].T,
+                                                    target, lo, hi, f_lo, f_hi, step), first)
     angle, f_angle = hi, f_hi
     given = np.isfinite(known)
     active = reachable & ~given & (f_lo < 0) & (f_hi > 0)
     last_side = np.zeros(rows.size)
     iterations = np.zeros(rows.size, dtype=int)
     while active.any() and iterations.max() < search.max_iterations:
-        iterations += active
         with np.errstate(invalid="ignore", divide="ignore"):
-            trial = np.where(active, step(lo, hi, f_lo, f_hi), angle)
+            trial = np.where(active, first if not iterations.any() else step(lo, hi, f_lo, f_hi), angle)
+        iterations += active
         f_trial = falling_point(trial) - target
         left = active & (f_trial < 0)
         right = active & (f_trial >= 0)
@@ -895,6 +909,26 @@ def _solve(branch: _Branch, target, reachable, known, search: RootSearch, fallin
     angle = np.where(given, known, np.where(reachable, angle, nearest))
     residual = np.where(reachable & ~given, np.abs(f_angle), 0.0)
     return angle, residual, iterations, active
+
+
+def _first_trial(rule, angles, values, goal, lo, hi, f_lo, f_hi, step, xp=np):
+    """The first trial angle [rad] of a bracket ``[lo, hi]`` of grid points: ``rule`` on the four
+    grid ``angles`` around it and their falling points ``values`` [m], where it lands inside the
+    bracket, else the method's ``step``. Floats with ``xp=SCALAR_MATH``, or arrays."""
+    trial = rule(angles, values, goal)
+    return xp.where((trial > lo) & (trial < hi), trial, step(lo, hi, f_lo, f_hi, xp))
+
+
+def _inverse_cubic(angles, values, goal):
+    """The angle [rad] where the cubic through the points ``(value, angle)`` reaches ``goal`` [m]
+    (inverse interpolation: the falling point rises strictly on the rising branch)."""
+    x0, x1, x2, x3 = angles
+    y0, y1, y2, y3 = values
+    d0, d1, d2, d3 = goal - y0, goal - y1, goal - y2, goal - y3
+    return (x0 * (d1 * d2 * d3) / ((y0 - y1) * (y0 - y2) * (y0 - y3))
+            + x1 * (d0 * d2 * d3) / ((y1 - y0) * (y1 - y2) * (y1 - y3))
+            + x2 * (d0 * d1 * d3) / ((y2 - y0) * (y2 - y1) * (y2 - y3))
+            + x3 * (d0 * d1 * d2) / ((y3 - y0) * (y3 - y1) * (y3 - y2)))
 
 
 def _illinois(lo, hi, f_lo, f_hi, xp=np):
@@ -916,10 +950,15 @@ def _bracket_width(lo, hi, f_lo, f_hi, f_trial):
     return hi - lo
 
 
-ROOT_METHODS = {"illinois": (_illinois, _secant_distance), "bisection": (_bisection, _bracket_width)}
+ROOT_METHODS = {"illinois": (_illinois, _secant_distance, _inverse_cubic),
+                "bisection": (_bisection, _bracket_width, None)}
 """Bracketing methods: a step rule mapping a bracket ``[lo, hi]`` and its end values to a trial
-angle (floats with ``xp=SCALAR_MATH``, or arrays), and the error estimate [rad] that is compared
-with the tolerance. Inside a bracket ``f_lo < 0 <= f_hi``, so neither divides by zero."""
+angle (floats with ``xp=SCALAR_MATH``, or arrays), the error estimate [rad] that is compared
+with the tolerance, and the rule of the first trial from four grid points around the bracket
+(:func:`_first_trial`; None: the step's). Inside a bracket ``f_lo < 0 <= f_hi``, so neither
+divides by zero. The Illinois search starts from inverse cubic interpolation, whose error on the
+paper's matrix is a tenth of the tolerance or less, so most gears need one evaluation; the
+bisection stays the paper's dichotomy."""
 
 DEFAULT_SEARCH = RootSearch()
 """The settings used when a correction is given none (immutable, so shared)."""

@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 
 from burden.model import BurdenChain, Scene, correction
+from burden.model.charging import lay_batch
 from burden.model.correction import CACHE_SIZE, RootSearch, correct_angles, correct_angles_table
+from burden.model.descent import flat_bed
 from burden.model.effects import Effects
 from burden.model.errors import InvalidInput
 from burden.model.furnace import chute_geometry
@@ -227,16 +229,62 @@ def test_heaps_are_those_of_the_previous_release():
 
 
 def test_a_charge_on_a_warmed_bed_is_that_of_the_previous_release():
-    """``run(3.0, bed=run(3.0).bed)``: apex of each heap [m] and the sum of the surface depths [m]."""
+    """``run(3.0, bed=run(3.0).bed)``: apex of each heap [m] and the sum of the surface depths [m].
+
+    Within the correction's tolerance, not bit for bit: the Illinois search now starts from
+    inverse cubic interpolation, so the corrected angles moved by up to 1e-4 deg (the root
+    search's tolerance) and the falling points by up to 1e-5 m. The charge on given falling
+    points is still that of the previous release to 1e-12 m (the next test).
+    """
     recorded = [2.5966355171176723, 2.3807395030665326, 2.203227606070711, 2.0834331937286192, 2.041281567604555,
                 1.9200029921453026, 2.5925043960134855, 2.317758802777492, 2.104894785626187, 1.9164482917865644,
                 1.7975783067536646]
     chain = BurdenChain(replace(CONFIG, furnace=RELEASE_FURNACE), Scene.build(outputs=("angles", "profile")))
     result = chain.run(3.0, bed=chain.run(3.0).bed)
     apexes = [ring.apex_depth for batch in result.profile.batches for ring in batch.rings]
-    assert apexes == pytest.approx(recorded, abs=1e-12, rel=0)
+    assert apexes == pytest.approx(recorded, abs=1e-5, rel=0)
     assert float(np.sum(RELEASE_FURNACE.depth_of_volume(result.bed.top))) == pytest.approx(266.7039730081507,
-                                                                                           abs=121e-12)
+                                                                                           abs=121e-5)
+
+
+# lay_batch with release 5d862a8 on flat_bed(furnace, 2.2 m, 120 cells), the paper's nominal angles and
+# these falling points [m], coke then ore at each stock line, memory depth 3 m: each heap's apex [m],
+# the sum of the surface depths after each batch [m], the sum of the kept base [m^3], the dropped volumes.
+BATCH_FALLING_POINTS = {"coke": [2.62, 2.41, 2.2, 1.93, 1.55, 1.02], "ore": [2.6, 2.38, 2.18, 1.9, 1.5]}
+RECORDED_APEXES = [
+    2.640667979973778, 2.471647263784073, 2.325314870363968, 2.200288057009528, 2.176225994637237,
+    2.053134103371548, 2.6207888826815195, 2.3188879708120775, 2.103917267115932, 1.9011868505338123,
+    1.781661757567569, 2.151810639476566, 1.8859169532582218, 1.6683204945963483, 1.4856206024359095,
+    1.479365565887935, 1.357526650162019, 2.0865780387702366, 1.7782856925393817, 1.5625616105264828,
+    1.3629728739742861, 1.243413717491381, 3.171741517955142, 2.929746330123104, 2.733390430433212,
+    2.5877496649012257, 2.5814997224113414, 2.4598067138948827, 3.1489690336962, 2.8474369722108923,
+    2.6332233226664896, 2.4295287580063945, 2.3099249736665657, 2.6717261772253935, 2.4099701060324357,
+    2.192150806137878, 2.002879887859639, 1.9966618280588415, 1.874918294273942, 2.6176043478920676,
+    2.3096998370590383, 2.0938174328695602, 1.8908790739342427, 1.7713454543688187
+]
+RECORDED_SURFACE_SUMS = [
+    291.51040350985113, 263.33233902097675, 206.10700317102558, 197.02840621174752, 341.70926234816386,
+    328.467732647663, 270.2111222675497, 262.0617424571259
+]
+RECORDED_BASE_SUM, RECORDED_DROPPED = 14084.995791709078, {'ore': 39.999996612206886, 'coke': 49.811316058763374}
+
+
+def test_batches_on_given_falling_points_are_those_of_the_previous_release():
+    """The charge alone (descent to each stock line, the heaps, the trim), on given falling points."""
+    bed, apexes, sums = flat_bed(RELEASE_FURNACE, 2.2, 120), [], []
+    for stock_line in (3.0, 2.5, 3.5, 3.0):
+        for material in CONFIG.matrix.sequence:
+            gears = CONFIG.matrix.gears[material]
+            aim = np.repeat(BATCH_FALLING_POINTS[material], [g.rings for g in gears])
+            bed, record = lay_batch(RELEASE_FURNACE, bed, CONFIG.material(material), gears,
+                                    np.array([g.chute_angle for g in gears]), CONFIG.batch_mass[material], aim,
+                                    stock_line, 3.0, 1e-6)
+            apexes += [r.apex_depth for r in record.rings]
+            sums.append(float(np.sum(RELEASE_FURNACE.depth_of_volume(bed.top))))
+    assert apexes == pytest.approx(RECORDED_APEXES, abs=1e-12, rel=0)
+    assert sums == pytest.approx(RECORDED_SURFACE_SUMS, abs=121e-12, rel=0)
+    assert bed.dropped_layers == 5 and float(np.sum(bed.base)) == pytest.approx(RECORDED_BASE_SUM, rel=1e-13)
+    assert bed.dropped_volume == pytest.approx(RECORDED_DROPPED, rel=1e-13)
 
 
 def test_a_domain_error_on_floats_hands_the_search_to_the_vectorised_path(matrix, monkeypatch):
