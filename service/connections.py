@@ -1,13 +1,15 @@
-"""Slow and surplus clients: uvicorn's h11 protocol with a request-head timeout and a connection cap.
+"""Slow and surplus clients: uvicorn's httptools protocol with a request-head timeout and a connection cap.
 
-uvicorn bounds the time between requests on a kept connection (``timeout_keep_alive``) and the
-size of a request head (h11's ``max_incomplete_event_size``), but not the time a client may take
-to send the head: a connection that sends half a request holds a file descriptor for ever, and
-enough of them exhaust the process's descriptors so that no client is served. Here:
+uvicorn bounds the time between requests on a kept connection (``timeout_keep_alive``), but
+neither the time a client may take to send a request head nor, with httptools, its size: a
+connection that sends half a request holds a file descriptor for ever, enough of them exhaust
+the process's descriptors so that no client is served, and an endless head fills the memory.
+Here:
 
 - a connection that has not sent a whole request head ``header_timeout`` seconds after it was
   opened, or after its last answer, is answered 408 and closed (a connection waiting for its
   answer or sending its body is left alone);
+- a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed;
 - a connection beyond ``max_connections`` open ones is answered 503 with ``Retry-After`` as
   soon as it is accepted and closed, so that descriptors stay below the cap (keep the cap under
   the process's descriptor limit, systemd's ``LimitNOFILE``, with room for the database's).
@@ -26,15 +28,17 @@ import asyncio
 import functools
 import json
 
-import h11
-from uvicorn.protocols.http.h11_impl import H11Protocol
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 RETRY_AFTER_S = 1
 LINGER_S = 2.0
+MAX_HEAD_BYTES = 64 * 1024
+"""The longest request head read [bytes], counted by what the connection received while waiting
+for it (h11, uvicorn's other protocol, keeps heads to 16 KiB by default)."""
 
 
 def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[str, str]) -> bytes:
-    """A whole HTTP/1.1 answer in the service's error shape, for a connection h11 has no request on."""
+    """A whole HTTP/1.1 answer in the service's error shape, for a connection with no request on it."""
     body = json.dumps({"detail": [{"field": "connection", "reason": reason, "type": type_}],
                        "request_id": None}).encode()
     lines = [f"HTTP/1.1 {status} {phrase}", "Content-Type: application/json", f"Content-Length: {len(body)}",
@@ -42,13 +46,18 @@ def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[
     return ("\r\n".join(lines) + "\r\n\r\n").encode() + body
 
 
-class GuardedH11Protocol(H11Protocol):
-    """uvicorn's h11 protocol, with the head timeout and the connection cap of this module."""
+class GuardedProtocol(HttpToolsProtocol):
+    """uvicorn's httptools protocol, with the head timeout and the connection cap of this module.
+
+    The head timer runs from the connection's opening, and from each answer that leaves no
+    pipelined request waiting, until a request head is complete.
+    """
 
     def __init__(self, *args, header_timeout: float, max_connections: int, **kwargs):
         super().__init__(*args, **kwargs)
         self.header_timeout, self.max_connections = header_timeout, max_connections
         self.header_timer: asyncio.TimerHandle | None = None
+        self.head_bytes = 0
         self.refused = False
 
     def connection_made(self, transport):
@@ -61,12 +70,24 @@ class GuardedH11Protocol(H11Protocol):
         self._await_head()
 
     def data_received(self, data: bytes):
-        if not self.refused:
-            super().data_received(data)
+        if self.refused:
+            return
+        waiting = self.header_timer is not None
+        super().data_received(data)
+        if waiting:
+            self.head_bytes += len(data)
+            if self.header_timer is not None and self.head_bytes > MAX_HEAD_BYTES and not self.transport.is_closing():
+                self._refuse(raw_answer(431, "Request Header Fields Too Large", f"the request head is longer than "
+                                        f"{MAX_HEAD_BYTES} bytes", "header_too_large", {}))
+
+    def on_headers_complete(self):
+        self._stop_waiting()
+        super().on_headers_complete()
 
     def on_response_complete(self):
+        next_head_complete = bool(self.pipeline)
         super().on_response_complete()
-        if not self.transport.is_closing():
+        if not (next_head_complete or self.transport.is_closing()):
             self._await_head()
 
     def connection_lost(self, exc):
@@ -75,6 +96,7 @@ class GuardedH11Protocol(H11Protocol):
 
     def _await_head(self):
         self._stop_waiting()
+        self.head_bytes = 0
         self.header_timer = self.loop.call_later(self.header_timeout, self._head_timed_out)
 
     def _stop_waiting(self):
@@ -84,12 +106,13 @@ class GuardedH11Protocol(H11Protocol):
 
     def _head_timed_out(self):
         self.header_timer = None
-        if self.conn.their_state is h11.IDLE and not self.transport.is_closing():
+        if not self.transport.is_closing():
             self._refuse(raw_answer(408, "Request Timeout", f"no whole request head within "
                                     f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "header_timeout", {}))
 
     def _refuse(self, answer: bytes):
         """Send ``answer`` and close lingering (see the module's docstring)."""
+        self._stop_waiting()
         self.refused = True
         self.transport.write(answer)
         self.transport.write_eof()
@@ -98,4 +121,4 @@ class GuardedH11Protocol(H11Protocol):
 
 def guarded_protocol(header_timeout: float, max_connections: int):
     """The protocol factory for ``uvicorn.run(http=...)``."""
-    return functools.partial(GuardedH11Protocol, header_timeout=header_timeout, max_connections=max_connections)
+    return functools.partial(GuardedProtocol, header_timeout=header_timeout, max_connections=max_connections)

@@ -1,6 +1,7 @@
 """Slow and surplus clients against a real ``burden serve``, over raw sockets: half-sent requests
-are closed after the head timeout, connections over the cap are answered 503 at once, and a
-normal client is served or told 503, never left hanging or refused by a descriptor shortage."""
+are closed after the head timeout, connections over the cap are answered 503 at once, an endless
+head is answered 431, and a normal client is served or told 503, never left hanging or refused
+by a descriptor shortage."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import socket
 import pytest
 
 from burden.service.bench.server import running_server
+from burden.service.connections import MAX_HEAD_BYTES
 from tests.service.raw_http import read_answer, read_until_closed
 
 CAP = 20
@@ -69,3 +71,17 @@ def test_an_idle_connection_is_closed_after_the_timeout(server):
     with connect(server) as idle:
         status, body = status_and_body(read_until_closed(idle))
     assert status == 408 and body["detail"][0]["type"] == "header_timeout"
+
+
+def test_a_head_longer_than_the_limit_is_answered_431_and_a_long_one_is_served(server):
+    with connect(server) as sock:
+        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Long: " + b"a" * (MAX_HEAD_BYTES // 2) + b"\r\n\r\n")
+        status, _, body = read_answer(sock)
+        assert status.startswith("HTTP/1.1 200") and body == b'{"status":"ok"}'
+    with connect(server) as endless:
+        endless.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Endless: ")
+        for _ in range(2 * MAX_HEAD_BYTES // 1024):  # what follows the answer is read and dropped
+            endless.sendall(b"a" * 1024)
+        endless.shutdown(socket.SHUT_WR)
+        status, body = status_and_body(read_until_closed(endless))
+    assert status == 431 and body["detail"][0]["type"] == "header_too_large"
