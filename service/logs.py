@@ -1,7 +1,9 @@
 """Structured logs: JSON lines through structlog, one per request with its request id.
 
 The standard library's loggers (uvicorn's among them) go through the same JSON renderer. Request
-headers are never logged, and any string equal to a configured secret is masked as well.
+headers are never logged, and any string equal to a configured secret is masked as well. The
+request line runs the same processors, built once, straight to the handler's stream
+(:class:`RequestLines`).
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ REQUEST_ID_HEADER = "X-Request-ID"
 REQUEST_ID = re.compile(r"^[A-Za-z0-9._:-]{1,128}$")
 MASK = "***"
 
-log = structlog.get_logger("burden.service")
+LOGGER_NAME = "burden.service"
+log = structlog.get_logger(LOGGER_NAME)
 
 
 def masking(secrets):
@@ -45,6 +48,7 @@ def configure_logging(level: str = "info", secrets=(), stream=None):
     """JSON lines on ``stream`` (stderr by default) for structlog and the standard library."""
     shared = [structlog.contextvars.merge_contextvars, structlog.stdlib.add_log_level,
               structlog.stdlib.add_logger_name, structlog.processors.TimeStamper(fmt="iso", utc=True)]
+    rendering = [structlog.processors.format_exc_info, masking(secrets), structlog.processors.JSONRenderer()]
     structlog.configure(
         processors=shared + [structlog.stdlib.ProcessorFormatter.wrap_for_formatter],
         logger_factory=structlog.stdlib.LoggerFactory(),
@@ -53,8 +57,7 @@ def configure_logging(level: str = "info", secrets=(), stream=None):
     )
     formatter = structlog.stdlib.ProcessorFormatter(
         foreign_pre_chain=shared,
-        processors=[structlog.stdlib.ProcessorFormatter.remove_processors_meta, structlog.processors.format_exc_info,
-                    masking(secrets), structlog.processors.JSONRenderer()],
+        processors=[structlog.stdlib.ProcessorFormatter.remove_processors_meta, *rendering],
     )
     handler = logging.StreamHandler(stream or sys.stderr)
     handler.setFormatter(formatter)
@@ -64,6 +67,43 @@ def configure_logging(level: str = "info", secrets=(), stream=None):
     for name in ("uvicorn", "uvicorn.error", "uvicorn.access"):
         logging.getLogger(name).handlers = []
         logging.getLogger(name).propagate = True
+    request_lines.configure(handler, shared + rendering)
+
+
+class RequestLines:
+    """The request log line: the processors of :func:`configure_logging`, run once per line and
+    written to its handler's stream, without structlog's bound logger and the standard library's
+    log record, which cost about three times as much (docs/speed.md). Before :func:`configure_logging`
+    (an app served in-process), the line goes through structlog as configured.
+    """
+
+    def __init__(self):
+        self.handler: logging.Handler | None = None
+        self.processors: list = []
+
+    def configure(self, handler: logging.Handler, processors: list):
+        self.handler, self.processors = handler, processors
+
+    def __call__(self, fields: dict):
+        if self.handler is None:
+            log.info("request", **fields)
+            return
+        logger = logging.getLogger(LOGGER_NAME)
+        if not logger.isEnabledFor(logging.INFO):
+            return
+        line = {**fields, "event": "request"}
+        for processor in self.processors:
+            line = processor(logger, "info", line)
+        handler = self.handler
+        with handler.lock:
+            try:
+                handler.stream.write(line + handler.terminator)
+                handler.flush()
+            except (OSError, ValueError):  # as logging.StreamHandler.emit reports a stream it cannot write
+                handler.handleError(logging.makeLogRecord({"msg": line}))
+
+
+request_lines = RequestLines()
 
 
 def _request_id(scope) -> str:
@@ -113,6 +153,6 @@ class RequestLog:
             status = 500 if status is None else status
             self.metrics.observe_request(method, route, status, elapsed)
             client = scope.get("client")
-            log.info("request", request_id=request_id, method=method, path=scope["path"], route=route,
-                     status=status, duration_ms=round(elapsed * 1000.0, 3), client=client[0] if client else None,
-                     refused=scope["state"].get("refused"))
+            request_lines({"request_id": request_id, "method": method, "path": scope["path"], "route": route,
+                           "status": status, "duration_ms": round(elapsed * 1000.0, 3),
+                           "client": client[0] if client else None, "refused": scope["state"].get("refused")})
