@@ -267,8 +267,7 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     search = search or DEFAULT_SEARCH
     nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
     stream = stream.broadcast(nominal.size)
-    rows = stream.rows()
-    setup = _setup(furnace, tuple(rows), tuple(nominal.tolist()), float(reference_stock_line), effects,
+    setup = _setup(furnace, stream.rows(), tuple(nominal.tolist()), float(reference_stock_line), effects,
                    search.grid_step, ode_rtol)
     reference = setup.reference
     at_reference = stock_line == reference_stock_line
@@ -324,7 +323,7 @@ def corrections_at(furnace: Furnace, stream: Stream, nominal_angle, corrected_an
     search = search or DEFAULT_SEARCH
     nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
     stream = stream.broadcast(nominal.size)
-    reference = _setup(furnace, tuple(stream.rows()), tuple(nominal.tolist()), float(reference_stock_line), effects,
+    reference = _setup(furnace, stream.rows(), tuple(nominal.tolist()), float(reference_stock_line), effects,
                        search.grid_step, ode_rtol).reference
     angle = np.where(np.isfinite(reference.kept), reference.kept, np.asarray(corrected_angle, dtype=float))
     corrected = solve_trajectories(furnace, stream, angle, surface or FlatStockLine(stock_line), effects, ode_rtol)
@@ -343,7 +342,7 @@ def rising_branch_range(furnace: Furnace, stream: Stream, stock_line: float, eff
     point at the flat ``stock_line`` [m], on the correction's bracketing grid (so the peak is
     the grid point below it: conservative). NaN where no angle on the grid lands."""
     search = search or DEFAULT_SEARCH
-    rows = tuple(stream.rows())
+    rows = stream.rows()
     launches = _grid_launches(furnace, rows, effects, search.grid_step, ode_rtol)
     values = flat_landing(*launches.columns, stock_line, furnace.gravity)[1]
     branch = _rising_branch(launches.angles, values)
@@ -463,7 +462,7 @@ def correct_angles_table(furnace: Furnace, stream: Stream, nominal_angle, stock_
     search = search or DEFAULT_SEARCH
     nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
     stream = stream.broadcast(nominal.size)
-    setup = _setup(furnace, tuple(stream.rows()), tuple(nominal.tolist()), float(reference_stock_line), effects,
+    setup = _setup(furnace, stream.rows(), tuple(nominal.tolist()), float(reference_stock_line), effects,
                    search.grid_step, ode_rtol)
     reference = setup.reference
     goal = target_falling_point(reference.falling_point, depths[:, None], reference_stock_line, furnace, target)

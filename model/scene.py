@@ -778,12 +778,16 @@ def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
     columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), new.falling_point.tolist(),
                   c.reference_falling_point.tolist(), c.target_falling_point.tolist(), new.wall_collision.tolist(),
                   new.collision_depth.tolist(), new.attenuation_extrapolated.tolist(), c.residual.tolist(), c.status)
-    return tuple(GearAngle(material, gear.number, gear.rings, *values, warnings=_gear_warnings(values))
-                 for (material, gear), values in zip(rows, columns))
+    return tuple(GearAngle(material, gear.number, gear.rings, nominal, corrected, falling, reference, target, collision,
+                           depth, extrapolated, residual, status, _gear_warnings(extrapolated, status, collision))
+                 for (material, gear), (nominal, corrected, falling, reference, target, collision, depth, extrapolated,
+                                        residual, status) in zip(rows, columns))
 
 
-def _gear_warnings(values) -> tuple[str, ...]:
-    _, _, _, _, _, collision, _, extrapolated, _, status = values
+def _gear_warnings(extrapolated: bool, status: str, collision: bool) -> tuple[str, ...]:
+    """The warning kinds of a gear, in the order of :meth:`GearAngle.warned`'s sentences."""
+    if not (extrapolated or collision or status == "at_tilt_limit"):
+        return ()
     kinds = (("attenuation_extrapolated", extrapolated), ("at_tilt_limit", status == "at_tilt_limit"),
              ("wall_collision", collision))
     return tuple(kind for kind, on in kinds if on)

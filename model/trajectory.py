@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -79,13 +80,21 @@ class Stream:
         """The stream with one entry per row of :meth:`rows`."""
         return cls(*np.array(rows, dtype=float).reshape(len(rows), len(STREAM_FIELDS)).T)
 
-    def rows(self) -> list[tuple[float, ...]]:
+    def rows(self) -> tuple[tuple[float, ...], ...]:
         """One tuple of Python floats per entry, in the order of the fields: hashable, and the
-        form the scalar root search of the correction reads (see :func:`free_falling_point`)."""
-        return list(zip(*(np.atleast_1d(v).tolist() for v in vars(self).values())))
+        form the scalar root search of the correction reads (see :func:`free_falling_point`).
+        Kept once made: a stream's arrays are never changed."""
+        return self._rows
+
+    @cached_property
+    def _rows(self) -> tuple[tuple[float, ...], ...]:
+        return tuple(zip(*(np.atleast_1d(v).tolist() for v in self._fields())))
+
+    def _fields(self):
+        return (getattr(self, name) for name in STREAM_FIELDS)
 
     def _map(self, change) -> Stream:
-        return Stream(*(change(np.asarray(v, dtype=float)) for v in vars(self).values()))
+        return Stream(*(change(np.asarray(v, dtype=float)) for v in self._fields()))
 
     def broadcast(self, n: int) -> Stream:
         """The same stream as ``n`` entries (a single material repeated)."""

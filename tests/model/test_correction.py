@@ -110,7 +110,7 @@ def test_agrees_with_an_independent_brentq_on_each_gear(config, matrix, stock_li
     stream, nominal = matrix
     c = correct_angles(config.furnace, stream, nominal, stock_line, 1.4)
     for i, angle in enumerate(nominal):
-        one = Stream(*(np.asarray(v)[i] for v in vars(stream).values()))
+        one = stream.take(i)
         reference = free_falling_point(config.furnace, one, angle, 1.4)
         target = reference + (stock_line - 1.7) * COT_83  # below the 1.7 m throat
         root = brentq(lambda a: free_falling_point(config.furnace, one, a, stock_line) - target,
