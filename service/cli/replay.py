@@ -45,13 +45,15 @@ def replay(
     try:
         output_file(report, "--report")
         output_file(plot, "--plot")
+        config = load_config(furnace)  # the default furnace without --furnace
+        loaded = [engine.read_trace(path, config.gears) for path in traces]  # a bad file is refused first
         with httpx.Client(base_url=url, timeout=timeout) as client:
             if furnace:
-                config = load_config(furnace)
-                matrices, gears = engine.furnace_matrices(config), config.gears
+                matrices = engine.furnace_matrices(config)
             else:
-                matrices, gears = engine.service_matrices(client), engine.service_gears(client)
-            loaded = [engine.read_trace(path, gears) for path in traces]
+                matrices, served = engine.service_matrices(client), engine.service_gears(client)
+                if served != config.gears:  # the service's furnace numbers its gears otherwise
+                    loaded = [engine.read_trace(path, served) for path in traces]
             total = sum(len(t.rows) for t in loaded)
             with tqdm(total=total, unit="dump", file=sys.stderr,
                       disable=not sys.stderr.isatty() or total < LONG_TRACE_ROWS) as bar:

@@ -26,6 +26,7 @@ from burden.service.replay import (
     service_matrices,
 )
 from burden.service.replay_plot import replay_figure
+from tests.paper import furnace_file
 from tests.service.figure_checks import drawn, overlaps
 
 with warnings.catch_warnings():
@@ -180,3 +181,14 @@ def test_burden_replay_takes_the_matrices_of_a_furnace_file(served, tmp_path):
     result = run(trace(tmp_path, "file", ["0,{p}-1,ore,1.4,36000"]), "--url", served.url, "--furnace", furnace)
     assert result.exit_code == 0, result.output
     assert "nominal 43.5,40,38,35,31:" in result.output
+
+
+def test_a_trace_matrix_takes_the_gears_of_the_services_furnace(tmp_path):
+    furnace = furnace_file(tmp_path / "furnace.toml", ("gears = [9, 8, 7, 6, 5, 4, 3, 2, 1]",
+                                                       "gears = [11, 10, 9, 8, 7, 6, 5, 4]"))
+    path = trace(tmp_path, "own", ['0,{p}-1,coke,1.4,8800,"41,39/3,3",ok'])
+    with running_server(tmp_path / "server", furnace_file=str(furnace)) as server:
+        result = run(path, "--url", server.url, "--report", tmp_path / "r.json")
+    assert result.exit_code == 0, result.output
+    [row] = json.loads((tmp_path / "r.json").read_text())["outcomes"]
+    assert [g["gear"] for g in row["gears"]] == [11, 10]
