@@ -24,7 +24,7 @@ from .errors import InvalidInput, PhysicallyImpossible, choose
 from .furnace import Furnace
 from .landing import BurdenSurface
 from .materials import Material
-from .profile import grid_nodes, lay_heap, volume_between
+from .profile import grid_nodes, lay_heap, lay_heaps, volume_between
 from .trajectory import Stream, solve_trajectories
 
 
@@ -210,22 +210,35 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     numbers = np.repeat([g.number for g in gears], [g.rings for g in gears]).tolist()
     outer = material.repose.outer(chute_angles).tolist()
     top, depth = bed.top, furnace.depth_of_volume(bed.top)
-    rings = []
-    for first, count in _heaps(numbers, chute_angles, aim):
-        falling_point = float(aim(first, top) if callable(aim) else aim[first])
-        alpha = float(chute_angles[first])
-        if not math.isfinite(falling_point):
-            raise PhysicallyImpossible(f"matrix.{material.name}.gear_{numbers[first]}",
-                                       f"ring {first + 1} of the batch reaches no burden surface")
-        heap = lay_heap(furnace, top, depth, count * per_ring, falling_point, material.repose.inner, outer[first],
-                        tolerance)
-        top, depth = heap.volume_coordinate, heap.depth
-        rings.append(Ring(numbers[first], alpha, falling_point, heap.apex_depth, count * per_ring,
-                          heap.residual, heap.iterations, count))
+    heaps = _heaps(numbers, chute_angles, aim)
+    falling_points = [] if callable(aim) else [_falling_point(aim[first], first, numbers, material) for first, _ in heaps]
+    if callable(aim):
+        laid_heaps = []
+        for first, count in heaps:
+            falling_points.append(_falling_point(aim(first, top), first, numbers, material))
+            laid_heaps.append(lay_heap(furnace, top, depth, count * per_ring, falling_points[-1],
+                                       material.repose.inner, outer[first], tolerance))
+            top, depth = laid_heaps[-1].volume_coordinate, laid_heaps[-1].depth
+    else:
+        laid_heaps = lay_heaps(furnace, top, depth, [count * per_ring for _, count in heaps], falling_points,
+                               material.repose.inner, [outer[first] for first, _ in heaps], tolerance)
+        top = laid_heaps[-1].volume_coordinate
+    rings = [Ring(numbers[first], float(chute_angles[first]), falling_point, heap.apex_depth, count * per_ring,
+                  heap.residual, heap.iterations, count)
+             for (first, count), falling_point, heap in zip(heaps, falling_points, laid_heaps)]
     laid = float(volume_between(bed.top, top, bed.cells))
     record = BatchRecord(material.name, material.kind, float(mass), float(mass) / material.bulk_density,
                          laid, tuple(rings), descent)
     return trim(bed.with_layer(top, material.name, material.kind), furnace, memory_depth), record
+
+
+def _falling_point(value, ring: int, numbers, material: Material) -> float:
+    """A ring's falling point [m], refused where it reaches no burden."""
+    falling_point = float(value)
+    if not math.isfinite(falling_point):
+        raise PhysicallyImpossible(f"matrix.{material.name}.gear_{numbers[ring]}",
+                                   f"ring {ring + 1} of the batch reaches no burden surface")
+    return falling_point
 
 
 def _heaps(numbers, chute_angles, aim):

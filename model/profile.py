@@ -89,51 +89,70 @@ def repose_slopes(furnace: Furnace, inner, outer):
 
 @dataclass(frozen=True)
 class HeapRays:
-    """Where the heap surface of one ring meets each ray, as linear functions of the apex depth.
+    """Where the heap surface of a ring meets each ray, as linear functions of the apex depth.
 
-    On a ray of fractional radius ``rho`` the heap surface crosses at depth
-    ``z* = (z_a + offset) * lift`` on one of three pieces: in the throat (``lift = 1``), or in the
-    stack on the inner or the outer slope, where ``r = rho (R + (z - H_h)/tan(beta_s))`` makes
-    the equation ``z = z_a + tan(phi)|r - r_f|`` linear in ``z`` with its own ``lift``.
-    ``z*`` rises monotonically with ``z_a``, so exactly one piece holds it; ``lift = dz*/dz_a``.
-    Each piece is kept as ``z* = z_a lift + base`` with ``base = offset lift``.
+    On a ray of fractional radius ``rho`` the heap surface crosses at depth ``z* = z_a lift + base``
+    on one of three pieces, in this order: the throat (``lift = 1``), and the inner and the outer
+    slope in the stack, where ``r = rho (R + (z - H_h)/tan(beta_s))`` makes the equation
+    ``z = z_a + tan(phi)|r - r_f|`` linear in ``z`` with its own ``lift``. ``z*`` rises
+    monotonically with ``z_a``, so piece ``k`` holds for ``ends[k] < z_a <= ends[k + 1]``: the
+    throat up to the apex depth where ``z* = H_h``, the inner slope up to where the apex itself
+    lies on the ray (``rho r_w(z_a) = r_f``), the outer slope beyond. A piece that a ray never
+    meets ends where the piece before it does.
+
+    Attributes
+    ----------
+    lift, base : ndarray [-, m], shape ``(3, ..., rays)``
+        The pieces first; ``...`` is empty for one heap and holds the heaps for several.
+    ends : ndarray [m], shape ``(4, ..., rays)``
+        The first row ``-inf``, the last ``inf``.
     """
 
-    throat_base: np.ndarray
-    inner_base: np.ndarray
-    outer_base: np.ndarray
-    inner_lift: np.ndarray
-    outer_lift: np.ndarray
-    throat_below: np.ndarray
-    inner_rate: np.ndarray
-    inner_limit: np.ndarray
+    lift: np.ndarray
+    base: np.ndarray
+    ends: np.ndarray
 
     @classmethod
-    def of(cls, furnace: Furnace, rho, falling_point: float, tan_inner: float, tan_outer: float) -> HeapRays:
+    def of(cls, furnace: Furnace, rho, falling_point, tan_inner: float, tan_outer) -> HeapRays:
+        """The rays of one heap, with ``falling_point`` [m] and ``tan_outer`` [-] floats, or of
+        several, with arrays of shape ``(heaps, 1)``; all with the inner slope ``tan_inner`` [-]."""
         R, Hh, c = furnace.throat_radius, furnace.throat_height, furnace.wall_slope
         rho = np.asarray(rho, dtype=float)
-        r_throat = rho * R
-        inside = r_throat <= falling_point
-        throat_offset = np.where(inside, tan_inner, -tan_outer) * (falling_point - r_throat)
+        inward = falling_point - rho * R
+        lift, base = np.empty((2, 3) + inward.shape)
+        ends = np.empty((4,) + inward.shape)
+        lift[0] = 1.0
+        np.maximum(tan_inner * inward, -tan_outer * inward, out=base[0])  # tan(phi)|r_f - rho R|
+        # In the stack the ray is r = rho (R - c H_h) + c rho z, so z = z_a + tan(phi_in) (r_f - r)
+        # inside r_f and z = z_a - tan(phi_out) (r_f - r) outside are linear in z.
+        widening = c * rho
         apex_line = falling_point - rho * (R - c * Hh)
-        inner_divisor = 1.0 + (tan_inner * c) * rho
-        inner_offset = tan_inner * apex_line
-        inner_lift, outer_lift = 1.0 / inner_divisor, 1.0 / (1.0 - (tan_outer * c) * rho)
-        # The throat piece holds while z* <= H_h. The inner stack piece holds while
-        # rho r_w(z*) <= r_f, that is z_a rho c <= (r_f - rho (R - c H_h)) divisor - rho c offset;
-        # never on rays already outside r_f where the stack begins.
-        inner_rate = c * rho
-        inner_limit = np.where(inside, apex_line * inner_divisor - inner_rate * inner_offset, -np.inf)
-        return cls(throat_offset, inner_offset * inner_lift, (-tan_outer * apex_line) * outer_lift, inner_lift,
-                   outer_lift, Hh - throat_offset, inner_rate, inner_limit)
+        np.divide(1.0, 1.0 + tan_inner * widening, out=lift[1])
+        np.divide(1.0, 1.0 - tan_outer * widening, out=lift[2])
+        np.multiply(tan_inner * apex_line, lift[1], out=base[1])
+        np.multiply(-tan_outer * apex_line, lift[2], out=base[2])
+        ends[0] = -np.inf
+        np.subtract(Hh, base[0], out=ends[1])
+        # The apex lies on the ray at H_h + (r_f - rho R)/(c rho); on the axis, or on a vertical
+        # wall, a ray inside r_f never leaves the inner slope (+inf) and one outside never meets it.
+        apex_on_ray = np.copysign(np.inf, inward)
+        np.divide(inward, widening, out=apex_on_ray, where=widening > 0)
+        np.fmax(ends[1], apex_on_ray + Hh, out=ends[2])
+        ends[3] = np.inf
+        return cls(lift, base, ends)
+
+    def heap(self, index: int) -> HeapRays:
+        """The rays of one of several heaps."""
+        return HeapRays(self.lift[:, index], self.base[:, index], self.ends[:, index])
 
     def depth(self, apex_depth: float):
-        """Depth ``z*`` [m] of the heap surface on every ray, and ``dz*/dz_a`` [-]."""
-        in_throat = apex_depth <= self.throat_below
-        inner = apex_depth * self.inner_rate <= self.inner_limit
-        lift = np.where(in_throat, 1.0, np.where(inner, self.inner_lift, self.outer_lift))
-        base = np.where(in_throat, self.throat_base, np.where(inner, self.inner_base, self.outer_base))
-        return apex_depth * lift + base, lift
+        """Depth ``z*`` [m] of one heap's surface on every ray.
+
+        In the stack ``z - tan(phi)|r - r_f|`` is the lower of the two slopes' lines in ``z``, so
+        ``z*`` is the deeper of their crossings.
+        """
+        crossing = apex_depth * self.lift + self.base
+        return np.where(apex_depth <= self.ends[1], crossing[0], np.maximum(crossing[1], crossing[2]))
 
 
 def heap_depth(furnace: Furnace, rho, apex_depth: float, falling_point: float, inner, outer):
@@ -157,7 +176,7 @@ def heap_depth(furnace: Furnace, rho, apex_depth: float, falling_point: float, i
         ``z*`` with ``z* = z_a + tan(phi) |rho r_w(z*) - r_f|``.
     """
     tan_inner, tan_outer = repose_slopes(furnace, inner, outer)
-    return HeapRays.of(furnace, rho, falling_point, tan_inner, tan_outer).depth(apex_depth)[0]
+    return HeapRays.of(furnace, rho, falling_point, tan_inner, tan_outer).depth(apex_depth)
 
 
 @dataclass(frozen=True)
@@ -209,58 +228,212 @@ def lay_heap(furnace: Furnace, volume_coordinate, depth, ring_volume: float, fal
     Notes
     -----
     The added volume ``V(z_a) = sum w (W_old - W(z*))^+`` falls monotonically as the apex goes
-    deeper, with the derivative ``-sum_covered w pi r_w(z*)^2 dz*/dz_a``. Newton steps on it are
-    kept inside a bracket that starts at the deepest point of the old surface (no volume) and is
-    extended upward until it holds the root; a step that leaves the bracket is a bisection.
+    deeper, and it is a cubic in ``z_a`` between the rays' breakpoints (:class:`AddedVolume`).
+    Newton steps on it are kept inside a bracket that starts at the deepest point of the old
+    surface (no volume) and is extended upward until it holds the root; a step that leaves the
+    bracket is a bisection.
     """
-    W_old, z_old = np.asarray(volume_coordinate, dtype=float), np.asarray(depth, dtype=float)
+    _check_ring(ring_volume, falling_point)
+    tan_inner, tan_outer = repose_slopes(furnace, inner, outer)
+    ground = _Ground.of(furnace, volume_coordinate, depth)
+    rays = HeapRays.of(furnace, ground.rho, falling_point, tan_inner, tan_outer)
+    return ground.lay(rays, AddedVolume.shares(rays, ground.column, ground.weights), ring_volume, falling_point,
+                      tan_inner, tan_outer, tolerance)
+
+
+def lay_heaps(furnace: Furnace, volume_coordinate, depth, ring_volumes, falling_points, inner, outers,
+              tolerance: float = 1e-6) -> list[Heap]:
+    """Lay rings one after the other, each on the surface the one before it left (Eq. 4 for each).
+
+    Ring by ring the same as :func:`lay_heap`, whose parameters these are, with one value per
+    ring in ``ring_volumes`` [m^3], ``falling_points`` [m] and ``outers`` [rad]; ``inner`` [rad] is
+    shared. The heaps' rays and the cubics of their volumes are worked out for all of them at once.
+    """
+    for ring_volume, falling_point in zip(ring_volumes, falling_points):
+        _check_ring(ring_volume, falling_point)
+    tan_inner = repose_slopes(furnace, inner, outers[0])[0]
+    tan_outers = [repose_slopes(furnace, inner, outer)[1] for outer in outers]
+    ground = _Ground.of(furnace, volume_coordinate, depth)
+    rays = HeapRays.of(furnace, ground.rho, np.array(falling_points, dtype=float)[:, None], tan_inner,
+                       np.array(tan_outers)[:, None])
+    shares = AddedVolume.shares(rays, ground.column, ground.weights)
+    heaps = []
+    for heap, (ring_volume, falling_point, tan_outer) in enumerate(zip(ring_volumes, falling_points, tan_outers)):
+        heaps.append(ground.lay(rays.heap(heap), shares[heap], ring_volume, falling_point, tan_inner, tan_outer,
+                                tolerance))
+        ground = ground.after(heaps[-1])
+    return heaps
+
+
+def _check_ring(ring_volume, falling_point):
     if not (0 < ring_volume < math.inf):  # NaN fails too
         raise InvalidInput("ring_volume", f"must be a positive finite volume, got {ring_volume!r}")
     if not 0 <= falling_point < math.inf:
         raise InvalidInput("falling_point", f"must be a finite radius >= 0, got {falling_point!r}")
-    tan_inner, tan_outer = repose_slopes(furnace, inner, outer)
-    cells = W_old.size - 1
-    rho, weights = grid_nodes(cells), grid_weights(cells)
-    rays = HeapRays.of(furnace, rho, falling_point, tan_inner, tan_outer)
-    column = _column(furnace)
-    allowed = max(tolerance * ring_volume, VOLUME_FLOOR)
-    empty = float(z_old.max())
+
+
+@dataclass(frozen=True)
+class AddedVolume:
+    """The added volume ``V(z_a)`` of Eq. 4 [m^3], a piecewise cubic in the apex depth.
+
+    On each piece of each ray (:class:`HeapRays`) the heap's crossing is linear in ``z_a`` and
+    ``W(z)`` is a cubic (:meth:`_Column.expansion`), so the ray's share ``w (W_old - W(z*))`` is a
+    cubic in ``z_a``. It holds while the apex is on that piece and shallower than ``contact``,
+    where the heap meets the old surface on that ray; deeper, the ray adds nothing. ``V`` is the
+    sum of the cubics of the pieces the apex is on, one per ray at most.
+
+    Attributes
+    ----------
+    bounds : ndarray [m], shape ``(4, rays)``
+        The pieces' ``ends``, none deeper than the ray's ``contact``.
+    coefficients : ndarray, shape ``(4, 3 rays)``
+        Of ``1, z_a, z_a^2, z_a^3`` [m^3, m^2, m, 1] in each piece's share, the pieces of
+        :class:`HeapRays` one after the other.
+    """
+
+    bounds: np.ndarray
+    coefficients: np.ndarray
+
+    @staticmethod
+    def shares(rays: HeapRays, column: _Column, weights) -> np.ndarray:
+        """The coefficients of ``-w W(z*)``, each piece's share without the old surface's ``w W_old``:
+        shape ``(..., 4, 3, rays)``, with the heaps of :class:`HeapRays`, if several, first."""
+        shares = np.empty(rays.lift.shape[1:-1] + (4,) + rays.lift.shape[:1] + rays.lift.shape[-1:])
+        heap_axes = range(shares.ndim - 3)
+        column.expansion(rays.lift, rays.base, out=shares.transpose(*(a + len(heap_axes) for a in (0, 1)),
+                                                                     *heap_axes, shares.ndim - 1))
+        shares *= -weights
+        return shares
+
+    @classmethod
+    def on(cls, ground: _Ground, rays: HeapRays, shares, contact) -> AddedVolume:
+        """``V(z_a)`` of one heap on ``ground``: its ``rays``, its :meth:`shares`, to which this adds
+        the old surface's ``w W_old``, and the apex depth ``contact`` [m] at which it meets the old
+        surface on each ray."""
+        shares[0] += ground.weights * ground.volume_coordinate
+        return cls(np.minimum(rays.ends, contact), shares.reshape(4, -1))
+
+    def at(self, apex_depth: float) -> tuple[float, float]:
+        """``V`` [m^3] and ``dV/dz_a`` [m^2] at ``apex_depth`` [m]."""
+        reached = self.bounds >= apex_depth
+        c0, c1, c2, c3 = self.coefficients.dot((reached[1:] ^ reached[:-1]).ravel()).tolist()
+        z = apex_depth
+        return ((c3 * z + c2) * z + c1) * z + c0, (3.0 * c3 * z + 2.0 * c2) * z + c1
+
+
+@dataclass(frozen=True)
+class _Ground:
+    """The surface a heap is laid on, with what laying needs of the grid and the furnace."""
+
+    furnace: Furnace
+    column: _Column
+    rho: np.ndarray
+    weights: np.ndarray
+    volume_coordinate: np.ndarray
+    depth: np.ndarray
+
+    @classmethod
+    def of(cls, furnace: Furnace, volume_coordinate, depth) -> _Ground:
+        W = np.asarray(volume_coordinate, dtype=float)
+        return cls(furnace, _column(furnace), grid_nodes(W.size - 1), grid_weights(W.size - 1), W,
+                   np.asarray(depth, dtype=float))
+
+    def after(self, heap: Heap) -> _Ground:
+        """This ground with ``heap`` laid on it."""
+        return _Ground(self.furnace, self.column, self.rho, self.weights, heap.volume_coordinate, heap.depth)
+
+    def lay(self, rays: HeapRays, shares, ring_volume: float, falling_point: float, tan_inner: float,
+            tan_outer: float, tolerance: float) -> Heap:
+        """The heap of one ring (:func:`lay_heap`) of these ``rays`` and :meth:`AddedVolume.shares`."""
+        radius = surface_radius(self.furnace, self.rho, self.depth)
+        contact = self.depth - _rise(falling_point - radius, tan_inner, tan_outer)
+        first = _first_apex(radius, self.depth, ring_volume, falling_point, tan_inner, tan_outer)
+        return _apex_search(AddedVolume.on(self, rays, shares, contact), self, rays, ring_volume,
+                            max(tolerance * ring_volume, VOLUME_FLOOR), first)
+
+    def heap(self, rays: HeapRays, apex_depth: float, iterations: int, ring_volume: float) -> Heap:
+        """The new surface with the apex at ``apex_depth`` [m], and its volume on the grid."""
+        z_heap = rays.depth(apex_depth)
+        W_new = np.minimum(self.volume_coordinate, self.column.volume(z_heap))
+        volume = float(self.weights.dot(self.volume_coordinate - W_new))
+        return Heap(W_new, np.minimum(self.depth, z_heap), apex_depth, volume, abs(volume - ring_volume) / ring_volume,
+                    iterations)
+
+
+def _apex_search(added: AddedVolume, ground: _Ground, rays: HeapRays, ring_volume: float, allowed: float,
+                 trial: float) -> Heap:
+    """The heap whose volume on the grid is within ``allowed`` [m^3] of ``ring_volume`` [m^3]:
+    Newton steps on ``V`` kept inside ``(shallow, deep)``, from ``trial`` [m] and a bracket
+    starting at the old surface's deepest point, where ``V = 0``. Each iteration evaluates the
+    cubic of :class:`AddedVolume`. Once that is within ``allowed``, the new surface's volume on
+    the grid, which equals it up to rounding, must be too; where rounding sets them apart by more
+    (``|W|`` far above ``V_r / eps``), the iterations go on with the grid's volume."""
+    empty = float(ground.depth.max())
     deep, shallow = empty, -math.inf
-    trial = _first_apex(furnace, rho, z_old, ring_volume, falling_point, tan_inner, tan_outer)
+    on_grid = False
     for iteration in range(1, MAX_HEAP_ITERATIONS + 1):
         apex = trial
-        z_heap, lift = rays.depth(apex)
-        W_heap, area = column.volume_and_area(z_heap)
-        gain = W_old - W_heap
-        added = float(weights @ np.maximum(gain, 0.0))
-        excess = added - ring_volume
-        if abs(excess) <= allowed:
-            break
+        volume, slope = added.at(apex)
+        if on_grid or abs(volume - ring_volume) <= allowed:
+            heap = ground.heap(rays, apex, iteration, ring_volume)
+            on_grid, volume = True, heap.volume
+            if abs(volume - ring_volume) <= allowed:
+                return heap
+        excess = volume - ring_volume
         if excess > 0:
             shallow = apex
         else:
             deep = apex
-        slope = -float((weights * (gain > 0)) @ (area * lift))
         trial = _next_apex(apex, excess, slope, shallow, deep, empty)
-    return Heap(np.minimum(W_old, W_heap), np.minimum(z_old, z_heap), float(apex), added,
-                abs(excess) / ring_volume, iteration)
+    return ground.heap(rays, apex, MAX_HEAP_ITERATIONS, ring_volume)
+
+
+def _rise(inward, tan_inner, tan_outer):
+    """Height [m] of a heap's surface above its apex at ``inward = r_f - r`` [m]: ``tan(phi)|r - r_f|``."""
+    return np.maximum(tan_inner * inward, -tan_outer * inward)
 
 
 @dataclass(frozen=True)
 class _Column:
-    """:meth:`Furnace.volume_above` and the cross-section ``pi r_w(z)^2`` [m^2] together, in one pass."""
+    """:meth:`Furnace.volume_above` as a cubic in the depth below the throat's end, piece by piece.
+
+    ``W = pi R^2 z + pi k b^2 (R + k b/3)`` with ``b = z - H_h``: ``k = 0`` in the throat and
+    ``k = c = 1/tan(beta_s)`` in the stack, whose wall radius is ``R + k b`` and
+    ``dW/dz = pi (R + k b)^2``.
+    """
 
     radius: float
     throat_height: float
     slope: float
 
-    def volume_and_area(self, depth):
-        """``W(z) = pi R^2 z + pi c b^2 (R + c b/3)`` with ``b = max(z - H_h, 0)``, and ``pi r_w(z)^2``."""
-        R, Hh, c = self.radius, self.throat_height, self.slope
-        below = np.maximum(depth - Hh, 0.0)
-        wall = R + c * below
-        volume = (np.pi * R * R) * depth + (np.pi * c) * (below * below) * (R + (c / 3.0) * below)
-        return volume, np.pi * (wall * wall)
+    def volume(self, depth):
+        """``W(z)`` [m^3] at ``depth`` [m]."""
+        return self._piece(depth, np.maximum(depth - self.throat_height, 0.0), self.slope)
+
+    def expansion(self, lift, base, out):
+        """The coefficients of ``W(z_a lift + base) = sum_k e_k z_a^k`` [m^3 m^-k] for the pieces
+        of :class:`HeapRays` (``lift`` and ``base`` of shape ``(3, ...)``), each on its own cubic
+        (the throat's continued below ``H_h``, the stack's above): the Taylor coefficients of ``W``
+        at ``base``, written to ``out`` of shape ``(4, 3, ...)``, ``k`` first."""
+        R, k = self.radius, self.slope
+        e = out
+        np.multiply(np.pi * R * R, base[0], out=e[0, 0])
+        e[1, 0] = np.pi * R * R
+        e[2:, 0] = 0.0
+        stack_lift, stack_base = lift[1:], base[1:]
+        below = stack_base - self.throat_height
+        e[0, 1:] = self._piece(stack_base, below, k)
+        wall = R + k * below
+        lifted = np.pi * stack_lift * wall  # pi L r_w
+        widening = k * stack_lift  # d r_w / d z_a
+        np.multiply(lifted, wall, out=e[1, 1:])
+        np.multiply(lifted, widening, out=e[2, 1:])
+        np.multiply((np.pi / 3.0) * widening, widening * stack_lift, out=e[3, 1:])
+
+    def _piece(self, depth, below, wall_slope):
+        """``W`` [m^3] on the piece of ``wall_slope`` [-] at ``depth`` [m], ``below`` [m] the throat's end."""
+        R = self.radius
+        return (np.pi * R * R) * depth + (np.pi * wall_slope) * (below * below) * (R + (wall_slope / 3.0) * below)
 
 
 @lru_cache(maxsize=16)
@@ -268,10 +441,10 @@ def _column(furnace: Furnace) -> _Column:
     return _Column(furnace.throat_radius, furnace.throat_height, furnace.wall_slope)
 
 
-def _first_apex(furnace, rho, z_old, volume, falling_point, tan_inner, tan_outer):
-    """A guess of the apex depth: the old surface under the falling point, raised by the height
-    of a heap of this volume on a flat floor (a ring by Pappus' rule, or a cone on the axis)."""
-    radius = surface_radius(furnace, rho, z_old)
+def _first_apex(radius, z_old, volume, falling_point, tan_inner, tan_outer):
+    """A guess of the apex depth: the old surface under the falling point (``radius`` [m] of its
+    rays), raised by the height of a heap of this volume on a flat floor (a ring by Pappus'
+    rule, or a cone on the axis)."""
     floor = float(np.interp(falling_point, radius, z_old))
     spread = 1.0 / tan_inner + 1.0 / tan_outer
     ring_height = math.sqrt(volume / (math.pi * max(falling_point, 1e-9) * spread))
