@@ -102,9 +102,9 @@ class HeapRays:
 
     Attributes
     ----------
-    lift, base : ndarray [-, m], shape ``(3, ..., rays)``
-        The pieces first; ``...`` is empty for one heap and holds the heaps for several.
-    ends : ndarray [m], shape ``(4, ..., rays)``
+    lift, base : ndarray [-, m], shape ``(..., 3, rays)``
+        ``...`` is empty for one heap and holds the heaps for several.
+    ends : ndarray [m], shape ``(..., 4, rays)``
         The first row ``-inf``, the last ``inf``.
     """
 
@@ -113,37 +113,37 @@ class HeapRays:
     ends: np.ndarray
 
     @classmethod
-    def of(cls, furnace: Furnace, rho, falling_point, tan_inner: float, tan_outer) -> HeapRays:
-        """The rays of one heap, with ``falling_point`` [m] and ``tan_outer`` [-] floats, or of
-        several, with arrays of shape ``(heaps, 1)``; all with the inner slope ``tan_inner`` [-]."""
-        R, Hh, c = furnace.throat_radius, furnace.throat_height, furnace.wall_slope
-        rho = np.asarray(rho, dtype=float)
-        inward = falling_point - rho * R
-        lift, base = np.empty((2, 3) + inward.shape)
-        ends = np.empty((4,) + inward.shape)
-        lift[0] = 1.0
-        np.maximum(tan_inner * inward, -tan_outer * inward, out=base[0])  # tan(phi)|r_f - rho R|
+    def of(cls, rays: _Rays, falling_point, tan_inner: float, tan_outer) -> HeapRays:
+        """The heap of one ring on ``rays``, with ``falling_point`` [m] and ``tan_outer`` [-] floats,
+        or of several, with arrays of shape ``(heaps, 1)``; all with the inner slope ``tan_inner``."""
+        Hh = rays.column.throat_height
+        inward = falling_point - rays.throat_radii
+        heaps = inward.shape[:-1]
+        lift, base = np.empty((2,) + heaps + (3, inward.shape[-1]))
+        ends = np.empty(heaps + (4, inward.shape[-1]))
+        lift_of, base_of, end_of = (array.swapaxes(0, -2) for array in (lift, base, ends))  # by piece
+        lift_of[0] = 1.0
+        np.maximum(tan_inner * inward, -tan_outer * inward, out=base_of[0])  # tan(phi)|r_f - rho R|
         # In the stack the ray is r = rho (R - c H_h) + c rho z, so z = z_a + tan(phi_in) (r_f - r)
         # inside r_f and z = z_a - tan(phi_out) (r_f - r) outside are linear in z.
-        widening = c * rho
-        apex_line = falling_point - rho * (R - c * Hh)
-        np.divide(1.0, 1.0 + tan_inner * widening, out=lift[1])
-        np.divide(1.0, 1.0 - tan_outer * widening, out=lift[2])
-        np.multiply(tan_inner * apex_line, lift[1], out=base[1])
-        np.multiply(-tan_outer * apex_line, lift[2], out=base[2])
-        ends[0] = -np.inf
-        np.subtract(Hh, base[0], out=ends[1])
+        apex_line = falling_point - rays.stack_radii
+        np.divide(1.0, 1.0 + tan_inner * rays.widening, out=lift_of[1])
+        np.divide(1.0, 1.0 - tan_outer * rays.widening, out=lift_of[2])
+        np.multiply(tan_inner * apex_line, lift_of[1], out=base_of[1])
+        np.multiply(-tan_outer * apex_line, lift_of[2], out=base_of[2])
+        end_of[0] = -np.inf
+        np.subtract(Hh, base_of[0], out=end_of[1])
         # The apex lies on the ray at H_h + (r_f - rho R)/(c rho); on the axis, or on a vertical
         # wall, a ray inside r_f never leaves the inner slope (+inf) and one outside never meets it.
         apex_on_ray = np.copysign(np.inf, inward)
-        np.divide(inward, widening, out=apex_on_ray, where=widening > 0)
-        np.fmax(ends[1], apex_on_ray + Hh, out=ends[2])
-        ends[3] = np.inf
+        np.divide(inward, rays.widening, out=apex_on_ray, where=rays.widens)
+        np.fmax(end_of[1], apex_on_ray + Hh, out=end_of[2])
+        end_of[3] = np.inf
         return cls(lift, base, ends)
 
     def heap(self, index: int) -> HeapRays:
         """The rays of one of several heaps."""
-        return HeapRays(self.lift[:, index], self.base[:, index], self.ends[:, index])
+        return HeapRays(self.lift[index], self.base[index], self.ends[index])
 
     def depth(self, apex_depth: float):
         """Depth ``z*`` [m] of one heap's surface on every ray.
@@ -176,7 +176,7 @@ def heap_depth(furnace: Furnace, rho, apex_depth: float, falling_point: float, i
         ``z*`` with ``z* = z_a + tan(phi) |rho r_w(z*) - r_f|``.
     """
     tan_inner, tan_outer = repose_slopes(furnace, inner, outer)
-    return HeapRays.of(furnace, rho, falling_point, tan_inner, tan_outer).depth(apex_depth)
+    return HeapRays.of(_Rays.of(furnace, rho), falling_point, tan_inner, tan_outer).depth(apex_depth)
 
 
 @dataclass(frozen=True)
@@ -234,11 +234,12 @@ def lay_heap(furnace: Furnace, volume_coordinate, depth, ring_volume: float, fal
     bracket is a bisection.
     """
     _check_ring(ring_volume, falling_point)
-    tan_inner, tan_outer = repose_slopes(furnace, inner, outer)
-    ground = _Ground.of(furnace, volume_coordinate, depth)
-    rays = HeapRays.of(furnace, ground.rho, falling_point, tan_inner, tan_outer)
-    return ground.lay(rays, AddedVolume.shares(rays, ground.column, ground.weights), ring_volume, falling_point,
-                      tan_inner, tan_outer, tolerance)
+    slopes = repose_slopes(furnace, inner, outer)
+    surface = _Surface.of(furnace, volume_coordinate, depth)
+    rays = _grid_rays(furnace, surface.cells)
+    heap = HeapRays.of(rays, falling_point, *slopes)
+    shares = AddedVolume.shares(heap, rays.column, grid_weights(surface.cells), surface.reaches_stack())
+    return _lay(rays, heap, shares, surface, ring_volume, falling_point, slopes, tolerance)[0]
 
 
 def lay_heaps(furnace: Furnace, volume_coordinate, depth, ring_volumes, falling_points, inner, outers,
@@ -247,22 +248,22 @@ def lay_heaps(furnace: Furnace, volume_coordinate, depth, ring_volumes, falling_
 
     Ring by ring the same as :func:`lay_heap`, whose parameters these are, with one value per
     ring in ``ring_volumes`` [m^3], ``falling_points`` [m] and ``outers`` [rad]; ``inner`` [rad] is
-    shared. The heaps' rays and the cubics of their volumes are worked out for all of them at once.
+    shared. The heaps' rays and the cubics of their shares are worked out for all of them at once.
     """
     for ring_volume, falling_point in zip(ring_volumes, falling_points):
         _check_ring(ring_volume, falling_point)
-    tan_inner = repose_slopes(furnace, inner, outers[0])[0]
-    tan_outers = [repose_slopes(furnace, inner, outer)[1] for outer in outers]
-    ground = _Ground.of(furnace, volume_coordinate, depth)
-    rays = HeapRays.of(furnace, ground.rho, np.array(falling_points, dtype=float)[:, None], tan_inner,
-                       np.array(tan_outers)[:, None])
-    shares = AddedVolume.shares(rays, ground.column, ground.weights)
-    heaps = []
-    for heap, (ring_volume, falling_point, tan_outer) in enumerate(zip(ring_volumes, falling_points, tan_outers)):
-        heaps.append(ground.lay(rays.heap(heap), shares[heap], ring_volume, falling_point, tan_inner, tan_outer,
-                                tolerance))
-        ground = ground.after(heaps[-1])
-    return heaps
+    slopes = [repose_slopes(furnace, inner, outer) for outer in outers]
+    surface = _Surface.of(furnace, volume_coordinate, depth)
+    rays = _grid_rays(furnace, surface.cells)
+    heaps = HeapRays.of(rays, np.array(falling_points, dtype=float)[:, None], slopes[0][0],
+                        np.array([tan_outer for _, tan_outer in slopes])[:, None])
+    shares = AddedVolume.shares(heaps, rays.column, grid_weights(surface.cells), surface.reaches_stack())
+    laid = []
+    for index, (ring_volume, falling_point) in enumerate(zip(ring_volumes, falling_points)):
+        heap, surface = _lay(rays, heaps.heap(index), shares[index], surface, ring_volume, falling_point,
+                             slopes[index], tolerance)
+        laid.append(heap)
+    return laid
 
 
 def _check_ring(ring_volume, falling_point):
@@ -280,7 +281,9 @@ class AddedVolume:
     ``W(z)`` is a cubic (:meth:`_Column.expansion`), so the ray's share ``w (W_old - W(z*))`` is a
     cubic in ``z_a``. It holds while the apex is on that piece and shallower than ``contact``,
     where the heap meets the old surface on that ray; deeper, the ray adds nothing. ``V`` is the
-    sum of the cubics of the pieces the apex is on, one per ray at most.
+    sum of the cubics of the pieces the apex is on, one per ray at most. Each ray's own cubic is
+    summed, not changes from piece to piece: those would cancel only to rounding, and the rest
+    would grow with ``z_a^3``.
 
     Attributes
     ----------
@@ -295,23 +298,26 @@ class AddedVolume:
     coefficients: np.ndarray
 
     @staticmethod
-    def shares(rays: HeapRays, column: _Column, weights) -> np.ndarray:
+    def shares(heaps: HeapRays, column: _Column, weights, stack: bool) -> np.ndarray:
         """The coefficients of ``-w W(z*)``, each piece's share without the old surface's ``w W_old``:
-        shape ``(..., 4, 3, rays)``, with the heaps of :class:`HeapRays`, if several, first."""
-        shares = np.empty(rays.lift.shape[1:-1] + (4,) + rays.lift.shape[:1] + rays.lift.shape[-1:])
-        heap_axes = range(shares.ndim - 3)
-        column.expansion(rays.lift, rays.base, out=shares.transpose(*(a + len(heap_axes) for a in (0, 1)),
-                                                                     *heap_axes, shares.ndim - 1))
+        shape ``(..., 4, 3, rays)``, the heaps of ``heaps``, if several, first. Without ``stack``
+        the stack's pieces are left at zero: the surface lies nowhere below the throat's end, and
+        heaps only raise it."""
+        several = heaps.lift.shape[:-2]
+        shares = np.zeros(several + (4,) + heaps.lift.shape[-2:])
+        # The expansion takes the coefficients' and the pieces' axes first.
+        column.expansion(heaps.lift.swapaxes(0, -2), heaps.base.swapaxes(0, -2),
+                         out=shares.transpose(1, 2, 0, 3) if several else shares, stack=stack)
         shares *= -weights
         return shares
 
     @classmethod
-    def on(cls, ground: _Ground, rays: HeapRays, shares, contact) -> AddedVolume:
-        """``V(z_a)`` of one heap on ``ground``: its ``rays``, its :meth:`shares`, to which this adds
-        the old surface's ``w W_old``, and the apex depth ``contact`` [m] at which it meets the old
+    def on(cls, surface: _Surface, weights, heap: HeapRays, shares, contact) -> AddedVolume:
+        """``V(z_a)`` of one heap on the old ``surface``: its :meth:`shares`, to which this adds the
+        old surface's ``w W_old``, and the apex depth ``contact`` [m] at which it meets the old
         surface on each ray."""
-        shares[0] += ground.weights * ground.volume_coordinate
-        return cls(np.minimum(rays.ends, contact), shares.reshape(4, -1))
+        shares[0] += weights * surface.volume_coordinate
+        return cls(np.minimum(heap.ends, contact), shares.reshape(4, -1))
 
     def at(self, apex_depth: float) -> tuple[float, float]:
         """``V`` [m^3] and ``dV/dz_a`` [m^2] at ``apex_depth`` [m]."""
@@ -322,70 +328,87 @@ class AddedVolume:
 
 
 @dataclass(frozen=True)
-class _Ground:
-    """The surface a heap is laid on, with what laying needs of the grid and the furnace."""
+class _Surface:
+    """A surface on the grid, one row each: ``W`` [m^3], its depth [m], and how far it lies below
+    the throat's end, ``max(z - H_h, 0)`` [m]."""
 
-    furnace: Furnace
-    column: _Column
-    rho: np.ndarray
-    weights: np.ndarray
-    volume_coordinate: np.ndarray
-    depth: np.ndarray
+    rows: np.ndarray
 
     @classmethod
-    def of(cls, furnace: Furnace, volume_coordinate, depth) -> _Ground:
-        W = np.asarray(volume_coordinate, dtype=float)
-        return cls(furnace, _column(furnace), grid_nodes(W.size - 1), grid_weights(W.size - 1), W,
-                   np.asarray(depth, dtype=float))
+    def of(cls, furnace: Furnace, volume_coordinate, depth) -> _Surface:
+        rows = np.empty((3, np.size(depth)))
+        rows[0], rows[1] = volume_coordinate, depth
+        np.maximum(rows[1] - furnace.throat_height, 0.0, out=rows[2])
+        return cls(rows)
 
-    def after(self, heap: Heap) -> _Ground:
-        """This ground with ``heap`` laid on it."""
-        return _Ground(self.furnace, self.column, self.rho, self.weights, heap.volume_coordinate, heap.depth)
+    @property
+    def cells(self) -> int:
+        return self.rows.shape[1] - 1
 
-    def lay(self, rays: HeapRays, shares, ring_volume: float, falling_point: float, tan_inner: float,
-            tan_outer: float, tolerance: float) -> Heap:
-        """The heap of one ring (:func:`lay_heap`) of these ``rays`` and :meth:`AddedVolume.shares`."""
-        radius = surface_radius(self.furnace, self.rho, self.depth)
-        contact = self.depth - _rise(falling_point - radius, tan_inner, tan_outer)
-        first = _first_apex(radius, self.depth, ring_volume, falling_point, tan_inner, tan_outer)
-        return _apex_search(AddedVolume.on(self, rays, shares, contact), self, rays, ring_volume,
-                            max(tolerance * ring_volume, VOLUME_FLOOR), first)
+    @property
+    def volume_coordinate(self) -> np.ndarray:
+        return self.rows[0]
 
-    def heap(self, rays: HeapRays, apex_depth: float, iterations: int, ring_volume: float) -> Heap:
-        """The new surface with the apex at ``apex_depth`` [m], and its volume on the grid."""
-        z_heap = rays.depth(apex_depth)
-        W_new = np.minimum(self.volume_coordinate, self.column.volume(z_heap))
-        volume = float(self.weights.dot(self.volume_coordinate - W_new))
-        return Heap(W_new, np.minimum(self.depth, z_heap), apex_depth, volume, abs(volume - ring_volume) / ring_volume,
-                    iterations)
+    @property
+    def depth(self) -> np.ndarray:
+        return self.rows[1]
+
+    @property
+    def below(self) -> np.ndarray:
+        return self.rows[2]
+
+    def reaches_stack(self) -> bool:
+        return bool(self.below.any())
 
 
-def _apex_search(added: AddedVolume, ground: _Ground, rays: HeapRays, ring_volume: float, allowed: float,
-                 trial: float) -> Heap:
-    """The heap whose volume on the grid is within ``allowed`` [m^3] of ``ring_volume`` [m^3]:
-    Newton steps on ``V`` kept inside ``(shallow, deep)``, from ``trial`` [m] and a bracket
-    starting at the old surface's deepest point, where ``V = 0``. Each iteration evaluates the
-    cubic of :class:`AddedVolume`. Once that is within ``allowed``, the new surface's volume on
-    the grid, which equals it up to rounding, must be too; where rounding sets them apart by more
-    (``|W|`` far above ``V_r / eps``), the iterations go on with the grid's volume."""
-    empty = float(ground.depth.max())
+def _lay(rays: _Rays, heap: HeapRays, shares, surface: _Surface, ring_volume: float, falling_point: float,
+         slopes: tuple[float, float], tolerance: float) -> tuple[Heap, _Surface]:
+    """The ``heap`` of one ring on ``surface`` (:func:`lay_heap`), and the surface it leaves.
+
+    Newton steps on ``V`` kept inside ``(shallow, deep)``, from :func:`_first_apex` and a bracket
+    starting at the old surface's deepest point, where ``V = 0``; each evaluates the cubic of
+    :class:`AddedVolume`. Once that is within the tolerance, the new surface's volume on the grid,
+    which equals it up to rounding, must be too; where rounding sets them apart by more (``|W|``
+    far above ``V_r / eps``), the steps go on with the grid's volume.
+    """
+    tan_inner, tan_outer = slopes
+    weights = grid_weights(surface.cells)
+    radius = rays.radius(surface.below)
+    contact = surface.depth - _rise(falling_point - radius, tan_inner, tan_outer)
+    added = AddedVolume.on(surface, weights, heap, shares, contact)
+    trial = _first_apex(radius, surface.depth, ring_volume, falling_point, tan_inner, tan_outer)
+    allowed = max(tolerance * ring_volume, VOLUME_FLOOR)
+    empty = float(surface.depth.max())
     deep, shallow = empty, -math.inf
     on_grid = False
     for iteration in range(1, MAX_HEAP_ITERATIONS + 1):
         apex = trial
         volume, slope = added.at(apex)
         if on_grid or abs(volume - ring_volume) <= allowed:
-            heap = ground.heap(rays, apex, iteration, ring_volume)
-            on_grid, volume = True, heap.volume
+            laid, volume = _covered(rays.column, weights, heap, surface, apex)
+            on_grid = True
             if abs(volume - ring_volume) <= allowed:
-                return heap
+                break
         excess = volume - ring_volume
         if excess > 0:
             shallow = apex
         else:
             deep = apex
         trial = _next_apex(apex, excess, slope, shallow, deep, empty)
-    return ground.heap(rays, apex, MAX_HEAP_ITERATIONS, ring_volume)
+    else:
+        laid, volume = _covered(rays.column, weights, heap, surface, apex)
+    return Heap(laid.volume_coordinate, laid.depth, apex, volume, abs(volume - ring_volume) / ring_volume,
+                iteration), laid
+
+
+def _covered(column: _Column, weights, heap: HeapRays, surface: _Surface, apex_depth: float):
+    """``surface`` covered by ``heap`` with its apex at ``apex_depth`` [m], and the volume [m^3]
+    between them on the grid."""
+    rows = np.empty(surface.rows.shape)
+    rows[1] = heap.depth(apex_depth)
+    column.volume(rows[1], out=rows[::2])
+    laid = np.minimum(surface.rows, rows, out=rows)
+    return _Surface(laid), float(weights.dot(surface.volume_coordinate - laid[0]))
 
 
 def _rise(inward, tan_inner, tan_outer):
@@ -406,34 +429,64 @@ class _Column:
     throat_height: float
     slope: float
 
-    def volume(self, depth):
-        """``W(z)`` [m^3] at ``depth`` [m]."""
-        return self._piece(depth, np.maximum(depth - self.throat_height, 0.0), self.slope)
+    def volume(self, depth, out):
+        """``W(z)`` [m^3] at ``depth`` [m] and ``max(z - H_h, 0)`` [m], into the two rows of ``out``."""
+        below = np.maximum(depth - self.throat_height, 0.0, out=out[1])
+        np.add((np.pi * self.radius**2) * depth, (below * below) * self._over_square(below, self.slope), out=out[0])
 
-    def expansion(self, lift, base, out):
+    def expansion(self, lift, base, out, stack: bool):
         """The coefficients of ``W(z_a lift + base) = sum_k e_k z_a^k`` [m^3 m^-k] for the pieces
         of :class:`HeapRays` (``lift`` and ``base`` of shape ``(3, ...)``), each on its own cubic
         (the throat's continued below ``H_h``, the stack's above): the Taylor coefficients of ``W``
-        at ``base``, written to ``out`` of shape ``(4, 3, ...)``, ``k`` first."""
+        at ``base``, written to ``out`` of shape ``(4, 3, ...)``, ``k`` first; the stack's pieces
+        only with ``stack``."""
         R, k = self.radius, self.slope
-        e = out
-        np.multiply(np.pi * R * R, base[0], out=e[0, 0])
-        e[1, 0] = np.pi * R * R
-        e[2:, 0] = 0.0
+        np.multiply(np.pi * R * R, base[0], out=out[0, 0])
+        out[1, 0] = np.pi * R * R
+        if not stack:
+            return
         stack_lift, stack_base = lift[1:], base[1:]
         below = stack_base - self.throat_height
-        e[0, 1:] = self._piece(stack_base, below, k)
+        np.add((np.pi * R * R) * stack_base, (below * below) * self._over_square(below, k), out=out[0, 1:])
         wall = R + k * below
         lifted = np.pi * stack_lift * wall  # pi L r_w
         widening = k * stack_lift  # d r_w / d z_a
-        np.multiply(lifted, wall, out=e[1, 1:])
-        np.multiply(lifted, widening, out=e[2, 1:])
-        np.multiply((np.pi / 3.0) * widening, widening * stack_lift, out=e[3, 1:])
+        np.multiply(lifted, wall, out=out[1, 1:])
+        np.multiply(lifted, widening, out=out[2, 1:])
+        np.multiply((np.pi / 3.0) * widening, widening * stack_lift, out=out[3, 1:])
 
-    def _piece(self, depth, below, wall_slope):
-        """``W`` [m^3] on the piece of ``wall_slope`` [-] at ``depth`` [m], ``below`` [m] the throat's end."""
-        R = self.radius
-        return (np.pi * R * R) * depth + (np.pi * wall_slope) * (below * below) * (R + (wall_slope / 3.0) * below)
+    def _over_square(self, below, wall_slope):
+        """``pi k (R + k b/3)`` [m], the stack's part of ``W`` over ``b^2``."""
+        return (np.pi * wall_slope * self.radius) + (np.pi * wall_slope * wall_slope / 3.0) * below
+
+
+@dataclass(frozen=True)
+class _Rays:
+    """Rays of fractional radius ``rho`` [-] in a furnace: ``throat_radii = rho R`` [m] where they
+    cross the throat, and in the stack ``r = rho r_w(z) = stack_radii + widening z`` with
+    ``stack_radii = rho (R - c H_h)`` [m] and ``widening = c rho`` [-]."""
+
+    column: _Column
+    throat_radii: np.ndarray
+    stack_radii: np.ndarray
+    widening: np.ndarray
+    widens: np.ndarray
+
+    @classmethod
+    def of(cls, furnace: Furnace, rho) -> _Rays:
+        R, Hh, c = furnace.throat_radius, furnace.throat_height, furnace.wall_slope
+        rho = np.asarray(rho, dtype=float)
+        widening = c * rho
+        return cls(_column(furnace), rho * R, rho * (R - c * Hh), widening, widening > 0)
+
+    def radius(self, below):
+        """``r = rho r_w(z)`` [m] on every ray, from the depth ``below`` [m] the throat's end."""
+        return self.throat_radii + self.widening * below
+
+
+@lru_cache(maxsize=16)
+def _grid_rays(furnace: Furnace, cells: int) -> _Rays:
+    return _Rays.of(furnace, grid_nodes(cells))
 
 
 @lru_cache(maxsize=16)
