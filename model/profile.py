@@ -438,8 +438,8 @@ class _Column:
         """The coefficients of ``W(z_a lift + base) = sum_k e_k z_a^k`` [m^3 m^-k] for the pieces
         of :class:`HeapRays` (``lift`` and ``base`` of shape ``(3, ...)``), each on its own cubic
         (the throat's continued below ``H_h``, the stack's above): the Taylor coefficients of ``W``
-        at ``base``, written to ``out`` of shape ``(4, 3, ...)``, ``k`` first; the stack's pieces
-        only with ``stack``."""
+        at ``base``, written to ``out`` of shape ``(4, 3, ...)``, ``k`` first, which holds zeros; the
+        stack's pieces only with ``stack``."""
         R, k = self.radius, self.slope
         np.multiply(np.pi * R * R, base[0], out=out[0, 0])
         out[1, 0] = np.pi * R * R
