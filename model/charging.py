@@ -195,7 +195,8 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     mass : float [kg]
     aim : ndarray [m] or callable ``(ring_index, surface_volume_coordinate) -> float``
         Each ring's falling point, fixed in advance (then the revolutions of a gear are laid as
-        one nested heap, see :class:`Ring`), or found from the surface it lands on (``W``
+        one nested heap, see :class:`Ring`, and the batch's heaps together by
+        :func:`burden.model.profile.lay_heaps`), or found from the surface it lands on (``W``
         [m^3] on the grid).
     stock_line : float [m]
         Read at the stock rod; the bed descends to it first.
@@ -211,21 +212,21 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     outer = material.repose.outer(chute_angles).tolist()
     top, depth = bed.top, furnace.depth_of_volume(bed.top)
     heaps = _heaps(numbers, chute_angles, aim)
-    falling_points = [] if callable(aim) else [_falling_point(aim[first], first, numbers, material) for first, _ in heaps]
+    volumes, outers = [count * per_ring for _, count in heaps], [outer[first] for first, _ in heaps]
     if callable(aim):
-        laid_heaps = []
-        for first, count in heaps:
+        falling_points, laid_heaps = [], []
+        for (first, _), volume, outer_angle in zip(heaps, volumes, outers):
             falling_points.append(_falling_point(aim(first, top), first, numbers, material))
-            laid_heaps.append(lay_heap(furnace, top, depth, count * per_ring, falling_points[-1],
-                                       material.repose.inner, outer[first], tolerance))
+            laid_heaps.append(lay_heap(furnace, top, depth, volume, falling_points[-1], material.repose.inner,
+                                       outer_angle, tolerance))
             top, depth = laid_heaps[-1].volume_coordinate, laid_heaps[-1].depth
     else:
-        laid_heaps = lay_heaps(furnace, top, depth, [count * per_ring for _, count in heaps], falling_points,
-                               material.repose.inner, [outer[first] for first, _ in heaps], tolerance)
+        falling_points = [_falling_point(aim[first], first, numbers, material) for first, _ in heaps]
+        laid_heaps = lay_heaps(furnace, top, depth, volumes, falling_points, material.repose.inner, outers, tolerance)
         top = laid_heaps[-1].volume_coordinate
-    rings = [Ring(numbers[first], float(chute_angles[first]), falling_point, heap.apex_depth, count * per_ring,
-                  heap.residual, heap.iterations, count)
-             for (first, count), falling_point, heap in zip(heaps, falling_points, laid_heaps)]
+    rings = [Ring(numbers[first], float(chute_angles[first]), falling_point, heap.apex_depth, volume, heap.residual,
+                  heap.iterations, count)
+             for (first, count), volume, falling_point, heap in zip(heaps, volumes, falling_points, laid_heaps)]
     laid = float(volume_between(bed.top, top, bed.cells))
     record = BatchRecord(material.name, material.kind, float(mass), float(mass) / material.bulk_density,
                          laid, tuple(rings), descent)
