@@ -29,6 +29,10 @@ MAX_HEAP_ITERATIONS = 100
 """Iteration cap of the apex search; the safeguarded Newton steps need far fewer (see docs)."""
 VOLUME_FLOOR = 1e-12
 """Absolute volume tolerance [m^3] below which the relative one cannot be met in floating point."""
+GROUP_RAYS = 3000
+"""Heaps times rays whose geometry :func:`lay_heaps` works out at once. Below it numpy's cost per
+call bounds the time, so together is cheaper; above it the arrays outgrow the caches, and heap by
+heap is (docs/speed.md, "Third round: the heap")."""
 
 
 @lru_cache(maxsize=16)
@@ -248,21 +252,24 @@ def lay_heaps(furnace: Furnace, volume_coordinate, depth, ring_volumes, falling_
 
     Ring by ring the same as :func:`lay_heap`, whose parameters these are, with one value per
     ring in ``ring_volumes`` [m^3], ``falling_points`` [m] and ``outers`` [rad]; ``inner`` [rad] is
-    shared. The heaps' rays and the cubics of their shares are worked out for all of them at once.
+    shared. The heaps' rays and the cubics of their shares are worked out together, for up to
+    :data:`GROUP_RAYS` heaps times rays at once.
     """
     for ring_volume, falling_point in zip(ring_volumes, falling_points):
         _check_ring(ring_volume, falling_point)
     slopes = [repose_slopes(furnace, inner, outer) for outer in outers]
     surface = _Surface.of(furnace, volume_coordinate, depth)
-    rays = _grid_rays(furnace, surface.cells)
-    heaps = HeapRays.of(rays, np.array(falling_points, dtype=float)[:, None], slopes[0][0],
-                        np.array([tan_outer for _, tan_outer in slopes])[:, None])
-    shares = AddedVolume.shares(heaps, rays.column, grid_weights(surface.cells), surface.reaches_stack())
+    rays, weights = _grid_rays(furnace, surface.cells), grid_weights(surface.cells)
+    group = max(1, GROUP_RAYS // (surface.cells + 1))
     laid = []
-    for index, (ring_volume, falling_point) in enumerate(zip(ring_volumes, falling_points)):
-        heap, surface = _lay(rays, heaps.heap(index), shares[index], surface, ring_volume, falling_point,
-                             slopes[index], tolerance)
-        laid.append(heap)
+    for first in range(0, len(ring_volumes), group):
+        part = slice(first, first + group)
+        heaps = HeapRays.of(rays, np.array(falling_points[part], dtype=float)[:, None], slopes[0][0],
+                            np.array([tan_outer for _, tan_outer in slopes[part]])[:, None])
+        shares = AddedVolume.shares(heaps, rays.column, weights, surface.reaches_stack())
+        for index, ring in enumerate(zip(ring_volumes[part], falling_points[part], slopes[part])):
+            heap, surface = _lay(rays, heaps.heap(index), shares[index], surface, *ring, tolerance)
+            laid.append(heap)
     return laid
 
 
