@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
-from functools import lru_cache
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import cached_property, lru_cache, partial
 from typing import NamedTuple
 
 import numpy as np
@@ -44,6 +45,7 @@ from .trajectory import (
     flat_landing,
     flat_trajectories,
     free_falling_point,
+    lands_clear,
     solve_trajectories,
     status_on_stock_line,
     tip_launch,
@@ -127,14 +129,21 @@ class Corrections:
     reference_status_code : ndarray of int
         The trajectory status (:data:`burden.model.trajectory.STATUS_NAMES`) at the nominal angles and
         the reference stock line (read-only: shared with the cache).
-    corrected : Trajectories
-        At the corrected angles (the nominal one where there is none), landing on the measured
-        stock line or on the surface the correction was given.
+    falling_point, wall_collision, collision_depth, attenuation_extrapolated : ndarray
+        Those of ``corrected``: where each corrected stream lands [m] (the wall radius after a
+        collision), whether it hits the wall and at what depth [m] (NaN without one), and whether
+        its ``k`` is extrapolated.
+    make_corrected : callable
+        Makes ``corrected`` when it is first read: a chain's gears need only the four fields
+        above, and the search on floats leaves the trajectories' arrays still to be assembled.
     iterations : int
         Solver iterations used (the largest over the gears).
     converged : bool
         Every gear's search met the tolerance within ``max_iterations``.
     search : RootSearch
+    corrected : Trajectories
+        At the corrected angles (the nominal one where there is none), landing on the measured
+        stock line or on the surface the correction was given.
     """
 
     nominal_angle: np.ndarray
@@ -144,14 +153,22 @@ class Corrections:
     status_code: np.ndarray
     residual: np.ndarray
     reference_status_code: np.ndarray
-    corrected: Trajectories
+    falling_point: np.ndarray
+    wall_collision: np.ndarray
+    collision_depth: np.ndarray
+    attenuation_extrapolated: np.ndarray
+    make_corrected: Callable[[], Trajectories] = field(repr=False, compare=False)
     iterations: int
     converged: bool
     search: RootSearch
 
+    @cached_property
+    def corrected(self) -> Trajectories:
+        return self.make_corrected()
+
     @property
     def status(self) -> list[str]:
-        return [GEAR_STATUS_NAMES[c] for c in self.status_code]
+        return [GEAR_STATUS_NAMES[c] for c in self.status_code.tolist()]
 
 
 def eq12_target(reference_falling_point, stock_line, reference_stock_line, furnace: Furnace):
@@ -272,28 +289,26 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     reference = setup.reference
     at_reference = stock_line == reference_stock_line
     goal = target_falling_point(reference.falling_point, stock_line, reference_stock_line, furnace, target)
-    known = reference.kept_at_reference if at_reference else reference.kept
     lean = None if surface is not None else _lean_roots(furnace, setup, goal.tolist(), at_reference, stock_line,
                                                         effects, search, ode_rtol)
     if lean is None:
-        roots, corrected = (_surface_roots if surface is not None else _flat_roots)(
+        known = reference.kept_at_reference if at_reference else reference.kept
+        roots = (_surface_roots if surface is not None else _flat_roots)(
             furnace, stream, setup, goal[None, :], known[None, :], surface or np.array([float(stock_line)]), effects,
-            search, ode_rtol), None
+            search, ode_rtol)
     else:
-        roots, *work = lean
-        corrected = flat_trajectories(furnace, *work, stock_line, effects)
-    all_ok = corrected is not None
-    angle = roots.angle[0] if all_ok else _angle_or_nominal(roots.angle[0], reference, nominal)
-    angle, at_limit = _held_in_tilt_range(angle, tilt_range)
-    if at_limit is not None:
-        corrected, all_ok = None, False
-    if corrected is None:
-        corrected = solve_trajectories(furnace, stream, angle, surface or FlatStockLine(stock_line), effects, ode_rtol)
+        lean_corrections = _lean_corrections(furnace, stream, nominal, reference, goal, lean, stock_line, tilt_range,
+                                             search)
+        if lean_corrections is not None:
+            return lean_corrections
+        roots = lean.roots()
+    angle, at_limit = _held_in_tilt_range(_angle_or_nominal(roots.angle[0], reference, nominal), tilt_range)
+    corrected = solve_trajectories(furnace, stream, angle, surface or FlatStockLine(stock_line), effects, ode_rtol)
     if at_limit is not None:
         roots = roots._replace(residual=np.where(at_limit, np.abs(corrected.free_falling_point - goal),
                                                  roots.residual[0])[None, :])
     outcome = _outcome(reference, goal[None, :], roots, angle[None, :], corrected.status_code[None, :],
-                       None if at_limit is None else at_limit[None, :], all_ok)
+                       None if at_limit is None else at_limit[None, :])
     return Corrections(
         nominal_angle=nominal,
         corrected_angle=outcome.corrected_angle[0],
@@ -302,11 +317,33 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
         status_code=outcome.status_code[0],
         residual=outcome.residual[0],
         reference_status_code=reference.status_code,
-        corrected=corrected,
+        **_landings(corrected),
         iterations=int(outcome.iterations[0]),
         converged=bool(outcome.converged[0]),
         search=search,
     )
+
+
+def _landings(corrected: Trajectories) -> dict:
+    """The fields of :class:`Corrections` whose trajectories are ``corrected``, already made."""
+    return {"falling_point": corrected.falling_point, "wall_collision": corrected.wall_collision,
+            "collision_depth": corrected.collision_depth,
+            "attenuation_extrapolated": corrected.attenuation_extrapolated, "make_corrected": lambda: corrected}
+
+
+def _lean_corrections(furnace, stream, nominal, reference: _Reference, goal, lean: _LeanRoots, stock_line,
+                      tilt_range, search) -> Corrections | None:
+    """The :class:`Corrections` of the scalar search when every gear is ``ok``: inside the tilt
+    range, its last trajectory ``ok`` and clear of the wall (:func:`lands_clear`); else None. The
+    trajectories are assembled from the last slides and flights when first read."""
+    if not (_inside(lean.angle, tilt_range) and lands_clear(furnace, lean.slides, lean.flights, stock_line)):
+        return None
+    angle, n = np.array(lean.angle), nominal.size
+    return Corrections(nominal, angle, reference.falling_point, goal, np.full(n, OK), np.array(lean.residual),
+                       reference.status_code, np.array([flight[-1] for flight in lean.flights]),
+                       np.zeros(n, dtype=bool), np.full(n, np.nan), stream.extrapolated(angle),
+                       partial(flat_trajectories, furnace, stream, lean.slides, lean.flights),
+                       max(lean.iterations), not any(lean.unconverged), search)
 
 
 def corrections_at(furnace: Furnace, stream: Stream, nominal_angle, corrected_angle, stock_line: float,
@@ -333,7 +370,8 @@ def corrections_at(furnace: Furnace, stream: Stream, nominal_angle, corrected_an
     outcome = _outcome(reference, corrected.free_falling_point[None, :], roots, angle[None, :],
                        corrected.status_code[None, :], at_limit[None, :])
     return Corrections(nominal, outcome.corrected_angle[0], reference.falling_point, outcome.target_falling_point[0],
-                       outcome.status_code[0], outcome.residual[0], reference.status_code, corrected, 0, True, search)
+                       outcome.status_code[0], outcome.residual[0], reference.status_code, **_landings(corrected),
+                       iterations=0, converged=True, search=search)
 
 
 def rising_branch_range(furnace: Furnace, stream: Stream, stock_line: float, effects: Effects = Effects(),
@@ -351,13 +389,18 @@ def rising_branch_range(furnace: Furnace, stream: Stream, stock_line: float, eff
             np.where(found, launches.angles[branch.end], np.nan))
 
 
+def _inside(angles, tilt_range) -> bool:
+    """Whether every angle of a sequence of floats [rad] lies in ``tilt_range`` (a few gears:
+    Python's min and max cost less than numpy's)."""
+    low, high = tilt_range
+    return low <= min(angles) and max(angles) <= high
+
+
 def _held_in_tilt_range(angle, tilt_range):
     """The angles [rad] clipped to ``tilt_range``, and where they were (None when none was)."""
+    if angle.ndim == 1 and _inside(angle.tolist(), tilt_range):
+        return angle, None
     low, high = tilt_range
-    if angle.ndim == 1:
-        values = angle.tolist()  # a few gears: Python's min and max cost less than numpy's
-        if low <= min(values) and max(values) <= high:
-            return angle, None
     outside = (angle < low) | (angle > high)
     if not outside.any():
         return angle, None
@@ -531,6 +574,8 @@ class _GridLaunches(NamedTuple):
     columns: tuple[np.ndarray, ...]
     angle_list: list[float]
     streams: tuple[Stream, ...]
+    deepest_tip: float
+    """The depth [m] of the lowest chute tip on the grid: a stock line below it leaves every tip above."""
 
 
 @lru_cache(maxsize=CACHE_SIZE)
@@ -543,7 +588,7 @@ def _grid_launches(furnace, rows, effects, grid_step, ode_rtol) -> _GridLaunches
                     for c in tip_launch(furnace, stream, angles, effects, ode_rtol))
     for array in (angles, *columns):
         array.flags.writeable = False
-    return _GridLaunches(angles, columns, angles.tolist(), tuple(Stream(*row) for row in rows))
+    return _GridLaunches(angles, columns, angles.tolist(), tuple(Stream(*row) for row in rows), float(columns[1].max()))
 
 
 class _Setup(NamedTuple):
@@ -553,6 +598,8 @@ class _Setup(NamedTuple):
     launches: _GridLaunches
     which: list[int]
     """For each gear, the index of its stream among the distinct ones (the rows of ``launches``)."""
+    gears: tuple[tuple[int, ...], ...]
+    """For each distinct stream, the gears that charge it."""
 
 
 @lru_cache(maxsize=CACHE_SIZE)
@@ -561,9 +608,10 @@ def _setup(furnace, rows, nominal, reference_stock_line, effects, grid_step, ode
     (:meth:`Stream.rows`) and nominal angles, the reference stock line, the effects and the
     search's grid. The launches are cached apart too, to be shared by matrices of the same streams."""
     distinct = tuple(dict.fromkeys(rows))
+    which = [distinct.index(row) for row in rows]
     return _Setup(_reference(furnace, rows, nominal, reference_stock_line, effects, ode_rtol),
-                  _grid_launches(furnace, distinct, effects, grid_step, ode_rtol),
-                  [distinct.index(row) for row in rows])
+                  _grid_launches(furnace, distinct, effects, grid_step, ode_rtol), which,
+                  tuple(tuple(i for i, d in enumerate(which) if d == stream) for stream in range(len(distinct))))
 
 
 class _Roots(NamedTuple):
@@ -574,6 +622,23 @@ class _Roots(NamedTuple):
     iterations: np.ndarray
     unconverged: np.ndarray
     unreachable: np.ndarray
+
+
+class _LeanRoots(NamedTuple):
+    """The scalar search's answers, one entry per gear, with each gear's last
+    :class:`burden.model.trajectory.Slide` and flight (:func:`burden.model.trajectory.flat_flight`)."""
+
+    angle: tuple[float, ...]
+    residual: tuple[float, ...]
+    iterations: tuple[int, ...]
+    unconverged: tuple[bool, ...]
+    slides: tuple
+    flights: tuple
+
+    def roots(self) -> _Roots:
+        """The answers as the vectorised search gives them, shaped (1, gears)."""
+        angle, residual, iterations, unconverged = (np.array([column]) for column in self[:4])
+        return _Roots(angle, residual, iterations, unconverged, np.zeros_like(unconverged))
 
 
 def _lean_roots(furnace, setup: _Setup, target, at_reference, stock_line, effects, search, ode_rtol):
@@ -589,60 +654,59 @@ def _lean_roots(furnace, setup: _Setup, target, at_reference, stock_line, effect
         return None
 
 
-def _scalar_roots(furnace, setup: _Setup, target, at_reference, stock_line, effects, search, ode_rtol):
+def _scalar_roots(furnace, setup: _Setup, target, at_reference, stock_line, effects, search,
+                  ode_rtol) -> _LeanRoots | None:
     """The root search on Python floats, for one stock line with every target on its rising
-    branch: the roots, and each gear's stream, last :class:`burden.model.trajectory.Slide` and
-    flight; or ``None`` when a target is not on its branch (the vectorised search handles it).
+    branch; ``None`` when a target is not on its branch (the vectorised search handles it).
 
     At the reference stock line (``at_reference``) each gear's root is its nominal angle: no search.
     The flights to the stock line are evaluated on the whole grid in one vectorised pass from
     the cached launches (cheaper than point by point, docs/speed.md); each distinct stream's
     grid is then scanned only up to the first point at or above its largest target, and each
-    gear's bracket on it is the one the whole grid gives (:func:`_solve`).
+    gear's bracket on it is the one the whole grid gives (:func:`_solve`). The slides are
+    checked, so that :func:`burden.model.trajectory.lands_clear` reads their stalls.
     """
     launches = setup.launches
-    values = flat_landing(*launches.columns, stock_line, furnace.gravity)[1].tolist()
-    highest = [-math.inf] * len(values)
-    for d, goal in zip(setup.which, target):
-        highest[d] = max(highest[d], goal)
-    branches = []
-    for stream_values, stream, goal in zip(values, launches.streams, highest):
-        scanned = _scan_rising_branch(stream_values, goal)
-        if scanned is None:
-            return None
-        branches.append((stream_values, *scanned, stream))
+    # Unchecked when every tip lies above the stock line: the checks would change nothing.
+    checked = stock_line <= launches.deepest_tip
+    values = flat_landing(*launches.columns, stock_line, furnace.gravity, checked)[1].tolist()
+    branches = [_scan_rising_branch(stream_values, max(map(target.__getitem__, gears)))
+                for stream_values, gears in zip(values, setup.gears)]
+    if None in branches:
+        return None
     step, error_estimate, first_rule = choose(ROOT_METHODS, search.method, "numerics.root_method")
     grid = launches.angle_list
     nominal = setup.reference.kept_at_reference.tolist() if at_reference else None
-    answers, streams, work = [], [], []
+    flights = [partial(_flight_on_floats, furnace, stream, stock_line, effects, ode_rtol) for stream in launches.streams]
+    answers = []
     for i, (d, goal) in enumerate(zip(setup.which, target)):
-        stream_values, start, reach, stream = branches[d]
-
-        def miss(angle, stream=stream, goal=goal):
-            s = chute_slide(furnace, stream, angle, effects, ode_rtol, False, SCALAR_MATH)
-            flight = flat_flight(furnace, s, stock_line, False, SCALAR_MATH)
-            return flight[-1] - goal, (s, flight)
-
+        falling_point, stream_values, (start, reach) = flights[d], values[d], branches[d]
         if nominal is not None:
-            answers.append((nominal[i], 0.0, 0, False))
-            work.append(miss(nominal[i])[1])
-        else:
-            if goal < stream_values[start]:
-                return None
-            hi = bisect.bisect_left(stream_values, goal, start, reach + 1)  # values rise from start to reach
-            lo = max(hi - 1, start)
-            f_lo, f_hi = stream_values[lo] - goal, stream_values[hi] - goal
-            first = None
-            # The window of the first trial lies on the rising branch: it rises from start to hi + 1.
-            if first_rule and start < lo and hi + 1 < len(grid) and stream_values[hi + 1] > stream_values[hi]:
-                first = _first_trial(first_rule, grid[lo - 1:hi + 2], stream_values[lo - 1:hi + 2], goal, grid[lo],
-                                     grid[hi], f_lo, f_hi, step, SCALAR_MATH)
-            *answer, state = _refine(miss, grid[lo], grid[hi], f_lo, f_hi, search, step, error_estimate, first)
-            answers.append(answer)
-            work.append(state or miss(grid[hi])[1])
-        streams.append(stream)
-    angle, residual, iterations, unconverged = (np.array([column]) for column in zip(*answers))
-    return _Roots(angle, residual, iterations, unconverged, np.zeros_like(unconverged)), streams, *zip(*work)
+            answers.append((nominal[i], 0.0, 0, False, *falling_point(nominal[i])[1]))
+            continue
+        if goal < stream_values[start]:
+            return None
+        hi = bisect.bisect_left(stream_values, goal, start, reach + 1)  # values rise from start to reach
+        lo = max(hi - 1, start)
+        f_lo, f_hi = stream_values[lo] - goal, stream_values[hi] - goal
+        first = None
+        # The window of the first trial lies on the rising branch: it rises from start to hi + 1.
+        if first_rule and start < lo and hi + 1 < len(grid) and stream_values[hi + 1] > stream_values[hi]:
+            trial = first_rule(grid[lo - 1:hi + 2], stream_values[lo - 1:hi + 2], goal)
+            if grid[lo] < trial < grid[hi]:  # else the method's step, as in _first_trial
+                first = trial
+        angle, residual, iterations, active, state = _refine(falling_point, goal, grid[lo], grid[hi], f_lo, f_hi,
+                                                             search, step, error_estimate, first)
+        answers.append((angle, residual, iterations, active, *(state or falling_point(grid[hi])[1])))
+    return _LeanRoots(*zip(*answers))
+
+
+def _flight_on_floats(furnace, stream, stock_line, effects, ode_rtol, angle):
+    """The falling point [m] of one stream entry of Python floats at ``angle`` [rad] on the flat
+    ``stock_line`` [m], and the checked slide and the unchecked flight it comes from."""
+    s = chute_slide(furnace, stream, angle, effects, ode_rtol, True, SCALAR_MATH)
+    flight = flat_flight(furnace, s, stock_line, False, SCALAR_MATH)
+    return flight[-1], (s, flight)
 
 
 def _scan_rising_branch(values, goal):
@@ -661,13 +725,14 @@ def _scan_rising_branch(values, goal):
     return None
 
 
-def _refine(miss, lo, hi, f_lo, f_hi, search, step, error_estimate, first=None):
+def _refine(falling_point, goal, lo, hi, f_lo, f_hi, search, step, error_estimate, first=None):
     """One gear's bracket refined on Python floats, as :func:`_solve` does for arrays.
 
-    ``miss(angle)`` gives ``L - L'`` [m] and what it computed on the way; ``first`` is the first
-    trial [rad] (:func:`_first_trial`), None for the method's step. Returns the angle
-    [rad], ``|L - L'|`` [m] there, the iterations, whether it is still short of the tolerance,
-    and what ``miss`` computed at the angle (None without an iteration).
+    ``falling_point(angle)`` gives ``L`` [m] and what it computed on the way, ``goal`` is ``L'``
+    [m]; ``first`` is the first trial [rad] (the rule of :func:`_first_trial`), None for the
+    method's step. Returns the angle [rad], ``|L - L'|`` [m] there, the iterations, whether it is
+    still short of the tolerance, and what ``falling_point`` computed at the angle (None without an
+    iteration).
     """
     angle, f_angle, state = hi, f_hi, None
     active = f_lo < 0 < f_hi
@@ -676,7 +741,8 @@ def _refine(miss, lo, hi, f_lo, f_hi, search, step, error_estimate, first=None):
     while active and iterations < search.max_iterations:
         iterations += 1
         trial = first if iterations == 1 and first is not None else step(lo, hi, f_lo, f_hi, SCALAR_MATH)
-        f_trial, state = miss(trial)
+        reached, state = falling_point(trial)
+        f_trial = reached - goal
         if f_trial < 0:
             # Illinois: when the same end is replaced twice running, halve the value at the other.
             if last_side < 0:
@@ -752,18 +818,13 @@ class _Outcome(NamedTuple):
     converged: np.ndarray
 
 
-def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_status, at_limit=None,
-             all_ok=False) -> _Outcome:
+def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_status, at_limit=None) -> _Outcome:
     """The gear statuses, in order: the reference trajectory's (a gear on the axis takes its
     corrected trajectory's), the corrected trajectory's, ``at_tilt_limit``, ``unreachable``,
     ``nominal_past_peak``; angles and residuals only where the gear is charged: both trajectories
     ``ok``, or both on the axis.
-
-    ``all_ok`` says that every one of these is known to be ``ok`` (the scalar search's case).
     """
     iterations, converged = roots.iterations.max(axis=1), ~roots.unconverged.any(axis=1)
-    if all_ok:
-        return _Outcome(angle, target, np.full(angle.shape, OK), roots.residual, iterations, converged)
     reference_status = reference.status_code
     axis = reference_status == AXIS_FALL
     charged = np.where(axis, trajectory_status == AXIS_FALL, (trajectory_status == OK) & (reference_status == OK))
@@ -910,12 +971,12 @@ def _solve(branch: _Branch, target, reachable, known, search: RootSearch, fallin
     return angle, residual, iterations, active
 
 
-def _first_trial(rule, angles, values, goal, lo, hi, f_lo, f_hi, step, xp=np):
+def _first_trial(rule, angles, values, goal, lo, hi, f_lo, f_hi, step):
     """The first trial angle [rad] of a bracket ``[lo, hi]`` of grid points: ``rule`` on the four
     grid ``angles`` around it and their falling points ``values`` [m], where it lands inside the
-    bracket, else the method's ``step``. Floats with ``xp=SCALAR_MATH``, or arrays."""
+    bracket, else the method's ``step`` (arrays; the scalar search tests the bracket itself)."""
     trial = rule(angles, values, goal)
-    return xp.where((trial > lo) & (trial < hi), trial, step(lo, hi, f_lo, f_hi, xp))
+    return np.where((trial > lo) & (trial < hi), trial, step(lo, hi, f_lo, f_hi))
 
 
 def _inverse_cubic(angles, values, goal):

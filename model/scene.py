@@ -16,6 +16,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -142,9 +143,11 @@ class RunWarning:
     gear: int | None = None
 
 
-@dataclass(frozen=True)
-class GearAngle:
+class GearAngle(NamedTuple):
     """The correction of one gear.
+
+    Immutable and typed as the results' dataclasses are, but a named tuple: every correction
+    makes one per gear, and a frozen dataclass's ``__init__`` costs five times as much.
 
     Attributes
     ----------
@@ -355,7 +358,7 @@ def _correction(chain: BurdenChain, state: RunState) -> StageReport:
     """The scene's correction (:data:`CORRECTION_RUNS`), its gears and their warnings."""
     tolerances, residuals = CORRECTION_RUNS[chain.correction](chain, state)
     state.angles = _gear_angles(state.matrix.rows(), state.corrections)
-    state.warnings.extend(w for a in state.angles for w in a.warned())
+    state.warnings.extend(w for a in state.angles if a.warnings for w in a.warned())
     search = chain.search
     return ({"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
              "angle_grid_step_rad": search.grid_step, **chain.flight_tolerances(), **tolerances}, residuals)
@@ -392,7 +395,7 @@ def _matched(chain: BurdenChain, state: RunState) -> StageReport:
 
 
 def _search_residuals(result: Corrections) -> dict[str, float]:
-    residual = float(np.nanmax(result.residual)) if np.isfinite(result.residual).any() else 0.0
+    residual = max((r for r in result.residual.tolist() if math.isfinite(r)), default=0.0)
     return {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
             "converged": float(result.converged)}
 
@@ -774,10 +777,9 @@ class BurdenChain:
 
 def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
     """One :class:`GearAngle` per ``(material, gear)`` row of a correction."""
-    new = c.corrected
-    columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), new.falling_point.tolist(),
-                  c.reference_falling_point.tolist(), c.target_falling_point.tolist(), new.wall_collision.tolist(),
-                  new.collision_depth.tolist(), new.attenuation_extrapolated.tolist(), c.residual.tolist(), c.status)
+    columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), c.falling_point.tolist(),
+                  c.reference_falling_point.tolist(), c.target_falling_point.tolist(), c.wall_collision.tolist(),
+                  c.collision_depth.tolist(), c.attenuation_extrapolated.tolist(), c.residual.tolist(), c.status)
     return tuple(GearAngle(material, gear.number, gear.rings, nominal, corrected, falling, reference, target, collision,
                            depth, extrapolated, residual, status, _gear_warnings(extrapolated, status, collision))
                  for (material, gear), (nominal, corrected, falling, reference, target, collision, depth, extrapolated,

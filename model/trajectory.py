@@ -13,6 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from itertools import chain
 from typing import NamedTuple
 
 import numpy as np
@@ -527,45 +528,48 @@ def status_on_stock_line(furnace: Furnace, stream: Stream, chute_angle, stock_li
     return _status(s, stock_line <= s.tip_depth)
 
 
-def flat_trajectories(furnace: Furnace, streams, slides, flights, stock_line: float,
-                      effects: Effects) -> Trajectories | None:
-    """:func:`solve_trajectories` onto a flat stock line from work already done on Python floats.
+def lands_clear(furnace: Furnace, slides, flights, stock_line: float) -> bool:
+    """Whether every stream of ``slides`` and ``flights`` (:func:`flat_trajectories`) slides off the
+    chute, flies and lands inside the throat radius, so that it cannot touch the wall: the case
+    where :func:`flat_trajectories` gives the trajectories of :func:`solve_trajectories`."""
+    throat_radius = furnace.throat_radius
+    return all(s.contact and s.attenuation > 0 and stock_line > s.tip_depth and flight[-1] < throat_radius
+               and not s.stalled for s, flight in zip(slides, flights))
+
+
+def flat_trajectories(furnace: Furnace, stream: Stream, slides, flights) -> Trajectories:
+    """:func:`solve_trajectories` onto a flat stock line from work already done on Python floats,
+    where every stream lands clear of the wall (:func:`lands_clear`).
 
     For a few streams numpy's cost per call outweighs its arithmetic, so the correction runs the
-    same equations on Python floats and hands its last slides and flights here. Only the common
-    case is answered: every stream slides off the chute, flies and lands inside the throat
-    radius (so it cannot touch the wall). Otherwise ``None``: :func:`solve_trajectories` then
-    gives the statuses and the wall collisions.
+    same equations on Python floats and hands its last slides and flights here; elsewhere
+    :func:`solve_trajectories` gives the statuses and the wall collisions.
 
     Parameters
     ----------
     furnace : Furnace
-    streams : sequence of Stream
-        One entry each, of Python floats.
+    stream : Stream
+        One entry per slide.
     slides : sequence of Slide
-        :func:`chute_slide` of each stream at its angle, with ``xp=SCALAR_MATH``.
+        :func:`chute_slide` of each entry at its angle, checked, with ``xp=SCALAR_MATH`` (without
+        ``coriolis``: its integrator is vectorised).
     flights : sequence of tuple
         :func:`flat_flight` of each slide to the stock line, unchecked.
-    stock_line : float [m]
-    effects : Effects
-        Without ``coriolis`` (its integrator is vectorised).
     """
-    g = furnace.gravity
-    fields = []
-    for stream, s, flight in zip(streams, slides, flights):
-        a, b = _speed_profile(s.sin_alpha, s.cos_alpha, stream.friction, s.omega, g, effects.chute_rotation)
-        if not (s.contact and s.attenuation > 0 and stock_line > s.tip_depth and flight[-1] < furnace.throat_radius
-                and not _stalls(s.speed_after_impact * s.speed_after_impact, a, b, s.effective_length)):
-            return None
-        fields.append((s.alpha, s.impact_speed, s.attenuation, stream.extrapolated(s.alpha), s.speed_after_impact,
-                       s.effective_length, math.sqrt(s.tip_speed_squared), s.tip_radius, s.tip_depth, *flight,
-                       flight_depth(s.tip_depth, flight[2], flight[3], g)))
-    (alpha, v_b, k, extrapolated, v1, l_beta, v2, r_tip, z_tip, radial, tangential, vertical, time, radius,
-     depth) = np.array(fields).T
-    no = np.zeros(alpha.size, dtype=bool)
-    return Trajectories(alpha, np.full(alpha.size, OK), v_b, k, extrapolated.astype(bool), v1, l_beta, v2,
-                        Launch(r_tip, z_tip, radial, tangential, vertical), time, radius, radius, depth, no,
-                        np.full(alpha.size, np.nan))
+    s = Slide(*_columns(slides, len(Slide._fields)))
+    radial, tangential, vertical, time, radius = _columns(flights, 5)
+    n = radius.size
+    return Trajectories(s.alpha, np.full(n, OK), s.impact_speed, s.attenuation, stream.extrapolated(s.alpha),
+                        s.speed_after_impact, s.effective_length, np.sqrt(s.tip_speed_squared),
+                        Launch(s.tip_radius, s.tip_depth, radial, tangential, vertical), time, radius, radius,
+                        flight_depth(s.tip_depth, vertical, time, furnace.gravity), np.zeros(n, dtype=bool),
+                        np.full(n, np.nan))
+
+
+def _columns(rows, width: int):
+    """Tuples of ``width`` floats (or bools) as one array per field, from one pass over them all
+    (cheaper than numpy's array of the tuples, which looks at each item's type)."""
+    return np.fromiter(chain.from_iterable(rows), float, len(rows) * width).reshape(len(rows), width).T
 
 
 def _launch(chute: Chute, s: Slide, moving, v2, v0) -> Launch:

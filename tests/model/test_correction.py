@@ -17,7 +17,8 @@ from burden.model.correction import (
 )
 from burden.model.effects import Effects
 from burden.model.errors import InvalidInput, UnknownName
-from burden.model.trajectory import Stream, free_falling_point
+from burden.model.landing import FlatStockLine, Launch
+from burden.model.trajectory import Stream, Trajectories, free_falling_point, solve_trajectories
 
 COT_83 = 0.1227845609029046
 
@@ -102,6 +103,22 @@ def test_corrected_falling_points_hit_the_target(config, matrix, stock_line, nam
     assert landed == pytest.approx(c.target_falling_point, abs=1e-5)
     assert c.residual.max() < 1e-5
     assert c.converged
+
+
+@pytest.mark.parametrize("stock_line", [0.5, 1.4, 3.0, 8.0])
+def test_the_trajectories_made_when_first_read_are_those_of_the_corrected_angles(config, matrix, stock_line):
+    """The search on floats leaves the corrected trajectories to be made from its last slides
+    and flights; they equal a solve at the corrected angles, and the gears' fields equal theirs."""
+    stream, nominal = matrix
+    c = correct_angles(config.furnace, stream, nominal, stock_line, 1.4)
+    solved = solve_trajectories(config.furnace, stream, c.corrected_angle, FlatStockLine(stock_line))
+    for name in Trajectories.__dataclass_fields__:
+        made, expected = getattr(c.corrected, name), getattr(solved, name)
+        for field in Launch.__dataclass_fields__ if name == "launch" else [None]:
+            pair = (made, expected) if field is None else (getattr(made, field), getattr(expected, field))
+            np.testing.assert_allclose(*pair, rtol=0, atol=1e-12, err_msg=f"{name} {field or ''}")
+    for name in ("falling_point", "wall_collision", "collision_depth", "attenuation_extrapolated"):
+        np.testing.assert_array_equal(getattr(c, name), getattr(c.corrected, name))
 
 
 @pytest.mark.parametrize("stock_line", [3.0, 4.0])

@@ -71,7 +71,7 @@ def test_the_scalar_search_equals_the_search_on_the_whole_grid(matrix, method):
         known = setup.reference.kept_at_reference if h == 1.4 else setup.reference.kept
         full = correction._flat_roots(FURNACE, stream, setup, target[None, :], known[None, :], np.array([h]),
                                       Effects(), search, 1e-8)
-        scalar = lean[0]
+        scalar = lean.roots()
         assert scalar.angle == pytest.approx(full.angle, abs=1e-12, rel=0)
         assert scalar.residual == pytest.approx(full.residual, abs=1e-12, rel=0)
         assert scalar.iterations.tolist() == full.iterations.tolist()
