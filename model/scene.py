@@ -357,7 +357,7 @@ class Stage:
 def _correction(chain: BurdenChain, state: RunState) -> StageReport:
     """The scene's correction (:data:`CORRECTION_RUNS`), its gears and their warnings."""
     tolerances, residuals = CORRECTION_RUNS[chain.correction](chain, state)
-    state.angles = _gear_angles(state.matrix.rows(), state.corrections)
+    state.angles = _gear_angles(chain.gears(state.matrix).rows, state.corrections)
     state.warnings.extend(w for a in state.angles if a.warnings for w in a.warned())
     search = chain.search
     return ({"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
@@ -545,13 +545,22 @@ def _known(values: Mapping | None, kind, path: str) -> dict:
     return values
 
 
+class MatrixGears(NamedTuple):
+    """A charging matrix's ``(material, gear)`` rows in charging order, their stream and their
+    nominal angles [rad] (read-only)."""
+
+    rows: tuple[tuple[str, Gear], ...]
+    stream: Stream
+    nominal: np.ndarray
+
+
 class BurdenChain:
     """Runs a scene on a furnace: only the stages that the scene's outputs need.
 
-    A chain keeps what never changes for its scene (the stream of each material) and, within
-    :data:`WARM_BEDS_KEPT` entries, the warmed-up bed of each what-if (stock line, reference,
-    matrix, batches), which a repeated what-if charges on again instead of warming up anew.
-    It can be shared between threads.
+    A chain keeps what never changes for its scene (the stream of each material, the gears of the
+    matrix it last corrected) and, within :data:`WARM_BEDS_KEPT` entries, the warmed-up bed of
+    each what-if (stock line, reference, matrix, batches), which a repeated what-if charges on
+    again instead of warming up anew. It can be shared between threads.
 
     Parameters
     ----------
@@ -566,6 +575,7 @@ class BurdenChain:
         self.search = self.scene.numerics.root_search()
         self._stages = stages_for(self.scene.outputs)
         self._streams: dict[tuple[str, ...], Stream] = {}
+        self._last_gears: tuple[ChargingMatrix | None, MatrixGears | None] = (None, None)
         self._warm_beds: OrderedDict[tuple, WarmUp] = OrderedDict()
         self._reference_profiles: OrderedDict[tuple, np.ndarray] = OrderedDict()
         self._lock = threading.Lock()
@@ -578,16 +588,28 @@ class BurdenChain:
                                            self.scene.effects)
         return self._streams[key]
 
+    def gears(self, matrix: ChargingMatrix) -> MatrixGears:
+        """The gears of ``matrix`` in charging order, their stream and nominal angles, kept for the
+        matrix last asked for (a matrix never changes; held, so no other can take its id)."""
+        last, gears = self._last_gears
+        if last is matrix:
+            return gears
+        rows = tuple(matrix.rows())
+        nominal = np.array([g.chute_angle for _, g in rows])
+        nominal.flags.writeable = False
+        gears = MatrixGears(rows, self.stream([m for m, _ in rows]), nominal)
+        self._last_gears = (matrix, gears)
+        return gears
+
     def diagnostics(self, records: Sequence[StageRecord]) -> Diagnostics:
         return Diagnostics(self.scene.preset, self.scene.effects, tuple(records), self.correction)
 
     def correct(self, state: RunState, target: str, angles=None) -> Corrections:
         """The run's matrix corrected for its stock line with the closed-form ``target``, or set at
         ``angles`` [rad] (one per gear); aimed at the bed given with ``landing: surface``."""
-        rows = state.matrix.rows()
         furnace, effects, numerics = self.config.furnace, self.scene.effects, self.scene.numerics
         surface = state.landing_surface(furnace) if effects.landing == "surface" else None
-        stream, nominal = self.stream([m for m, _ in rows]), np.array([g.chute_angle for _, g in rows])
+        _, stream, nominal = self.gears(state.matrix)
         if angles is not None:
             return corrections_at(furnace, stream, nominal, angles, state.stock_line, state.reference_stock_line,
                                   effects, numerics.ode_rtol, self.config.tilt_range, surface, self.search)
