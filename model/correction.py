@@ -764,7 +764,9 @@ def _flat_roots(furnace, stream, setup: _Setup, target, known, stock_lines, effe
     ``target`` and ``known`` (an angle known without a search, or NaN) are shaped (stock lines,
     gears); the grid is evaluated once per distinct stream.
     """
-    values = flat_landing(*setup.launches.columns, stock_lines[:, None, None], furnace.gravity)[1]
+    # Unchecked when every tip lies above every stock line: the checks would change nothing.
+    checked = stock_lines.min() <= setup.launches.deepest_tip
+    values = flat_landing(*setup.launches.columns, stock_lines[:, None, None], furnace.gravity, checked)[1]
     streams, depths = stream.tile(stock_lines.size), np.repeat(stock_lines, target.shape[1])
     def stencil(rows, angles):
         return free_falling_point(furnace, streams.take(rows).expanded(), angles, depths[rows, None], effects, ode_rtol)
@@ -921,12 +923,12 @@ def _solve(branch: _Branch, target, reachable, known, search: RootSearch, fallin
     """
     values, grid = branch.values, branch.grid
     rows = np.arange(values.shape[0])
-    index = np.arange(grid.size)[None, :]
-    in_branch = (index >= branch.start[:, None]) & (index <= branch.end[:, None])
     with np.errstate(invalid="ignore"):
-        above = in_branch & (values >= target[:, None])
-    on_grid = above.any(axis=1)
-    hi_index = np.where(on_grid, np.argmax(above, axis=1), branch.end)
+        above = values >= target[:, None]  # False before the branch, where every value is NaN
+    # The branch rises: the first value at or above the target is the bracket's, if the branch holds it.
+    first_above = np.argmax(above, axis=1)
+    on_grid = above[rows, first_above] & (first_above <= branch.end)
+    hi_index = np.where(on_grid, first_above, branch.end)
     lo_index = np.maximum(hi_index - 1, branch.start)
     lo = np.where(on_grid, grid[lo_index], grid[branch.end])
     hi = np.where(on_grid, grid[hi_index], branch.peak)

@@ -725,9 +725,9 @@ class BurdenChain:
         lines = np.atleast_1d(np.asarray(stock_lines, dtype=float))
         if not 1 <= lines.size <= MAX_TABLE_LINES or lines.ndim != 1:
             raise InvalidInput("stock_lines", f"must hold 1 to {MAX_TABLE_LINES} stock lines")
-        for i, line in enumerate(lines[1:], 1):
-            self._checked(line, reference_stock_line, matrix, f"stock_lines[{i}]")
         reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
+        for i, line in enumerate(lines.tolist()[1:], 1):
+            self._check_stock_line(line, f"stock_lines[{i}]")
         if self.correction not in TARGETS:
             raise InvalidInput("scene.correction", f"a correction table needs a closed-form target "
                                                    f"({', '.join(TARGETS)}): {self.correction} matches the charged "
@@ -754,11 +754,15 @@ class BurdenChain:
         config = self.config
         reference = config.reference_stock_line if reference_stock_line is None else reference_stock_line
         matrix = matrix or config.matrix
-        for depth, field_name in ((stock_line, name), (reference, "reference_stock_line")):
-            check_stock_line(config.furnace, depth, field_name)
-            config.check_operating_stock_line(depth, field_name)
+        self._check_stock_line(stock_line, name)
+        self._check_stock_line(reference, "reference_stock_line")
         config.check_matrix(matrix)
         return reference, matrix
+
+    def _check_stock_line(self, depth: float, name: str):
+        """Refuse a stock line [m] outside the furnace or its operating range."""
+        check_stock_line(self.config.furnace, depth, name)
+        self.config.check_operating_stock_line(depth, name)
 
     def flight_tolerances(self) -> dict[str, float]:
         tolerances = {"flight_crossing_time_tolerance": landing_models.TIME_TOLERANCE}
