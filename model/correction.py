@@ -677,10 +677,11 @@ def _scalar_roots(furnace, setup: _Setup, target, at_reference, stock_line, effe
     step, error_estimate, first_rule = choose(ROOT_METHODS, search.method, "numerics.root_method")
     grid = launches.angle_list
     nominal = setup.reference.kept_at_reference.tolist() if at_reference else None
-    flights = [partial(_flight_on_floats, furnace, stream, stock_line, effects, ode_rtol) for stream in launches.streams]
+    falling_points = [partial(_flight_on_floats, furnace, stream, stock_line, effects, ode_rtol)
+                      for stream in launches.streams]
     answers = []
     for i, (d, goal) in enumerate(zip(setup.which, target)):
-        falling_point, stream_values, (start, reach) = flights[d], values[d], branches[d]
+        falling_point, stream_values, (start, reach) = falling_points[d], values[d], branches[d]
         if nominal is not None:
             answers.append((nominal[i], 0.0, 0, False, *falling_point(nominal[i])[1]))
             continue
