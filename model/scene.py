@@ -590,9 +590,10 @@ class BurdenChain:
 
     def gears(self, matrix: ChargingMatrix) -> MatrixGears:
         """The gears of ``matrix`` in charging order, their stream and nominal angles, kept for the
-        matrix last asked for (a matrix never changes; held, so no other can take its id)."""
+        matrix last asked for or one equal to it (the service makes a new one for each request;
+        a matrix never changes)."""
         last, gears = self._last_gears
-        if last is matrix:
+        if last is matrix or last == matrix:
             return gears
         rows = tuple(matrix.rows())
         nominal = np.array([g.chute_angle for _, g in rows])

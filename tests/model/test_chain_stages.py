@@ -222,3 +222,14 @@ def test_a_gear_held_at_the_tilt_limit_says_so(tmp_path):
     assert held and all(a.corrected_angle == np.radians(44.0) and "at_tilt_limit" in a.warnings for a in held)
     said = [w for w in result.warnings if w.kind == "at_tilt_limit"]
     assert len(said) == len(held) and "the limit of the chute's tilt range" in said[0].message
+
+
+def test_the_chain_keeps_the_gears_of_the_matrix_it_last_corrected():
+    c, matrix = chain("angles"), CONFIG.matrix
+    kept = c.gears(matrix)
+    assert c.gears(matrix.with_gears(matrix.gears)) is kept  # an equal matrix, made anew as the service does
+    assert not kept.nominal.flags.writeable
+    steeper = matrix.with_gears({"ore": [Gear(g.number, g.chute_angle + 0.01, g.rings) for g in matrix.gears["ore"]]})
+    moved = c.gears(steeper)
+    assert moved.rows == tuple(steeper.rows()) and moved.nominal.tolist() == [g.chute_angle for _, g in steeper.rows()]
+    assert [a.chute_angle for a in c.run(3.0, matrix=steeper).angles] == moved.nominal.tolist()
