@@ -16,6 +16,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -142,9 +143,11 @@ class RunWarning:
     gear: int | None = None
 
 
-@dataclass(frozen=True)
-class GearAngle:
+class GearAngle(NamedTuple):
     """The correction of one gear.
+
+    Immutable and typed as the results' dataclasses are, but a named tuple: every correction
+    makes one per gear, and a frozen dataclass's ``__init__`` costs five times as much.
 
     Attributes
     ----------
@@ -354,8 +357,8 @@ class Stage:
 def _correction(chain: BurdenChain, state: RunState) -> StageReport:
     """The scene's correction (:data:`CORRECTION_RUNS`), its gears and their warnings."""
     tolerances, residuals = CORRECTION_RUNS[chain.correction](chain, state)
-    state.angles = _gear_angles(state.matrix.rows(), state.corrections)
-    state.warnings.extend(w for a in state.angles for w in a.warned())
+    state.angles = _gear_angles(chain.gears(state.matrix).rows, state.corrections)
+    state.warnings.extend(w for a in state.angles if a.warnings for w in a.warned())
     search = chain.search
     return ({"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
              "angle_grid_step_rad": search.grid_step, **chain.flight_tolerances(), **tolerances}, residuals)
@@ -392,7 +395,7 @@ def _matched(chain: BurdenChain, state: RunState) -> StageReport:
 
 
 def _search_residuals(result: Corrections) -> dict[str, float]:
-    residual = float(np.nanmax(result.residual)) if np.isfinite(result.residual).any() else 0.0
+    residual = max((r for r in result.residual.tolist() if math.isfinite(r)), default=0.0)
     return {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
             "converged": float(result.converged)}
 
@@ -542,13 +545,22 @@ def _known(values: Mapping | None, kind, path: str) -> dict:
     return values
 
 
+class MatrixGears(NamedTuple):
+    """A charging matrix's ``(material, gear)`` rows in charging order, their stream and their
+    nominal angles [rad] (read-only)."""
+
+    rows: tuple[tuple[str, Gear], ...]
+    stream: Stream
+    nominal: np.ndarray
+
+
 class BurdenChain:
     """Runs a scene on a furnace: only the stages that the scene's outputs need.
 
-    A chain keeps what never changes for its scene (the stream of each material) and, within
-    :data:`WARM_BEDS_KEPT` entries, the warmed-up bed of each what-if (stock line, reference,
-    matrix, batches), which a repeated what-if charges on again instead of warming up anew.
-    It can be shared between threads.
+    A chain keeps what never changes for its scene (the stream of each material, the gears of the
+    matrix it last corrected) and, within :data:`WARM_BEDS_KEPT` entries, the warmed-up bed of
+    each what-if (stock line, reference, matrix, batches), which a repeated what-if charges on
+    again instead of warming up anew. It can be shared between threads.
 
     Parameters
     ----------
@@ -563,6 +575,7 @@ class BurdenChain:
         self.search = self.scene.numerics.root_search()
         self._stages = stages_for(self.scene.outputs)
         self._streams: dict[tuple[str, ...], Stream] = {}
+        self._last_gears: tuple[ChargingMatrix | None, MatrixGears | None] = (None, None)
         self._warm_beds: OrderedDict[tuple, WarmUp] = OrderedDict()
         self._reference_profiles: OrderedDict[tuple, np.ndarray] = OrderedDict()
         self._lock = threading.Lock()
@@ -575,16 +588,29 @@ class BurdenChain:
                                            self.scene.effects)
         return self._streams[key]
 
+    def gears(self, matrix: ChargingMatrix) -> MatrixGears:
+        """The gears of ``matrix`` in charging order, their stream and nominal angles, kept for the
+        matrix last asked for or one equal to it (the service makes a new one for each request;
+        a matrix never changes)."""
+        last, gears = self._last_gears
+        if last is matrix or last == matrix:
+            return gears
+        rows = tuple(matrix.rows())
+        nominal = np.array([g.chute_angle for _, g in rows])
+        nominal.flags.writeable = False
+        gears = MatrixGears(rows, self.stream([m for m, _ in rows]), nominal)
+        self._last_gears = (matrix, gears)
+        return gears
+
     def diagnostics(self, records: Sequence[StageRecord]) -> Diagnostics:
         return Diagnostics(self.scene.preset, self.scene.effects, tuple(records), self.correction)
 
     def correct(self, state: RunState, target: str, angles=None) -> Corrections:
         """The run's matrix corrected for its stock line with the closed-form ``target``, or set at
         ``angles`` [rad] (one per gear); aimed at the bed given with ``landing: surface``."""
-        rows = state.matrix.rows()
         furnace, effects, numerics = self.config.furnace, self.scene.effects, self.scene.numerics
         surface = state.landing_surface(furnace) if effects.landing == "surface" else None
-        stream, nominal = self.stream([m for m, _ in rows]), np.array([g.chute_angle for _, g in rows])
+        _, stream, nominal = self.gears(state.matrix)
         if angles is not None:
             return corrections_at(furnace, stream, nominal, angles, state.stock_line, state.reference_stock_line,
                                   effects, numerics.ode_rtol, self.config.tilt_range, surface, self.search)
@@ -700,9 +726,9 @@ class BurdenChain:
         lines = np.atleast_1d(np.asarray(stock_lines, dtype=float))
         if not 1 <= lines.size <= MAX_TABLE_LINES or lines.ndim != 1:
             raise InvalidInput("stock_lines", f"must hold 1 to {MAX_TABLE_LINES} stock lines")
-        for i, line in enumerate(lines[1:], 1):
-            self._checked(line, reference_stock_line, matrix, f"stock_lines[{i}]")
         reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
+        for i, line in enumerate(lines.tolist()[1:], 1):
+            self._check_stock_line(line, f"stock_lines[{i}]")
         if self.correction not in TARGETS:
             raise InvalidInput("scene.correction", f"a correction table needs a closed-form target "
                                                    f"({', '.join(TARGETS)}): {self.correction} matches the charged "
@@ -729,11 +755,15 @@ class BurdenChain:
         config = self.config
         reference = config.reference_stock_line if reference_stock_line is None else reference_stock_line
         matrix = matrix or config.matrix
-        for depth, field_name in ((stock_line, name), (reference, "reference_stock_line")):
-            check_stock_line(config.furnace, depth, field_name)
-            config.check_operating_stock_line(depth, field_name)
+        self._check_stock_line(stock_line, name)
+        self._check_stock_line(reference, "reference_stock_line")
         config.check_matrix(matrix)
         return reference, matrix
+
+    def _check_stock_line(self, depth: float, name: str):
+        """Refuse a stock line [m] outside the furnace or its operating range."""
+        check_stock_line(self.config.furnace, depth, name)
+        self.config.check_operating_stock_line(depth, name)
 
     def flight_tolerances(self) -> dict[str, float]:
         tolerances = {"flight_crossing_time_tolerance": landing_models.TIME_TOLERANCE}
@@ -774,10 +804,9 @@ class BurdenChain:
 
 def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
     """One :class:`GearAngle` per ``(material, gear)`` row of a correction."""
-    new = c.corrected
-    columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), new.falling_point.tolist(),
-                  c.reference_falling_point.tolist(), c.target_falling_point.tolist(), new.wall_collision.tolist(),
-                  new.collision_depth.tolist(), new.attenuation_extrapolated.tolist(), c.residual.tolist(), c.status)
+    columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), c.falling_point.tolist(),
+                  c.reference_falling_point.tolist(), c.target_falling_point.tolist(), c.wall_collision.tolist(),
+                  c.collision_depth.tolist(), c.attenuation_extrapolated.tolist(), c.residual.tolist(), c.status)
     return tuple(GearAngle(material, gear.number, gear.rings, nominal, corrected, falling, reference, target, collision,
                            depth, extrapolated, residual, status, _gear_warnings(extrapolated, status, collision))
                  for (material, gear), (nominal, corrected, falling, reference, target, collision, depth, extrapolated,
