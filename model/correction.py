@@ -281,11 +281,8 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     """
     for name, value in (("stock_line", stock_line), ("reference_stock_line", reference_stock_line)):
         check_stock_line(furnace, value, name)
-    search = search or DEFAULT_SEARCH
-    nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
-    stream = stream.broadcast(nominal.size)
-    setup = _setup(furnace, stream.rows(), tuple(nominal.tolist()), float(reference_stock_line), effects,
-                   search.grid_step, ode_rtol)
+    search, nominal, stream, setup = _prepared(furnace, stream, nominal_angle, reference_stock_line, effects, search,
+                                               ode_rtol)
     reference = setup.reference
     at_reference = stock_line == reference_stock_line
     goal = target_falling_point(reference.falling_point, stock_line, reference_stock_line, furnace, target)
@@ -502,11 +499,8 @@ def correct_angles_table(furnace: Furnace, stream: Stream, nominal_angle, stock_
         raise InvalidInput("stock_lines", "must be one stock line or a list of them")
     check_stock_line(furnace, depths, "stock_lines")
     check_stock_line(furnace, reference_stock_line, "reference_stock_line")
-    search = search or DEFAULT_SEARCH
-    nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
-    stream = stream.broadcast(nominal.size)
-    setup = _setup(furnace, stream.rows(), tuple(nominal.tolist()), float(reference_stock_line), effects,
-                   search.grid_step, ode_rtol)
+    search, nominal, stream, setup = _prepared(furnace, stream, nominal_angle, reference_stock_line, effects, search,
+                                               ode_rtol)
     reference = setup.reference
     goal = target_falling_point(reference.falling_point, depths[:, None], reference_stock_line, furnace, target)
     known = np.where(depths[:, None] == reference_stock_line, reference.kept_at_reference, reference.kept)
@@ -600,6 +594,17 @@ class _Setup(NamedTuple):
     """For each gear, the index of its stream among the distinct ones (the rows of ``launches``)."""
     gears: tuple[tuple[int, ...], ...]
     """For each distinct stream, the gears that charge it."""
+
+
+def _prepared(furnace, stream, nominal_angle, reference_stock_line, effects, search, ode_rtol):
+    """The search, the nominal angles [rad], the stream broadcast to the gears and the cached
+    setup of one correction (single stock line or table)."""
+    search = search or DEFAULT_SEARCH
+    nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
+    stream = stream.broadcast(nominal.size)
+    setup = _setup(furnace, stream.rows(), tuple(nominal.tolist()), float(reference_stock_line), effects,
+                   search.grid_step, ode_rtol)
+    return search, nominal, stream, setup
 
 
 @lru_cache(maxsize=CACHE_SIZE)
