@@ -32,7 +32,7 @@ VOLUME_FLOOR = 1e-12
 GROUP_RAYS = 3000
 """Heaps times rays whose geometry :func:`lay_heaps` works out at once. Below it numpy's cost per
 call bounds the time, so together is cheaper; above it the arrays outgrow the caches, and heap by
-heap is (docs/speed.md, "Third round: the heap")."""
+heap is (docs/speed.md, "Fourth round: the heap solver and the dump's charge")."""
 
 
 @lru_cache(maxsize=16)
