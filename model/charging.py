@@ -100,7 +100,8 @@ def ring_angles(gears, angles=None):
 
 
 def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
-    """Volume of one ring [m^3]: batch mass / bulk density / rings of the batch (docs/profile.md, "Heaps": one ring per chute revolution).
+    """Volume of one ring [m^3]: batch mass / bulk density / rings of the batch (docs/profile.md,
+    "Heaps": one ring per chute revolution).
 
     Parameters
     ----------

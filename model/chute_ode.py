@@ -1,4 +1,5 @@
-"""Chute motion integrated numerically, with Coriolis side-wall friction (docs/model.md, "Scenes: effects and outputs": the ``coriolis`` effect, beyond the paper).
+"""Chute motion integrated numerically, with Coriolis side-wall friction (docs/model.md, "Scenes: effects and
+outputs": the ``coriolis`` effect, beyond the paper).
 
 In the frame of the chute, rotating at ``Omega`` about the furnace axis, a particle sliding at
 speed ``v`` down a chute inclined at ``alpha`` from the vertical moves radially at

@@ -50,7 +50,7 @@ class BurdenBed:
     materials: tuple[str, ...] = ()
     kinds: tuple[str, ...] = ()
     dropped_layers: int = 0
-    dropped_volume: Mapping[str, float] = field(default_factory=lambda: {k: 0.0 for k in LAYER_KINDS})
+    dropped_volume: Mapping[str, float] = field(default_factory=lambda: dict.fromkeys(LAYER_KINDS, 0.0))
 
     def __post_init__(self):
         base = np.array(self.base, dtype=float)
@@ -157,7 +157,8 @@ def boundary_points(furnace: Furnace, rho, volume_coordinate):
 
 
 def descend(bed: BurdenBed, volume: float) -> BurdenBed:
-    """The bed after a uniform descent that makes room for ``volume`` [m^3] at the top (Nishio and Ariyama's uniform descent, paper Sect. 2.1.3)."""
+    """The bed after a uniform descent that makes room for ``volume`` [m^3] at the top (Nishio and Ariyama's
+    uniform descent, paper Sect. 2.1.3)."""
     if not (np.isfinite(volume) and volume >= 0):
         raise InvalidInput("descent_volume", f"must be a finite volume >= 0, got {volume!r}")
     if volume == 0:

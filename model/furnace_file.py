@@ -212,11 +212,11 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
             problems.append((key, "must be [low, high] with low < high"))
     if furnace is not None:
         if not furnace.chute.suspension_depth < reference <= furnace.bottom_depth:
-            problems.append(("charging.reference_stock_line_m", "must lie between the chute's suspension point and "
-                                                                "the stack bottom"))
+            problems.append(("charging.reference_stock_line_m", ("must lie between the chute's suspension point and "
+                                                                 "the stack bottom")))
         if not reference < memory_depth <= furnace.bottom_depth:
-            problems.append(("layers.memory_depth_m", "must lie below the reference stock line and no deeper than "
-                                                      "the stack bottom"))
+            problems.append(("layers.memory_depth_m", ("must lie below the reference stock line and no deeper than "
+                                                       "the stack bottom")))
     if problems:
         raise FurnaceFileInvalid(problems)
     config = FurnaceConfig(name, furnace, materials, matrix, batch_mass, reference, memory_depth, gears, tilt,
@@ -253,13 +253,14 @@ def _materials(table: _Table, problems: list) -> dict[str, Material]:
 def _material(name: str, spec: _Table) -> Callable[[], Material]:
     v0, k = spec.table("initial_velocity"), spec.table("attenuation")
     low, high = k.numbers("fit_range_deg", 2)
-    parts = dict(
-        name=name, kind=spec.take("kind", str), friction=spec.number("friction"),
-        bulk_density=spec.number("bulk_density_kg_m3"),
-        initial_velocity=InitialVelocityFit(v0.number("intercept_m_s"), v0.number("per_opening_m_s_deg"),
-                                            v0.number("per_diameter_m_s_mm")),
-        attenuation=AttenuationFit(k.number("intercept"), k.number("per_deg"), (np.radians(low), np.radians(high))),
-        repose=_repose(spec))
+    parts = {
+        "name": name, "kind": spec.take("kind", str), "friction": spec.number("friction"),
+        "bulk_density": spec.number("bulk_density_kg_m3"),
+        "initial_velocity": InitialVelocityFit(v0.number("intercept_m_s"), v0.number("per_opening_m_s_deg"),
+                                               v0.number("per_diameter_m_s_mm")),
+        "attenuation": AttenuationFit(k.number("intercept"), k.number("per_deg"),
+                                      (np.radians(low), np.radians(high))),
+        "repose": _repose(spec)}
     v0.done()
     k.done()
     return lambda: Material(**parts)
@@ -338,8 +339,8 @@ class _Table:
         """A name that must be a key of the dispatch ``table``; an unknown one lists the valid names."""
         value = self.take(key, str, default)
         if value is not None and value not in table:
-            self.problems.append((self._key(key), f"unknown value {value!r}; valid values are "
-                                                  f"{', '.join(sorted(table))}"))
+            self.problems.append((self._key(key), (f"unknown value {value!r}; valid values are "
+                                                   f"{', '.join(sorted(table))}")))
         return value
 
     def number(self, key, default=_MISSING) -> float:

@@ -388,7 +388,7 @@ def _lay(rays: _Rays, heap: HeapRays, shares, surface: _Surface, ring_volume: fl
     empty = float(surface.depth.max())
     deep, shallow = empty, -math.inf
     on_grid = False
-    for iteration in range(1, MAX_HEAP_ITERATIONS + 1):
+    for iteration in range(1, MAX_HEAP_ITERATIONS + 1):  # noqa: B007 (the count is read after the loop)
         apex = trial
         volume, slope = added.at(apex)
         if on_grid or abs(volume - ring_volume) <= allowed:

@@ -85,7 +85,8 @@ def layer_thickness(furnace: Furnace, bed: BurdenBed, layer: int, radius):
 
 def charge_ratio(furnace: Furnace, bed: BurdenBed, ore_layer: int, coke_layer: int,
                  min_coke_thickness: float) -> RatioProfile:
-    """The ore/coke profile of the charge made of two layers of ``bed`` (vertical thicknesses, as the paper's layer plots show them).
+    """The ore/coke profile of the charge made of two layers of ``bed`` (vertical thicknesses, as the paper's
+    layer plots show them).
 
     Parameters
     ----------

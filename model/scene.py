@@ -400,7 +400,7 @@ def _search_residuals(result: Corrections) -> dict[str, float]:
             "converged": float(result.converged)}
 
 
-CORRECTION_RUNS = {**{name: _aimed for name in TARGETS}, "ratio_profile": _matched}
+CORRECTION_RUNS = {**dict.fromkeys(TARGETS, _aimed), "ratio_profile": _matched}
 """How the correction stage runs each correction of :data:`burden.model.correction.CORRECTIONS`."""
 MATCH_TOLERANCE = 3e-3
 """``ftol`` and ``xtol`` of the profile match (:func:`burden.model.matching.match_ratio_profile`)."""

@@ -39,7 +39,8 @@ class Settings(BaseSettings):
     whatif_workers: int = Field(2, ge=1, le=64, description="What-ifs computed at once (their own threads).")
     whatif_queue: int = Field(8, ge=0, le=1000, description="What-ifs waiting for a worker; more get 503.")
     whatif_max_cost: float = Field(5000.0, gt=0, allow_inf_nan=False,
-                                   description="Largest estimated cost of one what-if (about ms of CPU); more is a 422.")
+                                   description="Largest estimated cost of one what-if (about ms of CPU); more is a "
+                                               "422.")
     plots_kept: int = Field(16, ge=0, le=1000, description="Dump plots kept in memory (about 100 kB each).")
     header_timeout_s: float = Field(10.0, gt=0, le=600, allow_inf_nan=False,
                                     description="A connection must send a whole request head within this time.")

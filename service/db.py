@@ -302,9 +302,9 @@ class LogLock:
             file.seek(0)
             holder = file.read().strip() or "a process"
             file.close()
-            raise LogRefused(str(self.database), f"the dump log is held by another burden serve ({holder}; lock file {self.path}); "
-                             "one process serves a log: stop that one, or run this one as a standby that "
-                             "starts when the lock is free (docs/service.md, 'One process per log')") from None
+            raise LogRefused(str(self.database), f"the dump log is held by another burden serve ({holder}; lock file "
+                             f"{self.path}); one process serves a log: stop that one, or run this one as a standby "
+                             "that starts when the lock is free (docs/service.md, 'One process per log')") from None
         file.seek(0)
         file.truncate()
         file.write(f"pid {os.getpid()} on {socket.gethostname()} since {utc_now()}\n")

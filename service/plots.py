@@ -179,7 +179,8 @@ def scene_caption(preset: str, effects) -> str:
     landing = "burden surface" if effects.landing == "surface" else "flat stock line"
     return ", ".join([f"{preset} model: v0 {'from Eqs. 5-7' if effects.initial_velocity else '= 0'}", k,
                       f"chute rotation {effects.chute_rotation}",
-                      "Coriolis side-wall friction" if effects.coriolis else "no Coriolis", f"landing on the {landing}"])
+                      "Coriolis side-wall friction" if effects.coriolis else "no Coriolis",
+                      f"landing on the {landing}"])
 
 
 def gear_hues(numbers) -> dict[int, int]:
@@ -296,7 +297,8 @@ def _label_streams(ax, labels):
     xs = spread([x for x, *_ in labels], LABEL_GAP * (x1 - x0), x0, x1)
     for x, (r, z, text, colour) in zip(xs, labels):
         ax.annotate(text, (r, z), xytext=(x, z + LABEL_DROP * (bottom - top)), rotation=90, ha="center",
-                    va="top", fontsize=7, color=colour, arrowprops={"arrowstyle": "-", "color": colour, "linewidth": 0.5},
+                    va="top", fontsize=7, color=colour,
+                    arrowprops={"arrowstyle": "-", "color": colour, "linewidth": 0.5},
                     bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.85})
 
 

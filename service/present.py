@@ -196,7 +196,8 @@ def batch(b: BatchRecord) -> answers.BatchAnswer:
 def profile(p: ChargeProfile) -> answers.ProfileAnswer:
     return answers.ProfileAnswer(stock_line_m=finite(p.stock_line), surface_before=surface(p.surface_before),
                                  surface=surface(p.surface), warmup_charges=p.warmup_charges,
-                                 volume_tolerance=finite(p.volume_tolerance), max_volume_residual=finite(p.max_residual),
+                                 volume_tolerance=finite(p.volume_tolerance),
+                                 max_volume_residual=finite(p.max_residual),
                                  batches=[batch(b) for b in p.batches])
 
 
@@ -245,12 +246,14 @@ def furnace_answer(config: FurnaceConfig, source: str, state_key: str) -> answer
                                         stack_angle_deg=math.degrees(f.stack_angle), stack_height_m=f.stack_height,
                                         stock_rod_radius_m=f.stock_rod_radius),
         chute=answers.ChuteAnswer(length_m=chute.length, offset_m=chute.offset, tip_clearance_m=chute.tip_clearance,
-                                  valve_height_m=chute.valve_height, speed_rpm=chute.rotation_speed * 60 / (2 * math.pi),
+                                  valve_height_m=chute.valve_height,
+                                  speed_rpm=chute.rotation_speed * 60 / (2 * math.pi),
                                   gears=list(config.gears), tilt_range_deg=[echo_degrees(a) for a in config.tilt_range],
                                   contact_angle_deg=math.degrees(chute.contact_angle)),
         feeder=answers.FeederAnswer(throttle_opening_deg=math.degrees(feeder.throttle_opening),
                                     pipe_diameter_mm=feeder.pipe_diameter * 1000.0),
-        charging=answers.ChargingAnswer(reference_stock_line_m=config.reference_stock_line, correction=config.correction,
+        charging=answers.ChargingAnswer(reference_stock_line_m=config.reference_stock_line,
+                                        correction=config.correction,
                                         stock_line_range_m=list(config.stock_line_range),
                                         batch_mass_band=list(config.batch_mass_band),
                                         sequence=list(config.matrix.sequence), batch_mass_kg=dict(config.batch_mass),

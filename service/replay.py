@@ -140,7 +140,8 @@ def _check_columns(path: Path, columns: Sequence[str]):
     if missing or len(times) != 1 or unknown:
         raise InvalidInput(str(path), f"needs one time column ({' or '.join(TIME_COLUMNS)}), the columns "
                                       f"{', '.join(REQUEST_COLUMNS)}, and may have {', '.join(OPTIONAL_COLUMNS)}; "
-                                      f"time columns: {', '.join(times) or 'none'}, missing: {', '.join(missing) or 'none'}, "
+                                      f"time columns: {', '.join(times) or 'none'}, "
+                                      f"missing: {', '.join(missing) or 'none'}, "
                                       f"unknown: {', '.join(unknown) or 'none'}")
 
 
@@ -408,7 +409,8 @@ class Report:
         tables = []
         for (material, nominal), bins in sorted(groups.items()):
             rows = [{"stock_line_m": round(line, 3), "dumps": len(dumps),
-                     "corrected_angle_deg": {str(gear): float(np.mean([d.gears[i]["corrected_angle_deg"] for d in dumps]))
+                     "corrected_angle_deg": {str(gear): float(np.mean([d.gears[i]["corrected_angle_deg"]
+                                                                       for d in dumps]))
                                              for i, (gear, _) in enumerate(nominal)}}
                     for line, dumps in sorted(bins.items())]
             tables.append({"material": material, "nominal_angle_deg": {str(g): a for g, a in nominal}, "bins": rows})

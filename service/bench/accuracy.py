@@ -137,7 +137,8 @@ COMMON_RADII = np.linspace(0.0, 1.0, 201)
 def _chain(cells: int = 120, tolerance: float = 1e-6, landing: str = "stock_line"):
     from burden.model import BurdenChain, Scene
 
-    return BurdenChain(default_furnace(), Scene.build(effects={"landing": landing}, outputs=("ratio_profile", "profile"),
+    return BurdenChain(default_furnace(), Scene.build(effects={"landing": landing},
+                                                      outputs=("ratio_profile", "profile"),
                                                       numerics={"grid_cells": cells, "volume_tolerance": tolerance}))
 
 
@@ -291,7 +292,8 @@ def correction_target(quick: bool) -> list[Point]:
         runs: dict[str, Callable[[], object]] = {"nominal angles": lambda: None}
         for name in CORRECTIONS:
             profiles[name] = _ore_fraction(chain(name, ("ratio_profile",)).run(stock_line))
-            runs[name] = lambda c=chain(name, ("angles",)), h=stock_line: c.run(h)
+            corrected = chain(name, ("angles",))
+            runs[name] = lambda c=corrected, h=stock_line: c.run(h)
         timings = time_calls(runs, rounds=3 if quick else 7, warmup=1)
         for name, profile in profiles.items():
             points.append(Point("correction", f"{name}, {stock_line:g} m",

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -18,10 +18,12 @@ app.add_typer(bench, name="bench")
 
 @bench.command()
 def accuracy(
-    quick: Annotated[bool, typer.Option("--quick", help="Fewer settings and rounds: about a minute on 2 cores.")] = False,
-    csv_path: Annotated[Optional[Path], typer.Option("--csv", help="Write the points to this CSV file.")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw error against time (log-log) to this PNG.")] = None,
-    only: Annotated[Optional[list[str]], typer.Option("--only", help="Run only these knobs (repeatable).")] = None,
+    quick: Annotated[bool, typer.Option(
+        "--quick", help="Fewer settings and rounds: about a minute on 2 cores.")] = False,
+    csv_path: Annotated[Path | None, typer.Option("--csv", help="Write the points to this CSV file.")] = None,
+    plot: Annotated[Path | None, typer.Option(
+        "--plot", help="Draw error against time (log-log) to this PNG.")] = None,
+    only: Annotated[list[str] | None, typer.Option("--only", help="Run only these knobs (repeatable).")] = None,
 ):
     """Error against a converged reference (or the paper's DEM) and median time, knob by knob."""
     from tqdm import tqdm
@@ -49,8 +51,10 @@ def accuracy(
 @bench.command()
 def speed(
     quick: Annotated[bool, typer.Option("--quick", help="Fewer rounds, and 1,000 dumps instead of 10,000.")] = False,
-    previous: Annotated[Optional[str], typer.Option("--previous", help="The previous release's burden command (e.g. ../burden-0.1.0/venv/bin/burden): its servers are measured side by side with this release's.")] = None,
-    json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the targets and timings here.")] = None,
+    previous: Annotated[str | None, typer.Option(
+        "--previous", help="The previous release's burden command (e.g. ../burden-0.1.0/venv/bin/burden): its "
+                           "servers are measured side by side with this release's.")] = None,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the targets and timings here.")] = None,
 ):
     """The speed and memory targets: medians of interleaved runs, against real burden serve processes."""
     import json
@@ -73,10 +77,13 @@ def speed(
 
 @bench.command()
 def isolation(
-    whatifs: Annotated[int, typer.Option("--whatifs", min=1, max=200, help="Clients posting costly what-ifs at once.")] = 24,
-    samples: Annotated[int, typer.Option("--samples", min=1, max=1000, help="Dumps and /healthz calls timed, idle and loaded.")] = 30,
-    retry_after: Annotated[bool, typer.Option("--retry-after/--no-retry-after", help="Whether the what-if clients wait the Retry-After of a 503.")] = True,
-    json_path: Annotated[Optional[Path], typer.Option("--json", help="Write the latencies here.")] = None,
+    whatifs: Annotated[int, typer.Option(
+        "--whatifs", min=1, max=200, help="Clients posting costly what-ifs at once.")] = 24,
+    samples: Annotated[int, typer.Option(
+        "--samples", min=1, max=1000, help="Dumps and /healthz calls timed, idle and loaded.")] = 30,
+    retry_after: Annotated[bool, typer.Option(
+        "--retry-after/--no-retry-after", help="Whether the what-if clients wait the Retry-After of a 503.")] = True,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the latencies here.")] = None,
 ):
     """A dump's and /healthz's latency while costly what-ifs run, against a real burden serve."""
     import dataclasses

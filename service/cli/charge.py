@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -42,11 +42,15 @@ def charge(
     reference: ReferenceOption = None,
     ore: OreOption = None,
     coke: CokeOption = None,
-    ore_mass: Annotated[Optional[float], typer.Option("--ore-mass", help="Ore batch mass [kg]; the furnace file's by default.")] = None,
-    coke_mass: Annotated[Optional[float], typer.Option("--coke-mass", help="Coke batch mass [kg]; the furnace file's by default.")] = None,
-    cells: Annotated[Optional[int], typer.Option("--cells", help="Radial grid cells of the profile model.")] = None,
-    warmup: Annotated[Optional[int], typer.Option("--warmup", help="Charges laid on the fresh bed before the one reported.")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Write the burden profile, trajectories, layers and ratio to this PNG.")] = None,
+    ore_mass: Annotated[float | None, typer.Option(
+        "--ore-mass", help="Ore batch mass [kg]; the furnace file's by default.")] = None,
+    coke_mass: Annotated[float | None, typer.Option(
+        "--coke-mass", help="Coke batch mass [kg]; the furnace file's by default.")] = None,
+    cells: Annotated[int | None, typer.Option("--cells", help="Radial grid cells of the profile model.")] = None,
+    warmup: Annotated[int | None, typer.Option(
+        "--warmup", help="Charges laid on the fresh bed before the one reported.")] = None,
+    plot: Annotated[Path | None, typer.Option(
+        "--plot", help="Write the burden profile, trajectories, layers and ratio to this PNG.")] = None,
     preset: PresetOption = "improved",
     effect: EffectOption = None,
     furnace: FurnaceOption = None,
@@ -98,8 +102,8 @@ def _print_tables(chain, result, answer, preset):
     typer.echo("  r [m] " + " ".join(f"{p.surface.radius[i]:6.2f}" for i in rows))
     typer.echo("  z [m] " + " ".join(f"{p.surface.depth[i]:6.2f}" for i in rows))
     for b in p.batches:
-        typer.echo(f"  {b.material}: {b.mass:,.0f} kg = {b.volume:.3f} m^3 in {sum(r.rings for r in b.rings)} rings, laid "
-                   f"{b.laid_volume:.3f} m^3; descended {b.descent.volume:.3f} m^3 first")
+        typer.echo(f"  {b.material}: {b.mass:,.0f} kg = {b.volume:.3f} m^3 in {sum(r.rings for r in b.rings)} rings, "
+                   f"laid {b.laid_volume:.3f} m^3; descended {b.descent.volume:.3f} m^3 first")
     r = result.ratio_profile
     if r is None:
         typer.echo("\nno ore layer lies on coke on top: no ore/coke ratio")

@@ -6,7 +6,7 @@ import csv
 import io
 import math
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -31,14 +31,14 @@ from .options import (
     print_warnings,
 )
 
-StockLinesOption = Annotated[Optional[list[float]], typer.Option(
+StockLinesOption = Annotated[list[float] | None, typer.Option(
     "--stock-line", help="Measured stock line depth [m]. Repeat it for a table across stock lines.")]
-RangeOption = Annotated[Optional[str], typer.Option(
+RangeOption = Annotated[str | None, typer.Option(
     "--stock-lines", show_default=False, help="Stock lines START:STOP:STEP [m], STOP included, e.g. 1.4:4.0:0.2.")]
-CsvOption = Annotated[Optional[str], typer.Option(
+CsvOption = Annotated[str | None, typer.Option(
     "--csv", show_default=False,
     help="Write the corrected angles per stock line to this CSV file ('-': to stdout, instead of the table).")]
-CorrectPlotOption = Annotated[Optional[Path], typer.Option(
+CorrectPlotOption = Annotated[Path | None, typer.Option(
     "--plot", help="Draw to this PNG: nominal against corrected streams at one stock line; the corrected angles "
                    "against the stock line for several.", show_default=False)]
 
@@ -49,7 +49,7 @@ def _number(value, digits=3, width=8) -> str:
 
 @app.command()
 def trajectory(
-    stock_line: Annotated[Optional[float], typer.Option(
+    stock_line: Annotated[float | None, typer.Option(
         "--stock-line", help="Stock line depth [m]; the furnace file's reference stock line by default.",
         show_default=False)] = None,
     angles: Annotated[str, typer.Option("--angles", help="Chute angles [deg], comma-separated.")] = "20,25,30,35,40,45",
@@ -77,7 +77,7 @@ def trajectory(
     typer.echo(f"{material} at a {stock_line:g} m stock line, {preset} model, {chain.config.name}")
     typer.echo(f"{'angle':>7} {'v_b':>7} {'k':>6} {'v1':>7} {'v2':>7} {'L [m]':>7}  status")
     for r in answer.results:
-        note = r.status + (" wall collision at %.2f m" % r.collision_depth_m if r.wall_collision else "")
+        note = r.status + (f" wall collision at {r.collision_depth_m:.2f} m" if r.wall_collision else "")
         note += " (k extrapolated)" if r.attenuation_extrapolated else ""
         typer.echo(f"{r.angle_deg:7.2f} {_number(r.impact_speed_m_s, 2, 7)} {_number(r.attenuation, 3, 6)} "
                    f"{_number(r.speed_after_impact_m_s, 2, 7)} {_number(r.tip_speed_m_s, 2, 7)} "

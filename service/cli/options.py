@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Optional
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -20,15 +20,21 @@ if TYPE_CHECKING:
     from burden.model import BurdenChain, FurnaceConfig
     from burden.model.charging import ChargingMatrix
 
-FurnaceOption = Annotated[Optional[Path], typer.Option("--furnace", help="Furnace TOML file; the paper's 1080 m^3 furnace by default.")]
+FurnaceOption = Annotated[Path | None, typer.Option(
+    "--furnace", help="Furnace TOML file; the paper's 1080 m^3 furnace by default.")]
 PresetOption = Annotated[str, typer.Option("--preset", help="Trajectory model: improved (default) or original.")]
-EffectOption = Annotated[Optional[list[str]], typer.Option("--effect", help="Override an effect, e.g. coriolis=true, landing=surface, chute_rotation=physical. Repeatable.")]
+EffectOption = Annotated[list[str] | None, typer.Option(
+    "--effect", help="Override an effect, e.g. coriolis=true, landing=surface, chute_rotation=physical. Repeatable.")]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
 StockLineOption = Annotated[float, typer.Option("--stock-line", help="Measured stock line depth [m].")]
-ReferenceOption = Annotated[Optional[float], typer.Option("--reference", help="Specified stock line [m]; the furnace file's by default.")]
-OreOption = Annotated[Optional[str], typer.Option("--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")]
-CokeOption = Annotated[Optional[str], typer.Option("--coke", help="Coke matrix, same notation.")]
-CorrectionOption = Annotated[Optional[str], typer.Option("--correction", help="Chute-angle correction: eq12 (the paper's), path_line or ratio_profile; the furnace file's by default.")]
+ReferenceOption = Annotated[float | None, typer.Option(
+    "--reference", help="Specified stock line [m]; the furnace file's by default.")]
+OreOption = Annotated[str | None, typer.Option(
+    "--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")]
+CokeOption = Annotated[str | None, typer.Option("--coke", help="Coke matrix, same notation.")]
+CorrectionOption = Annotated[str | None, typer.Option(
+    "--correction", help="Chute-angle correction: eq12 (the paper's), path_line or ratio_profile; the furnace "
+                         "file's by default.")]
 
 
 def load_config(path: Path | None) -> FurnaceConfig:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Optional
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -24,13 +24,20 @@ LISTED_ERRORS = 40
 
 @app.command()
 def replay(
-    traces: Annotated[list[Path], typer.Argument(help="Trace CSV files, played in the order given.", show_default=False)],
+    traces: Annotated[list[Path], typer.Argument(
+        help="Trace CSV files, played in the order given.", show_default=False)],
     url: Annotated[str, typer.Option("--url", envvar="BURDEN_URL", help="Base URL of the running service.")],
-    speed: Annotated[float, typer.Option("--speed", help="Play the trace X times faster than recorded; 0 (the default) plays as fast as possible.")] = 0.0,
-    report: Annotated[Optional[Path], typer.Option("--report", help="Write the full report as JSON to this file.")] = None,
-    plot: Annotated[Optional[Path], typer.Option("--plot", help="Draw the stock line and the corrected angles over time to this PNG.")] = None,
-    api_key: Annotated[Optional[str], typer.Option("--api-key", envvar="BURDEN_API_KEY", help="Sent as X-API-Key.", show_default=False)] = None,
-    furnace: Annotated[Optional[Path], typer.Option("--furnace", help="Take the default matrices from this furnace file instead of GET /v1/furnace.")] = None,
+    speed: Annotated[float, typer.Option(
+        "--speed", help="Play the trace X times faster than recorded; 0 (the default) plays as fast as "
+                        "possible.")] = 0.0,
+    report: Annotated[Path | None, typer.Option(
+        "--report", help="Write the full report as JSON to this file.")] = None,
+    plot: Annotated[Path | None, typer.Option(
+        "--plot", help="Draw the stock line and the corrected angles over time to this PNG.")] = None,
+    api_key: Annotated[str | None, typer.Option(
+        "--api-key", envvar="BURDEN_API_KEY", help="Sent as X-API-Key.", show_default=False)] = None,
+    furnace: Annotated[Path | None, typer.Option(
+        "--furnace", help="Take the default matrices from this furnace file instead of GET /v1/furnace.")] = None,
     timeout: Annotated[float, typer.Option("--timeout", help="Seconds to wait for each answer.")] = 30.0,
 ):
     """Replay traces as dumps (POST /v1/dumps) and check every answer; exit 1 if any was not as expected.

@@ -17,7 +17,8 @@ from .app import app
 def serve(
     host: Annotated[str | None, typer.Option("--host", help="Address to listen on [BURDEN_HOST, 127.0.0.1].")] = None,
     port: Annotated[int | None, typer.Option("--port", help="Port [BURDEN_PORT, 8000].")] = None,
-    db: Annotated[str | None, typer.Option("--db", help="SQLite file or SQLAlchemy URL [BURDEN_DB, burden.db].")] = None,
+    db: Annotated[str | None, typer.Option(
+        "--db", help="SQLite file or SQLAlchemy URL [BURDEN_DB, burden.db].")] = None,
     furnace: Annotated[Path | None, typer.Option("--furnace", help="Furnace TOML file [BURDEN_FURNACE_FILE].")] = None,
 ):
     """Serve the REST API; every setting can also come from a BURDEN_* variable (see docs/service.md).
@@ -53,7 +54,8 @@ def serve(
     except (BurdenError, LogRefused) as exc:
         fail(str(exc))
     uvicorn.run(web, host=settings.host, port=settings.port, log_config=None, access_log=False,
-                timeout_graceful_shutdown=10, http=guarded_protocol(settings.header_timeout_s, settings.max_connections))
+                timeout_graceful_shutdown=10,
+                http=guarded_protocol(settings.header_timeout_s, settings.max_connections))
 
 
 def fail(message: str):

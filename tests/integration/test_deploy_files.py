@@ -111,7 +111,8 @@ def test_the_service_runs_as_a_non_root_user_with_its_database_on_a_volume():
     assert options["--host"] == "0.0.0.0"
     volumes = exec_form(instruction(runtime, "VOLUME")[-1])
     assert str(Path(options["--db"]).parent) in volumes
-    assert any(f"chown {users[-1]}" in r and str(Path(options["--db"]).parent) in r for r in instruction(runtime, "RUN"))
+    assert any(f"chown {users[-1]}" in r and str(Path(options["--db"]).parent) in r
+               for r in instruction(runtime, "RUN"))
 
 
 def test_the_health_check_needs_no_curl_and_shutdown_is_sigterm():
@@ -204,12 +205,12 @@ def test_the_podman_rig_is_valid_bash_and_says_so_when_podman_is_missing(tmp_pat
     assert os.access(script, os.X_OK) and script.read_text().startswith("#!/usr/bin/env bash\n")
     assert "set -euo pipefail" in script.read_text()
     bash = shutil.which("bash")
-    assert subprocess.run([bash, "-n", str(script)], capture_output=True, text=True).stderr == ""
-    usage = subprocess.run([bash, str(script), "--help"], capture_output=True, text=True, timeout=30)
+    assert subprocess.run([bash, "-n", str(script)], capture_output=True, text=True, check=False).stderr == ""
+    usage = subprocess.run([bash, str(script), "--help"], capture_output=True, text=True, timeout=30, check=False)
     assert usage.returncode == 0 and "--keep-volume" in usage.stdout and "PYTHON_IMAGE" in usage.stdout
     # A PATH with no podman on it (an empty directory): the script stops before doing anything.
     missing = subprocess.run([bash, str(script)], capture_output=True, text=True, timeout=30,
-                             env={"PATH": str(tmp_path)})
+                             env={"PATH": str(tmp_path)}, check=False)
     assert missing.returncode == 2 and "podman is not installed" in missing.stderr
 
 

@@ -1,4 +1,5 @@
-"""The chain runs only the stages the outputs need and reports each one (docs/model.md, "Scenes: effects and outputs")."""
+"""The chain runs only the stages the outputs need and reports each one (docs/model.md, "Scenes: effects and
+outputs")."""
 
 import numpy as np
 import pytest
@@ -22,7 +23,8 @@ def dump(c, material, bed, stock_line=2.0):
 
 def test_angles_alone_never_reach_the_profile_model(tmp_path):
     # a gear that stalls on the chute cannot be charged; asking for angles only must not try to charge it
-    steep = load_furnace(furnace_file(tmp_path / "f.toml", ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 75.0]")))
+    steep = load_furnace(furnace_file(tmp_path / "f.toml",
+                                       ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 75.0]")))
     matrix = ChargingMatrix({"ore": (Gear(9, np.radians(70.0), 2),), "coke": CONFIG.matrix.gears["coke"]})
     result = BurdenChain(steep, Scene.build(outputs=("angles",))).run(2.0, matrix=matrix)
     assert [s.name for s in result.diagnostics.stages] == ["correction"]
@@ -188,8 +190,8 @@ def test_a_correction_table_row_equals_the_single_correction_at_its_stock_line()
     assert table.corrected_angle[0] == pytest.approx([g.chute_angle for g in run.gears], abs=np.radians(1e-4))
 
 
-@pytest.mark.parametrize("lines, field", [([], "stock_lines"), ([3.0, 99.0], "stock_lines[1]"), ([12.0], "stock_lines[0]"),
-                                          ([3.0] * 1001, "stock_lines")])
+@pytest.mark.parametrize("lines, field", [([], "stock_lines"), ([3.0, 99.0], "stock_lines[1]"),
+                                          ([12.0], "stock_lines[0]"), ([3.0] * 1001, "stock_lines")])
 def test_a_correction_table_refuses_bad_stock_lines(lines, field):
     with pytest.raises(InvalidInput) as caught:
         chain("angles").correction_table(lines)
@@ -197,7 +199,8 @@ def test_a_correction_table_refuses_bad_stock_lines(lines, field):
 
 
 def test_warnings_name_the_gear_and_say_what_to_look_at(tmp_path):
-    steep = load_furnace(furnace_file(tmp_path / "f.toml", ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 60.0]")))
+    steep = load_furnace(furnace_file(tmp_path / "f.toml",
+                                       ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 60.0]")))
     wall = ChargingMatrix({"ore": (Gear(9, np.radians(56.0), 3),), "coke": CONFIG.matrix.gears["coke"]})
     result = BurdenChain(steep, Scene.build(outputs=("angles",))).run(1.4, matrix=wall)  # L beyond the wall
     [ore] = [a for a in result.angles if a.material == "ore"]
@@ -216,7 +219,8 @@ def test_a_warm_up_that_has_not_settled_is_a_warning():
 
 
 def test_a_gear_held_at_the_tilt_limit_says_so(tmp_path):
-    narrow = load_furnace(furnace_file(tmp_path / "f.toml", ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 44.0]")))
+    narrow = load_furnace(furnace_file(tmp_path / "f.toml",
+                                       ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 44.0]")))
     result = BurdenChain(narrow, Scene.build(outputs=("angles",))).run(0.3)
     held = [a for a in result.angles if a.status == "at_tilt_limit"]
     assert held and all(a.corrected_angle == np.radians(44.0) and "at_tilt_limit" in a.warnings for a in held)

@@ -29,7 +29,8 @@ def rough_bed(cells=60, seed=1, depth=2.5):
 
 
 def test_ring_volume_is_batch_mass_over_density_over_rings():
-    # Table 6 read unswapped (docs/model.md, "Errata"): 36,000 kg of ore at 1,800 kg/m^3 in the 14 rings of O(42,40,38,35,31 / 3,3,3,3,2)
+    # Table 6 read unswapped (docs/model.md, "Errata"): 36,000 kg of ore at 1,800 kg/m^3 in the 14 rings of
+    # O(42,40,38,35,31 / 3,3,3,3,2)
     assert ring_volume(36000.0, 1800.0, 14) == pytest.approx(20.0 / 14)
     with pytest.raises(InvalidInput):
         ring_volume(0.0, 1800.0, 14)
@@ -55,7 +56,8 @@ def test_each_ring_lands_where_its_aim_says():
     _, record = lay_batch(FURNACE, flat_bed(FURNACE, 2.0, 60), COKE, gears, [g.chute_angle for g in gears],
                           8800.0, lambda i, top: (2.4, 2.3, 1.4)[i], 2.0, CONFIG.memory_depth)
     assert [r.falling_point for r in record.rings] == [2.4, 2.3, 1.4]
-    # phi_out = 24 + 0.3 alpha deg (the assumed repose model, docs/profile.md "Heaps") is used per ring, so the apexes differ
+    # phi_out = 24 + 0.3 alpha deg (the assumed repose model, docs/profile.md "Heaps") is used per ring, so the
+    # apexes differ
     assert [r.chute_angle for r in record.rings] == pytest.approx(np.radians([40.0, 40.0, 30.0]))
 
 
@@ -151,7 +153,7 @@ def test_a_thousand_charges_stay_finite_in_bounded_memory():
     bed = flat_bed(FURNACE, 1.4, 30)
     charged = sizes = 0
     rng = np.random.default_rng(7)
-    for i in range(1000):
+    for _ in range(1000):
         result = c.run(1.4 + rng.uniform(0.0, 1.5), bed=bed)
         bed = result.bed
         charged += CHARGE_VOLUME

@@ -1,5 +1,6 @@
 """The chute-angle correction (Sect. 3.4, Eq. 12; docs/model.md, "Correction")."""
 
+import itertools
 import math
 
 import numpy as np
@@ -130,7 +131,8 @@ def test_agrees_with_an_independent_brentq_on_each_gear(config, matrix, stock_li
         one = stream.take(i)
         reference = free_falling_point(config.furnace, one, angle, 1.4)
         target = reference + (stock_line - 1.7) * COT_83  # below the 1.7 m throat
-        root = brentq(lambda a: free_falling_point(config.furnace, one, a, stock_line) - target,
+        # Called by brentq within this iteration; the defaults bind this gear's stream and target.
+        root = brentq(lambda a, one=one, target=target: free_falling_point(config.furnace, one, a, stock_line) - target,
                       math.radians(17.2), math.radians(55.0), xtol=1e-12)
         assert c.corrected_angle[i] == pytest.approx(root, abs=2e-6)
 
@@ -138,7 +140,7 @@ def test_agrees_with_an_independent_brentq_on_each_gear(config, matrix, stock_li
 def test_deeper_stock_lines_give_smaller_angles(config, matrix):
     stream, nominal = matrix
     angles = [correct_angles(config.furnace, stream, nominal, h, 1.4).corrected_angle for h in (1.0, 1.4, 3.0, 4.0)]
-    for shallower, deeper in zip(angles, angles[1:]):
+    for shallower, deeper in itertools.pairwise(angles):
         assert np.all(deeper < shallower)
 
 
@@ -223,7 +225,8 @@ def test_a_corrected_angle_beyond_the_tilt_range_is_held_at_the_limit(config):
     coke = Stream.of(config.material("coke"), config.furnace, Effects())
     free = correct_angles(config.furnace, coke, np.radians([41.0, 30.0]), 0.3, 1.4)
     assert free.corrected_angle[0] > math.radians(44.0)
-    held = correct_angles(config.furnace, coke, np.radians([41.0, 30.0]), 0.3, 1.4, tilt_range=(0.0, math.radians(44.0)))
+    held = correct_angles(config.furnace, coke, np.radians([41.0, 30.0]), 0.3, 1.4,
+                          tilt_range=(0.0, math.radians(44.0)))
     assert held.status == ["at_tilt_limit", "ok"]
     assert held.corrected_angle[0] == math.radians(44.0) and held.corrected_angle[1] == free.corrected_angle[1]
     reached = free_falling_point(config.furnace, coke, math.radians(44.0), 0.3)

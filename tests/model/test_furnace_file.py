@@ -87,7 +87,8 @@ def edited(tmp_path, *replacements) -> Path:
 @pytest.mark.parametrize("old, new, key, hint", [
     ("throat_diameter_m = 6.0", "throat_diameter_m = 9000", "geometry.throat_diameter_m",
      "9000 m lies outside the plausible 2-15 m (throats of 100-5,500 m^3 furnaces): did you mean mm?"),
-    ("pipe_diameter_mm = 600.0", "pipe_diameter_mm = 0.6", "feeder.pipe_diameter_mm", "did you mean m? 0.6 m is 600 mm"),
+    ("pipe_diameter_mm = 600.0", "pipe_diameter_mm = 0.6", "feeder.pipe_diameter_mm",
+     "did you mean m? 0.6 m is 600 mm"),
     ("stack_angle_deg = 83.0", "stack_angle_deg = 8", "geometry.stack_angle_deg",
      "measured from the vertical? From the horizontal it is 82 deg"),
     ("speed_rpm = 8.0", "speed_rpm = 0.84", "chute.speed_rpm", "did you mean rad/s?"),

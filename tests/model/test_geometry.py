@@ -1,4 +1,5 @@
-"""Furnace and chute geometry (docs/model.md, "Coordinates and furnace geometry" and "Chute geometry") against hand-computed values."""
+"""Furnace and chute geometry (docs/model.md, "Coordinates and furnace geometry" and "Chute geometry") against
+hand-computed values."""
 
 import math
 

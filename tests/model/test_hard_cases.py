@@ -1,4 +1,5 @@
-"""The hard regimes (docs/model.md, "Landing, wall and hard regimes"): every answer is finite or carries an explicit status, never a crash."""
+"""The hard regimes (docs/model.md, "Landing, wall and hard regimes"): every answer is finite or carries an
+explicit status, never a crash."""
 
 import math
 from dataclasses import replace

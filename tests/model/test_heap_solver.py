@@ -68,7 +68,7 @@ def reference_heap(furnace, W_old, z_old, volume, r_f, inner, outer, tolerance=1
     trial, empty = floor - min(ring, cone), float(z_old.max())
     deep, shallow = empty, -math.inf
     allowed = max(tolerance * volume, VOLUME_FLOOR)
-    for iteration in range(1, MAX_HEAP_ITERATIONS + 1):
+    for iteration in range(1, MAX_HEAP_ITERATIONS + 1):  # noqa: B007 (the count is read after the loop)
         apex = trial
         z_heap, lift = heap_at(apex)
         W_heap = furnace.volume_above(z_heap)

@@ -25,7 +25,8 @@ def test_a_correction_names_its_target_and_reports_it(shared_client, correction)
     assert all(g["status"] == "ok" and g["target_falling_point_m"] is not None for g in body["gears"])
     if correction == "ratio_profile":
         residuals = body["diagnostics"]["stages"][0]["residuals"]
-        assert residuals["charge_evaluations"] > 0 and residuals["ore_fraction_rms"] <= residuals["ore_fraction_rms_start"]
+        assert (residuals["charge_evaluations"] > 0
+                and residuals["ore_fraction_rms"] <= residuals["ore_fraction_rms_start"])
 
 
 def test_without_a_correction_the_furnace_files_is_used(shared_client):

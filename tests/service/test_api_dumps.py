@@ -124,7 +124,8 @@ def test_with_an_api_key_a_dump_needs_it(tmp_path):
             assert refused.status_code == 401 and refused.json()["detail"][0]["field"] == "X-API-Key"
         assert client.post("/v1/dumps", json=body, headers={"X-API-Key": "plant-key-123"}).status_code == 201
         assert client.get("/v1/dumps/k").status_code == 200  # reading needs no key
-        assert client.post("/v1/corrections", json={"stock_line_m": 2.0, "matrix": {"ore": body["matrix"]}}).status_code == 200
+        assert client.post("/v1/corrections",
+                           json={"stock_line_m": 2.0, "matrix": {"ore": body["matrix"]}}).status_code == 200
 
 
 ANGLES = st.one_of(st.floats(20.0, 50.0), st.floats(0.0, 90.0))  # mostly where a chute works, but anywhere

@@ -68,7 +68,8 @@ def test_a_disk_that_fails_writes_is_a_503_until_writes_succeed_again(tmp_path):
         sizes = [p.stat().st_size for p in (server.db_path, server.db_path.with_name("burden.db-wal"), server.log_path)]
         limit = max(sizes) + 256 * 1024
         resource.prlimit(server.process.pid, resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
-        bodies = [dump_body(f"f-{n}", ("ore", "coke")[n % 2], 1.5 + 0.05 * (n % 9)) for n in range(1, MAX_DUMPS_TO_FILL)]
+        bodies = [dump_body(f"f-{n}", ("ore", "coke")[n % 2], 1.5 + 0.05 * (n % 9))
+                  for n in range(1, MAX_DUMPS_TO_FILL)]
         answers = []
         for body in bodies:
             answers.append(http.post("/v1/dumps", json=body))

@@ -80,7 +80,8 @@ def assert_refused(answer, field: str, status: int = 422) -> dict:
 
 
 @pytest.mark.parametrize("token", NON_FINITE)
-@pytest.mark.parametrize("path, body, field", FLOAT_FIELDS + OTHER_FIELDS, ids=lambda v: v if isinstance(v, str) else "")
+@pytest.mark.parametrize("path, body, field", FLOAT_FIELDS + OTHER_FIELDS,
+                         ids=lambda v: v if isinstance(v, str) else "")
 def test_non_finite_numbers_are_refused_with_the_field(shared_client, path, body, field, token):
     item = assert_refused(post_raw(shared_client, path, raw(body, field, token)), field)
     if (path, body, field) in FLOAT_FIELDS:

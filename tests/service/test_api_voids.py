@@ -74,7 +74,8 @@ def test_voiding_is_idempotent_and_a_void_dump_is_not_charged_again(three):
 
 def test_the_api_key_applies_to_a_void(tmp_path):
     with make_client(Settings(db=str(tmp_path / "k.db"), api_key="s3cret")) as client:
-        post_all_keyed = [client.post("/v1/dumps", json=b, headers={"X-API-Key": "s3cret"}) for b in charge_bodies("k", 1)]
+        post_all_keyed = [client.post("/v1/dumps", json=b, headers={"X-API-Key": "s3cret"})
+                          for b in charge_bodies("k", 1)]
         assert all(a.status_code == 201 for a in post_all_keyed)
         assert void(client, "k-0-ore").status_code == 401
         assert void(client, "k-0-ore", **{"X-API-Key": "s3cret"}).status_code == 201

@@ -108,8 +108,8 @@ def test_each_stream_is_labelled_with_its_gear_and_angles_and_ends_on_the_flat_s
     assert sorted(labels) == sorted(f"{g.gear}: {math.degrees(g.chute_angle):g}°→{math.degrees(g.corrected_angle):.2f}°"
                                     for g in ore.angles)
     assert [label.xy[1] for label in labels.values()] == pytest.approx([2.0] * len(ore.angles), abs=1e-12)
-    assert sorted(label.xy[0] for label in labels.values()) == pytest.approx(sorted(g.falling_point for g in ore.angles),
-                                                                           abs=1e-9)
+    assert sorted(label.xy[0] for label in labels.values()) == pytest.approx(
+        sorted(g.falling_point for g in ore.angles), abs=1e-9)
     nominal = [line for line in figure.axes[0].get_lines() if line.get_linestyle() == "--" and line.get_alpha()]
     assert len(nominal) == len(ore.angles)  # every gear was moved: 2 m is not the reference
     assert not overlaps(list(labels.values()), drawn(figure))
@@ -159,8 +159,8 @@ def test_the_correction_figure_draws_nominal_and_corrected_streams_of_every_gear
     assert [coke.get_title(), ore.get_title()] == ["coke", "ore"]
     for ax, material in ((coke, "coke"), (ore, "ore")):
         gears = [g for g in result.angles if g.material == material]
-        assert len([line for line in ax.get_lines() if line.get_linestyle() == "--" and np.size(line.get_xdata()) > 2]) == (
-            len(gears))
+        assert len([line for line in ax.get_lines()
+                    if line.get_linestyle() == "--" and np.size(line.get_xdata()) > 2]) == len(gears)
         assert sorted(t.get_text() for t in ax.texts) == sorted(
             f"{g.gear}: {math.degrees(g.chute_angle):g}°→{math.degrees(g.corrected_angle):.2f}°" for g in gears)
         assert not overlaps(ax.texts, drawn(figure))

@@ -59,7 +59,8 @@ def test_trajectory_defaults_to_the_furnace_files_reference_stock_line(tmp_path)
 
 
 def corrections_at(line: float) -> list[float]:
-    return [g["corrected_angle_deg"] for g in json.loads(run("correct", "--stock-line", str(line), "--json").output)["gears"]]
+    return [g["corrected_angle_deg"]
+            for g in json.loads(run("correct", "--stock-line", str(line), "--json").output)["gears"]]
 
 
 def test_correct_at_several_stock_lines_prints_one_table():
@@ -141,7 +142,8 @@ def test_bad_input_exits_2_naming_the_field(args, message):
 
 def test_the_console_script_runs():
     burden = Path(sys.executable).with_name("burden")
-    done = subprocess.run([str(burden), "correct", "--stock-line", "3.0"], capture_output=True, text=True, timeout=60)
+    done = subprocess.run([str(burden), "correct", "--stock-line", "3.0"], capture_output=True, text=True, timeout=60,
+                          check=False)
     assert done.returncode == 0, done.stderr
     assert "ore" in done.stdout and "coke" in done.stdout
 

@@ -29,7 +29,8 @@ def refusal(answer) -> dict:
 
 @pytest.mark.parametrize("old, new, value, hint", THREE_SLIPS)
 def test_burden_serve_refuses_an_implausible_furnace_file_with_status_2(tmp_path, old, new, value, hint):
-    env = environment({"db": str(tmp_path / "x.db"), "furnace_file": str(furnace_file(tmp_path / "f.toml", (old, new)))})
+    env = environment({"db": str(tmp_path / "x.db"),
+                       "furnace_file": str(furnace_file(tmp_path / "f.toml", (old, new)))})
     done = subprocess.run(burden_command() + ["serve", "--port", "1"], env=env, capture_output=True, text=True,
                           timeout=60, check=False)
     assert done.returncode == 2, done.stderr
@@ -87,7 +88,8 @@ def test_a_stock_line_typed_ten_times_too_deep_gets_the_likely_fix():
 
 
 def test_the_cli_shorthand_numbers_gears_from_the_furnaces_own_table(tmp_path):
-    path = furnace_file(tmp_path / "f.toml", ("gears = [9, 8, 7, 6, 5, 4, 3, 2, 1]", "gears = [11, 10, 9, 8, 7, 6, 5, 4]"))
+    path = furnace_file(tmp_path / "f.toml",
+                        ("gears = [9, 8, 7, 6, 5, 4, 3, 2, 1]", "gears = [11, 10, 9, 8, 7, 6, 5, 4]"))
     done = CliRunner().invoke(cli, ["correct", "--stock-line", "3", "--furnace", str(path),
                                     "--ore", "42,40/3,3", "--json"])
     assert done.exit_code == 0, done.output

@@ -177,7 +177,8 @@ def test_burden_replay_exits_2_on_a_malformed_trace_or_an_unreachable_service(se
 def test_burden_replay_takes_the_matrices_of_a_furnace_file(served, tmp_path):
     furnace = tmp_path / "furnace.toml"
     text = resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text()
-    furnace.write_text(text.replace("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 9, angle_deg = 43.5, rings = 3 }"))
+    furnace.write_text(text.replace("{ gear = 9, angle_deg = 42.0, rings = 3 }",
+                                    "{ gear = 9, angle_deg = 43.5, rings = 3 }"))
     result = run(trace(tmp_path, "file", ["0,{p}-1,ore,1.4,36000"]), "--url", served.url, "--furnace", furnace)
     assert result.exit_code == 0, result.output
     assert "nominal 43.5,40,38,35,31:" in result.output

@@ -90,7 +90,8 @@ def test_rows_that_cannot_be_sent_say_why_and_the_rest_are_kept(tmp_path):
     rows = read_trace(path).rows
     assert [r.problem for r in rows[:5] + rows[7:]] == [
         (MISSING_VALUE, "stock_line_m: missing"), (MISSING_VALUE, "dump_id: missing"),
-        (UNPARSEABLE, "stock_line_m: not a number: '1.4x'"), (UNPARSEABLE, "matrix: 2 angles, 1 ring counts and 2 gears"),
+        (UNPARSEABLE, "stock_line_m: not a number: '1.4x'"),
+        (UNPARSEABLE, "matrix: 2 angles, 1 ring counts and 2 gears"),
         (UNPARSEABLE, "time_s: not a number: 'abc'"),
         (UNPARSEABLE, "more values than the header has columns: ['surplus']")]
     assert rows[0].time_s is None

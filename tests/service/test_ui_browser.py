@@ -3,8 +3,9 @@
 Chromium renders ``/ui`` and runs its script; the tests read the DOM an operator would see. The
 first saves a screenshot, ``operator-page.png`` in its ``tmp_path``, to look at. Another drives
 the page over the DevTools protocol: it logs a dump while the page is open and waits for the page
-to show it. ``/docs`` and ``/redoc`` must render their operations with nothing from another host. Without Chromium they fail under CI (``.ci/run`` installs it) and skip
-elsewhere with a warning that says the page was not tested.
+to show it. ``/docs`` and ``/redoc`` must render their operations with nothing from another host.
+Without Chromium they fail under CI (``.ci/run`` installs it) and skip elsewhere with a warning that
+says the page was not tested.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ class _Texts(HTMLParser):
             self._open.pop()
 
     def handle_data(self, data):
-        for element_id, corrected in self._open:
+        for element_id, _corrected in self._open:
             if element_id:
                 self.by_id[element_id] = self.by_id.get(element_id, "") + data
         if self._open and self._open[-1][1]:
@@ -199,7 +200,8 @@ def test_an_open_page_follows_a_new_dump_and_loads_its_picture_once(chromium, se
         picture = "document.getElementById('profile')"
         wait_until(lambda: page.evaluate(f"{picture}.dataset.dumpId") == new["dump_id"])
         wait_until(lambda: page.evaluate(f"{picture}.complete && {picture}.naturalWidth > 0"))
-        corrected = page.evaluate("[...document.querySelectorAll('#latest-gears td.corrected')].map(c => c.textContent)")
+        corrected = page.evaluate("[...document.querySelectorAll('#latest-gears td.corrected')]"
+                                  ".map(c => c.textContent)")
         assert page.evaluate(shown) == new["dump_id"]
     assert corrected == [f"{g['corrected_angle_deg']:.2f}" for g in new["gears"]]
     assert requests_to(server, f"/v1/dumps/{first}/plot.png") == 1
