@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache, partial
 from typing import NamedTuple
@@ -34,6 +34,7 @@ from .effects import Effects
 from .errors import BurdenError, InvalidInput, choose
 from .furnace import Furnace
 from .landing import SCALAR_MATH, BurdenSurface, FlatStockLine
+from .materials import outside_fit
 from .trajectory import (
     AXIS_FALL,
     OK,
@@ -136,6 +137,8 @@ class Corrections:
     make_corrected : callable
         Makes ``corrected`` when it is first read: a chain's gears need only the four fields
         above, and the search on floats leaves the trajectories' arrays still to be assembled.
+        The search on floats also leaves the per-gear fields as Python lists: each array is made
+        when first read (:meth:`of_columns`), and :meth:`values` reads the lists.
     iterations : int
         Solver iterations used (the largest over the gears).
     converged : bool
@@ -168,7 +171,35 @@ class Corrections:
 
     @property
     def status(self) -> list[str]:
-        return [GEAR_STATUS_NAMES[c] for c in self.status_code.tolist()]
+        return [GEAR_STATUS_NAMES[c] for c in self.values("status_code")]
+
+    @classmethod
+    def of_columns(cls, columns: dict[str, tuple[type, Sequence]], **fields) -> Corrections:
+        """Corrections whose per-gear fields named in ``columns`` are given as ``(dtype, values)``,
+        Python values one per gear, and made into arrays only when first read: a chain that asks
+        for angles reads them with :meth:`values`, and numpy's cost per call on a few gears would
+        be most of the bookkeeping (docs/speed.md, "Fifth round"). ``fields`` are the others."""
+        corrections = object.__new__(cls)
+        corrections.__dict__.update(fields, _columns=columns)  # frozen: not through __setattr__
+        return corrections
+
+    def __getattr__(self, name: str):
+        # Reached only for an attribute not set: a field given to of_columns, made on first read.
+        columns = self.__dict__.get("_columns")
+        if columns is None or name not in columns:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        dtype, values = columns[name]
+        array = np.array(values, dtype=dtype)
+        object.__setattr__(self, name, array)
+        return array
+
+    def values(self, name: str) -> Sequence:
+        """The per-gear field ``name`` as Python values, one per gear (``tolist`` of the array);
+        not to be changed: they may be those the array is made from."""
+        columns = self.__dict__.get("_columns")
+        if columns is not None and name in columns:
+            return columns[name][1]
+        return getattr(self, name).tolist()
 
 
 def eq12_target(reference_falling_point, stock_line, reference_stock_line, furnace: Furnace):
@@ -294,7 +325,7 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
             furnace, stream, setup, goal[None, :], known[None, :], surface or np.array([float(stock_line)]), effects,
             search, ode_rtol)
     else:
-        lean_corrections = _lean_corrections(furnace, stream, nominal, reference, goal, lean, stock_line, tilt_range,
+        lean_corrections = _lean_corrections(furnace, stream, nominal, setup, goal, lean, stock_line, tilt_range,
                                              search)
         if lean_corrections is not None:
             return lean_corrections
@@ -328,19 +359,26 @@ def _landings(corrected: Trajectories) -> dict:
             "attenuation_extrapolated": corrected.attenuation_extrapolated, "make_corrected": lambda: corrected}
 
 
-def _lean_corrections(furnace, stream, nominal, reference: _Reference, goal, lean: _LeanRoots, stock_line,
+def _lean_corrections(furnace, stream, nominal, setup: _Setup, goal, lean: _LeanRoots, stock_line,
                       tilt_range, search) -> Corrections | None:
     """The :class:`Corrections` of the scalar search when every gear is ``ok``: inside the tilt
     range, its last trajectory ``ok`` and clear of the wall (:func:`lands_clear`); else None. The
     trajectories are assembled from the last slides and flights when first read."""
     if not (_inside(lean.angle, tilt_range) and lands_clear(furnace, lean.slides, lean.flights, stock_line)):
         return None
-    angle, n = np.array(lean.angle), nominal.size
-    return Corrections(nominal, angle, reference.falling_point, goal, np.full(n, OK), np.array(lean.residual),
-                       reference.status_code, np.array([flight[-1] for flight in lean.flights]),
-                       np.zeros(n, dtype=bool), np.full(n, np.nan), stream.extrapolated(angle),
-                       partial(flat_trajectories, furnace, stream, lean.slides, lean.flights),
-                       max(lean.iterations), not any(lean.unconverged), search)
+    reference = setup.reference
+    n = nominal.size
+    streams = setup.launches.streams  # of Python floats
+    extrapolated = [outside_fit(a, streams[d].fit_low, streams[d].fit_high) for d, a in zip(setup.which, lean.angle)]
+    columns = {"corrected_angle": (float, lean.angle), "status_code": (int, [OK] * n),
+               "residual": (float, lean.residual), "falling_point": (float, [flight[-1] for flight in lean.flights]),
+               "wall_collision": (bool, [False] * n), "collision_depth": (float, [math.nan] * n),
+               "attenuation_extrapolated": (bool, extrapolated)}
+    return Corrections.of_columns(
+        columns, nominal_angle=nominal, reference_falling_point=reference.falling_point, target_falling_point=goal,
+        reference_status_code=reference.status_code,
+        make_corrected=partial(flat_trajectories, furnace, stream, lean.slides, lean.flights),
+        iterations=max(lean.iterations), converged=not any(lean.unconverged), search=search)
 
 
 def corrections_at(furnace: Furnace, stream: Stream, nominal_angle, corrected_angle, stock_line: float,
@@ -355,8 +393,7 @@ def corrections_at(furnace: Furnace, stream: Stream, nominal_angle, corrected_an
     ``at_tilt_limit``. The other arguments are those of :func:`correct_angles`.
     """
     search = search or DEFAULT_SEARCH
-    nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
-    stream = stream.broadcast(nominal.size)
+    nominal, stream = _per_gear(nominal_angle, stream)
     reference = _setup(furnace, stream.rows(), tuple(nominal.tolist()), float(reference_stock_line), effects,
                        search.grid_step, ode_rtol).reference
     angle = np.where(np.isfinite(reference.kept), reference.kept, np.asarray(corrected_angle, dtype=float))
@@ -596,12 +633,26 @@ class _Setup(NamedTuple):
     """For each distinct stream, the gears that charge it."""
 
 
+_FLOAT = np.dtype(float)
+
+
+def _per_gear(nominal_angle, stream: Stream) -> tuple[np.ndarray, Stream]:
+    """The nominal angles [rad] as an array and the stream broadcast to them; a chain's are both
+    already (:meth:`burden.model.BurdenChain.gears`), and are taken without a numpy call."""
+    if type(nominal_angle) is np.ndarray and nominal_angle.dtype is _FLOAT and nominal_angle.ndim == 1:
+        nominal = nominal_angle
+    else:
+        nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
+    if type(stream.friction) is np.ndarray and stream.friction.shape == nominal.shape:
+        return nominal, stream
+    return nominal, stream.broadcast(nominal.size)
+
+
 def _prepared(furnace, stream, nominal_angle, reference_stock_line, effects, search, ode_rtol):
     """The search, the nominal angles [rad], the stream broadcast to the gears and the cached
     setup of one correction (single stock line or table)."""
     search = search or DEFAULT_SEARCH
-    nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
-    stream = stream.broadcast(nominal.size)
+    nominal, stream = _per_gear(nominal_angle, stream)
     setup = _setup(furnace, stream.rows(), tuple(nominal.tolist()), float(reference_stock_line), effects,
                    search.grid_step, ode_rtol)
     return search, nominal, stream, setup

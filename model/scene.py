@@ -395,7 +395,7 @@ def _matched(chain: BurdenChain, state: RunState) -> StageReport:
 
 
 def _search_residuals(result: Corrections) -> dict[str, float]:
-    residual = max((r for r in result.residual.tolist() if math.isfinite(r)), default=0.0)
+    residual = max((r for r in result.values("residual") if math.isfinite(r)), default=0.0)
     return {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
             "converged": float(result.converged)}
 
@@ -802,11 +802,14 @@ class BurdenChain:
         return warmed, False
 
 
+_GEAR_COLUMNS = ("nominal_angle", "corrected_angle", "falling_point", "reference_falling_point", "target_falling_point",
+                 "wall_collision", "collision_depth", "attenuation_extrapolated", "residual")
+"""The fields of :class:`burden.model.correction.Corrections` a :class:`GearAngle` reads, in its order."""
+
+
 def _gear_angles(rows, c: Corrections) -> tuple[GearAngle, ...]:
     """One :class:`GearAngle` per ``(material, gear)`` row of a correction."""
-    columns = zip(c.nominal_angle.tolist(), c.corrected_angle.tolist(), c.falling_point.tolist(),
-                  c.reference_falling_point.tolist(), c.target_falling_point.tolist(), c.wall_collision.tolist(),
-                  c.collision_depth.tolist(), c.attenuation_extrapolated.tolist(), c.residual.tolist(), c.status)
+    columns = zip(*map(c.values, _GEAR_COLUMNS), c.status)
     return tuple(GearAngle(material, gear.number, gear.rings, nominal, corrected, falling, reference, target, collision,
                            depth, extrapolated, residual, status, _gear_warnings(extrapolated, status, collision))
                  for (material, gear), (nominal, corrected, falling, reference, target, collision, depth, extrapolated,

@@ -119,6 +119,32 @@ def test_another_furnace_or_matrix_is_not_served_from_the_cache(matrix):
                                   free_falling_point(FURNACE, stream, moved, 1.4))
 
 
+CORRECTION_ARRAYS = ("nominal_angle", "corrected_angle", "reference_falling_point", "target_falling_point",
+                     "status_code", "residual", "reference_status_code", "falling_point", "wall_collision",
+                     "collision_depth", "attenuation_extrapolated")
+
+
+@pytest.mark.parametrize("stock_line", [1.4, 3.0, 6.0])
+def test_the_corrections_of_the_search_on_floats_are_those_of_the_vectorised_search(matrix, stock_line, monkeypatch):
+    """Made from Python lists, their arrays made when first read: the same dtypes and values as the
+    arrays of the vectorised path, and ``values`` gives their ``tolist``."""
+    stream, nominal = matrix
+    lean = correct_angles(FURNACE, stream, nominal, stock_line, 1.4)
+    assert "_columns" in vars(lean)  # the search on floats answered
+    read = {name: lean.values(name) for name in CORRECTION_ARRAYS}  # before any array is made
+    monkeypatch.setattr(correction, "_lean_roots", lambda *args: None)
+    full = correct_angles(FURNACE, stream, nominal, stock_line, 1.4)
+    for name in CORRECTION_ARRAYS:
+        array, expected = getattr(lean, name), getattr(full, name)
+        assert isinstance(array, np.ndarray) and array.dtype == expected.dtype and array.shape == expected.shape, name
+        np.testing.assert_allclose(array, expected, rtol=0, atol=1e-12)
+        assert list(read[name]) == array.tolist() or np.allclose(read[name], array, rtol=0, atol=0, equal_nan=True)
+        assert getattr(lean, name) is array  # made once
+    assert lean.status == full.status and (lean.iterations, lean.converged) == (full.iterations, full.converged)
+    with pytest.raises(AttributeError):
+        lean.no_such_field  # noqa: B018
+
+
 def assert_table_equals_single_calls(table, stream, nominal, stock_lines, degrees=1e-9, metres=1e-12, **kwargs):
     for i, h in enumerate(stock_lines):
         single = correct_angles(FURNACE, stream, nominal, h, 1.4, **kwargs)
