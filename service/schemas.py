@@ -86,6 +86,10 @@ def _aware_time(text: str, info: ValidationInfo) -> str:
     if moment.tzinfo is None and not (info.context or {}).get(FROM_LOG):
         raise PydanticCustomError("timezone_aware", "needs a UTC offset (Z or +01:00): without one the "
                                                     "instant is ambiguous, e.g. 2026-12-12T08:00:00Z")
+    try:
+        moment.astimezone(UTC)  # the log keeps the instant in UTC (utc_instant)
+    except OverflowError:
+        raise PydanticCustomError("datetime_range", "lies outside the years 1-9999 once taken to UTC") from None
     return text
 
 

@@ -123,6 +123,8 @@ def test_non_finite_numbers_are_refused_with_the_field(shared_client, path, body
     ("/v1/dumps", DUMP, "dump_id", "", "string_pattern_mismatch"),
     ("/v1/dumps", DUMP, "measured_at", "yesterday", "datetime_parsing"),
     ("/v1/dumps", DUMP, "measured_at", "2026-12-12T08:00:00", "timezone_aware"),
+    ("/v1/dumps", DUMP, "measured_at", "0001-01-01T00:00:00+01:00", "datetime_range"),  # year 0 in UTC
+    ("/v1/dumps", DUMP, "measured_at", "9999-12-31T23:59:59-01:00", "datetime_range"),  # year 10000 in UTC
     ("/v1/dumps", DUMP, "measured_at", 3, "string_type"),
     ("/v1/dumps", DUMP, "stock_line_m", "3.0", "float_type"),
     ("/v1/dumps", DUMP, "batch_mass_kg", True, "float_type"),
