@@ -1,5 +1,8 @@
-"""Shared test settings and fixtures: hypothesis profiles (``HYPOTHESIS_PROFILE=thorough`` for a long
-run) and the paper's furnace."""
+"""Shared test settings and fixtures: hypothesis profiles and the paper's furnace.
+
+The default profile is derandomized, so that every run of the suite (and CI) tries the same
+examples and a failure can be replayed; ``HYPOTHESIS_PROFILE=thorough`` draws fresh random ones
+(2,000 a test that does not set its own count), to look for new failures."""
 
 import os
 
@@ -8,7 +11,7 @@ from hypothesis import HealthCheck, settings
 
 from tests import paper
 
-settings.register_profile("default", max_examples=60, deadline=None,
+settings.register_profile("default", max_examples=60, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("thorough", max_examples=2000, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])

@@ -81,9 +81,10 @@ def model_targets(rounds: int) -> tuple[list[Target], dict[str, Timing]]:
     names = ("correction of the 11-gear matrix (BurdenChain.run, angles)",
              "charge with ratio on the online bed (120 cells)",
              f"correction table of {TABLE_LINES} stock lines")
-    timings = time_calls({names[0]: lambda: angles.run(STOCK_LINE)}, rounds=rounds)
+    # The table and the single correction side by side, round by round: their ratio is the target.
+    timings = time_calls({names[0]: lambda: angles.run(STOCK_LINE),
+                          names[2]: lambda: angles.correction_table(lines)}, rounds=rounds)
     timings.update(time_calls({names[1]: lambda: charge.run(STOCK_LINE, bed=bed)}, rounds=rounds))
-    timings.update(time_calls({names[2]: lambda: angles.correction_table(lines)}, rounds=max(3, rounds // 5)))
     per_line = timings[names[2]].median / TABLE_LINES / timings[names[0]].median
     return [Target("correction table, per stock line against one correction", names[2], per_line, 0.1, "x")], timings
 
