@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .descent import BurdenBed, Descent, boundary_points, descend_to_stock_line, flat_bed, trim
+from .descent import BurdenBed, Descent, boundary_points, descend_for_charge, descend_to_stock_line, flat_bed, trim
 from .effects import Effects
 from .errors import InvalidInput, PhysicallyImpossible, choose
 from .furnace import Furnace
@@ -206,12 +206,12 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     tolerance : float [-]
         Relative volume tolerance of each heap (Eq. 4).
     """
-    bed, descent = descend_to_stock_line(bed, furnace, stock_line)
+    bed, descent, depth = descend_for_charge(bed, furnace, stock_line)
     per_ring = ring_volume(mass, material.bulk_density, sum(g.rings for g in gears))
     chute_angles = ring_angles(gears, angles)
     numbers = np.repeat([g.number for g in gears], [g.rings for g in gears]).tolist()
     outer = material.repose.outer(chute_angles).tolist()
-    top, depth = bed.top, furnace.depth_of_volume(bed.top)
+    top = bed.top
     heaps = _heaps(numbers, chute_angles, aim)
     volumes, outers = [count * per_ring for _, count in heaps], [outer[first] for first, _ in heaps]
     if callable(aim):

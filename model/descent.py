@@ -64,6 +64,18 @@ class BurdenBed:
         object.__setattr__(self, "dropped_volume", {k: float(self.dropped_volume.get(k, 0.0)) for k in LAYER_KINDS})
         _check_bed(self)
 
+    def _derived(self, base: np.ndarray, tops: np.ndarray, materials: tuple[str, ...], kinds: tuple[str, ...],
+                 dropped_layers: int, dropped_volume: dict[str, float]) -> BurdenBed:
+        """A bed made from this one by the model's own steps (descent, a new layer, a trim): fresh
+        or read-only arrays of this grid, finite since this bed's are, so ``__init__``'s copies and
+        checks are skipped; they cost as much as the step itself."""
+        for array in (base, tops):
+            array.flags.writeable = False
+        bed = object.__new__(BurdenBed)
+        bed.__dict__.update(base=base, tops=tops, materials=materials, kinds=kinds, dropped_layers=dropped_layers,
+                            dropped_volume=dropped_volume)
+        return bed
+
     @property
     def cells(self) -> int:
         return self.base.size - 1
@@ -95,9 +107,13 @@ class BurdenBed:
 
     def with_layer(self, top, material: str, kind: str) -> BurdenBed:
         """This bed with one more layer whose top is ``top`` [m^3]."""
-        return BurdenBed(self.base, np.vstack([self.tops, np.asarray(top, float)[None, :]]),
-                         self.materials + (material,), self.kinds + (kind,), self.dropped_layers,
-                         self.dropped_volume)
+        top = np.asarray(top, dtype=float)
+        if top.shape != self.base.shape or not np.isfinite(top).all():
+            raise InvalidInput("top", f"must be {self.base.size} finite volume coordinates")
+        if kind not in LAYER_KINDS:
+            raise InvalidInput("kind", f"unknown layer kind {kind!r}; valid: {', '.join(LAYER_KINDS)}")
+        return self._derived(self.base, np.vstack([self.tops, top[None, :]]), self.materials + (str(material),),
+                             self.kinds + (kind,), self.dropped_layers, dict(self.dropped_volume))
 
     def to_dict(self) -> dict:
         """A JSON-safe copy (lists of finite floats, str, int); :meth:`from_dict` restores it exactly."""
@@ -163,8 +179,8 @@ def descend(bed: BurdenBed, volume: float) -> BurdenBed:
         raise InvalidInput("descent_volume", f"must be a finite volume >= 0, got {volume!r}")
     if volume == 0:
         return bed
-    return BurdenBed(bed.base + volume, bed.tops + volume, bed.materials, bed.kinds, bed.dropped_layers,
-                     bed.dropped_volume)
+    return bed._derived(bed.base + volume, bed.tops + volume, bed.materials, bed.kinds, bed.dropped_layers,
+                        dict(bed.dropped_volume))
 
 
 def stock_rod_volume(bed: BurdenBed, furnace: Furnace, depth: float) -> float:
@@ -205,11 +221,22 @@ def descend_to_stock_line(bed: BurdenBed, furnace: Furnace, stock_line: float) -
     The volume is exact: after ``W -> W + dV`` the ray through the rod's point at the stock
     line carries ``W(stock_line)``. A surface already below the stock line stays where it is.
     """
+    return descend_for_charge(bed, furnace, stock_line)[:2]
+
+
+def descend_for_charge(bed: BurdenBed, furnace: Furnace, stock_line: float) -> tuple[BurdenBed, Descent, np.ndarray]:
+    """:func:`descend_to_stock_line`, and the depth [m] on the grid of the surface it leaves, which
+    a charge lays its heaps on: the surfaces before and after the descent are taken to depths in
+    one evaluation."""
     volume = float(furnace.volume_above(stock_line)) - stock_rod_volume(bed, furnace, stock_line)
-    surface_depth = float(bed.surface(furnace).depth_at(furnace.stock_rod_radius))
+    top = bed.top if volume < 0 else np.vstack([bed.top, bed.top + volume])
+    depth = furnace.depth_of_volume(top)
+    before = depth if volume < 0 else depth[0]
+    radius = surface_radius(furnace, bed.rho, before)
+    surface_depth = float(BurdenSurface(radius, before).depth_at(furnace.stock_rod_radius))
     if volume < 0:
-        return bed, Descent(0.0, stock_line, surface_depth, max(surface_depth - stock_line, 0.0))
-    return descend(bed, volume), Descent(volume, stock_line, surface_depth, 0.0)
+        return bed, Descent(0.0, stock_line, surface_depth, max(surface_depth - stock_line, 0.0)), depth
+    return descend(bed, volume), Descent(volume, stock_line, surface_depth, 0.0), depth[1]
 
 
 KEPT_ON_TOP = 2
@@ -232,8 +259,8 @@ def trim(bed: BurdenBed, furnace: Furnace, memory_depth: float) -> BurdenBed:
     dropped = dict(bed.dropped_volume)
     for kind, volume in zip(bed.kinds[:last], volumes):
         dropped[kind] += float(volume)
-    return BurdenBed(bed.tops[last - 1], bed.tops[last:], bed.materials[last:], bed.kinds[last:],
-                     bed.dropped_layers + last, dropped)
+    return bed._derived(bed.tops[last - 1], bed.tops[last:], bed.materials[last:], bed.kinds[last:],
+                        bed.dropped_layers + last, dropped)
 
 
 @dataclass(frozen=True)
@@ -275,5 +302,6 @@ def total_volume(bed: BurdenBed) -> float:
     return float(volume_between(bed.base, bed.top, bed.cells))
 
 
-__all__ = ["BurdenBed", "Descent", "LayerStructure", "boundary_points", "descend", "descend_to_stock_line",
+__all__ = ["BurdenBed", "Descent", "LayerStructure", "boundary_points", "descend", "descend_for_charge",
+           "descend_to_stock_line",
            "flat_bed", "layer_structure", "stock_rod_volume", "total_volume", "trim"]

@@ -106,9 +106,10 @@ class HeapRays:
 
     Attributes
     ----------
-    lift, base : ndarray [-, m], shape ``(..., 3, rays)``
-        ``...`` is empty for one heap and holds the heaps for several.
-    ends : ndarray [m], shape ``(..., 4, rays)``
+    lift, base : ndarray [-, m], shape ``(3, ..., rays)``
+        ``...`` is empty for one heap and holds the heaps for several; the pieces come first, so
+        that each is written whole.
+    ends : ndarray [m], shape ``(4, ..., rays)``
         The first row ``-inf``, the last ``inf``.
     """
 
@@ -123,9 +124,8 @@ class HeapRays:
         Hh = rays.column.throat_height
         inward = falling_point - rays.throat_radii
         heaps = inward.shape[:-1]
-        lift, base = np.empty((2,) + heaps + (3, inward.shape[-1]))
-        ends = np.empty(heaps + (4, inward.shape[-1]))
-        lift_of, base_of, end_of = (array.swapaxes(0, -2) for array in (lift, base, ends))  # by piece
+        lift_of, base_of = lift, base = np.empty((2, 3) + heaps + inward.shape[-1:])
+        end_of = ends = np.empty((4,) + heaps + inward.shape[-1:])
         lift_of[0] = 1.0
         np.maximum(tan_inner * inward, -tan_outer * inward, out=base_of[0])  # tan(phi)|r_f - rho R|
         # In the stack the ray is r = rho (R - c H_h) + c rho z, so z = z_a + tan(phi_in) (r_f - r)
@@ -147,7 +147,7 @@ class HeapRays:
 
     def heap(self, index: int) -> HeapRays:
         """The rays of one of several heaps."""
-        return HeapRays(self.lift[index], self.base[index], self.ends[index])
+        return HeapRays(self.lift[:, index], self.base[:, index], self.ends[:, index])
 
     def depth(self, apex_depth: float):
         """Depth ``z*`` [m] of one heap's surface on every ray.
@@ -268,7 +268,7 @@ def lay_heaps(furnace: Furnace, volume_coordinate, depth, ring_volumes, falling_
                             np.array([tan_outer for _, tan_outer in slopes[part]])[:, None])
         shares = AddedVolume.shares(heaps, rays.column, weights, surface.reaches_stack())
         for index, ring in enumerate(zip(ring_volumes[part], falling_points[part], slopes[part])):
-            heap, surface = _lay(rays, heaps.heap(index), shares[index], surface, *ring, tolerance)
+            heap, surface = _lay(rays, heaps.heap(index), shares[:, :, index], surface, *ring, tolerance)
             laid.append(heap)
     return laid
 
@@ -307,14 +307,11 @@ class AddedVolume:
     @staticmethod
     def shares(heaps: HeapRays, column: _Column, weights, stack: bool) -> np.ndarray:
         """The coefficients of ``-w W(z*)``, each piece's share without the old surface's ``w W_old``:
-        shape ``(..., 4, 3, rays)``, the heaps of ``heaps``, if several, first. Without ``stack``
+        shape ``(4, 3, ..., rays)``, the heaps of ``heaps``, if several, third. Without ``stack``
         the stack's pieces are left at zero: the surface lies nowhere below the throat's end, and
         heaps only raise it."""
-        several = heaps.lift.shape[:-2]
-        shares = np.zeros(several + (4,) + heaps.lift.shape[-2:])
-        # The expansion takes the coefficients' and the pieces' axes first.
-        column.expansion(heaps.lift.swapaxes(0, -2), heaps.base.swapaxes(0, -2),
-                         out=shares.transpose(1, 2, 0, 3) if several else shares, stack=stack)
+        shares = np.zeros((4,) + heaps.lift.shape)
+        column.expansion(heaps.lift, heaps.base, out=shares, stack=stack)
         shares *= -weights
         return shares
 
