@@ -112,7 +112,7 @@ class BurdenBed:
             raise InvalidInput("top", f"must be {self.base.size} finite volume coordinates")
         if kind not in LAYER_KINDS:
             raise InvalidInput("kind", f"unknown layer kind {kind!r}; valid: {', '.join(LAYER_KINDS)}")
-        return self._derived(self.base, np.vstack([self.tops, top[None, :]]), self.materials + (str(material),),
+        return self._derived(self.base, np.vstack([self.tops, top[None, :]]), self.materials + (material,),
                              self.kinds + (kind,), self.dropped_layers, dict(self.dropped_volume))
 
     def to_dict(self) -> dict:

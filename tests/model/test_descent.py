@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from burden.model.descent import (
     BurdenBed,
     descend,
+    descend_for_charge,
     descend_to_stock_line,
     flat_bed,
     layer_structure,
@@ -113,6 +114,37 @@ def test_a_surface_below_the_stock_line_does_not_rise():
     same, record = descend_to_stock_line(bed, FURNACE, 2.4)
     assert same is bed
     assert record.volume == 0 and record.shortfall == pytest.approx(0.6)
+
+
+@pytest.mark.parametrize("stock_line", [1.0, 2.0, 3.0, 4.5])
+def test_the_charge_descent_is_the_descent_with_the_new_surface_depth(stock_line):
+    bed = layered_bed(stock_line=2.0)
+    moved, record = descend_to_stock_line(bed, FURNACE, stock_line)
+    again, same, depth = descend_for_charge(bed, FURNACE, stock_line)
+    assert np.array_equal(again.tops, moved.tops) and np.array_equal(again.base, moved.base)
+    assert same == record
+    assert np.array_equal(depth, FURNACE.depth_of_volume(moved.top))  # bit for bit: one evaluation for two
+
+
+def test_derived_beds_are_read_only_and_keep_their_own_dropped_volumes():
+    bed = descend(layered_bed(charges=4), 120.0)
+    trimmed = trim(bed, FURNACE, CONFIG.memory_depth)
+    for derived in (bed, trimmed, trimmed.with_layer(trimmed.top, "coke", "coke")):
+        assert not derived.base.flags.writeable and not derived.tops.flags.writeable
+    assert trimmed.dropped_volume is not bed.dropped_volume
+    assert descend(trimmed, 1.0).dropped_volume is not trimmed.dropped_volume
+
+
+@pytest.mark.parametrize(("top", "kind", "field"), [
+    (np.zeros(7), "ore", "top"),
+    (np.full(61, np.nan), "ore", "top"),
+    (None, "slag", "kind"),
+])
+def test_a_layer_with_a_malformed_top_or_kind_is_refused(top, kind, field):
+    bed = layered_bed()
+    with pytest.raises(InvalidInput) as refused:
+        bed.with_layer(bed.top if top is None else top, "ore", kind)
+    assert refused.value.field == field
 
 
 def test_negative_or_non_finite_descents_are_refused():
