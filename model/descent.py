@@ -303,5 +303,4 @@ def total_volume(bed: BurdenBed) -> float:
 
 
 __all__ = ["BurdenBed", "Descent", "LayerStructure", "boundary_points", "descend", "descend_for_charge",
-           "descend_to_stock_line",
-           "flat_bed", "layer_structure", "stock_rod_volume", "total_volume", "trim"]
+           "descend_to_stock_line", "flat_bed", "layer_structure", "stock_rod_volume", "total_volume", "trim"]
