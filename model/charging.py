@@ -96,7 +96,7 @@ def ring_angles(gears, angles=None):
     ``angles`` overrides the gears' nominal angles, one per gear (the corrected angles).
     """
     per_gear = np.array([g.chute_angle for g in gears]) if angles is None else np.asarray(angles, float)
-    return np.repeat(per_gear, [g.rings for g in gears])
+    return per_gear.repeat([g.rings for g in gears])
 
 
 def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
@@ -209,7 +209,7 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     bed, descent, depth = descend_for_charge(bed, furnace, stock_line)
     per_ring = ring_volume(mass, material.bulk_density, sum(g.rings for g in gears))
     chute_angles = ring_angles(gears, angles)
-    numbers = np.repeat([g.number for g in gears], [g.rings for g in gears]).tolist()
+    numbers = [g.number for g in gears for _ in range(g.rings)]
     outer = material.repose.outer(chute_angles).tolist()
     top = bed.top
     heaps = _heaps(numbers, chute_angles, aim)
@@ -309,7 +309,7 @@ Aim = np.ndarray | Callable[[int, np.ndarray], float]
 def aim_at_stock_line(furnace: Furnace, material: Material, gears, angles, falling_points,
                       effects: Effects, ode_rtol: float) -> Aim:
     """Every ring lands where its gear's trajectory at the corrected angle met the flat stock line."""
-    return np.repeat(np.asarray(falling_points, dtype=float), [g.rings for g in gears])
+    return np.asarray(falling_points, dtype=float).repeat([g.rings for g in gears])
 
 
 def aim_at_surface(furnace: Furnace, material: Material, gears, angles, falling_points,

@@ -93,7 +93,7 @@ class BurdenBed:
     @property
     def boundaries(self) -> np.ndarray:
         """``W`` [m^3] of every boundary, the base first, shape ``(layers + 1, cells + 1)``."""
-        return np.vstack([self.base[None, :], self.tops])
+        return np.concatenate((self.base[None, :], self.tops))
 
     def layer_volumes(self) -> np.ndarray:
         """Volume [m^3] of each layer, oldest first."""
@@ -108,11 +108,11 @@ class BurdenBed:
     def with_layer(self, top, material: str, kind: str) -> BurdenBed:
         """This bed with one more layer whose top is ``top`` [m^3]."""
         top = np.asarray(top, dtype=float)
-        if top.shape != self.base.shape or not np.isfinite(top).all():
+        if top.shape != self.base.shape or not np.logical_and.reduce(np.isfinite(top)):
             raise InvalidInput("top", f"must be {self.base.size} finite volume coordinates")
         if kind not in LAYER_KINDS:
             raise InvalidInput("kind", f"unknown layer kind {kind!r}; valid: {', '.join(LAYER_KINDS)}")
-        return self._derived(self.base, np.vstack([self.tops, top[None, :]]), self.materials + (material,),
+        return self._derived(self.base, np.concatenate((self.tops, top[None, :])), self.materials + (material,),
                              self.kinds + (kind,), self.dropped_layers, dict(self.dropped_volume))
 
     def to_dict(self) -> dict:
@@ -229,7 +229,7 @@ def descend_for_charge(bed: BurdenBed, furnace: Furnace, stock_line: float) -> t
     a charge lays its heaps on: the surfaces before and after the descent are taken to depths in
     one evaluation."""
     volume = float(furnace.volume_above(stock_line)) - stock_rod_volume(bed, furnace, stock_line)
-    top = bed.top if volume < 0 else np.vstack([bed.top, bed.top + volume])
+    top = bed.top if volume < 0 else np.concatenate((bed.top[None, :], bed.top[None, :] + volume))
     depth = furnace.depth_of_volume(top)
     before = depth if volume < 0 else depth[0]
     radius = surface_radius(furnace, bed.rho, before)
@@ -251,7 +251,7 @@ def trim(bed: BurdenBed, furnace: Furnace, memory_depth: float) -> BurdenBed:
     """
     floor = float(furnace.volume_above(memory_depth))
     candidates = bed.tops[:max(len(bed.tops) - KEPT_ON_TOP, 0)]
-    below = np.flatnonzero(np.min(candidates, axis=1) >= floor) if len(candidates) else ()
+    below = (np.minimum.reduce(candidates, axis=1) >= floor).nonzero()[0] if len(candidates) else ()
     if len(below) == 0:
         return bed
     last = int(below[-1]) + 1

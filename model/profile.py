@@ -61,7 +61,7 @@ def grid_weights(cells: int) -> np.ndarray:
 
 def volume_between(lower, upper, cells: int):
     """Volume [m^3] between two surfaces given as volume coordinates ``W`` [m^3] on the grid."""
-    return np.sum(grid_weights(cells) * (np.asarray(lower) - np.asarray(upper)), axis=-1)
+    return np.add.reduce(grid_weights(cells) * (np.asarray(lower) - np.asarray(upper)), axis=-1)
 
 
 def surface_radius(furnace: Furnace, rho, depth):
@@ -340,7 +340,7 @@ class _Surface:
 
     @classmethod
     def of(cls, furnace: Furnace, volume_coordinate, depth) -> _Surface:
-        rows = np.empty((3, np.size(depth)))
+        rows = np.empty((3, len(depth)))
         rows[0], rows[1] = volume_coordinate, depth
         np.maximum(rows[1] - furnace.throat_height, 0.0, out=rows[2])
         return cls(rows)
@@ -362,7 +362,7 @@ class _Surface:
         return self.rows[2]
 
     def reaches_stack(self) -> bool:
-        return bool(self.below.any())
+        return bool(np.logical_or.reduce(self.below))
 
 
 def _lay(rays: _Rays, heap: HeapRays, shares, surface: _Surface, ring_volume: float, falling_point: float,
@@ -382,7 +382,7 @@ def _lay(rays: _Rays, heap: HeapRays, shares, surface: _Surface, ring_volume: fl
     added = AddedVolume.on(surface, weights, heap, shares, contact)
     trial = _first_apex(radius, surface.depth, ring_volume, falling_point, tan_inner, tan_outer)
     allowed = max(tolerance * ring_volume, VOLUME_FLOOR)
-    empty = float(surface.depth.max())
+    empty = float(np.maximum.reduce(surface.depth))
     deep, shallow = empty, -math.inf
     on_grid = False
     for iteration in range(1, MAX_HEAP_ITERATIONS + 1):  # noqa: B007 (the count is read after the loop)
