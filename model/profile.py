@@ -127,7 +127,7 @@ class HeapRays:
         lift_of, base_of = lift, base = np.empty((2, 3) + heaps + inward.shape[-1:])
         end_of = ends = np.empty((4,) + heaps + inward.shape[-1:])
         lift_of[0] = 1.0
-        np.maximum(tan_inner * inward, -tan_outer * inward, out=base_of[0])  # tan(phi)|r_f - rho R|
+        base_of[0] = _rise(inward, tan_inner, tan_outer)
         # In the stack the ray is r = rho (R - c H_h) + c rho z, so z = z_a + tan(phi_in) (r_f - r)
         # inside r_f and z = z_a - tan(phi_out) (r_f - r) outside are linear in z.
         apex_line = falling_point - rays.stack_radii
