@@ -230,10 +230,9 @@ def descend_for_charge(bed: BurdenBed, furnace: Furnace, stock_line: float) -> t
     one evaluation."""
     volume = float(furnace.volume_above(stock_line)) - stock_rod_volume(bed, furnace, stock_line)
     top = bed.top if volume < 0 else np.concatenate((bed.top[None, :], bed.top[None, :] + volume))
-    depth = furnace.depth_of_volume(top)
-    before = depth if volume < 0 else depth[0]
-    radius = surface_radius(furnace, bed.rho, before)
-    surface_depth = float(BurdenSurface(radius, before).depth_at(furnace.stock_rod_radius))
+    radius, depth = boundary_points(furnace, bed.rho, top)
+    before = BurdenSurface(radius, depth) if volume < 0 else BurdenSurface(radius[0], depth[0])
+    surface_depth = float(before.depth_at(furnace.stock_rod_radius))
     if volume < 0:
         return bed, Descent(0.0, stock_line, surface_depth, max(surface_depth - stock_line, 0.0)), depth
     return descend(bed, volume), Descent(volume, stock_line, surface_depth, 0.0), depth[1]
