@@ -211,26 +211,25 @@ def furnace_matrices(config) -> dict[str, list[dict]]:
     return {m: to_rows(gears) for m, gears in config.matrix.gears.items()}
 
 
-def service_gears(client: httpx.Client) -> tuple[int, ...]:
-    """The gears of the service's furnace, outermost first (``GET /v1/furnace``)."""
+def service_furnace(client: httpx.Client) -> tuple[dict[str, list[dict]], tuple[int, ...]]:
+    """The request matrix per material and the gears (outermost first) of the furnace the service
+    uses, from one ``GET /v1/furnace``."""
     try:
         response = client.get("/v1/furnace")
         response.raise_for_status()
-        return tuple(response.json()["chute"]["gears"])
+        furnace = response.json()
+        charging = furnace["charging"]
+        matrices = {m: [{k: g[k] for k in ("gear", "angle_deg", "rings")} for g in charging["gears"][m]]
+                    for m in charging["sequence"]}
+        return matrices, tuple(furnace["chute"]["gears"])
     except (httpx.HTTPError, ValueError, KeyError, TypeError) as exc:
-        raise InvalidInput("--url", f"cannot read the furnace's gears from {client.base_url}: {exc}") from None
+        raise InvalidInput("--url", f"cannot read the furnace's matrices and gears from {client.base_url}: "
+                                    f"{exc}") from None
 
 
 def service_matrices(client: httpx.Client) -> dict[str, list[dict]]:
-    """The request matrix per material of the furnace the service uses (``GET /v1/furnace``)."""
-    try:
-        response = client.get("/v1/furnace")
-        response.raise_for_status()
-        charging = response.json()["charging"]
-        return {m: [{k: g[k] for k in ("gear", "angle_deg", "rings")} for g in charging["gears"][m]]
-                for m in charging["sequence"]}
-    except (httpx.HTTPError, ValueError, KeyError, TypeError) as exc:
-        raise InvalidInput("--url", f"cannot read the furnace's matrices from {client.base_url}: {exc}") from None
+    """The request matrix per material of the furnace the service uses (:func:`service_furnace`)."""
+    return service_furnace(client)[0]
 
 
 def dump_body(row: TraceRow, matrices: Mapping[str, list[dict]]) -> dict:
@@ -432,4 +431,4 @@ class Report:
 
 
 __all__ = ["Outcome", "Replayer", "Report", "Trace", "TraceRow", "check_answer", "dump_body", "furnace_matrices",
-           "non_finite_paths", "read_trace", "refusal_reason", "service_matrices"]
+           "non_finite_paths", "read_trace", "refusal_reason", "service_furnace", "service_matrices"]

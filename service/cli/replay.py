@@ -58,7 +58,7 @@ def replay(
             if furnace:
                 matrices = engine.furnace_matrices(config)
             else:
-                matrices, served = engine.service_matrices(client), engine.service_gears(client)
+                matrices, served = engine.service_furnace(client)
                 if served != config.gears:  # the service's furnace numbers its gears otherwise
                     loaded = [engine.read_trace(path, served) for path in traces]
             total = sum(len(t.rows) for t in loaded)
