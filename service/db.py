@@ -422,8 +422,12 @@ def find_dump(session: Session, dump_id: str) -> DumpRecord | None:
     return session.scalar(select(DumpRecord).where(DumpRecord.dump_id == dump_id))
 
 
-def find_void(session: Session, seq: int) -> VoidRecord | None:
-    return session.get(VoidRecord, seq)
+def find_dump_and_void(session: Session, dump_id: str) -> tuple[DumpRecord | None, VoidRecord | None]:
+    """Dump ``dump_id`` and its void record, in one query: ``(None, None)`` when the log has no such
+    dump, ``(dump, None)`` when it is not void."""
+    found = session.execute(select(DumpRecord, VoidRecord).outerjoin(VoidRecord, VoidRecord.dump_seq == DumpRecord.seq)
+                            .where(DumpRecord.dump_id == dump_id)).first()
+    return (None, None) if found is None else tuple(found)
 
 
 _NOT_VOID = ~select(VoidRecord.dump_seq).where(VoidRecord.dump_seq == DumpRecord.seq).exists()

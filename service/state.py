@@ -200,8 +200,7 @@ class FurnaceState:
         with self.lock:
             self._ready(db)
             with db.read_session() as session:
-                row = log_db.find_dump(session, dump_id)
-                void = log_db.find_void(session, row.seq) if row is not None else None
+                row, void = log_db.find_dump_and_void(session, dump_id)
             if row is None:
                 raise not_in_log(dump_id)
             if void is not None:
@@ -221,11 +220,9 @@ class FurnaceState:
 
     def _stored(self, db: Database, dump_id: str, body: dict, digest: str) -> dict | None:
         with db.read_session() as session:
-            row = log_db.find_dump(session, dump_id)
+            row, void = log_db.find_dump_and_void(session, dump_id)
         if row is None:
             return None
-        with db.read_session() as session:
-            void = log_db.find_void(session, row.seq)
         if void is not None:
             raise LogConflict("dump_id", f"dump {dump_id!r} was voided at {void.voided_at} ({void.reason}); a void "
                                          "dump is not charged again: send the charge under a new dump_id", [])

@@ -76,10 +76,9 @@ def list_dumps(request: Request, session: ReadSession,
             responses=refusals(404, 422, 503))
 def get_dump(dump_id: DumpId, session: ReadSession, db: Db):
     """The logged request (as validated, ``measured_at`` in UTC) and the answer it was given."""
-    row = log_db.find_dump(session, dump_id)
+    row, void = log_db.find_dump_and_void(session, dump_id)
     if row is None:
         raise not_in_log(dump_id)
-    void = log_db.find_void(session, row.seq)
     return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
             "request": db.logged_json(row.request_json, dump_id),
             "answer": db.logged_json(row.answer_json, dump_id),
