@@ -166,6 +166,17 @@ def correction_table_figure(table, config: FurnaceConfig, scene: Scene) -> Figur
     return figure
 
 
+def file_formats() -> list[str]:
+    """The file extensions (without the dot) a figure can be saved to, as matplotlib lists them; ``pgf``
+    only where its TeX system is installed, as matplotlib needs one to write it."""
+    import shutil
+
+    from matplotlib import rcParams
+
+    return sorted(f for f in Figure().canvas.get_supported_filetypes()
+                  if f != "pgf" or shutil.which(rcParams["pgf.texsystem"]))
+
+
 def png_bytes(figure: Figure, dpi: int = 100) -> bytes:
     """The figure as PNG bytes."""
     buffer = io.BytesIO()

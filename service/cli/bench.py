@@ -10,6 +10,7 @@ import typer
 from burden.model.errors import BurdenError
 
 from .app import app
+from .options import fail, output_option, plot_option, save_figure, write_text, writing
 
 bench = typer.Typer(help="Benchmarks: what accuracy costs in time, and the speed targets.", no_args_is_help=True,
                     rich_markup_mode=None)
@@ -20,9 +21,10 @@ app.add_typer(bench, name="bench")
 def accuracy(
     quick: Annotated[bool, typer.Option(
         "--quick", help="Fewer settings and rounds: about a minute on 2 cores.")] = False,
-    csv_path: Annotated[Path | None, typer.Option("--csv", help="Write the points to this CSV file.")] = None,
-    plot: Annotated[Path | None, typer.Option(
-        "--plot", help="Draw error against time (log-log) to this PNG.")] = None,
+    csv_path: Annotated[Path | None, output_option("--csv", "Write the points to this CSV file.")] = None,
+    plot: Annotated[Path | None, plot_option(
+        "Draw error against time (log-log) to this file; its extension names the format (.png, .pdf, "
+        ".svg ...).")] = None,
     only: Annotated[list[str] | None, typer.Option("--only", help="Run only these knobs (repeatable).")] = None,
 ):
     """Error against a converged reference (or the paper's DEM) and median time, knob by knob."""
@@ -40,12 +42,16 @@ def accuracy(
     for name in tqdm(names, desc="knobs", unit="knob", disable=None):
         points.extend(STUDIES[name](quick))
     typer.echo(accuracy_table(points))
-    if csv_path:
-        write_csv(points, csv_path)
-    if plot:
-        from ..bench.figures import accuracy_figure
+    try:
+        if csv_path:
+            with writing(csv_path, "--csv"):
+                write_csv(points, csv_path)
+        if plot:
+            from ..bench.figures import accuracy_figure
 
-        accuracy_figure(points).savefig(plot, dpi=120)
+            save_figure(accuracy_figure(points), plot, dpi=120)
+    except BurdenError as exc:
+        fail(exc)
 
 
 @bench.command()
@@ -54,44 +60,48 @@ def speed(
     previous: Annotated[str | None, typer.Option(
         "--previous", help="The previous release's burden command (e.g. ../burden-0.1.0/venv/bin/burden): its "
                            "servers are measured side by side with this release's.")] = None,
-    json_path: Annotated[Path | None, typer.Option("--json", help="Write the targets and timings here.")] = None,
+    json_path: Annotated[Path | None, output_option("--json", "Write the targets and timings here.")] = None,
 ):
     """The speed and memory targets: medians of interleaved runs, against real burden serve processes."""
-    import json
     import shlex
 
     from ..bench import speed as speed_bench
     from ..present import plain
-    from .options import fail, output_file
 
-    try:
-        output_file(json_path, "--json")
-    except BurdenError as exc:
-        fail(exc)
     targets, timings = speed_bench.run(quick, shlex.split(previous) if previous else None)
     typer.echo(speed_bench.table(targets, timings))
     if json_path:
-        json_path.write_text(json.dumps({"targets": [dict(plain(t), verdict=t.verdict) for t in targets],
-                                         "timings_s": plain(timings)}, indent=2))
+        _write_json(json_path, {"targets": [dict(plain(t), verdict=t.verdict) for t in targets],
+                                "timings_s": plain(timings)})
 
 
 @bench.command()
 def isolation(
     whatifs: Annotated[int, typer.Option(
-        "--whatifs", min=1, max=200, help="Clients posting costly what-ifs at once.")] = 24,
+        "--whatifs", min=1, max=200, help="Clients posting costly what-ifs at once: more than the server's "
+        "what-if workers and queue hold (11 or more with the defaults), so that it refuses some.")] = 24,
     samples: Annotated[int, typer.Option(
         "--samples", min=1, max=1000, help="Dumps and /healthz calls timed, idle and loaded.")] = 30,
     retry_after: Annotated[bool, typer.Option(
         "--retry-after/--no-retry-after", help="Whether the what-if clients wait the Retry-After of a 503.")] = True,
-    json_path: Annotated[Path | None, typer.Option("--json", help="Write the latencies here.")] = None,
+    json_path: Annotated[Path | None, output_option("--json", "Write the latencies here.")] = None,
 ):
     """A dump's and /healthz's latency while costly what-ifs run, against a real burden serve."""
     import dataclasses
-    import json
 
     from ..bench import isolation as isolation_bench
 
     result = isolation_bench.run(whatifs, samples, retry_after)
     typer.echo(isolation_bench.table(result))
     if json_path:
-        json_path.write_text(json.dumps(dataclasses.asdict(result), indent=2))
+        _write_json(json_path, dataclasses.asdict(result))
+
+
+def _write_json(path: Path, data):
+    """``data`` as indented JSON to ``path`` (``--json``); a failure ends the command with exit status 2."""
+    import json
+
+    try:
+        write_text(path, json.dumps(data, indent=2), "--json")
+    except BurdenError as exc:
+        fail(exc)

@@ -24,9 +24,10 @@ from .options import (
     gear_note,
     make_chain,
     matrix_option,
-    output_file,
+    plot_option,
     print_json,
     print_warnings,
+    save_figure,
 )
 
 SAMPLES = 13
@@ -49,8 +50,9 @@ def charge(
     cells: Annotated[int | None, typer.Option("--cells", help="Radial grid cells of the profile model.")] = None,
     warmup: Annotated[int | None, typer.Option(
         "--warmup", help="Charges laid on the fresh bed before the one reported.")] = None,
-    plot: Annotated[Path | None, typer.Option(
-        "--plot", help="Write the burden profile, trajectories, layers and ratio to this PNG.")] = None,
+    plot: Annotated[Path | None, plot_option(
+        "Draw the burden profile, trajectories, layers and ratio to this file; its extension names the format "
+        "(.png, .pdf, .svg ...).")] = None,
     preset: PresetOption = "improved",
     effect: EffectOption = None,
     furnace: FurnaceOption = None,
@@ -64,7 +66,6 @@ def charge(
 
     numerics = {k: v for k, v in (("grid_cells", cells), ("warmup_charges", warmup)) if v is not None}
     try:
-        output_file(plot, "--plot")
         chain = make_chain(furnace, preset, effect, tuple(OUTPUTS), numerics, correction)
         matrix = matrix_option(chain.config, ore, coke)
         masses = {**chain.config.batch_mass, **{m: v for m, v in (("ore", ore_mass), ("coke", coke_mass))
@@ -74,7 +75,7 @@ def charge(
         if plot is not None:
             from .. import plots
 
-            plot.write_bytes(plots.png_bytes(plots.charge_figure(result, chain.config)))
+            save_figure(plots.charge_figure(result, chain.config), plot)
     except BurdenError as exc:
         fail(exc)
     answer = present.correction_answer(result, chain.scene.outputs)

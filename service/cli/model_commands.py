@@ -22,13 +22,17 @@ from .options import (
     OreOption,
     PresetOption,
     ReferenceOption,
+    checked,
     fail,
     gear_note,
     make_chain,
     matrix_option,
-    output_file,
+    output_or_stdout,
+    plot_option,
     print_json,
     print_warnings,
+    save_figure,
+    write_text,
 )
 
 StockLinesOption = Annotated[list[float] | None, typer.Option(
@@ -36,11 +40,11 @@ StockLinesOption = Annotated[list[float] | None, typer.Option(
 RangeOption = Annotated[str | None, typer.Option(
     "--stock-lines", show_default=False, help="Stock lines START:STOP:STEP [m], STOP included, e.g. 1.4:4.0:0.2.")]
 CsvOption = Annotated[str | None, typer.Option(
-    "--csv", show_default=False,
+    "--csv", show_default=False, callback=checked(output_or_stdout),
     help="Write the corrected angles per stock line to this CSV file ('-': to stdout, instead of the table).")]
-CorrectPlotOption = Annotated[Path | None, typer.Option(
-    "--plot", help="Draw to this PNG: nominal against corrected streams at one stock line; the corrected angles "
-                   "against the stock line for several.", show_default=False)]
+CorrectPlotOption = Annotated[Path | None, plot_option(
+    "Draw to this file (.png, .pdf, .svg ...: its extension names the format): nominal against corrected "
+    "streams at one stock line; the corrected angles against the stock line for several.", show_default=False)]
 
 
 def _number(value, digits=3, width=8) -> str:
@@ -113,8 +117,6 @@ def correct(
                                               "(--stock-lines 1.4:4.0:0.2)")
         if as_json and len(lines) > 1:
             raise BurdenError("--json", "answers one stock line; for several, use --csv")
-        output_file(plot, "--plot")
-        output_file(None if csv_path in (None, "-") else Path(csv_path), "--csv")
         chain = make_chain(furnace, preset, effect, ("angles",), correction=correction)
         matrix = matrix_option(chain.config, ore, coke)
         result = chain.run(lines[0], reference, matrix) if len(lines) == 1 else None
@@ -124,14 +126,14 @@ def correct(
 
             figure = (plots.correction_figure(result, chain.config) if result is not None
                       else plots.correction_table_figure(table, chain.config, chain.scene))
-            plot.write_bytes(plots.png_bytes(figure))
+            save_figure(figure, plot)
+        if csv_path not in (None, "-"):
+            write_text(Path(csv_path), _csv_text(table), "--csv")
     except BurdenError as exc:
         fail(exc)
     if csv_path == "-":
         typer.echo(_csv_text(table), nl=False)
         return
-    if csv_path is not None:
-        Path(csv_path).write_text(_csv_text(table))
     if as_json:
         print_json(present.correction_answer(result, chain.scene.outputs))
     elif result is not None:

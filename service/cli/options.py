@@ -6,9 +6,14 @@ numpy, pydantic or the web stack. Commands import what they need when they run.
 
 from __future__ import annotations
 
+import errno
 import json
+import os
+import tempfile
+from collections.abc import Callable
+from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -79,13 +84,110 @@ def output_file(path: Path | None, option: str) -> Path | None:
     if path.is_dir():
         raise BurdenError(option, f"{path} is a folder; give a file name")
     if not path.parent.is_dir():
-        raise BurdenError(option, f"the folder {path.parent} does not exist")
+        raise BurdenError(option, f"the folder {path.parent} does not exist" if not path.parent.exists()
+                          else f"{path.parent} is not a folder")
+    reason = _unwritable(path)
+    if reason:
+        raise BurdenError(option, f"cannot write {path}: {reason}")
     return path
 
 
+def _unwritable(path: Path) -> str | None:
+    """Why no file can be written at ``path``, in the system's words, or None.
+
+    For a new file a nameless file is made and dropped in its folder: that sees what permission
+    bits do not (a read-only mount, a kernel file system such as /sys, or root, which bypasses them).
+    """
+    if path.exists():
+        return None if os.access(path, os.W_OK) else os.strerror(errno.EACCES)
+    try:
+        with tempfile.TemporaryFile(dir=path.parent):
+            return None
+    except OSError as exc:
+        return exc.strerror or str(exc)
+
+
+def output_or_stdout(value: str | None, option: str) -> str | None:
+    """``value`` as given: ``-`` for standard output, else a file name checked by ``output_file``."""
+    if value not in (None, "-"):
+        output_file(Path(value), option)
+    return value
+
+
+def plot_file(path: Path | None, option: str) -> Path | None:
+    """``path`` if a figure can be drawn there: ``output_file``, and an extension matplotlib writes
+    (none: PNG). matplotlib is imported only when a plot is asked for."""
+    if path is not None and path.suffix:
+        from ..plots import file_formats
+
+        formats = file_formats()
+        if path.suffix[1:].lower() not in formats:
+            raise BurdenError(option, f"cannot draw a {path.suffix} file; give a file name ending in "
+                                      + ", ".join(f".{f}" for f in formats))
+    return output_file(path, option)
+
+
+MAX_TIMEOUT_S = 86_400.0
+"""Longest wait [s] an option of seconds takes: a day (the socket layer overflows on much larger ones)."""
+
+
+def positive_seconds(value: float, option: str) -> float:
+    """``value`` [s] if it is a number above 0 and at most ``MAX_TIMEOUT_S``; else the error."""
+    if not 0 < value <= MAX_TIMEOUT_S:  # false for nan too
+        raise BurdenError(option, f"expected seconds above 0 and at most {MAX_TIMEOUT_S:g}, got {value:g}")
+    return value
+
+
+def checked(check: Callable[[Any, str], Any]) -> Callable:
+    """A typer callback running ``check(value, option)`` as the command line is parsed, before any work;
+    its error is printed as ``fail`` prints it."""
+    def callback(param: typer.CallbackParam, value):
+        try:
+            return check(value, param.opts[0])
+        except BurdenError as exc:
+            fail(exc)
+    return callback
+
+
+def output_option(name: str, help: str, **kwargs) -> Any:
+    """A ``typer.Option`` for a file the command writes, refused at parse time if it cannot be written."""
+    return typer.Option(name, help=help, callback=checked(output_file), **kwargs)
+
+
+def plot_option(help: str, **kwargs) -> Any:
+    """A ``--plot`` option: a figure file, refused at parse time if it cannot be written or its extension
+    names no format matplotlib draws."""
+    return typer.Option("--plot", help=help, callback=checked(plot_file), **kwargs)
+
+
+@contextmanager
+def writing(path: Path, option: str):
+    """Around the writing of ``path``: an ``OSError`` (what a parse-time check cannot foresee, as a full
+    disk) becomes the option's error ``cannot write <path>: <why>``."""
+    try:
+        yield
+    except OSError as exc:
+        raise BurdenError(option, f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def write_text(path: Path, text: str, option: str):
+    """Write ``text`` to ``path``, a failure being the option's error."""
+    with writing(path, option):
+        path.write_text(text)
+
+
+def save_figure(figure, path: Path, option: str = "--plot", dpi: int = 100):
+    """Draw a matplotlib figure to ``path`` in the format its extension names (PNG without one, and then
+    matplotlib is told so: it would append ``.png``), at ``dpi`` [dots per inch]; a failure is the option's
+    error."""
+    with writing(path, option):
+        figure.savefig(path, format=path.suffix[1:].lower() or "png", dpi=dpi)
+
+
 def gear_note(gear) -> str:
-    """A gear's status and warnings for a table row (``ok``, ``ok; wall_collision``)."""
-    return "; ".join([gear.status, *gear.warnings])
+    """A gear's status and warnings for a table row (``ok``, ``ok; wall_collision``), each once
+    (``at_tilt_limit`` is both)."""
+    return "; ".join(dict.fromkeys([gear.status, *gear.warnings]))
 
 
 def print_warnings(answer):

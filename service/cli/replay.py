@@ -12,7 +12,7 @@ import typer
 from burden.model.errors import BurdenError
 
 from .app import app
-from .options import fail, load_config, output_file
+from .options import checked, fail, load_config, output_option, plot_option, positive_seconds, save_figure, write_text
 
 if TYPE_CHECKING:
     from ..replay import Report
@@ -30,15 +30,18 @@ def replay(
     speed: Annotated[float, typer.Option(
         "--speed", help="Play the trace X times faster than recorded; 0 (the default) plays as fast as "
                         "possible.")] = 0.0,
-    report: Annotated[Path | None, typer.Option(
-        "--report", help="Write the full report as JSON to this file.")] = None,
-    plot: Annotated[Path | None, typer.Option(
-        "--plot", help="Draw the stock line and the corrected angles over time to this PNG.")] = None,
+    report: Annotated[Path | None, output_option(
+        "--report", "Write the full report as JSON to this file.")] = None,
+    plot: Annotated[Path | None, plot_option(
+        "Draw the stock line and the corrected angles over time to this file; its extension names the format "
+        "(.png, .pdf, .svg ...).")] = None,
     api_key: Annotated[str | None, typer.Option(
         "--api-key", envvar="BURDEN_API_KEY", help="Sent as X-API-Key.", show_default=False)] = None,
     furnace: Annotated[Path | None, typer.Option(
         "--furnace", help="Take the default matrices from this furnace file instead of GET /v1/furnace.")] = None,
-    timeout: Annotated[float, typer.Option("--timeout", help="Seconds to wait for each answer.")] = 30.0,
+    timeout: Annotated[float, typer.Option(
+        "--timeout", help="Seconds to wait for each answer (above 0, at most a day).",
+        callback=checked(positive_seconds))] = 30.0,
 ):
     """Replay traces as dumps (POST /v1/dumps) and check every answer; exit 1 if any was not as expected.
 
@@ -50,8 +53,6 @@ def replay(
     from .. import replay as engine
 
     try:
-        output_file(report, "--report")
-        output_file(plot, "--plot")
         config = load_config(furnace)  # the default furnace without --furnace
         loaded = [engine.read_trace(path, config.gears) for path in traces]  # a bad file is refused first
         with httpx.Client(base_url=url, timeout=timeout) as client:
@@ -68,12 +69,21 @@ def replay(
     except BurdenError as exc:
         fail(exc)
     typer.echo(summary(result))
+    try:
+        _write_outputs(result, report, plot)
+    except BurdenError as exc:
+        fail(exc)
+    raise typer.Exit(0 if result.ok else 1)
+
+
+def _write_outputs(result: Report, report: Path | None, plot: Path | None):
+    """The report as JSON to ``report`` and its figure to ``plot``, where asked for."""
     if report:
-        report.write_text(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+        write_text(report, json.dumps(result.to_dict(), indent=2, allow_nan=False), "--report")
     if plot:
         from ..replay_plot import replay_figure
-        replay_figure(result).savefig(plot, dpi=120)
-    raise typer.Exit(0 if result.ok else 1)
+
+        save_figure(replay_figure(result), plot, dpi=120)
 
 
 def summary(report: Report) -> str:

@@ -1,0 +1,145 @@
+"""Output files of the CLI: refused up front when they cannot be written or drawn, written in the format
+their extension names, and a failure while writing is still ``error: <option>: ...`` with exit status 2."""
+
+from __future__ import annotations
+
+import importlib
+import shutil
+
+import pytest
+
+from burden.service import plots
+from burden.service.bench.accuracy import STUDIES
+from burden.service.bench.server import free_port, running_server
+from burden.service.cli import options
+from tests.service.test_cli_errors import HEADER, refused, run
+
+PNG, PDF, SVG = b"\x89PNG\r\n\x1a\n", b"%PDF-", b"<?xml"
+KERNEL = ["/sys", "/proc"]
+"""Folders the kernel refuses new files in, even to root (which permission bits do not stop)."""
+
+
+def no_work(monkeypatch, module: str, name: str):
+    """Replace ``name`` in the command module ``module`` by a function that fails the test if called."""
+    def called(*args, **kwargs):
+        raise AssertionError(f"{name} ran although the output had been refused")
+
+    monkeypatch.setattr(importlib.import_module(f"burden.service.cli.{module}"), name, called)
+
+
+FILE_OPTIONS = [
+    (["correct", "--stock-line", "3"], "--plot", "a.png", "model_commands"),
+    (["correct", "--stock-line", "3"], "--csv", "a.csv", "model_commands"),
+    (["correct", "--stock-line", "2", "--stock-line", "3"], "--csv", "a.csv", "model_commands"),
+    (["correct", "--stock-lines", "1.4:2.0:0.2"], "--plot", "a.pdf", "model_commands"),
+    (["charge", "--stock-line", "3"], "--plot", "a.png", "charge"),
+]
+
+
+@pytest.mark.parametrize("folder", KERNEL)
+@pytest.mark.parametrize(("command", "option", "name", "module"), FILE_OPTIONS)
+def test_an_output_the_kernel_refuses_is_refused_before_any_work(monkeypatch, command, option, name, module,
+                                                                 folder):
+    no_work(monkeypatch, module, "make_chain")
+    refused(run(*command, option, f"{folder}/{name}"), f"error: {option}: cannot write {folder}/{name}: ")
+
+
+@pytest.mark.parametrize(("command", "option", "name", "module"), FILE_OPTIONS)
+def test_an_output_under_a_file_is_refused_naming_it(monkeypatch, tmp_path, command, option, name, module):
+    no_work(monkeypatch, module, "make_chain")
+    (tmp_path / "file").write_text("")
+    refused(run(*command, option, tmp_path / "file" / name), f"error: {option}: {tmp_path / 'file'} is not a folder")
+
+
+@pytest.mark.parametrize(("command", "option", "name", "module"), FILE_OPTIONS)
+def test_a_write_that_fails_after_the_checks_is_an_error_not_a_traceback(monkeypatch, command, option, name, module):
+    monkeypatch.setattr(options, "_unwritable", lambda path: None)  # what no check can foresee (a full disk)
+    refused(run(*command, option, f"/sys/{name}"), f"error: {option}: cannot write /sys/{name}: ")
+
+
+@pytest.mark.parametrize("args", [["--only", "correction", "--csv", "nodir/a.csv"],
+                                  ["--quick", "--only", "trajectory model", "--plot", "/sys/acc.png"],
+                                  ["--quick", "--only", "trajectory model", "--plot", "acc.xyz"]])
+def test_bench_accuracy_refuses_its_outputs_before_the_run(monkeypatch, args):
+    for name in STUDIES:
+        monkeypatch.setitem(STUDIES, name, lambda quick: pytest.fail("a study ran although the output was refused"))
+    refused(run("bench", "accuracy", *args), f"error: {args[-2]}: ")
+
+
+@pytest.mark.parametrize("command", [["bench", "speed"], ["bench", "isolation"]])
+def test_bench_json_outputs_are_checked_too(command):
+    refused(run(*command, "--json", "/sys/b.json"), "error: --json: cannot write /sys/b.json: ")
+
+
+@pytest.mark.parametrize("command", [["correct", "--stock-line", "3"], ["charge", "--stock-line", "3"],
+                                     ["bench", "accuracy"]])
+def test_a_plot_extension_matplotlib_cannot_write_is_refused_naming_the_valid_ones(tmp_path, command):
+    out = refused(run(*command, "--plot", tmp_path / "a.xyz"), "error: --plot: cannot draw a .xyz file")
+    assert all(f".{ext}" in out for ext in ("png", "pdf", "svg"))
+    assert not (tmp_path / "a.xyz").exists()
+
+
+def test_pgf_is_offered_only_where_its_tex_system_is_installed(monkeypatch, tmp_path):
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+    assert "pgf" not in plots.file_formats() and {"png", "pdf", "svg"} <= set(plots.file_formats())
+    refused(run("correct", "--stock-line", "3", "--plot", tmp_path / "a.pgf"), "cannot draw a .pgf file")
+
+
+@pytest.mark.parametrize(("command", "name", "magic"), [
+    (["charge", "--stock-line", "3"], "charge.pdf", PDF),
+    (["correct", "--stock-line", "3"], "correct.SVG", SVG),
+    (["correct", "--stock-line", "2", "--stock-line", "3"], "table.pdf", PDF),
+    (["correct", "--stock-line", "3"], "no-extension", PNG),
+])
+def test_a_plot_is_written_in_the_format_of_its_extension_under_the_name_given(tmp_path, command, name, magic):
+    out = run(*command, "--plot", tmp_path / name)
+    assert out.exit_code == 0, out.output
+    assert [p.name for p in tmp_path.iterdir()] == [name]  # nothing appended, no probe left behind
+    assert (tmp_path / name).read_bytes().startswith(magic)
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "1e300"])
+def test_a_timeout_that_is_no_positive_number_of_seconds_is_refused_naming_it(tmp_path, value):
+    (tmp_path / "t.csv").write_text(HEADER + "0,t-1,coke,1.4,8800\n")
+    out = refused(run("replay", tmp_path / "t.csv", "--url", f"http://127.0.0.1:{free_port()}", "--timeout", value),
+                  "error: --timeout: ")
+    assert "--url" not in out
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    with running_server(tmp_path_factory.mktemp("output-paths")) as server:
+        yield server
+
+
+def trace(tmp_path, prefix: str):
+    path = tmp_path / "trace.csv"
+    path.write_text(HEADER + f"0,{prefix}-1,coke,3.0,8800\n")
+    return path
+
+
+def posted(served, before: int) -> list[dict]:
+    return [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
+
+
+@pytest.mark.parametrize(("option", "target"), [("--report", "/sys/r.json"), ("--plot", "/sys/r.png"),
+                                                ("--report", "/proc/r.json"), ("--plot", "r.xyz")])
+def test_replay_refuses_an_output_before_any_dump_is_posted(served, tmp_path, option, target):
+    before = len(served.log_lines())
+    refused(run("replay", trace(tmp_path, "early"), "--url", served.url, option, target), f"error: {option}: ")
+    assert not posted(served, before)
+
+
+@pytest.mark.parametrize(("option", "name"), [("--report", "r.json"), ("--plot", "r.png")])
+def test_replay_that_cannot_write_after_posting_exits_2_not_1(monkeypatch, served, tmp_path, option, name):
+    monkeypatch.setattr(options, "_unwritable", lambda path: None)  # what no check can foresee (a full disk)
+    out = run("replay", trace(tmp_path, f"late-{name}"), "--url", served.url, option, f"/sys/{name}")
+    assert out.exit_code == 2 and "Traceback" not in out.output, out.output
+    assert out.output.startswith("replayed 1 trace(s), 1 rows: 1 accepted")
+    assert f"error: {option}: cannot write /sys/{name}: " in out.output
+
+
+def test_replay_draws_its_plot_in_the_format_of_the_extension(served, tmp_path):
+    out = run("replay", trace(tmp_path, "svg"), "--url", served.url, "--plot", tmp_path / "r.svg")
+    assert out.exit_code == 0, out.output
+    assert (tmp_path / "r.svg").read_bytes().startswith(SVG)
