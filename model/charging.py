@@ -21,7 +21,7 @@ import numpy as np
 from .descent import BurdenBed, Descent, boundary_points, descend_for_charge, descend_to_stock_line, flat_bed, trim
 from .effects import Effects
 from .errors import InvalidInput, PhysicallyImpossible, choose
-from .furnace import Furnace
+from .furnace import Furnace, chute_geometry
 from .landing import BurdenSurface
 from .materials import Material
 from .profile import grid_nodes, lay_heap, lay_heaps, volume_between
@@ -228,10 +228,48 @@ def lay_batch(furnace: Furnace, bed: BurdenBed, material: Material, gears, angle
     rings = [Ring(numbers[first], float(chute_angles[first]), falling_point, heap.apex_depth, volume, heap.residual,
                   heap.iterations, count)
              for (first, count), volume, falling_point, heap in zip(heaps, volumes, falling_points, laid_heaps)]
+    _check_heaps_in_throat(furnace, material, rings, mass, stock_line)
     laid = float(volume_between(bed.top, top, bed.cells))
     record = BatchRecord(material.name, material.kind, float(mass), float(mass) / material.bulk_density,
                          laid, tuple(rings), descent)
     return trim(bed.with_layer(top, material.name, material.kind), furnace, memory_depth), record
+
+
+def _check_heaps_in_throat(furnace: Furnace, material: Material, rings: Sequence[Ring], mass: float,
+                           stock_line: float):
+    """Refuse a batch whose heaps rise to the chute's suspension point, the top of the furnace as the
+    model knows it (where a stock line must also lie below): the whole chute would stand in the
+    burden (docs/profile.md, "Heaps above the chute")."""
+    highest = min(rings, key=lambda ring: ring.apex_depth)
+    top = furnace.chute.suspension_depth
+    if highest.apex_depth <= top:
+        raise PhysicallyImpossible(
+            f"matrix.{material.name}.gear_{highest.gear}",
+            f"the heap of this gear would reach z = {highest.apex_depth:.2f} m, above the chute's suspension point "
+            f"(z = {top:.2f} m): {mass:,.0f} kg of {material.name} does not fit in the furnace at a {stock_line:g} m "
+            f"stock line; a deeper stock line or a smaller batch does")
+
+
+def stream_start(furnace: Furnace, chute_angle: float) -> tuple[float, str]:
+    """Depth [m] where the stream of a chute angle [rad] sets off downward, and what is there: the
+    chute tip (Eq. 3), or the throttle valve where the stream misses the chute."""
+    chute = furnace.chute
+    length, _, tip_depth = chute_geometry(chute, math.sin(chute_angle), math.cos(chute_angle))
+    if length > 0:
+        return tip_depth, "the chute tip"
+    return chute.suspension_depth - chute.valve_height, "the throttle valve"
+
+
+def heaps_above_their_stream(furnace: Furnace, batch: BatchRecord) -> list[tuple[Ring, float, str]]:
+    """The heaps of ``batch`` whose apex lies above where their stream starts
+    (:func:`stream_start`), with that depth [m] and its name: no stream lands there, so the
+    flat stock line's falling point overstates how high the heap piles."""
+    above = []
+    for ring in batch.rings:
+        start, where = stream_start(furnace, ring.chute_angle)
+        if ring.apex_depth < start:
+            above.append((ring, start, where))
+    return above
 
 
 def _falling_point(value, ring: int, numbers, material: Material) -> float:

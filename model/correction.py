@@ -345,18 +345,22 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
         status_code=outcome.status_code[0],
         residual=outcome.residual[0],
         reference_status_code=reference.status_code,
-        **_landings(corrected),
+        **_landings(corrected, outcome),
         iterations=int(outcome.iterations[0]),
         converged=bool(outcome.converged[0]),
         search=search,
     )
 
 
-def _landings(corrected: Trajectories) -> dict:
-    """The fields of :class:`Corrections` whose trajectories are ``corrected``, already made."""
-    return {"falling_point": corrected.falling_point, "wall_collision": corrected.wall_collision,
-            "collision_depth": corrected.collision_depth,
-            "attenuation_extrapolated": corrected.attenuation_extrapolated, "make_corrected": lambda: corrected}
+def _landings(corrected: Trajectories, outcome: _Outcome) -> dict:
+    """The fields of :class:`Corrections` whose trajectories are ``corrected``, already made; a
+    collision or an extrapolated ``k`` only where the gear has a corrected angle in ``outcome``,
+    since elsewhere ``corrected`` flew at an angle no gear is set to."""
+    charged = np.isfinite(outcome.corrected_angle[0])
+    return {"falling_point": corrected.falling_point, "wall_collision": corrected.wall_collision & charged,
+            "collision_depth": np.where(charged, corrected.collision_depth, np.nan),
+            "attenuation_extrapolated": corrected.attenuation_extrapolated & charged,
+            "make_corrected": lambda: corrected}
 
 
 def _lean_corrections(furnace, stream, nominal, setup: _Setup, goal, lean: _LeanRoots, stock_line,
@@ -404,7 +408,8 @@ def corrections_at(furnace: Furnace, stream: Stream, nominal_angle, corrected_an
     outcome = _outcome(reference, corrected.free_falling_point[None, :], roots, angle[None, :],
                        corrected.status_code[None, :], at_limit[None, :])
     return Corrections(nominal, outcome.corrected_angle[0], reference.falling_point, outcome.target_falling_point[0],
-                       outcome.status_code[0], outcome.residual[0], reference.status_code, **_landings(corrected),
+                       outcome.status_code[0], outcome.residual[0], reference.status_code,
+                       **_landings(corrected, outcome),
                        iterations=0, converged=True, search=search)
 
 
@@ -903,13 +908,14 @@ def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_sta
     )
 
 
-def check_stock_line(furnace: Furnace, depth, name: str = "stock_line"):
-    """Refuse a stock line [m] (or any of an array of them) outside (suspension point, bottom of the stack]."""
+def check_stock_line(furnace: Furnace, depth, name: str = "stock_line", hint: str = ""):
+    """Refuse a stock line [m] (or any of an array of them) outside (suspension point, bottom of the
+    stack], the reason followed by ``hint`` (the likely slip of a unit)."""
     top, bottom = furnace.chute.suspension_depth, furnace.bottom_depth
     inside = (top < depth) & (depth <= bottom)  # NaN fails both
     if not (inside.all() if isinstance(inside, np.ndarray) else inside):
         raise InvalidInput(name, f"must lie in ({top:g}, {bottom:g}] m: between the chute's "
-                                 "suspension point and the bottom of the stack")
+                                 f"suspension point and the bottom of the stack{hint}")
 
 
 @dataclass(frozen=True)

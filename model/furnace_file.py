@@ -27,6 +27,9 @@ from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngle
 from .plausible import plausible_range
 
 DEFAULT_FURNACE = "furnace_1080.toml"
+SLIP_MARGIN = 1.5
+"""A stock line past this many times the operating range's deepest end gets a unit hint
+(:meth:`FurnaceConfig.stock_line_slip`)."""
 FILE_KEYS = {
     "throat_radius": "geometry.throat_diameter_m", "throat_height": "geometry.throat_height_m",
     "stack_angle": "geometry.stack_angle_deg", "stack_height": "geometry.stack_height_m",
@@ -113,10 +116,18 @@ class FurnaceConfig:
         low, high = self.stock_line_range
         if low <= depth <= high:
             return
-        reason = (f"{depth:g} m lies outside this furnace's operating stock lines {low:g}-{high:g} m (furnace file: "
-                  f"charging.stock_line_range_m)")
+        raise InvalidInput(name, f"{depth:.10g} m lies outside this furnace's operating stock lines {low:g}-{high:g} m "
+                                 f"(furnace file: charging.stock_line_range_m){self.stock_line_slip(depth)}")
+
+    def stock_line_slip(self, depth: float) -> str:
+        """``"; did you mean 1.4 m?"`` for a stock line [m] typed in dm, cm or mm: one well past the
+        operating range (by :data:`SLIP_MARGIN` times its upper end) that fits it divided by 10,
+        100 or 1000; ``""`` otherwise (a stock line just past the range is more likely meant)."""
+        low, high = self.stock_line_range
+        if not depth > SLIP_MARGIN * high:  # NaN too
+            return ""
         slip = next((depth / f for f in (10.0, 100.0, 1000.0) if low <= depth / f <= high), None)
-        raise InvalidInput(name, reason + (f"; did you mean {slip:g} m?" if slip is not None else ""))
+        return "" if slip is None else f"; did you mean {slip:g} m?"
 
     def check_batch_mass(self, material: str, mass: float, name: str):
         """Refuse a batch [kg] outside :attr:`batch_mass_band` times the nominal batch of ``material``."""
@@ -142,7 +153,7 @@ def load_furnace(path) -> FurnaceConfig:
     """Read a furnace file; raise :class:`FurnaceFileInvalid` with every problem, or
     :class:`InvalidInput` when it cannot be read at all."""
     try:
-        text = Path(path).read_text(encoding="utf-8") if not hasattr(path, "read_text") else path.read_text()
+        text = (path if hasattr(path, "read_text") else Path(path)).read_text(encoding="utf-8-sig")  # BOM or not
         data = tomllib.loads(text)
     except UnicodeDecodeError as exc:
         raise InvalidInput("furnace_file", f"cannot read {path}: not UTF-8 text ({exc.reason} at byte "
@@ -171,7 +182,7 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
                    "pipe_diameter": feeder.number("pipe_diameter_mm") / 1000.0},
     }
     gears = tuple(chute.integers("gears"))
-    tilt = tuple(np.radians(chute.numbers("tilt_range_deg", 2)))
+    tilt = tuple(np.radians(chute.interval("tilt_range_deg")))
     for table in (geometry, chute, feeder):
         table.done()
     materials = _materials(top.table("materials"), problems)
@@ -182,8 +193,8 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
     batch_mass = {m: masses.number(m) for m in sequence}
     masses.done()
     reference = charging.number("reference_stock_line_m")
-    stock_lines = tuple(charging.numbers("stock_line_range_m", 2))
-    band = tuple(charging.numbers("batch_mass_band", 2))
+    stock_lines = tuple(charging.interval("stock_line_range_m"))
+    band = tuple(charging.interval("batch_mass_band"))
     correction = charging.name("correction", CORRECTIONS, "eq12")
     charging.done()
     layers = top.table("layers")
@@ -206,10 +217,6 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
     for m in sequence:
         built(lambda m=m: choose(materials, m, "charging.sequence"))
     matrix = built(lambda: ChargingMatrix(rows, sequence))
-    for key, (low, high) in (("charging.stock_line_range_m", stock_lines), ("charging.batch_mass_band", band),
-                             ("chute.tilt_range_deg", tilt)):
-        if not low < high:
-            problems.append((key, "must be [low, high] with low < high"))
     if furnace is not None:
         if not furnace.chute.suspension_depth < reference <= furnace.bottom_depth:
             problems.append(("charging.reference_stock_line_m", ("must lie between the chute's suspension point and "
@@ -252,7 +259,7 @@ def _materials(table: _Table, problems: list) -> dict[str, Material]:
 
 def _material(name: str, spec: _Table) -> Callable[[], Material]:
     v0, k = spec.table("initial_velocity"), spec.table("attenuation")
-    low, high = k.numbers("fit_range_deg", 2)
+    low, high = k.interval("fit_range_deg")
     parts = {
         "name": name, "kind": spec.take("kind", str), "friction": spec.number("friction"),
         "bulk_density": spec.number("bulk_density_kg_m3"),
@@ -373,6 +380,13 @@ class _Table:
             else:
                 numbers.append(self._plausible(self._key(key), float(value)))
         return numbers
+
+    def interval(self, key) -> list[float]:
+        """Two numbers ``[low, high]`` with ``low < high``, each checked as :meth:`numbers` does."""
+        low, high = self.numbers(key, 2)
+        if low >= high:  # False for a NaN, which :meth:`numbers` has already reported
+            self.problems.append((self._key(key), "must be [low, high] with low < high"))
+        return [low, high]
 
     def integers(self, key) -> list[int]:
         """A non-empty list of distinct integers."""

@@ -30,6 +30,7 @@ from .charging import (
     charge,
     charge_batches,
     closing_kind,
+    heaps_above_their_stream,
     plan_batch,
     warm_up,
 )
@@ -126,10 +127,15 @@ WARNINGS = {
     "wall_collision": "the stream hits the furnace wall before it lands",
     "charged_twice": "a material charged twice in a row against the furnace's charging sequence",
     "warmup_not_settled": "the warm-up charges have not settled the surface the reported charge lies on",
+    "heap_above_stream": "a heap piles above where its stream leaves the chute: the flat stock line's falling "
+                         "point overstates it",
+    "stock_line_shortfall": "the surface at the stock rod already lay below the stock line: the bed did not move",
 }
 """The warnings a run can give, by kind: the answer is still given, but an operator should look."""
 WARMUP_SETTLED_M = 0.01
 """A warmed-up surface [m] that still moves more than this over the last warm-up charge has not settled."""
+SHORTFALL_NOTED_M = 0.01
+"""A surface [m] this far below the stock line at the rod, before a batch, is a warning (``stock_line_shortfall``)."""
 
 
 @dataclass(frozen=True)
@@ -203,8 +209,8 @@ class GearAngle(NamedTuple):
             "attenuation_extrapolated": f"{where}: k is extrapolated at {math.degrees(self.corrected_angle):.2f} deg",
             "wall_collision": f"{where}: the stream hits the wall at {self.collision_depth:.2f} m depth",
             "at_tilt_limit": f"{where}: held at {math.degrees(self.corrected_angle):.2f} deg, the limit of the "
-                             f"chute's tilt range; it lands at {self.falling_point:.2f} m instead of "
-                             f"{self.target_falling_point:.2f} m",
+                             f"chute's tilt range; it lands at {self.falling_point:.3f} m instead of "
+                             f"{self.target_falling_point:.3f} m",
         }
         return tuple(RunWarning(kind, said.get(kind, f"{where}: {WARNINGS[kind]}"), self.material, self.gear)
                      for kind in self.warnings)
@@ -433,6 +439,7 @@ def _charge(chain: BurdenChain, state: RunState) -> StageReport:
         state.profile = ChargeProfile(state.stock_line, warmed.bed.surface(config.furnace),
                                       state.bed_after.surface(config.furnace), records, warmed.charges,
                                       numerics.volume_tolerance)
+    state.warnings.extend(_charge_warnings(config.furnace, records))
     rings = [r for b in records for r in b.rings]
     residuals = {
         "max_volume_residual": max(r.residual for r in rings),
@@ -453,6 +460,23 @@ def _charge(chain: BurdenChain, state: RunState) -> StageReport:
     if chain.scene.effects.landing == "surface":
         tolerances.update(chain.flight_tolerances())
     return tolerances, residuals
+
+
+def _charge_warnings(furnace, records) -> list[RunWarning]:
+    """Of each batch: a heap above where its stream starts, a bed that lay below the stock line."""
+    warnings = []
+    for batch in records:
+        for ring, start, where in heaps_above_their_stream(furnace, batch):
+            warnings.append(RunWarning("heap_above_stream", (
+                f"{batch.material} gear {ring.gear}: its heap reaches z = {ring.apex_depth:.2f} m, above {where} "
+                f"(z = {start:.2f} m) that feeds it; no stream lands that high, so the model's heap stands taller "
+                f"there than the furnace's"), batch.material, ring.gear))
+        if batch.descent.shortfall > SHORTFALL_NOTED_M:
+            warnings.append(RunWarning("stock_line_shortfall", (
+                f"the {batch.material} batch: the surface at the stock rod lay {batch.descent.shortfall:.2f} m below "
+                f"the {batch.descent.stock_line:g} m stock line, so the bed did not descend and the batch lies that "
+                f"much lower than the stock line says"), batch.material))
+    return warnings
 
 
 def _ratio(chain: BurdenChain, state: RunState) -> StageReport:
@@ -526,8 +550,13 @@ class Scene:
             choose(OUTPUTS, name, "scene.outputs")
         if correction is not None:
             choose(CORRECTIONS, correction, "scene.correction")
-        return cls(preset, replace(base, **_known(effects, Effects, "scene.effects")), outputs,
-                   Numerics(**_known(numerics, Numerics, "scene.numerics")), correction)
+        chosen = replace(base, **_known(effects, Effects, "scene.effects"))
+        # The preset's own constant_k (echoed back from an answer's models, say) is harmless.
+        if chosen.attenuation != "constant" and chosen.constant_k != base.constant_k:
+            raise InvalidInput("scene.effects.constant_k", f"is read only with attenuation 'constant', and this "
+                                                           f"scene's is {chosen.attenuation!r}: set attenuation to "
+                                                           "'constant' too, or leave constant_k out")
+        return cls(preset, chosen, outputs, Numerics(**_known(numerics, Numerics, "scene.numerics")), correction)
 
     @property
     def stages(self) -> tuple[str, ...]:
@@ -672,7 +701,7 @@ class BurdenChain:
         """
         started = time.perf_counter()
         furnace = self.config.furnace
-        check_stock_line(furnace, stock_line)
+        self.check_stock_line_in_furnace(stock_line)
         angles = np.atleast_1d(np.asarray(chute_angle, dtype=float))
         if angles.size == 0:
             raise InvalidInput("angles", "must hold at least one angle")
@@ -760,9 +789,13 @@ class BurdenChain:
         config.check_matrix(matrix)
         return reference, matrix
 
+    def check_stock_line_in_furnace(self, depth: float, name: str = "stock_line"):
+        """Refuse a stock line [m] outside the furnace, with the unit slip it likely is."""
+        check_stock_line(self.config.furnace, depth, name, self.config.stock_line_slip(depth))
+
     def _check_stock_line(self, depth: float, name: str):
         """Refuse a stock line [m] outside the furnace or its operating range."""
-        check_stock_line(self.config.furnace, depth, name)
+        self.check_stock_line_in_furnace(depth, name)
         self.config.check_operating_stock_line(depth, name)
 
     def flight_tolerances(self) -> dict[str, float]:

@@ -113,7 +113,7 @@ def read_trace(path, gears: Sequence[int] | None = None) -> Trace:
     path = Path(path)
     gears = default_furnace().gears if gears is None else gears
     try:
-        lines = path.read_text(encoding="utf-8").splitlines()
+        lines = path.read_text(encoding="utf-8-sig").splitlines()  # a spreadsheet's BOM or not
     except OSError as exc:
         raise InvalidInput(str(path), f"cannot read the trace: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:

@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from burden.model import BurdenChain, Scene
-from burden.model.charging import ChargingMatrix, Gear, lay_batch, ring_volume
+from burden.model.charging import ChargingMatrix, Gear, lay_batch, ring_volume, stream_start
 from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed
 from burden.model.errors import InvalidInput, PhysicallyImpossible
 from burden.model.profile import volume_between
@@ -66,6 +66,37 @@ def test_a_ring_that_reaches_no_surface_is_refused_naming_its_gear():
     with pytest.raises(PhysicallyImpossible, match="gear_9"):
         lay_batch(FURNACE, flat_bed(FURNACE, 2.0, 30), COKE, gears, [g.chute_angle for g in gears], 8800.0,
                   lambda i, top: np.nan, 2.0, CONFIG.memory_depth)
+
+
+def test_a_stream_starts_at_the_chute_tip_or_at_the_valve_where_it_misses_the_chute():
+    # docs/model.md, "Chute geometry": z_tip = -(l + h2) + l cos(alpha) + e sin(alpha) = -2.85 + 2.6 cos 40 + 0.8 sin 40
+    assert stream_start(FURNACE, np.radians(40.0)) == (pytest.approx(-0.344055, abs=1e-6), "the chute tip")
+    # below atan(e/l) = 17.1 deg the stream falls down the axis from the throttle valve, H0 = 4.15 m above P
+    assert stream_start(FURNACE, np.radians(10.0)) == (pytest.approx(-7.0), "the throttle valve")
+
+
+def test_a_batch_whose_heaps_would_reach_the_chute_suspension_is_refused_naming_the_gear():
+    # four nominal batches' mass at the zero stock line: the coke's innermost heap alone would reach -3.1 m, over P
+    bed = flat_bed(FURNACE, 0.0, 120)
+    with pytest.raises(PhysicallyImpossible, match="above the chute's suspension point") as caught:
+        chain().run(0.0, batches=[("coke", 4 * 8800.0), ("ore", 4 * 36000.0)], bed=bed)
+    assert caught.value.field == "matrix.coke.gear_4"
+
+
+def test_a_heap_above_the_chute_tip_that_feeds_it_is_a_warning_naming_the_gear():
+    bed = flat_bed(FURNACE, 1.0, 120)
+    high = chain().run(1.0, bed=bed)  # nominal batches at 1 m pile above the inner gears' tips
+    said = [w for w in high.warnings if w.kind == "heap_above_stream"]
+    assert ("ore", 5) in {(w.material, w.gear) for w in said}
+    assert all("above the chute tip" in w.message for w in said)
+    assert not [w for w in chain().run(1.4).warnings if w.kind == "heap_above_stream"]  # the paper's stock line
+
+
+def test_a_surface_already_below_the_stock_line_is_a_warning():
+    result = chain().run(2.0, bed=flat_bed(FURNACE, 3.0, 120))  # the surface lies 1 m below a 2 m stock line
+    said = [w.message for w in result.warnings if w.kind == "stock_line_shortfall"]
+    assert said and "lay 1.00 m below the 2 m stock line" in said[0]
+    assert not [w for w in chain().run(2.0).warnings if w.kind == "stock_line_shortfall"]
 
 
 @pytest.mark.parametrize("stock_line", [1.4, 3.0, 4.0])
@@ -180,8 +211,8 @@ def test_any_valid_charge_gives_finite_bounded_profiles(coke_rows, ore_rows, cok
     try:
         result = c.run(stock_line, matrix=matrix, batches=[("coke", coke_mass), ("ore", ore_mass)])
     except PhysicallyImpossible as exc:
-        # heaps piled above a chute tip on a high stock line: refused with the gear named
-        assert landing == "surface" and "gear" in exc.field
+        # heaps piled above a chute tip on a high stock line (either landing): refused with the gear named
+        assert "gear" in exc.field and "chute" in exc.reason
         return
     r = result.ratio_profile
     assert np.isfinite(r.ore_thickness).all() and np.isfinite(r.coke_thickness).all()

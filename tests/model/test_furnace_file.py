@@ -115,6 +115,23 @@ def test_every_problem_of_a_file_is_reported_at_once_with_the_nearest_key(tmp_pa
     assert str(caught.value).startswith("furnace_file: 4 problem(s): ")
 
 
+@pytest.mark.parametrize("old, new, key", [
+    ("fit_range_deg = [20.0, 45.0]", "fit_range_deg = [45.0, 20.0]", "materials.sinter.attenuation.fit_range_deg"),
+    ("stock_line_range_m = [0.0, 6.0]", "stock_line_range_m = [6.0, 0.0]", "charging.stock_line_range_m"),
+    ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [50.0, 0.0]", "chute.tilt_range_deg"),
+])
+def test_a_range_written_high_first_is_refused_naming_it(tmp_path, old, new, key):
+    with pytest.raises(FurnaceFileInvalid) as caught:
+        load_furnace(edited(tmp_path, (old, new)))
+    assert dict(caught.value.problems)[key] == "must be [low, high] with low < high"
+
+
+def test_a_file_saved_with_a_byte_order_mark_reads_as_without(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_text(default_text(), encoding="utf-8-sig")
+    assert load_furnace(path) == default_furnace()
+
+
 def test_an_unreadable_file_is_an_error(tmp_path):
     with pytest.raises(InvalidInput, match="cannot read"):
         load_furnace(tmp_path / "missing.toml")

@@ -179,6 +179,27 @@ def test_a_stock_line_outside_the_operating_range_is_refused_with_the_likely_sli
     assert "did you mean 1.2 m?" in item["reason"]
 
 
+def test_a_stock_line_in_mm_is_refused_with_the_fix_on_every_route(shared_client):
+    item = assert_refused(shared_client.post("/v1/dumps", json=dump_body("d", "coke", 1600.0)), "stock_line_m")
+    assert "did you mean 1.6 m?" in item["reason"]
+    item = assert_refused(shared_client.post("/v1/trajectories", json={"material": "ore", "stock_line_m": 1600.0,
+                                                                       "angles_deg": [40.0]}), "stock_line_m")
+    assert "did you mean 1.6 m?" in item["reason"]
+
+
+def test_a_dump_whose_heaps_would_bury_the_chute_is_a_422_and_nothing_is_logged(tmp_path):
+    # four times the nominal batches at the zero stock line: the coke is laid (with warnings), the ore would pile
+    # above the chute's suspension point
+    with make_client(Settings(db=str(tmp_path / "burden.db"))) as client:
+        coke = client.post("/v1/dumps", json=dump_body("big-coke", "coke", 0.0, batch_mass_kg=35200.0))
+        assert coke.status_code == 201
+        assert {"heap_above_stream", "stock_line_shortfall"} <= {w["kind"] for w in coke.json()["warnings"]}
+        item = assert_refused(client.post("/v1/dumps", json=dump_body("big-ore", "ore", 0.0, batch_mass_kg=144000.0)),
+                              "matrix.gear_5")
+        assert item["type"] == "physically_impossible" and "above the chute's suspension point" in item["reason"]
+        assert [d["dump_id"] for d in client.get("/v1/dumps").json()["dumps"]] == ["big-coke"]
+
+
 @pytest.mark.parametrize("content", [b"{", b"[1, 2]", b"null", b'"text"', b"", b"\xff\xfe"])
 def test_bodies_that_are_not_objects_are_refused(shared_client, content):
     answer = post_raw(shared_client, "/v1/dumps", content)

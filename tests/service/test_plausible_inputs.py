@@ -82,9 +82,22 @@ def test_a_gear_the_furnace_does_not_have_or_an_angle_beyond_the_tilt_is_refused
     assert item["field"] == field.replace("matrix.ore", "matrix")
 
 
-def test_a_stock_line_typed_ten_times_too_deep_gets_the_likely_fix():
-    done = CliRunner().invoke(cli, ["correct", "--stock-line", "12"])
-    assert done.exit_code == 2 and "did you mean 1.2 m?" in done.output
+@pytest.mark.parametrize("args, fix", [
+    (["correct", "--stock-line", "12"], "did you mean 1.2 m?"),
+    (["correct", "--stock-line", "1400"], "did you mean 1.4 m?"),  # in mm: past the furnace itself too
+    (["correct", "--stock-line", "140"], "did you mean 1.4 m?"),  # in cm
+    (["correct", "--stock-line", "3", "--reference", "140"], "did you mean 1.4 m?"),
+    (["charge", "--stock-line", "3000"], "did you mean 3 m?"),
+    (["trajectory", "--stock-line", "1600"], "did you mean 1.6 m?"),
+])
+def test_a_stock_line_typed_in_dm_cm_or_mm_gets_the_likely_fix(args, fix):
+    done = CliRunner().invoke(cli, args)
+    assert done.exit_code == 2 and fix in done.output
+
+
+def test_a_stock_line_just_past_the_range_gets_no_unit_hint_and_its_digits():
+    done = CliRunner().invoke(cli, ["correct", "--stock-line", "6.0000001"])
+    assert done.exit_code == 2 and "6.0000001 m lies outside" in done.output and "did you mean" not in done.output
 
 
 def test_the_cli_shorthand_numbers_gears_from_the_furnaces_own_table(tmp_path):
