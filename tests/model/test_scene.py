@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from burden.model import BurdenChain, Scene, default_furnace
+from burden.model import BurdenChain, Scene, default_furnace, load_furnace
 from burden.model.errors import InvalidInput, UnknownName
+from tests.paper import WIDE_STOCK_LINES, furnace_file
 
 
 @pytest.mark.parametrize("outputs, stages", [
@@ -65,6 +66,23 @@ def test_unknown_names_list_the_valid_ones(kwargs, field, listed):
 def test_invalid_scene_values_are_refused(kwargs):
     with pytest.raises(InvalidInput):
         Scene.build(**kwargs)
+
+
+def test_a_constant_k_the_dem_attenuation_would_not_read_is_refused():
+    with pytest.raises(InvalidInput, match="read only with attenuation 'constant'") as caught:
+        Scene.build(effects={"constant_k": 0.5})
+    assert caught.value.field == "scene.effects.constant_k"
+    assert Scene.build(effects={"constant_k": 0.5, "attenuation": "constant"}).effects.constant_k == 0.5
+    assert Scene.build("original", {"constant_k": 0.5}).effects.constant_k == 0.5  # the paper's constant k
+    assert Scene.build(effects={"constant_k": 0.8}).effects.attenuation == "dem_linear"  # as an answer echoes it
+
+
+def test_a_gear_without_a_corrected_angle_has_no_warning_of_a_flight_it_does_not_make(tmp_path):
+    # every tip lies below a -1 m stock line: the search's angles fly nowhere, and k there is not a warning
+    chain = BurdenChain(load_furnace(furnace_file(tmp_path / "f.toml", WIDE_STOCK_LINES)), Scene.build())
+    gears = chain.run(-1.0).angles
+    assert {g.status for g in gears} == {"tip_buried"}
+    assert not any(g.warnings or g.attenuation_extrapolated or g.wall_collision for g in gears)
 
 
 def test_trajectory_points_start_on_the_chute_and_end_on_the_stock_line():

@@ -36,6 +36,13 @@ def write(tmp_path, text, name="trace.csv"):
     return path
 
 
+def test_a_trace_saved_with_a_byte_order_mark_reads_as_without(tmp_path):
+    path = tmp_path / "bom.csv"
+    path.write_text(HEADER + "0,b-1,coke,1.41,8800,,ok\n", encoding="utf-8-sig")  # as a spreadsheet saves it
+    (row,) = read_trace(path).rows
+    assert row.problem is None and (row.dump_id, row.time_s) == ("b-1", 0.0)
+
+
 def test_rows_keep_their_line_numbers_and_times_start_at_zero(tmp_path):
     path = write(tmp_path, "# a comment line\n" + HEADER + "600,a-1,coke,1.41,8800,,\n\n900,a-2,ore,1.39,36000,,ok\n")
     trace = read_trace(path)
