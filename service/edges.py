@@ -1,6 +1,12 @@
 """HEAD answered as GET: FastAPI's routes take only the methods they declare, so a ``HEAD`` on a
 ``GET`` route would be a 405. Pure ASGI: the request is routed as ``GET`` and the answer's body
-is dropped (its headers, ``Content-Length`` among them, are the GET's)."""
+is dropped (its headers, ``Content-Length`` among them, are the GET's).
+
+The app is given a copy of the scope with the method ``GET``: the server's own scope keeps
+``HEAD``, since uvicorn reads it to know that the answer has no body (with ``GET`` there it
+waits for ``Content-Length`` bytes, logs an error and drops the connection), and so does the
+request log, which counts the method as it was sent.
+"""
 
 from __future__ import annotations
 
@@ -19,8 +25,9 @@ class HeadAsGet:
                 message = {**message, "body": b""}
             await send(message)
 
-        scope["method"] = "GET"
+        as_get = {**scope, "method": "GET"}  # "state" is the same dict: the request id, the refusal
         try:
-            await self.app(scope, receive, without_body)
+            await self.app(as_get, receive, without_body)
         finally:
-            scope["method"] = "HEAD"  # the request log counts the method as it was sent
+            # What routing added (the route, its path parameters) is the request log's too.
+            scope.update((key, value) for key, value in as_get.items() if key != "method")

@@ -15,6 +15,7 @@ when the dump log cannot be served; ``burden serve`` prints it and exits with st
 from __future__ import annotations
 
 import re
+import sys
 from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
 
@@ -199,11 +200,20 @@ def valid_fields(request: Request, loc) -> list[str] | None:
     return sorted(node.model_fields) if isinstance(node, type) and issubclass(node, BaseModel) else None
 
 
+def type_reason(error: dict) -> str:
+    """The reason of a pydantic type error: what to send instead (:data:`TYPE_REASONS`), except for
+    an integer too large for a float, which is a JSON number, just out of range."""
+    value = error.get("input")
+    if error["type"] == "float_type" and isinstance(value, int) and not isinstance(value, bool):
+        return f"is out of range: too large for a float (at most about {sys.float_info.max:.1e} in magnitude)"
+    return TYPE_REASONS.get(error["type"], error["msg"])
+
+
 def _validation_item(request: Request, error: dict) -> dict:
     loc = list(error.get("loc", ()))
     ctx = error.get("ctx") or {}
     reason = str(ctx["error"]) if error["type"] in ("value_error", "json_invalid") and "error" in ctx else \
-        TYPE_REASONS.get(error["type"], error["msg"])
+        type_reason(error)
     if error["type"] == "json_invalid":
         reason = f"body is not valid JSON: {reason} at character {loc[-1] if len(loc) > 1 else 0}"
         loc = ["body"]
@@ -214,8 +224,23 @@ def _validation_item(request: Request, error: dict) -> dict:
     return item
 
 
+def not_json_item(request: Request) -> dict:
+    """The refusal of a body that was not sent as JSON (a plain ``curl -d`` sends it as a form)."""
+    got = request.headers.get("content-type")
+    got = _cut(got) if got else "no Content-Type"
+    return {"field": "Content-Type", "reason": f"send the body as JSON with Content-Type: application/json "
+            f"(got {got})", "type": "content_type", "loc": ["header", "content-type"]}
+
+
 async def validation_failed(request: Request, exc: RequestValidationError) -> JSONResponse:
-    items = [_validation_item(request, e) for e in exc.errors()]
+    errors = exc.errors()
+    if isinstance(exc.body, bytes):
+        # FastAPI parses a body as JSON only under a JSON Content-Type and else validates the raw
+        # bytes, which fails as "not a dictionary": the Content-Type is what to fix, said once.
+        errors = [e for e in errors if not e.get("loc") or e["loc"][0] != "body"]
+        items = [not_json_item(request)] + [_validation_item(request, e) for e in errors]
+    else:
+        items = [_validation_item(request, e) for e in errors]
     return error_answer(request, 422, items, "invalid request")
 
 

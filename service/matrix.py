@@ -50,13 +50,14 @@ def to_rows(gears: Iterable[Gear]) -> list[dict]:
 
 
 def parse_angles(text: str, field: str = "--angles") -> list[float]:
-    """Comma-separated degrees, as radians."""
+    """Comma-separated degrees, as radians; refused where they look like radians (:func:`check_degrees`)."""
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise InvalidInput(field, f"expected comma-separated numbers of degrees, got {text!r}") from None
     if not values or not all(math.isfinite(v) for v in values):
         raise InvalidInput(field, "expected at least one finite angle in degrees")
+    check_degrees(values, field)
     return [math.radians(v) for v in values]
 
 
@@ -70,7 +71,6 @@ def parse_notation(text: str, field: str, gears: Sequence[int]) -> tuple[Gear, .
     if len(parts) not in (2, 3):
         raise InvalidInput(field, "expected angles/rings[/gears], e.g. 42,40,38/3,3,2")
     angles = parse_angles(parts[0], field)
-    check_degrees([math.degrees(a) for a in angles], field)
     try:
         rings = [int(v) for v in parts[1].split(",")]
         numbers = [int(v) for v in parts[2].split(",")] if len(parts) == 3 else list(gears[:len(angles)])

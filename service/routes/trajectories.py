@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 from fastapi import APIRouter, Request
 
-from burden.model.correction import check_stock_line
-
 from .. import present
 from ..answers import TrajectoryAnswer
+from ..matrix import check_degrees
 from ..schemas import TrajectoryRequest
 from .deps import State, chain_for, refusals
 
@@ -22,8 +21,10 @@ async def trajectories(body: TrajectoryRequest, request: Request, state: State):
 
     With the effect ``landing: surface`` the stream lands on the furnace's current burden
     surface, descended to ``stock_line_m`` as the next dump would find it. Computed in the
-    what-if executor (a 503 with ``Retry-After`` when it is full).
+    what-if executor (a 503 with ``Retry-After`` when it is full). Angles that are all below
+    1.6 deg look like radians and are refused (422), as in a matrix.
     """
+    check_degrees(body.angles_deg, "angles_deg")
     chain = chain_for(request, body.scene, ("trajectories",))
     return await request.app.state.whatifs.run(trajectory_answer, body, request, state, chain)
 
@@ -31,7 +32,7 @@ async def trajectories(body: TrajectoryRequest, request: Request, state: State):
 def trajectory_answer(body: TrajectoryRequest, request: Request, state, chain) -> TrajectoryAnswer:
     surface = None
     if chain.scene.effects.landing == "surface":
-        check_stock_line(state.config.furnace, body.stock_line_m)
+        chain.check_stock_line_in_furnace(body.stock_line_m)
         surface = state.surface(state.view.bed, body.stock_line_m)
     run = chain.trajectories(body.material, np.radians(body.angles_deg), body.stock_line_m, surface)
     request.app.state.metrics.observe_stages(run.diagnostics)

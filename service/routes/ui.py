@@ -23,7 +23,7 @@ from .. import db as log_db
 from ..errors import ApiError
 from ..ui_chart import GEAR_COLOURS, Chart, Series, line_chart
 from . import health
-from .deps import ReadSession
+from .deps import Db, ReadSession
 
 PACKAGE = resources.files("burden.service")
 TEMPLATES = Jinja2Templates(directory=str(PACKAGE / "templates"))
@@ -36,15 +36,15 @@ router = APIRouter(include_in_schema=False)
 
 
 @router.get("/ui", response_class=HTMLResponse)
-def operator_page(request: Request, session: ReadSession):
+def operator_page(request: Request, session: ReadSession, db: Db):
     """The whole page."""
-    return TEMPLATES.TemplateResponse(request, "ui.html", operator_view(request, session))
+    return TEMPLATES.TemplateResponse(request, "ui.html", operator_view(request, session, db))
 
 
 @router.get("/ui/live", response_class=HTMLResponse)
-def live_view(request: Request, session: ReadSession):
+def live_view(request: Request, session: ReadSession, db: Db):
     """The part of the page that refreshes, as HTML."""
-    return TEMPLATES.TemplateResponse(request, "ui_live.html", operator_view(request, session))
+    return TEMPLATES.TemplateResponse(request, "ui_live.html", operator_view(request, session, db))
 
 
 @router.get("/ui/static/{name}")
@@ -56,10 +56,14 @@ async def asset(name: str):
                         headers={"Cache-Control": "no-cache"})
 
 
-def operator_view(request: Request, session) -> dict:
-    """What the templates show, read from the log (answers as logged, so keys added later show too)."""
+def operator_view(request: Request, session, db) -> dict:
+    """What the templates show, read from the log (answers as logged, so keys added later show too).
+
+    An answer that does not parse is the log's damage: :class:`~burden.service.errors.LogCorrupt`
+    (a 503), as for ``GET /v1/dumps/{id}``."""
     summaries, _ = log_db.dump_page(session, RECENT_DUMPS, None)
-    logged = [json.loads(log_db.find_dump(session, s["dump_id"]).answer_json) for s in reversed(summaries)]
+    logged = [db.logged_json(log_db.find_dump(session, s["dump_id"]).answer_json, s["dump_id"])
+              for s in reversed(summaries)]
     return {"furnace": request.app.state.furnace_document, "ready": readiness(request),
             "latest": logged[-1] if logged else None, "recent": logged[::-1], "charts": history_charts(logged),
             "refresh_s": REFRESH_S, "rendered_at": datetime.now(UTC).strftime("%H:%M:%S UTC"),
