@@ -23,7 +23,7 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix=ENV_PREFIX, extra="forbid", frozen=True)
 
     db: str = Field("burden.db", description="SQLite file path, or a SQLAlchemy URL such as "
-                                             "postgresql+psycopg://user@host/burden.")
+                                             "postgresql+psycopg://user@host/burden (its driver installed).")
     furnace_file: Path | None = Field(None, description="Furnace TOML file; the paper's 1080 m^3 furnace when unset.")
     api_key: SecretStr | None = Field(None, description="When set, POST /v1/dumps needs it in X-API-Key.")
     host: str = Field("127.0.0.1", description="Address `burden serve` listens on.")
@@ -60,6 +60,38 @@ class Settings(BaseSettings):
         if "://" in self.db:
             return self.db
         return f"sqlite:///{Path(self.db).expanduser().resolve()}"
+
+
+DB_EXAMPLES = ("give a SQLite file path, or a SQLAlchemy URL such as sqlite:////var/lib/burden/burden.db or "
+               "postgresql+psycopg://user@host/burden (--db or BURDEN_DB)")
+
+
+def database_problem(url: str) -> str | None:
+    """Why SQLAlchemy cannot open the database at ``url`` in this environment, or ``None``.
+
+    A URL it cannot read, a dialect it does not know, a driver module that is not installed: each
+    is found before anything is opened. The reason never holds the URL's password.
+    """
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError, NoSuchModuleError
+
+    try:
+        parsed = make_url(url)
+    except (ArgumentError, ValueError) as exc:
+        return f"is not a database URL that SQLAlchemy can read ({exc}); {DB_EXAMPLES}"
+    shown = parsed.render_as_string(hide_password=True)
+    try:
+        dialect = parsed.get_dialect()
+    except NoSuchModuleError:
+        return (f"{shown} names the dialect {parsed.drivername!r}, which SQLAlchemy does not have "
+                f"here; {DB_EXAMPLES}")
+    try:
+        dialect.import_dbapi()
+    except ImportError as exc:
+        module = exc.name or str(exc)
+        return (f"{shown} needs the Python module {module!r} (the driver of {parsed.drivername}), which is not "
+                f"installed ({exc}): install it where burden runs, or give a SQLite file path (--db or BURDEN_DB)")
+    return None
 
 
 def unknown_variables(environ=None) -> list[str]:

@@ -3,10 +3,16 @@
 Against a real ``burden serve`` (:mod:`burden.service.bench.server`) with its default settings:
 first ``samples`` dumps and ``/healthz`` calls on an idle server, then the same while ``whatifs``
 client threads keep posting a costly ``/v1/corrections`` (the Coriolis ODE, landing on the
-burden surface, a charge with ratio and layers, 20 gears of 10 rings), each posting again as
+burden surface, a charge with ratio and layers, the furnace's 9 gears of 11 rings for each
+material: about 740 units, as the 20 gears of 10 rings it once was), each posting again as
 soon as it is answered, or after the ``Retry-After`` of a 503 (``--no-retry-after``: at once,
 as a client that ignores it would). Latencies are measured by the client over HTTP on the same
 machine, whose two cores the clients share with the server. Bounded in count: it stops by itself.
+
+The loaded samples are taken once the server's what-if executor is full (it has refused a
+what-if with 503), so there must be more clients than it holds: ``BURDEN_WHATIF_WORKERS`` plus
+``BURDEN_WHATIF_QUEUE`` at their defaults (2 + 8), plus one. Fewer are refused at once
+(:func:`check_clients`), before a server is started.
 """
 
 from __future__ import annotations
@@ -20,11 +26,13 @@ from dataclasses import dataclass
 
 import httpx
 
-from .server import running_server
+from burden.model.errors import BurdenError
+
+from .server import ServerNotReady, running_server
 
 COSTLY_WHATIF = {
     "stock_line_m": 2.0,
-    "matrix": {m: [{"gear": 20 - i, "angle_deg": 22.0 + 2.0 * i, "rings": 10} for i in range(10)]
+    "matrix": {m: [{"gear": 9 - i, "angle_deg": 40.0 - 2.0 * i, "rings": 11} for i in range(9)]
                for m in ("ore", "coke")},
     "scene": {"effects": {"coriolis": True, "landing": "surface"},
               "outputs": ["angles", "profile", "ratio_profile", "layers"]},
@@ -107,22 +115,69 @@ class Load:
             thread.join()
 
 
-def wait_saturated(client: httpx.Client):
+def executor_capacity() -> tuple[int, int]:
+    """The what-if workers and queue of the server the bench starts: the settings' defaults."""
+    from ..config import Settings
+
+    fields = Settings.model_fields
+    return fields["whatif_workers"].default, fields["whatif_queue"].default
+
+
+def check_clients(whatifs: int, workers: int, queue: int):
+    """Refuse ``whatifs`` clients that cannot fill an executor of ``workers`` and ``queue``: each
+    client has one what-if at a time, so it takes ``workers + queue + 1`` of them to get a 503."""
+    least = workers + queue + 1
+    if whatifs < least:
+        raise BurdenError("--whatifs", f"{whatifs} clients cannot fill the server's what-if executor ({workers} "
+                                       f"running and {queue} waiting: BURDEN_WHATIF_WORKERS and BURDEN_WHATIF_QUEUE "
+                                       "at their defaults), and the loaded samples are taken once it is full and "
+                                       f"refuses what-ifs with 503; give at least {least}")
+
+
+def check_whatif(client: httpx.Client):
+    """The costly what-if answered 200 once, before anything is timed (and as a warm-up): a what-if
+    the model refuses would be a cheap 422, and the bench would measure nothing."""
+    answer = client.post("/v1/corrections", json=COSTLY_WHATIF)
+    if answer.status_code != 200:
+        raise BurdenError("bench isolation", f"the bench's costly what-if is answered {answer.status_code}, not "
+                                             f"200, by this server's furnace: {answer.text[:500]}")
+
+
+def wait_saturated(client: httpx.Client, whatifs: int):
     """Until the server's what-if executor is full (its metrics say so)."""
     deadline = time.monotonic() + SATURATION_TIMEOUT_S
     while time.monotonic() < deadline:
         if client.get("/metrics").text.count('burden_service_faults_total{kind="what_ifs_busy"}'):
             return
         time.sleep(0.05)
-    raise RuntimeError("the what-if executor never filled up")
+    raise BurdenError("--whatifs", f"the server's what-if executor did not fill up within "
+                                   f"{SATURATION_TIMEOUT_S:.0f} s of {whatifs} clients posting what-ifs (the machine "
+                                   "may be busy); give more clients")
 
 
 def run(whatifs: int = 24, samples: int = 30, retry_after: bool = True) -> Isolation:
-    with tempfile.TemporaryDirectory() as folder, running_server(folder) as server, \
+    """The bench, for ``burden bench isolation``: a refusal (too few clients, a server that does not
+    start, an executor that does not fill up) is ``error: <what>: <why>`` and exit status 2."""
+    from ..cli.options import fail
+
+    workers, queue = executor_capacity()
+    try:
+        check_clients(whatifs, workers, queue)
+        return measure(whatifs, samples, retry_after, workers, queue)
+    except ServerNotReady as exc:
+        fail(BurdenError("burden serve", f"did not become ready; its log:\n{exc.log}"))
+    except BurdenError as exc:
+        fail(exc)
+
+
+def measure(whatifs: int, samples: int, retry_after: bool, workers: int, queue: int) -> Isolation:
+    with tempfile.TemporaryDirectory() as folder, \
+            running_server(folder, whatif_workers=workers, whatif_queue=queue) as server, \
             httpx.Client(base_url=server.url, timeout=300.0) as client:
+        check_whatif(client)
         idle = sample(client, "idle", samples)
         with Load(server.url, whatifs, retry_after) as load:
-            wait_saturated(client)
+            wait_saturated(client, whatifs)
             loaded = sample(client, "loaded", samples)
         return Isolation(whatifs, samples, retry_after, Latency.of(idle[0]), Latency.of(idle[1]), Latency.of(loaded[0]),
                          Latency.of(loaded[1]), dict(load.answers))

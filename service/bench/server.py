@@ -36,6 +36,14 @@ READY_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 15.0
 
 
+class ServerNotReady(RuntimeError):
+    """``burden serve`` exited, or did not answer ``/readyz`` in time; ``log`` is what it wrote."""
+
+    def __init__(self, log_path: Path):
+        self.log = log_path.read_text(errors="replace")
+        super().__init__(f"burden serve did not become ready; see {log_path}:\n{self.log}")
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -88,7 +96,7 @@ class Server:
             self.process.kill()
             self.process.wait()
             self.port = 0
-        raise RuntimeError(f"burden serve did not become ready; see {self.log_path}:\n{self.log_path.read_text()}")
+        raise ServerNotReady(self.log_path)
 
     def wait_ready(self, timeout: float = READY_TIMEOUT_S) -> bool:
         deadline = time.monotonic() + timeout

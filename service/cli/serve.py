@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import re
 from pathlib import Path
 from typing import Annotated
@@ -11,6 +12,9 @@ import typer
 from burden.model.errors import BurdenError
 
 from .app import app
+
+STARTUP_FAILURE = 3
+"""The status of a start that failed inside uvicorn (its lifespan), as ``uvicorn.run`` ends it."""
 
 
 @app.command()
@@ -24,7 +28,8 @@ def serve(
     """Serve the REST API; every setting can also come from a BURDEN_* variable (see docs/service.md).
 
     The dump log is held, checked and replayed before the port is opened: a setting, a furnace
-    file or a log that cannot be used ends the command with "error: <what>: <why>" and status 2.
+    file, a database or a log that cannot be used, a port in use or a host that is no address of
+    this machine ends the command with "error: <what>: <why>" and status 2.
     """
     import uvicorn
     from pydantic import ValidationError
@@ -35,7 +40,7 @@ def serve(
     from ..connections import guarded_protocol
     from ..errors import LogRefused
     from ..logs import configure_logging
-    from ..startup import open_service
+    from ..startup import close_service, listening_sockets, open_service
 
     overrides = {k: v for k, v in {"host": host, "port": port, "db": db, "furnace_file": furnace}.items()
                  if v is not None}
@@ -53,9 +58,18 @@ def serve(
         fail(f"bad setting: BURDEN_{named[1].upper() if named else '?'}: not valid JSON: {exc.__cause__ or exc}")
     except (BurdenError, LogRefused) as exc:
         fail(str(exc))
-    uvicorn.run(web, host=settings.host, port=settings.port, log_config=None, access_log=False,
-                timeout_graceful_shutdown=10,
-                http=guarded_protocol(settings.header_timeout_s, settings.max_connections))
+    try:
+        sockets = listening_sockets(settings.host, settings.port)
+    except BurdenError as exc:
+        close_service(web)
+        fail(str(exc))
+    server = uvicorn.Server(uvicorn.Config(
+        web, host=settings.host, port=settings.port, log_config=None, access_log=False, timeout_graceful_shutdown=10,
+        http=guarded_protocol(settings.header_timeout_s, settings.max_connections)))
+    with contextlib.suppress(KeyboardInterrupt):  # uvicorn re-raises a SIGINT it shut down on, as uvicorn.run
+        server.run(sockets=sockets)  # bound above: uvicorn would only log a failed bind, and exit 3
+    if not server.started:
+        raise typer.Exit(STARTUP_FAILURE)
 
 
 def fail(message: str):
