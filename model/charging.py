@@ -239,7 +239,7 @@ def _check_heaps_in_throat(furnace: Furnace, material: Material, rings: Sequence
                            stock_line: float):
     """Refuse a batch whose heaps rise to the chute's suspension point, the top of the furnace as the
     model knows it (where a stock line must also lie below): the whole chute would stand in the
-    burden (docs/profile.md, "Heaps above the chute")."""
+    burden (docs/profile.md, "Charge, batches, dumps")."""
     highest = min(rings, key=lambda ring: ring.apex_depth)
     top = furnace.chute.suspension_depth
     if highest.apex_depth <= top:

@@ -127,8 +127,8 @@ WARNINGS = {
     "wall_collision": "the stream hits the furnace wall before it lands",
     "charged_twice": "a material charged twice in a row against the furnace's charging sequence",
     "warmup_not_settled": "the warm-up charges have not settled the surface the reported charge lies on",
-    "heap_above_stream": "a heap piles above where its stream leaves the chute: the flat stock line's falling "
-                         "point overstates it",
+    "heap_above_stream": "a heap piles above where its stream starts (the chute tip, or the throttle valve): "
+                         "the flat stock line's falling point overstates it",
     "stock_line_shortfall": "the surface at the stock rod already lay below the stock line: the bed did not move",
 }
 """The warnings a run can give, by kind: the answer is still given, but an operator should look."""
