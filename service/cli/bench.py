@@ -20,7 +20,7 @@ app.add_typer(bench, name="bench")
 @bench.command()
 def accuracy(
     quick: Annotated[bool, typer.Option(
-        "--quick", help="Fewer settings and rounds: about a minute on 2 cores.")] = False,
+        "--quick", help="Fewer settings and rounds: about 10 s on 2 cores.")] = False,
     csv_path: Annotated[Path | None, output_option("--csv", "Write the points to this CSV file.")] = None,
     plot: Annotated[Path | None, plot_option(
         "Draw error against time (log-log) to this file; its extension names the format (.png, .pdf, "
@@ -58,7 +58,7 @@ def accuracy(
 def speed(
     quick: Annotated[bool, typer.Option("--quick", help="Fewer rounds, and 1,000 dumps instead of 10,000.")] = False,
     previous: Annotated[str | None, typer.Option(
-        "--previous", help="The previous release's burden command (e.g. ../burden-0.1.0/venv/bin/burden): its "
+        "--previous", help="The previous release's burden command (e.g. <its virtual environment>/bin/burden): its "
                            "servers are measured side by side with this release's.")] = None,
     json_path: Annotated[Path | None, output_option("--json", "Write the targets and timings here.")] = None,
 ):
