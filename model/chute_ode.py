@@ -19,6 +19,9 @@ import numpy as np
 
 CHECKPOINTS = 33
 """Points along the chute where a stall (``w <= 0``) is looked for."""
+MIN_RTOL = 1e-13
+"""The finest ``rtol`` asked of the integrator: scipy's ``solve_ivp`` raises anything below
+``100 eps`` (2.2e-14) to that, with a warning, so a finer one would not be what it runs with."""
 
 
 def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_length,

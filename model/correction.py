@@ -31,8 +31,8 @@ from typing import NamedTuple
 import numpy as np
 
 from .effects import Effects
-from .errors import BurdenError, InvalidInput, choose
-from .furnace import Furnace
+from .errors import BurdenError, InvalidInput, choose, is_number
+from .furnace import Furnace, effective_length
 from .landing import SCALAR_MATH, BurdenSurface, FlatStockLine
 from .materials import outside_fit
 from .trajectory import (
@@ -101,11 +101,11 @@ class RootSearch:
 
     def __post_init__(self):
         choose(ROOT_METHODS, self.method, "numerics.root_method")
-        if not (np.isfinite(self.tolerance) and self.tolerance > 0):
-            raise InvalidInput("numerics.angle_tolerance", "must be positive")
+        if not (is_number(self.tolerance) and self.tolerance > 0):
+            raise InvalidInput("numerics.angle_tolerance", "must be a positive number [rad]")
         if not (isinstance(self.max_iterations, int) and 1 <= self.max_iterations <= 1000):
             raise InvalidInput("numerics.max_iterations", "must be an integer in [1, 1000]")
-        if not (np.isfinite(self.grid_step) and np.radians(0.01) <= self.grid_step <= np.radians(10)):
+        if not (is_number(self.grid_step) and np.radians(0.01) <= self.grid_step <= np.radians(10)):
             raise InvalidInput("numerics.angle_grid_step", "must lie in [0.01, 10] deg")
 
 
@@ -588,7 +588,7 @@ def _reference(furnace, rows, nominal, reference_stock_line, effects, ode_rtol) 
                                                                                             np.pi / 2)]),
                                 reference_stock_line, effects, ode_rtol)
     falling_point, past_peak = values[:n], values[n:] < values[:n]
-    status = np.where(angles <= furnace.chute.contact_angle, AXIS_FALL, OK)
+    status = np.where(effective_length(furnace.chute, angles) > 0, OK, AXIS_FALL)  # as the trajectories say
     missing = np.isnan(falling_point)
     if missing.any():
         status[missing] = solve_trajectories(furnace, stream.take(missing), angles[missing],
@@ -908,11 +908,16 @@ def _outcome(reference: _Reference, target, roots: _Roots, angle, trajectory_sta
     )
 
 
+BOTTOM_ROUNDING_M = 1e-9
+"""A stock line [m] this far below the stack's bottom is at the bottom (the sum's rounding)."""
+
+
 def check_stock_line(furnace: Furnace, depth, name: str = "stock_line", hint: str = ""):
     """Refuse a stock line [m] (or any of an array of them) outside (suspension point, bottom of the
     stack], the reason followed by ``hint`` (the likely slip of a unit)."""
     top, bottom = furnace.chute.suspension_depth, furnace.bottom_depth
-    inside = (top < depth) & (depth <= bottom)  # NaN fails both
+    # The bottom as typed: H_h + H_s rounds below it (1.7 + 12.6 is 14.299999999999999).
+    inside = (top < depth) & (depth <= bottom + BOTTOM_ROUNDING_M)  # NaN fails both
     if not (inside.all() if isinstance(inside, np.ndarray) else inside):
         raise InvalidInput(name, f"must lie in ({top:g}, {bottom:g}] m: between the chute's "
                                  f"suspension point and the bottom of the stack{hint}")
@@ -982,7 +987,8 @@ def _solve(branch: _Branch, target, reachable, known, search: RootSearch, fallin
 
     Returns the angles [rad], the residuals ``|L - L'|`` [m], the iterations each row used and
     whether each is still short of the tolerance. Unreachable targets get the nearest feasible
-    angle; rows with a ``known`` angle (not NaN) take it, with no iteration and a residual of 0.
+    angle, and the residual there; rows with a ``known`` angle (not NaN) take it, with no iteration
+    and a residual of 0.
     """
     values, grid = branch.values, branch.grid
     rows = np.arange(values.shape[0])
@@ -1030,9 +1036,11 @@ def _solve(branch: _Branch, target, reachable, known, search: RootSearch, fallin
             error = error_estimate(lo, hi, f_lo, f_hi, f_trial)
         active = active & ~(error < search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
 
-    nearest = np.where(target < branch.start_value, grid[branch.start], branch.peak)
+    below = target < branch.start_value
+    nearest = np.where(below, grid[branch.start], branch.peak)
     angle = np.where(given, known, np.where(reachable, angle, nearest))
-    residual = np.where(reachable & ~given, np.abs(f_angle), 0.0)
+    missed = np.where(below, branch.start_value, branch.peak_value) - target  # how far the nearest angle lands off
+    residual = np.where(given, 0.0, np.abs(np.where(reachable, f_angle, missed)))
     return angle, residual, iterations, active
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import InvalidInput, choose
+from .errors import InvalidInput, choose, is_number
 from .materials import Material
 
 CONSTANT_K_RANGE = (0.0, 1.0)
@@ -93,5 +93,5 @@ class Effects:
                 raise InvalidInput(f"scene.effects.{name}", "must be true or false")
         low, high = CONSTANT_K_RANGE
         k = self.constant_k
-        if isinstance(k, bool) or not isinstance(k, (int, float)) or not (math.isfinite(k) and low < k <= high):
+        if not (is_number(k) and low < k <= high):
             raise InvalidInput("scene.effects.constant_k", f"must lie in ({low:g}, {high:g}]")

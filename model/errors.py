@@ -7,6 +7,7 @@ rewording it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 
 
@@ -33,6 +34,11 @@ class UnknownName(BurdenError):
 
 class PhysicallyImpossible(BurdenError):
     """The request is well formed but the physics forbids it (a buried tip, a stalled stream)."""
+
+
+def is_number(value) -> bool:
+    """A finite int or float, not a bool (which Python counts as an int)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def choose(table: dict, name: str, field: str):

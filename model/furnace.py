@@ -168,10 +168,12 @@ class Furnace:
         R, Hh, c = self.throat_radius, self.throat_height, self.wall_slope
         W_throat = np.pi * R**2 * Hh
         in_throat = W / (np.pi * R**2)
-        # Below the throat W - W_throat = pi/(3c) ((R + c x)^3 - R^3), solved for x exactly.
+        # Below the throat W - W_throat = pi/(3c) (r^3 - R^3) with the wall radius r = R + c x; x is
+        # (r - R)/c = 3 (W - W_throat) / (pi (r^2 + r R + R^2)), which keeps its digits however small
+        # c is (a vertical stack, c -> 0, is the throat's cylinder continued).
         excess = np.maximum(W - W_throat, 0.0)
-        radius = np.cbrt(R**3 + 3.0 * c * excess / np.pi)
-        in_stack = Hh + (radius - R) / c
+        radius = np.cbrt(R**3 + (3.0 * c / np.pi) * excess)
+        in_stack = Hh + (3.0 / np.pi) * excess / (radius * (radius + R) + R * R)
         return np.where(W <= W_throat, in_throat, in_stack)
 
 

@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import chute_ode
 from . import landing as landing_models
 from .charging import (
     BatchPlan,
@@ -49,7 +50,7 @@ from .correction import (
 )
 from .descent import BurdenBed, LayerStructure, descend_to_stock_line, layer_structure
 from .effects import Effects
-from .errors import InvalidInput, UnknownName, choose
+from .errors import InvalidInput, UnknownName, choose, is_number
 from .furnace_file import FurnaceConfig
 from .profile import MAX_HEAP_ITERATIONS, grid_nodes
 from .ratio import RatioProfile, top_charge_ratio
@@ -104,21 +105,17 @@ class Numerics:
     def __post_init__(self):
         self.root_search()
         grid_nodes(self.grid_cells)
-        if not (_is_number(self.volume_tolerance) and 0 < self.volume_tolerance <= 0.1):
+        if not (is_number(self.volume_tolerance) and 0 < self.volume_tolerance <= 0.1):
             raise InvalidInput("numerics.volume_tolerance", "must lie in (0, 0.1]")
         if not (isinstance(self.warmup_charges, int) and 0 <= self.warmup_charges <= 20):
             raise InvalidInput("numerics.warmup_charges", "must be an integer in [0, 20]")
-        if not (_is_number(self.min_coke_thickness) and self.min_coke_thickness > 0):
+        if not (is_number(self.min_coke_thickness) and self.min_coke_thickness > 0):
             raise InvalidInput("numerics.min_coke_thickness", "must be a positive thickness [m]")
-        if not (_is_number(self.ode_rtol) and 1e-14 <= self.ode_rtol <= 1e-2):
-            raise InvalidInput("numerics.ode_rtol", "must lie in [1e-14, 1e-2]")
+        if not (is_number(self.ode_rtol) and chute_ode.MIN_RTOL <= self.ode_rtol <= 1e-2):
+            raise InvalidInput("numerics.ode_rtol", f"must lie in [{chute_ode.MIN_RTOL:g}, 1e-2]")
 
     def root_search(self) -> RootSearch:
         return RootSearch(self.root_method, self.angle_tolerance, self.max_iterations, self.angle_grid_step)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
 
 
 WARNINGS = {
@@ -387,12 +384,16 @@ def _matched(chain: BurdenChain, state: RunState) -> StageReport:
     rows = matrix.rows()
     nominal = np.array([g.chute_angle for _, g in rows])
     free = np.isin(start.status_code, (OK, AT_TILT_LIMIT))
+    # A gear the path line does not reach (or keeps on the axis) stays at its angle, with its status.
+    kept = np.where(np.isfinite(start.corrected_angle), start.corrected_angle, nominal)
     match = match_ratio_profile(steady, chain.reference_profile(steady, matrix, state.reference_stock_line),
-                                np.where(free, start.corrected_angle, nominal), free,
-                                chain.match_bounds(steady, state.stock_line), nominal, state.stock_line,
+                                kept, free, chain.match_bounds(steady, state.stock_line), nominal, state.stock_line,
                                 MATCH_TOLERANCE)
     position = {row: i for i, row in reversed(list(enumerate(rows)))}
-    state.corrections = chain.correct(state, "path_line", match.angles[[position[r] for r in state.matrix.rows()]])
+    order = [position[r] for r in state.matrix.rows()]
+    matched, moved = chain.correct(state, "path_line", match.angles[order]), free[order]
+    state.corrections = replace(matched, **{name: np.where(moved, getattr(matched, name), getattr(start, name)[order])
+                                            for name in ("status_code", "target_falling_point", "residual")})
     tolerances = {"match_tolerance": MATCH_TOLERANCE, "match_diff_step": DIFF_STEP}
     residuals = {**_search_residuals(start), "match_iterations": float(match.iterations),
                  "charge_evaluations": float(match.evaluations), "ore_fraction_rms_start": match.start_rms,

@@ -151,7 +151,7 @@ def impact_speed(initial_velocity, chute_angle, chute: Chute, gravity=9.81):
 
 
 def _impact_speed(initial_velocity, sin_alpha, chute: Chute, gravity, xp=np):
-    drop = chute.valve_height + chute.offset / sin_alpha
+    drop = chute.valve_height + chute.offset / (sin_alpha + 1e-300)  # e = 0 at 0 deg: the impact at P
     return xp.sqrt(initial_velocity * initial_velocity + 2.0 * gravity * drop)
 
 
@@ -598,7 +598,7 @@ def trajectory_points(trajectories: Trajectories, chute: Chute, gravity=9.81, po
     alpha = np.atleast_1d(trajectories.chute_angle)
     launch = trajectories.launch
     contact = np.atleast_1d(trajectories.effective_length) > 0
-    impact_depth = chute.suspension_depth + chute.offset / np.sin(np.where(contact, alpha, np.pi / 4))
+    impact_depth = chute.suspension_depth + chute.offset / (np.sin(np.where(contact, alpha, np.pi / 4)) + 1e-300)
     start_depth = np.where(contact, impact_depth, np.atleast_1d(launch.depth))
     end = np.where(np.atleast_1d(trajectories.wall_collision), _collision_time(trajectories, gravity),
                    np.atleast_1d(trajectories.fall_time))

@@ -42,6 +42,14 @@ def test_depth_of_volume_inverts_volume_above(depth):
     assert furnace.depth_of_volume(furnace.volume_above(depth)) == pytest.approx(depth, abs=1e-9)
 
 
+@pytest.mark.parametrize("stack_angle_deg", [75.0, 83.0, 89.99, 90.0])
+def test_depth_of_volume_keeps_its_digits_up_to_a_vertical_stack(stack_angle_deg):
+    # at 90 deg 1/tan is 6e-17, not 0: (cbrt(R^3 + 3 c W/pi) - R)/c lost every digit (14 m came back as 1.7 m)
+    furnace = Furnace(stack_angle=np.radians(stack_angle_deg))
+    depth = np.linspace(-2.0, furnace.bottom_depth, 2001)
+    assert np.max(np.abs(furnace.depth_of_volume(furnace.volume_above(depth)) - depth)) < 1e-13
+
+
 def test_effective_length_at_30_deg():
     # l_beta = l - e/tan(alpha) = 2.6 - 0.8/tan(30 deg), the reading that reproduces Table 7
     assert effective_length(Chute(), math.radians(30)) == pytest.approx(1.214359353944898, rel=1e-12)

@@ -7,7 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from burden.model import default_furnace
+from burden.model import BurdenChain, Scene, default_furnace
+from burden.model.charging import ChargingMatrix, Gear
 from burden.model.effects import Effects
 from burden.model.furnace import Chute
 from burden.model.landing import FlatStockLine
@@ -82,6 +83,34 @@ def test_stock_line_above_the_chute_tip_buries_it():
     t = solve([20.0, 45.0], -0.2)
     assert t.status[0] == "tip_buried"
     assert_finite_or_status(t)
+
+
+def test_a_chute_without_offset_at_0_deg_slides_down_from_its_suspension_point():
+    # e = 0: the stream meets the chute at P (drop H0), and a vertical chute pours it onto the axis
+    furnace = replace(default_furnace().furnace, chute=Chute(offset=0.0))
+    t = solve([0.0, 30.0], 2.0, furnace)
+    assert t.status == ["ok", "ok"] and t.falling_point[0] == 0.0
+    v0 = float(np.atleast_1d(Stream.of(default_furnace().material("sinter"), furnace, Effects()).initial_velocity)[0])
+    assert t.impact_speed[0] == pytest.approx(math.sqrt(v0**2 + 2 * furnace.gravity * furnace.chute.valve_height))
+    assert_finite_or_status(t)
+
+
+def test_a_gear_without_offset_at_0_deg_is_corrected_alike_alone_and_in_a_table():
+    config = replace(default_furnace(), furnace=replace(default_furnace().furnace, chute=Chute(offset=0.0)))
+    matrix = ChargingMatrix({"coke": (Gear(9, math.radians(30.0), 3), Gear(1, 0.0, 2)),
+                             "ore": (Gear(9, math.radians(35.0), 3),)})
+    chain = BurdenChain(config, Scene.build())
+    for line in (1.4, 3.0):
+        gears = chain.run(line, matrix=matrix).angles
+        assert [g.status for g in gears] == ["ok"] * 3 and all(math.isfinite(g.residual) for g in gears)
+    table = chain.correction_table([1.4, 3.0], matrix=matrix).corrections
+    assert table.status == [["ok"] * 3] * 2
+
+
+def test_the_stack_bottom_as_typed_is_a_stock_line():
+    # H_h + H_s = 1.7 + 12.6 rounds to 14.299999999999999
+    trajectories = BurdenChain(default_furnace()).trajectories("sinter", [30.0 * math.pi / 180], 14.3).trajectories
+    assert trajectories.status == ["ok"]
 
 
 def test_stock_line_deep_in_the_stack():

@@ -71,6 +71,19 @@ def test_each_gear_of_the_match_reports_the_falling_point_it_settled_on(distance
     assert runs["ratio_profile"][3.0].diagnostics.correction == "ratio_profile"
 
 
+def test_a_gear_the_path_line_cannot_correct_is_not_moved_by_the_match():
+    # at 4.5 m coke gear 4's path-line target lies inward of every angle's falling point
+    path = {(g.material, g.gear): g for g in chain("path_line", "angles").run(4.5).angles}
+    matched = {(g.material, g.gear): g for g in chain("ratio_profile").run(4.5).angles}
+    gear = matched[("coke", 4)]
+    assert gear.status == path[("coke", 4)].status == "unreachable"
+    assert gear.corrected_angle == pytest.approx(path[("coke", 4)].corrected_angle, abs=1e-12)
+    assert gear.residual > 0  # how far the nearest feasible angle lands off, not 0
+    assert gear.residual == pytest.approx(abs(gear.falling_point - gear.target_falling_point), abs=1e-12)
+    coke = [g.corrected_angle for (m, _), g in matched.items() if m == "coke"]
+    assert coke == sorted(coke, reverse=True)
+
+
 def test_the_scene_names_the_correction_and_the_furnace_file_gives_the_default():
     assert BurdenChain(CONFIG).correction == "eq12"
     assert chain("path_line").run(3.0).diagnostics.correction == "path_line"

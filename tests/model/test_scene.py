@@ -62,7 +62,9 @@ def test_unknown_names_list_the_valid_ones(kwargs, field, listed):
 @pytest.mark.parametrize("kwargs", [{"outputs": []}, {"effects": {"coriolis": "yes"}},
                                     {"effects": {"constant_k": 0.0}}, {"effects": {"constant_k": float("nan")}},
                                     {"effects": {"constant_k": "abc"}}, {"effects": {"constant_k": True}},
-                                    {"numerics": {"ode_rtol": 0.5}}, {"numerics": {"warmup_charges": 1.5}}])
+                                    {"numerics": {"ode_rtol": 0.5}}, {"numerics": {"warmup_charges": 1.5}},
+                                    {"numerics": {"ode_rtol": 1e-14}},  # below what scipy's integrator runs with
+                                    {"numerics": {"angle_tolerance": "1e-4"}}, {"numerics": {"angle_grid_step": None}}])
 def test_invalid_scene_values_are_refused(kwargs):
     with pytest.raises(InvalidInput):
         Scene.build(**kwargs)
