@@ -253,11 +253,10 @@ def _check_heaps_in_throat(furnace: Furnace, material: Material, rings: Sequence
 def stream_start(furnace: Furnace, chute_angle: float) -> tuple[float, str]:
     """Depth [m] where the stream of a chute angle [rad] sets off downward, and what is there: the
     chute tip (Eq. 3), or the throttle valve where the stream misses the chute."""
-    chute = furnace.chute
-    length, _, tip_depth = chute_geometry(chute, math.sin(chute_angle), math.cos(chute_angle))
-    if length > 0:
+    length, _, tip_depth = chute_geometry(furnace.chute, math.sin(chute_angle), math.cos(chute_angle))
+    if length > 0:  # the same rule as the trajectories' launch point
         return tip_depth, "the chute tip"
-    return chute.suspension_depth - chute.valve_height, "the throttle valve"
+    return furnace.chute.valve_depth, "the throttle valve"
 
 
 def heaps_above_their_stream(furnace: Furnace, batch: BatchRecord) -> list[tuple[Ring, float, str]]:

@@ -50,6 +50,11 @@ class Chute:
         return -(self.length + self.tip_clearance)
 
     @property
+    def valve_depth(self) -> float:
+        """``z_P - H0`` [m], the depth of the throttle valve, whence a stream that misses the chute falls."""
+        return self.suspension_depth - self.valve_height
+
+    @property
     def contact_angle(self) -> float:
         """``atan(e/l)`` [rad]: below this chute angle the stream misses the chute
         (docs/model.md, "Chute geometry": it meets the chute e/sin(alpha) below P only where l_beta > 0)."""

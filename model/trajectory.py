@@ -574,12 +574,11 @@ def _columns(rows, width: int):
 
 def _launch(chute: Chute, s: Slide, moving, v2, v0) -> Launch:
     """Start of free flight: the chute tip, or the throttle valve when the chute is missed."""
-    valve_depth = chute.suspension_depth - chute.valve_height
     flying = s.contact & moving
     speed = np.where(flying, v2, 0.0)
     return Launch(
         radius=np.where(s.contact, s.tip_radius, 0.0),
-        depth=np.where(s.contact, s.tip_depth, valve_depth),
+        depth=np.where(s.contact, s.tip_depth, chute.valve_depth),
         radial_speed=speed * s.sin_alpha,
         tangential_speed=np.where(flying, s.omega * s.tip_radius, 0.0),
         vertical_speed=np.where(flying, speed * s.cos_alpha, np.where(moving, v0, 0.0)),
