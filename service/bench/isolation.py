@@ -28,7 +28,7 @@ import httpx
 
 from burden.model.errors import BurdenError
 
-from .server import ServerNotReady, running_server
+from .server import running_server
 
 COSTLY_WHATIF = {
     "stock_line_m": 2.0,
@@ -156,18 +156,11 @@ def wait_saturated(client: httpx.Client, whatifs: int):
 
 
 def run(whatifs: int = 24, samples: int = 30, retry_after: bool = True) -> Isolation:
-    """The bench, for ``burden bench isolation``: a refusal (too few clients, a server that does not
-    start, an executor that does not fill up) is ``error: <what>: <why>`` and exit status 2."""
-    from ..cli.options import fail
-
+    """The bench, for ``burden bench isolation``; too few clients, a server that does not start
+    (:class:`ServerNotReady`) and an executor that does not fill up are a :class:`BurdenError`."""
     workers, queue = executor_capacity()
-    try:
-        check_clients(whatifs, workers, queue)
-        return measure(whatifs, samples, retry_after, workers, queue)
-    except ServerNotReady as exc:
-        fail(BurdenError("burden serve", f"did not become ready; its log:\n{exc.log}"))
-    except BurdenError as exc:
-        fail(exc)
+    check_clients(whatifs, workers, queue)
+    return measure(whatifs, samples, retry_after, workers, queue)
 
 
 def measure(whatifs: int, samples: int, retry_after: bool, workers: int, queue: int) -> Isolation:

@@ -32,16 +32,19 @@ from pathlib import Path
 
 import httpx
 
+from burden.model.errors import BurdenError
+
 READY_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 15.0
 
 
-class ServerNotReady(RuntimeError):
-    """``burden serve`` exited, or did not answer ``/readyz`` in time; ``log`` is what it wrote."""
+class ServerNotReady(BurdenError):
+    """``burden serve`` could not be started, exited, or did not answer ``/readyz`` in time; ``log`` is
+    what it wrote."""
 
-    def __init__(self, log_path: Path):
-        self.log = log_path.read_text(errors="replace")
-        super().__init__(f"burden serve did not become ready; see {log_path}:\n{self.log}")
+    def __init__(self, command: list[str], log_path: Path, cause: str = "did not become ready"):
+        self.log = log_path.read_text(errors="replace") if log_path.exists() else ""
+        super().__init__(" ".join(command + ["serve"]), f"{cause}; its log:\n{self.log}")
 
 
 def free_port() -> int:
@@ -89,14 +92,17 @@ class Server:
             command = self.command + ["serve", "--host", "127.0.0.1", "--port", str(self.port),
                                       "--db", str(self.db_path)]
             with open(self.log_path, "ab") as log:
-                self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                                                env=environment(self.settings))
+                try:
+                    self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
+                                                    env=environment(self.settings))
+                except OSError as exc:
+                    raise ServerNotReady(self.command, self.log_path, f"cannot be run: {exc.strerror}") from None
             if self.wait_ready():
                 return self
             self.process.kill()
             self.process.wait()
             self.port = 0
-        raise ServerNotReady(self.log_path)
+        raise ServerNotReady(self.command, self.log_path)
 
     def wait_ready(self, timeout: float = READY_TIMEOUT_S) -> bool:
         deadline = time.monotonic() + timeout

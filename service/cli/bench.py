@@ -10,7 +10,7 @@ import typer
 from burden.model.errors import BurdenError
 
 from .app import app
-from .options import fail, output_option, plot_option, save_figure, write_text, writing
+from .options import checked, fail, output_option, plot_option, program_command, save_figure, write_text, writing
 
 bench = typer.Typer(help="Benchmarks: what accuracy costs in time, and the speed targets.", no_args_is_help=True,
                     rich_markup_mode=None)
@@ -58,17 +58,19 @@ def accuracy(
 def speed(
     quick: Annotated[bool, typer.Option("--quick", help="Fewer rounds, and 1,000 dumps instead of 10,000.")] = False,
     previous: Annotated[str | None, typer.Option(
-        "--previous", help="The previous release's burden command (e.g. <its virtual environment>/bin/burden): its "
-                           "servers are measured side by side with this release's.")] = None,
+        "--previous", callback=checked(program_command),
+        help="The previous release's burden command (e.g. <its virtual environment>/bin/burden): its "
+             "servers are measured side by side with this release's.")] = None,
     json_path: Annotated[Path | None, output_option("--json", "Write the targets and timings here.")] = None,
 ):
     """The speed and memory targets: medians of interleaved runs, against real burden serve processes."""
-    import shlex
-
     from ..bench import speed as speed_bench
     from ..present import plain
 
-    targets, timings = speed_bench.run(quick, shlex.split(previous) if previous else None)
+    try:
+        targets, timings = speed_bench.run(quick, previous)
+    except BurdenError as exc:
+        fail(exc)
     typer.echo(speed_bench.table(targets, timings))
     if json_path:
         _write_json(json_path, {"targets": [dict(plain(t), verdict=t.verdict) for t in targets],
@@ -91,7 +93,10 @@ def isolation(
 
     from ..bench import isolation as isolation_bench
 
-    result = isolation_bench.run(whatifs, samples, retry_after)
+    try:
+        result = isolation_bench.run(whatifs, samples, retry_after)
+    except BurdenError as exc:
+        fail(exc)
     typer.echo(isolation_bench.table(result))
     if json_path:
         _write_json(json_path, dataclasses.asdict(result))

@@ -127,6 +127,24 @@ def plot_file(path: Path | None, option: str) -> Path | None:
     return output_file(path, option)
 
 
+def program_command(value: str | None, option: str) -> list[str] | None:
+    """``value`` split as a shell splits it, if its first word is a program that can be run (a path, or a
+    name on ``PATH``); else the error."""
+    import shlex
+    import shutil
+
+    if value is None:
+        return None
+    try:
+        command = shlex.split(value)
+    except ValueError as exc:
+        raise BurdenError(option, f"cannot split {value!r} into words: {exc}") from None
+    if not command or shutil.which(command[0]) is None:
+        raise BurdenError(option, f"{value!r} is not a program that can be run; give the previous release's "
+                                  "burden command, e.g. <its virtual environment>/bin/burden")
+    return command
+
+
 MAX_TIMEOUT_S = 86_400.0
 """Longest wait [s] an option of seconds takes: a day (the socket layer overflows on much larger ones)."""
 
@@ -201,7 +219,8 @@ def print_json(answer: BaseModel):
     typer.echo(answer.model_dump_json(indent=2, exclude_unset=True))
 
 
-def fail(exc: BurdenError):
-    """Print a domain error the way the service reports it, and exit with status 2."""
-    typer.echo(f"error: {exc}", err=True)
+def fail(problem: Exception | str):
+    """Print a domain error or a refusal (``<what>: <why>``) the way the service reports it, and exit with
+    status 2."""
+    typer.echo(f"error: {problem}", err=True)
     raise typer.Exit(2)

@@ -12,6 +12,7 @@ import typer
 from burden.model.errors import BurdenError
 
 from .app import app
+from .options import fail
 
 STARTUP_FAILURE = 3
 """The status of a start that failed inside uvicorn (its lifespan), as ``uvicorn.run`` ends it."""
@@ -57,12 +58,12 @@ def serve(
         named = re.search(r'field "(\w+)"', str(exc))
         fail(f"bad setting: BURDEN_{named[1].upper() if named else '?'}: not valid JSON: {exc.__cause__ or exc}")
     except (BurdenError, LogRefused) as exc:
-        fail(str(exc))
+        fail(exc)
     try:
         sockets = listening_sockets(settings.host, settings.port)
     except BurdenError as exc:
         close_service(web)
-        fail(str(exc))
+        fail(exc)
     server = uvicorn.Server(uvicorn.Config(
         web, host=settings.host, port=settings.port, log_config=None, access_log=False, timeout_graceful_shutdown=10,
         http=guarded_protocol(settings.header_timeout_s, settings.max_connections)))
@@ -70,8 +71,3 @@ def serve(
         server.run(sockets=sockets)  # bound above: uvicorn would only log a failed bind, and exit 3
     if not server.started:
         raise typer.Exit(STARTUP_FAILURE)
-
-
-def fail(message: str):
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(2)

@@ -94,3 +94,33 @@ def test_the_speed_bench_measures_two_servers_side_by_side():
     assert grown[0].previous > 0 and grown[0].value > 0
     alone = speed.Target("a speed-up", "clock", None, 4.0, "x", higher_is_better=True)
     assert alone.verdict.startswith("not measured") and "not measured" in speed.table([alone], {})
+
+
+def test_a_previous_release_that_is_no_program_is_refused_before_any_server_starts(tmp_path):
+    from typer.testing import CliRunner
+
+    from burden.service.cli import app
+
+    for given in (str(tmp_path / "no-such-burden"), "'unclosed", ""):
+        refused = CliRunner().invoke(app, ["bench", "speed", "--quick", "--previous", given])
+        assert refused.exit_code == 2, refused.output
+        assert refused.output.startswith("error: --previous: "), refused.output
+        assert "Traceback" not in refused.output
+
+
+def test_a_previous_release_that_does_not_serve_is_an_error_with_its_log(tmp_path):
+    """A ``--previous`` program that runs but does not serve: ``error: <its command> serve: did not become
+    ready; its log: ...`` with what it printed, status 2, and no traceback."""
+    import subprocess
+
+    from burden.service.bench.server import burden_command, environment
+
+    previous = tmp_path / "old-burden"
+    previous.write_text("#!/bin/sh\necho 'error: this release has no serve command'\nexit 2\n")
+    previous.chmod(0o755)
+    done = subprocess.run(burden_command() + ["bench", "speed", "--quick", "--previous", str(previous)],
+                          env=environment({}), capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.startswith(f"error: {previous} serve: did not become ready; its log:\n"
+                                  "error: this release has no serve command"), done.stderr
+    assert "Traceback" not in done.stderr + done.stdout

@@ -7,7 +7,6 @@ import contextlib
 import subprocess
 
 import pytest
-import typer
 
 from burden.model.errors import BurdenError
 from burden.service.bench import isolation
@@ -47,13 +46,12 @@ def test_no_server_is_started_for_too_few_clients(monkeypatch):
         raise AssertionError("a server was started for a refused --whatifs")
 
     monkeypatch.setattr(isolation, "running_server", no_server)
-    with pytest.raises(typer.Exit) as refused:
+    with pytest.raises(BurdenError, match=r"^--whatifs: 1 clients cannot fill"):
         isolation.run(whatifs=1, samples=1)
-    assert refused.value.exit_code == 2
 
 
 def test_the_bench_server_has_the_capacity_it_was_checked_against_and_a_failed_start_is_an_error(
-        monkeypatch, tmp_path, capsys):
+        monkeypatch, tmp_path):
     started = {}
 
     @contextlib.contextmanager
@@ -61,16 +59,14 @@ def test_the_bench_server_has_the_capacity_it_was_checked_against_and_a_failed_s
         started.update(settings)
         log = tmp_path / "serve.log"
         log.write_text("error: something the server said\n")
-        raise ServerNotReady(log)
+        raise ServerNotReady(["burden"], log)
         yield
 
     monkeypatch.setattr(isolation, "running_server", failing_server)
-    with pytest.raises(typer.Exit) as refused:
+    with pytest.raises(ServerNotReady, match=r"^burden serve: did not become ready; its log:\nerror: something the "
+                                             r"server said\n$"):
         isolation.run(whatifs=11, samples=1)
-    assert refused.value.exit_code == 2
     assert started == {"whatif_workers": 2, "whatif_queue": 8}
-    err = capsys.readouterr().err
-    assert err.startswith("error: burden serve: did not become ready") and "something the server said" in err
 
 
 def test_the_costly_whatif_is_answered_by_the_default_furnace(tmp_path):
