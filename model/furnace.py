@@ -161,11 +161,7 @@ class Furnace:
         continues the throat cylinder, so it is negative there.
         """
         z = np.asarray(depth, dtype=float)
-        R, Hh, c = self.throat_radius, self.throat_height, self.wall_slope
-        throat = np.pi * R**2 * np.minimum(z, Hh)
-        below = np.maximum(z - Hh, 0.0)
-        stack = np.pi * (R**2 * below + R * c * below**2 + c**2 * below**3 / 3.0)
-        return throat + stack
+        return column_volume(self.throat_radius, self.wall_slope, z, np.maximum(z - self.throat_height, 0.0))
 
     def depth_of_volume(self, volume):
         """Inverse of :meth:`volume_above`: the depth [m] with ``W(z) = volume``."""
@@ -180,6 +176,17 @@ class Furnace:
         radius = np.cbrt(R**3 + (3.0 * c / np.pi) * excess)
         in_stack = Hh + (3.0 / np.pi) * excess / (radius * (radius + R) + R * R)
         return np.where(W <= W_throat, in_throat, in_stack)
+
+
+def column_volume(radius, wall_slope, depth, below, out=None):
+    """``W(z) = pi R^2 z + pi c b^2 (R + c b/3)`` [m^3] (:meth:`Furnace.volume_above`) at ``depth`` ``z`` [m],
+    with ``below`` the depth ``b = max(z - H_h, 0)`` [m] below the throat's end, optionally into ``out``.
+
+    The throat's cylinder continued to ``z``, and the stack's widening beyond it: its wall radius is
+    ``R + c b`` with ``c = 1/tan(beta_s)``, so ``dW/dz = pi (R + c b)^2``.
+    """
+    over_square = (np.pi * wall_slope * radius) + (np.pi * wall_slope * wall_slope / 3.0) * below
+    return np.add((np.pi * radius * radius) * depth, (below * below) * over_square, out=out)
 
 
 def effective_length(chute: Chute, chute_angle):

@@ -23,7 +23,7 @@ from functools import lru_cache
 import numpy as np
 
 from .errors import InvalidInput, PhysicallyImpossible
-from .furnace import Furnace
+from .furnace import Furnace, column_volume
 
 MAX_HEAP_ITERATIONS = 100
 """Iteration cap of the apex search; the safeguarded Newton steps need far fewer (see docs)."""
@@ -422,12 +422,9 @@ def _rise(inward, tan_inner, tan_outer):
 
 @dataclass(frozen=True)
 class _Column:
-    """:meth:`Furnace.volume_above` as a cubic in the depth below the throat's end, piece by piece.
-
-    ``W = pi R^2 z + pi k b^2 (R + k b/3)`` with ``b = z - H_h``: ``k = 0`` in the throat and
-    ``k = c = 1/tan(beta_s)`` in the stack, whose wall radius is ``R + k b`` and
-    ``dW/dz = pi (R + k b)^2``.
-    """
+    """:meth:`Furnace.volume_above` as a cubic in the depth below the throat's end, piece by piece
+    (:func:`burden.model.furnace.column_volume`, with ``k = 0`` in the throat and ``k = c`` in the
+    stack)."""
 
     radius: float
     throat_height: float
@@ -436,7 +433,7 @@ class _Column:
     def volume(self, depth, out):
         """``W(z)`` [m^3] at ``depth`` [m] and ``max(z - H_h, 0)`` [m], into the two rows of ``out``."""
         below = np.maximum(depth - self.throat_height, 0.0, out=out[1])
-        np.add((np.pi * self.radius**2) * depth, (below * below) * self._over_square(below, self.slope), out=out[0])
+        column_volume(self.radius, self.slope, depth, below, out=out[0])
 
     def expansion(self, lift, base, out, stack: bool):
         """The coefficients of ``W(z_a lift + base) = sum_k e_k z_a^k`` [m^3 m^-k] for the pieces
@@ -451,17 +448,13 @@ class _Column:
             return
         stack_lift, stack_base = lift[1:], base[1:]
         below = stack_base - self.throat_height
-        np.add((np.pi * R * R) * stack_base, (below * below) * self._over_square(below, k), out=out[0, 1:])
+        column_volume(R, k, stack_base, below, out=out[0, 1:])
         wall = R + k * below
         lifted = np.pi * stack_lift * wall  # pi L r_w
         widening = k * stack_lift  # d r_w / d z_a
         np.multiply(lifted, wall, out=out[1, 1:])
         np.multiply(lifted, widening, out=out[2, 1:])
         np.multiply((np.pi / 3.0) * widening, widening * stack_lift, out=out[3, 1:])
-
-    def _over_square(self, below, wall_slope):
-        """``pi k (R + k b/3)`` [m], the stack's part of ``W`` over ``b^2``."""
-        return (np.pi * wall_slope * self.radius) + (np.pi * wall_slope * wall_slope / 3.0) * below
 
 
 @dataclass(frozen=True)
