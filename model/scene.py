@@ -529,7 +529,8 @@ class Scene:
     """A preset, the effects it overrides, the outputs asked for, the numerics and the correction.
 
     ``correction`` names one of :data:`burden.model.correction.CORRECTIONS`; None takes the
-    furnace file's (``charging.correction``).
+    furnace file's (``charging.correction``). Checked when made: :meth:`build` makes one from
+    mappings, and a scene made directly is held to the same names and types.
     """
 
     preset: str = "improved"
@@ -544,20 +545,27 @@ class Scene:
               correction: str | None = None) -> Scene:
         """A validated scene; every unknown name raises an error that lists the valid ones."""
         base = choose(PRESETS, preset, "scene.preset")
-        outputs = tuple(dict.fromkeys(outputs))
-        if not outputs:
+        return cls(preset, replace(base, **_known(effects, Effects, "scene.effects")), tuple(dict.fromkeys(outputs)),
+                   Numerics(**_known(numerics, Numerics, "scene.numerics")), correction)
+
+    def __post_init__(self):
+        base = choose(PRESETS, self.preset, "scene.preset")
+        for name, kind in (("effects", Effects), ("numerics", Numerics), ("outputs", tuple)):
+            given = type(getattr(self, name)).__name__
+            if not isinstance(getattr(self, name), kind):
+                raise InvalidInput(f"scene.{name}", f"expected {kind.__name__}, got {given} (Scene.build takes "
+                                                    "a mapping, or any iterable of outputs)")
+        if not self.outputs:
             raise InvalidInput("scene.outputs", f"must name at least one of {', '.join(OUTPUTS)}")
-        for name in outputs:
+        for name in self.outputs:
             choose(OUTPUTS, name, "scene.outputs")
-        if correction is not None:
-            choose(CORRECTIONS, correction, "scene.correction")
-        chosen = replace(base, **_known(effects, Effects, "scene.effects"))
+        if self.correction is not None:
+            choose(CORRECTIONS, self.correction, "scene.correction")
         # The preset's own constant_k (echoed back from an answer's models, say) is harmless.
-        if chosen.attenuation != "constant" and chosen.constant_k != base.constant_k:
+        if self.effects.attenuation != "constant" and self.effects.constant_k != base.constant_k:
             raise InvalidInput("scene.effects.constant_k", f"is read only with attenuation 'constant', and this "
-                                                           f"scene's is {chosen.attenuation!r}: set attenuation to "
-                                                           "'constant' too, or leave constant_k out")
-        return cls(preset, chosen, outputs, Numerics(**_known(numerics, Numerics, "scene.numerics")), correction)
+                                                           f"scene's is {self.effects.attenuation!r}: set attenuation "
+                                                           "to 'constant' too, or leave constant_k out")
 
     @property
     def stages(self) -> tuple[str, ...]:

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from burden.model import BurdenChain, Scene, default_furnace, load_furnace
-from burden.model.errors import InvalidInput, UnknownName
+from burden.model.effects import Effects
+from burden.model.errors import BurdenError, InvalidInput, UnknownName
 from tests.paper import WIDE_STOCK_LINES, furnace_file
 
 
@@ -68,6 +69,25 @@ def test_unknown_names_list_the_valid_ones(kwargs, field, listed):
 def test_invalid_scene_values_are_refused(kwargs):
     with pytest.raises(InvalidInput):
         Scene.build(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, field, says", [
+    ({"effects": {"coriolis": True}}, "scene.effects", "expected Effects, got dict"),
+    ({"numerics": None}, "scene.numerics", "expected Numerics, got NoneType"),
+    ({"outputs": ["angles"]}, "scene.outputs", "expected tuple, got list"),
+    ({"outputs": ()}, "scene.outputs", "must name at least one of angles"),
+    ({"preset": "best"}, "scene.preset", "valid values are improved, original"),
+    ({"outputs": ("angles", "angels")}, "scene.outputs", "unknown value 'angels'"),
+    ({"correction": "eq13"}, "scene.correction", "valid values are eq12, path_line, ratio_profile"),
+    ({"effects": Effects(constant_k=0.5)}, "scene.effects.constant_k", "read only with attenuation 'constant'"),
+])
+def test_a_scene_made_directly_is_checked_as_build_checks_it(kwargs, field, says):
+    """``Scene(...)`` without :meth:`Scene.build`: a mapping where an object belongs, or a name
+    build would refuse, is an error naming the field when the scene is made, not an
+    AttributeError when a chain first runs it."""
+    with pytest.raises(BurdenError, match=says) as caught:
+        Scene(**kwargs)
+    assert caught.value.field == field
 
 
 def test_a_constant_k_the_dem_attenuation_would_not_read_is_refused():
