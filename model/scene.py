@@ -551,10 +551,8 @@ class Scene:
     def __post_init__(self):
         base = choose(PRESETS, self.preset, "scene.preset")
         for name, kind in (("effects", Effects), ("numerics", Numerics), ("outputs", tuple)):
-            given = type(getattr(self, name)).__name__
-            if not isinstance(getattr(self, name), kind):
-                raise InvalidInput(f"scene.{name}", f"expected {kind.__name__}, got {given} (Scene.build takes "
-                                                    "a mapping, or any iterable of outputs)")
+            _check_type(f"scene.{name}", getattr(self, name), kind, "Scene.build takes a mapping, or any iterable of "
+                                                                      "outputs")
         if not self.outputs:
             raise InvalidInput("scene.outputs", f"must name at least one of {', '.join(OUTPUTS)}")
         for name in self.outputs:
@@ -571,6 +569,11 @@ class Scene:
     def stages(self) -> tuple[str, ...]:
         """The names of the stages the outputs need, in the order they run."""
         return tuple(stage.name for stage in stages_for(self.outputs))
+
+
+def _check_type(name: str, value, kind: type, how: str):
+    if not isinstance(value, kind):
+        raise InvalidInput(name, f"expected {kind.__name__}, got {type(value).__name__} ({how})")
 
 
 def _known(values: Mapping | None, kind, path: str) -> dict:
@@ -607,6 +610,9 @@ class BurdenChain:
     """
 
     def __init__(self, config: FurnaceConfig, scene: Scene | None = None):
+        _check_type("config", config, FurnaceConfig, "load_furnace or default_furnace makes one")
+        if scene is not None:
+            _check_type("scene", scene, Scene, "Scene.build makes one from mappings")
         self.config = config
         self.scene = scene or Scene()
         self.correction = self.scene.correction or config.correction
@@ -710,7 +716,7 @@ class BurdenChain:
         """
         started = time.perf_counter()
         furnace = self.config.furnace
-        self.check_stock_line_in_furnace(stock_line)
+        stock_line = self.check_stock_line_in_furnace(stock_line)
         angles = np.atleast_1d(np.asarray(chute_angle, dtype=float))
         if angles.size == 0:
             raise InvalidInput("angles", "must hold at least one angle")
@@ -743,7 +749,7 @@ class BurdenChain:
             The burden state to charge onto; without it a fresh bed is charged
             ``numerics.warmup_charges`` times first.
         """
-        reference, matrix = self._checked(stock_line, reference_stock_line, matrix)
+        stock_line, reference, matrix = self._checked(stock_line, reference_stock_line, matrix)
         for i, (material, mass) in enumerate(batches or ()):
             self.config.check_batch_mass(material, mass, f"batches[{i}].mass")
         state = RunState(stock_line, reference, matrix, batches, bed)
@@ -764,7 +770,7 @@ class BurdenChain:
         lines = np.atleast_1d(np.asarray(stock_lines, dtype=float))
         if not 1 <= lines.size <= MAX_TABLE_LINES or lines.ndim != 1:
             raise InvalidInput("stock_lines", f"must hold 1 to {MAX_TABLE_LINES} stock lines")
-        reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
+        _, reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
         for i, line in enumerate(lines.tolist()[1:], 1):
             self._check_stock_line(line, f"stock_lines[{i}]")
         if self.correction not in TARGETS:
@@ -786,26 +792,33 @@ class BurdenChain:
                         self.diagnostics((record,)))
 
     def _checked(self, stock_line: float, reference_stock_line: float | None, matrix: ChargingMatrix | None,
-                 name: str = "stock_line") -> tuple[float, ChargingMatrix]:
-        """The reference stock line and the matrix of a correction (the furnace file's when omitted),
-        after refusing a stock line outside the furnace and its operating range, and a matrix the
-        furnace cannot charge."""
+                 name: str = "stock_line") -> tuple[float, float, ChargingMatrix]:
+        """The stock line and reference stock line as floats [m], and the matrix of a correction (the
+        furnace file's when omitted), after refusing a stock line outside the furnace and its operating
+        range, and a matrix the furnace cannot charge."""
         config = self.config
         reference = config.reference_stock_line if reference_stock_line is None else reference_stock_line
         matrix = matrix or config.matrix
-        self._check_stock_line(stock_line, name)
-        self._check_stock_line(reference, "reference_stock_line")
+        stock_line = self._check_stock_line(stock_line, name)
+        reference = self._check_stock_line(reference, "reference_stock_line")
         config.check_matrix(matrix)
-        return reference, matrix
+        return stock_line, reference, matrix
 
-    def check_stock_line_in_furnace(self, depth: float, name: str = "stock_line"):
-        """Refuse a stock line [m] outside the furnace, with the unit slip it likely is."""
+    def check_stock_line_in_furnace(self, depth: float, name: str = "stock_line") -> float:
+        """A stock line [m] as a Python float (a numpy float32 would carry its precision through the
+        model); refused if it is not a number, or lies outside the furnace (with the unit slip it likely
+        is)."""
+        if isinstance(depth, bool) or not isinstance(depth, (int, float, np.integer, np.floating)):
+            raise InvalidInput(name, f"expected a depth [m] as a number, got {type(depth).__name__}")
+        depth = float(depth)
         check_stock_line(self.config.furnace, depth, name, self.config.stock_line_slip(depth))
+        return depth
 
-    def _check_stock_line(self, depth: float, name: str):
-        """Refuse a stock line [m] outside the furnace or its operating range."""
-        self.check_stock_line_in_furnace(depth, name)
+    def _check_stock_line(self, depth: float, name: str) -> float:
+        """A stock line [m] as a float, refused outside the furnace or its operating range."""
+        depth = self.check_stock_line_in_furnace(depth, name)
         self.config.check_operating_stock_line(depth, name)
+        return depth
 
     def flight_tolerances(self) -> dict[str, float]:
         tolerances = {"flight_crossing_time_tolerance": landing_models.TIME_TOLERANCE}

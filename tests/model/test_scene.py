@@ -1,5 +1,7 @@
 """Scenes: presets, effects, outputs and the stages they run (docs/model.md, "Scenes: effects and outputs")."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -123,3 +125,24 @@ def test_a_matrix_material_missing_from_the_sequence_is_refused():
     gear = (Gear(9, np.radians(40.0), 3),)
     with pytest.raises(InvalidInput, match="not in the sequence: ore"):
         ChargingMatrix({"coke": gear, "ore": gear}, ("coke",))
+
+
+@pytest.mark.parametrize("make, field, says", [
+    (lambda: BurdenChain("paper.toml"), "config", "expected FurnaceConfig, got str"),
+    (lambda: BurdenChain(default_furnace(), {"preset": "original"}), "scene", "expected Scene, got dict"),
+    (lambda: BurdenChain(default_furnace()).run("3.0"), "stock_line", "expected a depth [m] as a number, got str"),
+    (lambda: BurdenChain(default_furnace()).run(None), "stock_line", "got NoneType"),
+    (lambda: BurdenChain(default_furnace()).run(True), "stock_line", "got bool"),
+    (lambda: BurdenChain(default_furnace()).run(3.0, [1.4]), "reference_stock_line", "got list"),
+])
+def test_a_chain_refuses_what_is_not_a_furnace_a_scene_or_a_depth(make, field, says):
+    """A library caller's slip is an error naming the argument, not a TypeError or AttributeError
+    from inside the model (an empty dict as the scene was taken as the default scene)."""
+    with pytest.raises(InvalidInput, match=re.escape(says)) as caught:
+        make()
+    assert caught.value.field == field
+
+
+def test_numpy_numbers_are_depths():
+    chain = BurdenChain(default_furnace())
+    assert chain.run(np.float32(3.0)).angles == chain.run(3.0).angles == chain.run(np.int64(3)).angles
