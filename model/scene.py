@@ -571,6 +571,14 @@ class Scene:
         return tuple(stage.name for stage in stages_for(self.outputs))
 
 
+def _number(value, name: str, quantity: str) -> float:
+    """``value`` as a Python float (a numpy float32 would carry its precision through the model), if
+    it is an int or a float (numpy's too) and not a bool."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidInput(name, f"expected {quantity} as a number, got {type(value).__name__}")
+    return float(value)
+
+
 def _check_type(name: str, value, kind: type, how: str):
     if not isinstance(value, kind):
         raise InvalidInput(name, f"expected {kind.__name__}, got {type(value).__name__} ({how})")
@@ -750,8 +758,10 @@ class BurdenChain:
             ``numerics.warmup_charges`` times first.
         """
         stock_line, reference, matrix = self._checked(stock_line, reference_stock_line, matrix)
-        for i, (material, mass) in enumerate(batches or ()):
-            self.config.check_batch_mass(material, mass, f"batches[{i}].mass")
+        if bed is not None:
+            _check_type("bed", bed, BurdenBed, "the bed_after of an earlier run")
+        if batches is not None:
+            batches = [self._checked_batch(batch, f"batches[{i}]") for i, batch in enumerate(batches)]
         state = RunState(stock_line, reference, matrix, batches, bed)
         records = []
         for stage in self._stages:
@@ -798,7 +808,8 @@ class BurdenChain:
         range, and a matrix the furnace cannot charge."""
         config = self.config
         reference = config.reference_stock_line if reference_stock_line is None else reference_stock_line
-        matrix = matrix or config.matrix
+        matrix = config.matrix if matrix is None else matrix
+        _check_type("matrix", matrix, ChargingMatrix, "a furnace file's is FurnaceConfig.matrix")
         stock_line = self._check_stock_line(stock_line, name)
         reference = self._check_stock_line(reference, "reference_stock_line")
         config.check_matrix(matrix)
@@ -808,9 +819,7 @@ class BurdenChain:
         """A stock line [m] as a Python float (a numpy float32 would carry its precision through the
         model); refused if it is not a number, or lies outside the furnace (with the unit slip it likely
         is)."""
-        if isinstance(depth, bool) or not isinstance(depth, (int, float, np.integer, np.floating)):
-            raise InvalidInput(name, f"expected a depth [m] as a number, got {type(depth).__name__}")
-        depth = float(depth)
+        depth = _number(depth, name, "a depth [m]")
         check_stock_line(self.config.furnace, depth, name, self.config.stock_line_slip(depth))
         return depth
 
@@ -819,6 +828,15 @@ class BurdenChain:
         depth = self.check_stock_line_in_furnace(depth, name)
         self.config.check_operating_stock_line(depth, name)
         return depth
+
+    def _checked_batch(self, batch, name: str) -> tuple[str, float]:
+        """A ``(material, mass [kg])`` pair of :meth:`run`'s batches, the mass a float within the
+        furnace file's band."""
+        if isinstance(batch, str) or not isinstance(batch, Sequence) or len(batch) != 2:
+            raise InvalidInput(name, f"expected a (material, mass [kg]) pair, got {batch!r}")
+        material, mass = batch[0], _number(batch[1], f"{name}.mass", "a mass [kg]")
+        self.config.check_batch_mass(material, mass, f"{name}.mass")
+        return material, mass
 
     def flight_tolerances(self) -> dict[str, float]:
         tolerances = {"flight_crossing_time_tolerance": landing_models.TIME_TOLERANCE}

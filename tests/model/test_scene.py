@@ -134,8 +134,15 @@ def test_a_matrix_material_missing_from_the_sequence_is_refused():
     (lambda: BurdenChain(default_furnace()).run(None), "stock_line", "got NoneType"),
     (lambda: BurdenChain(default_furnace()).run(True), "stock_line", "got bool"),
     (lambda: BurdenChain(default_furnace()).run(3.0, [1.4]), "reference_stock_line", "got list"),
+    (lambda: BurdenChain(default_furnace()).run(3.0, matrix={"ore": ()}), "matrix", "expected ChargingMatrix"),
+    (lambda: BurdenChain(default_furnace()).run(3.0, bed={}), "bed", "expected BurdenBed, got dict"),
+    (lambda: BurdenChain(default_furnace()).run(3.0, batches=[("ore",)]), "batches[0]",
+     "expected a (material, mass [kg]) pair, got ('ore',)"),
+    (lambda: BurdenChain(default_furnace()).run(3.0, batches={"ore": 36e3}), "batches[0]", "pair, got 'ore'"),
+    (lambda: BurdenChain(default_furnace()).run(3.0, batches=[("ore", "36000")]), "batches[0].mass",
+     "expected a mass [kg] as a number, got str"),
 ])
-def test_a_chain_refuses_what_is_not_a_furnace_a_scene_or_a_depth(make, field, says):
+def test_a_chain_refuses_what_is_not_a_furnace_a_scene_a_depth_or_a_batch(make, field, says):
     """A library caller's slip is an error naming the argument, not a TypeError or AttributeError
     from inside the model (an empty dict as the scene was taken as the default scene)."""
     with pytest.raises(InvalidInput, match=re.escape(says)) as caught:
