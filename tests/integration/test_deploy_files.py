@@ -226,6 +226,17 @@ def test_the_systemd_unit_runs_burden_serve_as_its_own_user_with_state_under_var
     assert unit()["Install"]["WantedBy"] == "multi-user.target"
 
 
+def test_the_unit_and_its_docs_install_the_service_extra_as_the_image_does():
+    """A bare ``pip install .`` has the model only: its ``burden`` command fails on a missing typer."""
+    runtime_install = instruction(dockerfile_stages()["runtime"], "RUN")[0]
+    extra = re.match(r'pip install --no-cache-dir "(\.\[\w+\])"', runtime_install)[1]
+    docs = (ROOT / "docs" / "deploy.md").read_text()
+    systemd_block = docs[docs.index("## systemd"):].split("```sh\n", 1)[1].split("```", 1)[0]
+    for text in (systemd_block, (DEPLOY / "burden.service").read_text()):
+        installs = re.findall(r"/opt/burden/venv/bin/pip install (\"[^\"]*\"|[^\s)]+)", text)
+        assert installs and all(shlex.split(i) == [extra] for i in installs), installs
+
+
 def test_the_unit_gives_the_connection_cap_room_below_its_descriptor_limit():
     """Connections beyond BURDEN_MAX_CONNECTIONS are refused, so they cannot exhaust the
     descriptors, as long as the limit leaves room for the database's and the interpreter's."""
