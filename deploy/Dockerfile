@@ -34,10 +34,14 @@ RUN pip install --no-cache-dir ".[service]" \
  && mkdir -p /var/lib/burden \
  && chown burden:burden /var/lib/burden
 COPY deploy/healthcheck.py /usr/local/lib/burden/healthcheck.py
+# Settings, as variables rather than options, so that -e BURDEN_PORT=... or BURDEN_DB=... wins.
+ENV BURDEN_HOST=0.0.0.0 \
+    BURDEN_PORT=8000 \
+    BURDEN_DB=/var/lib/burden/burden.db
 USER burden
 VOLUME ["/var/lib/burden"]
 EXPOSE 8000
 HEALTHCHECK --interval=10s --timeout=5s --start-period=30s --retries=3 \
-    CMD ["python", "/usr/local/lib/burden/healthcheck.py", "http://127.0.0.1:8000/readyz"]
+    CMD ["python", "/usr/local/lib/burden/healthcheck.py"]
 STOPSIGNAL SIGTERM
-CMD ["burden", "serve", "--host", "0.0.0.0", "--port", "8000", "--db", "/var/lib/burden/burden.db"]
+CMD ["burden", "serve"]

@@ -26,7 +26,7 @@ from burden.service.bench.server import (
     environment,
     free_port,
 )
-from burden.service.config import Settings
+from burden.service.config import Settings, unknown_variables
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
@@ -63,6 +63,37 @@ def exec_form(args: str) -> list[str]:
 def serve_options(argv: list[str]) -> dict[str, str]:
     assert argv[1:2] == ["serve"], argv
     return dict(zip(argv[2::2], argv[3::2]))
+
+
+SERVE_OPTIONS = {"--host": "BURDEN_HOST", "--port": "BURDEN_PORT", "--db": "BURDEN_DB", "--furnace": "BURDEN_FURNACE_FILE"}
+"""``burden serve``'s options and the variables they override."""
+
+
+def stage_environment(stage) -> dict[str, str]:
+    """A stage's ``ENV key=value ...`` instructions (values without spaces), in order."""
+    return dict(pair.split("=", 1) for args in instruction(stage, "ENV") for pair in args.split())
+
+
+def unit_environment() -> dict[str, str]:
+    """The unit's ``Environment=`` lines (configparser would keep only the last of them)."""
+    lines = re.findall(r"^Environment=(.*)$", (DEPLOY / "burden.service").read_text(), re.MULTILINE)
+    return dict(pair.split("=", 1) for line in lines for pair in shlex.split(line))
+
+
+def deployed_settings(argv: list[str], env: dict[str, str]) -> dict[str, str]:
+    """``BURDEN_*`` settings that a deployed command runs with: its environment, then its options."""
+    settings = {k: v for k, v in env.items() if k.startswith("BURDEN_")}
+    settings.update({SERVE_OPTIONS[option]: value for option, value in serve_options(argv).items()})
+    return settings
+
+
+def image_settings() -> dict[str, str]:
+    runtime = dockerfile_stages()["runtime"]
+    return deployed_settings(exec_form(instruction(runtime, "CMD")[-1]), stage_environment(runtime))
+
+
+def unit_settings() -> dict[str, str]:
+    return deployed_settings(shlex.split(unit()["Service"]["ExecStart"]), unit_environment())
 
 
 def compose() -> dict:
@@ -107,12 +138,28 @@ def test_the_service_runs_as_a_non_root_user_with_its_database_on_a_volume():
     assert users and users[-1] not in ("root", "0")
     argv = exec_form(instruction(runtime, "CMD")[-1])
     assert argv[0] == "burden"
-    options = serve_options(argv)
-    assert options["--host"] == "0.0.0.0"
+    settings = image_settings()
+    assert settings["BURDEN_HOST"] == "0.0.0.0"
     volumes = exec_form(instruction(runtime, "VOLUME")[-1])
-    assert str(Path(options["--db"]).parent) in volumes
-    assert any(f"chown {users[-1]}" in r and str(Path(options["--db"]).parent) in r
+    assert str(Path(settings["BURDEN_DB"]).parent) in volumes
+    assert any(f"chown {users[-1]}" in r and str(Path(settings["BURDEN_DB"]).parent) in r
                for r in instruction(runtime, "RUN"))
+
+
+@pytest.mark.parametrize("source", ["Dockerfile", "burden.service"])
+def test_the_deployed_settings_are_variables_that_the_plant_can_override(source):
+    """An option wins over its variable, so a host, port or database given as an option in the
+    image's CMD or the unit's ExecStart would make -e BURDEN_DB=... (or burden.env) silently moot."""
+    if source == "Dockerfile":
+        runtime = dockerfile_stages()["runtime"]
+        argv, env = exec_form(instruction(runtime, "CMD")[-1]), stage_environment(runtime)
+    else:
+        argv, env = shlex.split(unit()["Service"]["ExecStart"]), unit_environment()
+    assert set(serve_options(argv)) & set(SERVE_OPTIONS) == set(), argv
+    burden_variables = {k: v for k, v in env.items() if k.startswith("BURDEN_")}
+    assert {"BURDEN_HOST", "BURDEN_PORT", "BURDEN_DB"} <= set(burden_variables)
+    assert unknown_variables(burden_variables) == []
+    Settings(**{k.removeprefix("BURDEN_").lower(): v for k, v in burden_variables.items()})  # valid values
 
 
 def test_the_health_check_needs_no_curl_and_shutdown_is_sigterm():
@@ -122,8 +169,9 @@ def test_the_health_check_needs_no_curl_and_shutdown_is_sigterm():
     assert argv[0] == "python" and "curl" not in check
     script = argv[1]
     assert any(a.split()[-1] == script for a in instruction(runtime, "COPY"))
-    port = serve_options(exec_form(instruction(runtime, "CMD")[-1]))["--port"]
-    assert argv[2] == f"http://127.0.0.1:{port}/readyz"
+    # No URL: the script asks where the image's BURDEN_HOST and BURDEN_PORT (or the run's -e) say.
+    assert argv[2:] == []
+    assert healthcheck_module().default_url(image_settings()) == f"http://127.0.0.1:{image_settings()['BURDEN_PORT']}/readyz"
     assert instruction(runtime, "STOPSIGNAL") == ["SIGTERM"]
 
 
@@ -143,7 +191,7 @@ def test_compose_builds_both_stages_and_the_rig_waits_for_a_healthy_service():
         assert build["target"] in stages and build["target"] == target
     rig = services["integration"]
     assert rig["depends_on"]["burden"]["condition"] == "service_healthy"
-    port = serve_options(exec_form(instruction(stages["runtime"], "CMD")[-1]))["--port"]
+    port = image_settings()["BURDEN_PORT"]
     assert rig["environment"]["BURDEN_URL"] == f"http://burden:{port}"
 
 
@@ -174,7 +222,7 @@ def test_the_podman_rig_builds_both_stages_from_the_python_image_argument():
 def test_the_podman_rig_runs_the_integration_stage_against_the_service_by_name_and_port():
     text, stages, names = rig(), dockerfile_stages(), rig_variables()
     images = dict(re.findall(r"^build (\S+) (\S+)$", text, re.MULTILINE))
-    port = serve_options(exec_form(instruction(stages["runtime"], "CMD")[-1]))["--port"]
+    port = image_settings()["BURDEN_PORT"]
     url = dict(e.split("=", 1) for e in instruction(stages["integration"], "ENV"))["BURDEN_URL"]
     assert url == f"http://{names['service']}:{port}"
     assert "BURDEN_URL" not in text.split("set -euo pipefail", 1)[1]   # the image's own URL is used
@@ -218,8 +266,7 @@ def test_the_systemd_unit_runs_burden_serve_as_its_own_user_with_state_under_var
     service = unit()["Service"]
     argv = shlex.split(service["ExecStart"])
     assert Path(argv[0]).name == "burden"
-    options = serve_options(argv)
-    assert Path(options["--db"]).parent == Path("/var/lib") / service["StateDirectory"]
+    assert Path(unit_settings()["BURDEN_DB"]).parent == Path("/var/lib") / service["StateDirectory"]
     assert service["User"] not in ("root", "0")
     assert service["KillSignal"] == "SIGTERM" and service["Restart"] == "on-failure"
     assert service["ProtectSystem"] == "strict"
@@ -253,33 +300,51 @@ def test_the_traces_are_what_their_generator_writes():
         assert (DEPLOY / "traces" / name).read_text() == text, name
 
 
-def healthcheck(url: str) -> int:
-    """The image's health check script, run as the container runs it."""
-    return subprocess.run([sys.executable, str(DEPLOY / "healthcheck.py"), url], timeout=30, check=False).returncode
+def healthcheck_module():
+    spec = importlib.util.spec_from_file_location("healthcheck", DEPLOY / "healthcheck.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-def deployed_commands() -> dict[str, list[str]]:
-    return {"Dockerfile": exec_form(instruction(dockerfile_stages()["runtime"], "CMD")[-1]),
-            "burden.service": shlex.split(unit()["Service"]["ExecStart"])}
+def healthcheck(url: str | None = None, env: dict[str, str] | None = None) -> int:
+    """The image's health check script, run as the container runs it (no URL: from ``env``)."""
+    return subprocess.run([sys.executable, str(DEPLOY / "healthcheck.py"), *([url] if url else [])], timeout=30,
+                          env=env, check=False).returncode
+
+
+def test_the_health_check_asks_where_the_variables_say_the_service_listens():
+    default_url = healthcheck_module().default_url
+    assert default_url({}) == "http://127.0.0.1:8000/readyz"
+    assert default_url({"BURDEN_HOST": "0.0.0.0", "BURDEN_PORT": "9000"}) == "http://127.0.0.1:9000/readyz"
+    assert default_url({"BURDEN_HOST": "::"}) == "http://[::1]:8000/readyz"
+    assert default_url({"BURDEN_HOST": "10.1.2.3", "BURDEN_PORT": "8080"}) == "http://10.1.2.3:8080/readyz"
+
+
+def deployed_commands() -> dict[str, tuple[list[str], dict[str, str]]]:
+    """Each deployed command and the ``BURDEN_*`` settings it runs with."""
+    return {"Dockerfile": (exec_form(instruction(dockerfile_stages()["runtime"], "CMD")[-1]), image_settings()),
+            "burden.service": (shlex.split(unit()["Service"]["ExecStart"]), unit_settings())}
 
 
 @pytest.mark.parametrize("source", ["Dockerfile", "burden.service"])
 def test_the_deployed_command_serves_passes_the_health_check_and_stops_on_sigterm(source, tmp_path):
-    """The same arguments, outside a container: only the port and the database path are moved."""
-    options = serve_options(deployed_commands()[source])
+    """The same command and settings, outside a container: only the port and the database path
+    are moved, through the variables, as ``-e`` or burden.env would move them."""
+    argv, settings = deployed_commands()[source]
     port = free_port()
-    options.update({"--port": str(port), "--db": str(tmp_path / Path(options["--db"]).name)})
-    url = f"http://127.0.0.1:{port}/readyz"
+    settings.update({"BURDEN_PORT": str(port), "BURDEN_DB": str(tmp_path / Path(settings["BURDEN_DB"]).name)})
+    env = {**environment({}), **settings}
     with open(tmp_path / "serve.log", "wb") as log:
-        process = subprocess.Popen(burden_command() + ["serve", *[x for kv in options.items() for x in kv]],
-                                   stdout=log, stderr=subprocess.STDOUT, env=environment({}))
+        process = subprocess.Popen(burden_command() + argv[1:], stdout=log, stderr=subprocess.STDOUT, env=env)
     try:
         deadline = time.monotonic() + READY_TIMEOUT_S
-        while healthcheck(url) != 0:
+        while healthcheck(env=env) != 0:
             assert process.poll() is None and time.monotonic() < deadline, (tmp_path / "serve.log").read_text()
             time.sleep(0.2)
         process.send_signal(signal.SIGTERM)
-        # uvicorn shuts down, then re-raises the signal: a clean exit for systemd and Docker (143).
+        # uvicorn shuts down, then re-raises the signal: killed by SIGTERM, a clean stop for systemd.
+        # As a container's PID 1 the re-raised signal is ignored and the status is 0.
         assert process.wait(STOP_TIMEOUT_S) in (0, -signal.SIGTERM)
     finally:
         if process.poll() is None:
@@ -288,5 +353,5 @@ def test_the_deployed_command_serves_passes_the_health_check_and_stops_on_sigter
     events = [json.loads(line).get("event") for line in (tmp_path / "serve.log").read_text().splitlines()
               if line.startswith("{")]
     assert "Application shutdown complete." in events
-    assert healthcheck(url) == 1
+    assert healthcheck(env=env) == 1
     assert (tmp_path / "burden.db").exists()
