@@ -2,7 +2,9 @@
 # The integration rig with podman: builds the service image (stage "runtime") and the rig image
 # (stage "integration"), starts the service as container "burden" on the network "burden-rig"
 # with its database on the volume "burden-rig-data", waits until its health check passes, runs
-# the integration tests against http://burden:8000 and exits with their status.
+# the integration tests against http://burden:8000, stops the service (SIGTERM), starts it again
+# on the same volume, checks that it shut down gracefully and kept every logged dump, and exits
+# with the result.
 #
 #   deploy/rig.sh [--keep-volume]
 #
@@ -70,29 +72,41 @@ build_ms=$(( $(ms) - start ))
 
 podman network exists "$network" || podman network create "$network" >/dev/null
 podman volume exists "$volume" || podman volume create "$volume" >/dev/null
-start=$(ms)
-created+=("$service")
-podman run --detach --name "$service" --network "$network" --volume "$volume:/var/lib/burden" \
-  ${api_key[@]+"${api_key[@]}"} localhost/burden:latest >/dev/null
+start_service() {
+  created+=("$service")
+  podman run --detach --name "$service" --network "$network" --volume "$volume:/var/lib/burden" \
+    ${api_key[@]+"${api_key[@]}"} localhost/burden:latest >/dev/null
+}
 
 # podman schedules health checks with systemd timers; without systemd nothing runs them (podman
 # logs that it cannot reach systemd), so the check is run here until it passes.
-until answer=$(podman healthcheck run "$service" 2>&1); do
-  problem=
-  if [[ $(podman inspect --format '{{.State.Running}}' "$service") != true ]]; then
-    problem="the service exited with status $(podman inspect --format '{{.State.ExitCode}}' "$service")"
-  elif [[ $answer == *"no defined healthcheck"* ]]; then
-    problem="the image has no health check"
-  elif (( $(ms) - start > health_timeout * 1000 )); then
-    problem="the service is not healthy after ${health_timeout} s (health check: $answer)"
-  fi
-  if [[ -n $problem ]]; then
-    echo "rig.sh: $problem; its log:" >&2
-    podman logs --tail 50 "$service" >&2 || true
-    exit 1
-  fi
-  sleep 0.5
-done
+wait_healthy() {
+  local started=$1 answer problem
+  until answer=$(podman healthcheck run "$service" 2>&1); do
+    problem=
+    if [[ $(podman inspect --format '{{.State.Running}}' "$service") != true ]]; then
+      problem="the service exited with status $(podman inspect --format '{{.State.ExitCode}}' "$service")"
+    elif [[ $answer == *"no defined healthcheck"* ]]; then
+      problem="the image has no health check"
+    elif (( $(ms) - started > health_timeout * 1000 )); then
+      problem="the service is not healthy after ${health_timeout} s (health check: $answer)"
+    fi
+    if [[ -n $problem ]]; then
+      echo "rig.sh: $problem; its log:" >&2
+      podman logs --tail 50 "$service" >&2 || true
+      exit 1
+    fi
+    sleep 0.5
+  done
+}
+
+# The dumps in the service's log, as its /readyz counts them (asked inside the container).
+readyz='import json, os, urllib.request as u; print(json.load(u.urlopen("http://127.0.0.1:%s/readyz" % os.environ["BURDEN_PORT"]))["dumps_logged"])'
+dumps_logged() { podman exec "$service" python -c "$readyz"; }
+
+start=$(ms)
+start_service
+wait_healthy "$start"
 healthy_ms=$(( $(ms) - start ))
 
 start=$(ms)
@@ -104,9 +118,29 @@ status=${PIPESTATUS[0]}
 set -e
 rig_ms=$(( $(ms) - start ))
 
+# A stop as a plant's would be (SIGTERM, up to 30 s), then the same volume in a new container:
+# the shutdown must be uvicorn's graceful one and every dump logged before it must be there after.
+before=$(dumps_logged)
+podman stop --time 30 "$service" >/dev/null
+stopped=$(podman inspect --format '{{.State.ExitCode}}' "$service")
+if [[ $stopped != 0 && $stopped != 143 ]] || ! podman logs "$service" 2>&1 | grep '"Application shutdown complete."' >/dev/null; then
+  echo "rig.sh: the service did not shut down gracefully (exit status $stopped); its log:" >&2
+  podman logs --tail 20 "$service" >&2 || true
+  status=1
+fi
+podman rm "$service" >/dev/null
+start_service
+wait_healthy "$(ms)"
+after=$(dumps_logged)
+if [[ $after != "$before" ]]; then
+  echo "rig.sh: $before dumps were logged before the restart, $after after it" >&2
+  status=1
+fi
+
 echo
 echo "rig: images built in $(seconds "$build_ms") (PYTHON_IMAGE=$python_image)"
 echo "rig: service healthy $(seconds "$healthy_ms") after start"
 grep -E '^(replayed [0-9]+ trace|latency over)' "$log" | sed 's/^/rig: /' || true
+echo "rig: stopped with status $stopped; restarted on the same volume: $before dumps logged before, $after after"
 echo "rig: integration tests: $(grep -E '[0-9]+ (passed|failed|error)' "$log" | tail -n 1 || echo 'no result'), exit status $status ($(seconds "$rig_ms") with the container)"
 exit "$status"

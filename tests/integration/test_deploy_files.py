@@ -226,7 +226,7 @@ def test_the_podman_rig_runs_the_integration_stage_against_the_service_by_name_a
     url = dict(e.split("=", 1) for e in instruction(stages["integration"], "ENV"))["BURDEN_URL"]
     assert url == f"http://{names['service']}:{port}"
     assert "BURDEN_URL" not in text.split("set -euo pipefail", 1)[1]   # the image's own URL is used
-    runs = re.findall(r"^podman run .*$", text, re.MULTILINE)
+    runs = re.findall(r"^\s*podman run .*$", text, re.MULTILINE)
     service = next(r for r in runs if r.endswith(images["runtime"] + " >/dev/null"))
     integration = next(r for r in runs if images["integration"] in r)
     for run in (service, integration):
@@ -236,6 +236,20 @@ def test_the_podman_rig_runs_the_integration_stage_against_the_service_by_name_a
     assert f'--volume "$volume:{volume_path}"' in service
     assert re.search(r'podman healthcheck run "\$service"', text)
     assert "status=${PIPESTATUS[0]}" in text and text.rstrip().endswith('exit "$status"')
+
+
+def test_the_podman_rig_stops_the_service_and_restarts_it_on_the_same_volume():
+    """After the tests: SIGTERM with a grace period, uvicorn's graceful shutdown in the log, and a
+    new container on the same volume that has logged as many dumps as the old one had."""
+    text = rig()
+    after_tests = text[text.index("status=${PIPESTATUS[0]}"):]
+    steps = ["before=$(dumps_logged)", 'podman stop --time 30 "$service"', "Application shutdown complete.",
+             'podman rm "$service"', "start_service", "wait_healthy", "after=$(dumps_logged)",
+             '[[ $after != "$before" ]]']
+    assert all(step in after_tests for step in steps)
+    assert [after_tests.index(step) for step in steps] == sorted(after_tests.index(step) for step in steps)
+    assert "grep -q" not in text   # with pipefail, grep -q's early exit fails the pipeline (SIGPIPE)
+    assert after_tests.count("status=1") == 2 and text.rstrip().endswith('exit "$status"')
 
 
 def test_the_podman_rig_always_cleans_up_and_keeps_the_volume_only_when_asked():
@@ -277,9 +291,12 @@ def test_the_unit_and_its_docs_install_the_service_extra_as_the_image_does():
     """A bare ``pip install .`` has the model only: its ``burden`` command fails on a missing typer."""
     runtime_install = instruction(dockerfile_stages()["runtime"], "RUN")[0]
     extra = re.match(r'pip install --no-cache-dir "(\.\[\w+\])"', runtime_install)[1]
-    docs = (ROOT / "docs" / "deploy.md").read_text()
-    systemd_block = docs[docs.index("## systemd"):].split("```sh\n", 1)[1].split("```", 1)[0]
-    for text in (systemd_block, (DEPLOY / "burden.service").read_text()):
+    texts = [(DEPLOY / "burden.service").read_text()]
+    docs = ROOT / "docs" / "deploy.md"
+    if docs.exists():  # the integration image has tests/ and deploy/ only
+        text = docs.read_text()
+        texts.append(text[text.index("## systemd"):].split("```sh\n", 1)[1].split("```", 1)[0])
+    for text in texts:
         installs = re.findall(r"/opt/burden/venv/bin/pip install (\"[^\"]*\"|[^\s)]+)", text)
         assert installs and all(shlex.split(i) == [extra] for i in installs), installs
 
