@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Request, Response, Security
+from pydantic_core import to_json
 
 from .. import db as log_db
 from .. import present
@@ -36,7 +37,9 @@ def post_dump(body: DumpRequest, response: Response, state: State, db: Db):
     answered from the log).
     """
     answer, retry = state.record(db, body)
-    response.headers[RETRY_HEADER] = "true" if retry else "false"
+    if retry:
+        return as_logged(answer, 201, {RETRY_HEADER: "true"})
+    response.headers[RETRY_HEADER] = "false"
     return answer
 
 
@@ -75,14 +78,21 @@ def list_dumps(request: Request, session: ReadSession,
 @router.get("/v1/dumps/{dump_id}", response_model=DumpDetail, response_model_exclude_unset=True,
             responses=refusals(404, 422, 503))
 def get_dump(dump_id: DumpId, session: ReadSession, db: Db):
-    """The logged request (as validated, ``measured_at`` in UTC) and the answer it was given."""
+    """The logged request (as validated, ``measured_at`` in UTC) and the answer it was given, as
+    logged: a dump an earlier version logged lacks the keys added to the answers since."""
     row, void = log_db.find_dump_and_void(session, dump_id)
     if row is None:
         raise not_in_log(dump_id)
-    return {"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
-            "request": db.logged_json(row.request_json, dump_id),
-            "answer": db.logged_json(row.answer_json, dump_id),
-            "void": None if void is None else present.void_answer(row, void)}
+    return as_logged({"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
+                      "request": db.logged_json(row.request_json, dump_id),
+                      "answer": db.logged_json(row.answer_json, dump_id),
+                      "void": None if void is None else present.void_answer(row, void).model_dump()})
+
+
+def as_logged(content: dict, status_code: int = 200, headers: dict[str, str] | None = None) -> Response:
+    """JSON of what the log holds, serialised as FastAPI serialises an answer model, but not
+    validated by today's models: a dump an earlier version logged lacks keys added since."""
+    return Response(to_json(content), status_code, headers, media_type="application/json")
 
 
 @router.get("/v1/dumps/{dump_id}/plot.png", response_class=Response, responses={

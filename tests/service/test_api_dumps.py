@@ -170,6 +170,24 @@ def test_the_same_instant_in_another_offset_is_a_retry_and_the_log_keeps_the_tim
         assert connection.execute("SELECT measured_at FROM dumps").fetchall() == [("2026-12-12T09:00:00+01:00",)]
 
 
+def test_a_dump_the_previous_release_logged_is_retried_and_shown_as_it_was_answered(client, api_settings):
+    """The previous release (5d862a8) answered without the dump's and the gears' ``warnings`` and
+    without ``diagnostics.models.correction``: its answers are not today's answer model."""
+    client.post("/v1/dumps", json=dump_body("old", "coke"))
+    with sqlite3.connect(api_settings.db) as connection:
+        (text,) = connection.execute("SELECT answer_json FROM dumps").fetchone()
+        answer = json.loads(text)
+        del answer["warnings"], answer["diagnostics"]["models"]["correction"]
+        for gear in answer["gears"]:
+            del gear["warnings"]
+        connection.execute("UPDATE dumps SET answer_json = ?", (json.dumps(answer, separators=(",", ":")),))
+    retry = client.post("/v1/dumps", json=dump_body("old", "coke"))
+    assert retry.status_code == 201 and retry.headers["X-Idempotent-Replay"] == "true"
+    assert retry.json() == answer
+    detail = client.get("/v1/dumps/old")
+    assert detail.status_code == 200 and detail.json()["answer"] == answer
+
+
 def test_a_retry_of_a_dump_an_earlier_version_logged_with_an_offset_is_still_a_retry(client, api_settings):
     """Earlier versions logged ``measured_at`` with the offset it was sent in, not in UTC."""
     client.post("/v1/dumps", json=dump_body("old-tz", "coke", measured_at="2026-12-12T08:00:00Z"))
