@@ -73,6 +73,8 @@ FAULT_OF_MESSAGE = (
 )
 """The same by message, for the errors Python's sqlite3 module raises without a result code."""
 QUICK_CHECK_LISTED = 3
+FIRST_TABLES = ("dumps", "snapshots")
+"""The tables of the first revision: a log at any revision of burden's holds them."""
 
 
 class Base(DeclarativeBase):
@@ -391,6 +393,11 @@ def _check_schema(db: Database, name: str):
         raise LogRefused(name, f"its schema is at revision {revision!r}, which this version of burden does not "
                                f"know (it knows {', '.join(sorted(known))}): a newer version, or another program, "
                                "wrote it")
+    missing = [table for table in FIRST_TABLES if table not in tables]
+    if revision is not None and missing:
+        raise LogRefused(name, f"is not a burden dump log: it is at revision {revision!r} but holds no table "
+                               f"{', '.join(missing)} (it holds {', '.join(tables)}): another program's schema "
+                               "has a revision of that name")
 
 
 def alembic_config() -> Config:

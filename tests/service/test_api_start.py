@@ -98,6 +98,18 @@ def test_a_log_of_a_schema_this_version_does_not_know_is_refused(tmp_path):
     assert_refused(serve(tmp_path / "burden.db"), "revision '0099'", "does not know")
 
 
+def test_another_programs_database_at_a_revision_named_as_burdens_is_refused_and_left_alone(tmp_path):
+    path = tmp_path / "app.db"
+    with sqlite3.connect(path) as connection:
+        connection.execute("CREATE TABLE users (id INTEGER PRIMARY KEY, name TEXT)")
+        connection.execute("CREATE TABLE alembic_version (version_num VARCHAR(32) NOT NULL)")
+        connection.execute("INSERT INTO alembic_version VALUES ('0001')")
+    assert_refused(serve(path), str(path), "not a burden dump log", "revision '0001'", "no table dumps, snapshots")
+    with sqlite3.connect(path) as connection:
+        assert connection.execute("SELECT version_num FROM alembic_version").fetchall() == [("0001",)]
+        assert {row[0] for row in connection.execute("SELECT name FROM sqlite_master")} == {"users", "alembic_version"}
+
+
 def test_a_missing_folder_or_a_folder_as_the_database_is_refused(tmp_path):
     assert_refused(serve(tmp_path / "nowhere" / "burden.db"), str(tmp_path / "nowhere"), "does not exist")
     assert_refused(serve(tmp_path), str(tmp_path), "is a folder")
