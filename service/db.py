@@ -20,6 +20,7 @@ import json
 import os
 import socket
 import sqlite3
+import struct
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
@@ -73,6 +74,11 @@ FAULT_OF_MESSAGE = (
 )
 """The same by message, for the errors Python's sqlite3 module raises without a result code."""
 QUICK_CHECK_LISTED = 3
+WAL_HEADER = struct.Struct(">8I")
+"""A write-ahead log's header: magic, version, page size, checkpoint, two salts, two checksums."""
+WAL_MAGIC = {0x377F0682: "<", 0x377F0683: ">"}
+"""The magic numbers, and the byte order of the words their checksums sum."""
+WAL_VERSION = 3007000
 FIRST_TABLES = ("dumps", "snapshots")
 """The tables of the first revision: a log at any revision of burden's holds them."""
 
@@ -212,11 +218,12 @@ class StorageHealth:
 class Database:
     """The engine, a session factory for reads and one for writes (``BEGIN IMMEDIATE`` on SQLite).
 
-    ``lock`` (from :func:`open_log`) is released by :meth:`dispose`.
+    ``lock`` and ``files`` (from :func:`open_log`) are released by :meth:`dispose`.
     """
 
     def __init__(self, url: str, busy_timeout_ms: int = 30_000, lock: LogLock | None = None):
         self.url = url
+        self.files: LogFiles | None = None
         self.engine = make_engine(url, busy_timeout_ms)
         self.writer = self.engine.execution_options(**{BEGIN_OPTION: "IMMEDIATE"})
         self.read_session = sessionmaker(self.engine, expire_on_commit=False)
@@ -275,8 +282,18 @@ class Database:
             found = [row[0] for row in connection.exec_driver_sql("PRAGMA quick_check")]
         return [] if found == ["ok"] else found
 
+    def check_files(self):
+        """Raise a storage fault when the SQLite file or its write-ahead log is no longer the one
+        opened, or the log's header is damaged: the dumps written then would be lost at the next start."""
+        problem = self.files.problem() if self.files is not None else None
+        if problem is not None:
+            fault = self.health.note(StorageFault, problem)
+            raise StorageFault("database", FAULT_REASONS[StorageFault].format(problem), fault.since)
+
     def dispose(self):
         self.engine.dispose()
+        if self.files is not None:
+            self.files.close()
         if self.lock is not None:
             self.lock.release()
 
@@ -319,6 +336,69 @@ class LogLock:
             self._file = None
 
 
+class LogFiles:
+    """A SQLite file and its write-ahead log as they were once the log was opened, kept open by an
+    idle connection of its own, so that SQLite never deletes and recreates the write-ahead log
+    while the service runs (it does when its last connection closes)."""
+
+    def __init__(self, database: Path):
+        self.paths = (database, wal_path(database))
+        self._keeper = sqlite3.connect(database, check_same_thread=False)
+        self._keeper.execute("SELECT count(*) FROM sqlite_master").fetchall()  # opens the write-ahead log
+        self.identities = [file_identity(path) for path in self.paths]
+
+    def problem(self) -> str | None:
+        """What is wrong with the files now: one removed or replaced, or a damaged log header."""
+        for path, identity in zip(self.paths, self.identities, strict=True):
+            if file_identity(path) != identity:
+                return f"{path} was removed or replaced while the service ran, so the dumps written since would be lost"
+        return wal_problem(self.paths[1])
+
+    def close(self):
+        self._keeper.close()
+
+
+def file_identity(path: Path) -> tuple[int, int] | None:
+    try:
+        found = path.stat()
+    except FileNotFoundError:
+        return None
+    return found.st_dev, found.st_ino
+
+
+def wal_path(database: Path) -> Path:
+    return database.with_name(database.name + "-wal")
+
+
+def wal_problem(wal: Path) -> str | None:
+    """What is wrong with a write-ahead log's header; ``None`` if it is sound or no frame was written.
+
+    SQLite ignores a log whose header is damaged, and with it every transaction the log holds."""
+    try:
+        with open(wal, "rb") as file:
+            header = file.read(WAL_HEADER.size)
+    except OSError:  # none yet, or one that SQLite cannot open either and refuses as a storage fault
+        return None
+    if len(header) < WAL_HEADER.size:
+        return None
+    magic, version, *_, first, second = WAL_HEADER.unpack(header)
+    order = WAL_MAGIC.get(magic)
+    if order is None or version != WAL_VERSION or wal_checksum(header[:24], order) != (first, second):
+        return (f"the header of the write-ahead log {wal} is damaged, so SQLite would ignore the log and the dumps "
+                "it holds")
+    return None
+
+
+def wal_checksum(data: bytes, order: str) -> tuple[int, int]:
+    """SQLite's checksum of a write-ahead log's header: running sums of its 32-bit words, in pairs."""
+    s1 = s2 = 0
+    words = struct.unpack(f"{order}{len(data) // 4}I", data)
+    for x0, x1 in zip(words[::2], words[1::2], strict=True):
+        s1 = (s1 + x0 + s2) & 0xFFFFFFFF
+        s2 = (s2 + x1 + s1) & 0xFFFFFFFF
+    return s1, s2
+
+
 def sqlite_file(url: str) -> Path | None:
     """The file of a SQLite URL (``None`` for another database or an in-memory one)."""
     parsed = make_url(url)
@@ -354,12 +434,19 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
             raise LogRefused(name, "is a folder; BURDEN_DB names the database file")
         lock = LogLock(path)
         lock.hold()
+        problem = wal_problem(wal_path(path))
+        if problem is not None:
+            lock.release()
+            raise LogRefused(name, f"{problem}: restore the log from a backup, or move {wal_path(path)} away to "
+                                   "serve what the database file alone holds")
     db = Database(url, busy_timeout_ms, lock)
     try:
         if path is not None:
             _check_sqlite_file(db, name)
         _check_schema(db, name)
         db.upgrade()
+        if path is not None:
+            db.files = LogFiles(path)
     except ServiceFault as exc:
         db.dispose()
         raise LogRefused(name, exc.reason) from None

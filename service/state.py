@@ -177,8 +177,10 @@ class FurnaceState:
         return answer, False
 
     def _ready(self, db: Database):
-        """Before a write: refuse a damaged log, and catch up after a write whose fate is unknown."""
+        """Before a write: refuse a damaged log or files that changed, and catch up after a write whose
+        fate is unknown."""
         db.health.refuse_if_corrupt()
+        db.check_files()
         if self.unsure:
             self._catch_up(db)
 

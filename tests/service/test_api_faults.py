@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import os
 import resource
 import sqlite3
 
@@ -17,7 +18,7 @@ from burden.service.errors import LogBusy, LogCorrupt, StorageFault
 from tests.log_pages import whole_log
 from tests.service.api_bodies import charge_bodies, dump_body
 from tests.service.conftest import make_client
-from tests.service.test_api_start import corrupt
+from tests.service.test_api_start import corrupt, damage_wal_header
 
 MAX_DUMPS_TO_FILL = 200
 
@@ -93,6 +94,43 @@ def test_a_disk_that_fails_writes_is_a_503_until_writes_succeed_again(tmp_path):
         logged = [d["dump_id"] for d in whole_log(http)]
         assert sorted(logged) == sorted(["f-0"] + [b["dump_id"] for b in bodies[:len(answers)]])
         assert http.get("/v1/state").json()["dumps_logged"] == len(logged)
+
+
+def refused_for_storage(answer: httpx.Response, *words: str):
+    assert answer.status_code == 503, answer.text
+    item = answer.json()["detail"][0]
+    assert item["type"] == "storage_fault" and all(word in item["reason"] for word in words), item
+
+
+def test_a_log_moved_away_while_serving_refuses_dumps_until_it_is_back(tmp_path):
+    """SQLite keeps writing to the files it has open wherever they went: the dumps it took while the
+    log's folder was gone would be lost at the next start, so none is taken."""
+    with running_server(tmp_path / "plant") as server, httpx.Client(base_url=server.url, timeout=30) as http:
+        assert http.post("/v1/dumps", json=dump_body("m-0", "coke")).status_code == 201
+        os.rename(tmp_path / "plant", tmp_path / "moved")
+        refused_for_storage(http.post("/v1/dumps", json=dump_body("m-1", "ore")), str(server.db_path), "removed")
+        ready = http.get("/readyz")
+        assert ready.status_code == 503 and ready.json()["fault"]["kind"] == "storage_fault"
+        os.rename(tmp_path / "moved", tmp_path / "plant")
+        assert http.post("/v1/dumps", json=dump_body("m-1", "ore")).status_code == 201
+        assert http.get("/readyz").status_code == 200
+        server.kill9()
+        server.start()
+        assert [d["dump_id"] for d in whole_log(http)] == ["m-0", "m-1"]
+
+
+def test_a_write_ahead_log_removed_or_damaged_while_serving_refuses_dumps(tmp_path):
+    with running_server(tmp_path / "removed") as removed, running_server(tmp_path / "damaged") as damaged:
+        for server in (removed, damaged):
+            assert httpx.post(f"{server.url}/v1/dumps", json=dump_body("w-0", "coke"), timeout=30).status_code == 201
+        wal = removed.db_path.with_name("burden.db-wal")
+        wal.unlink()
+        refused_for_storage(httpx.post(f"{removed.url}/v1/dumps", json=dump_body("w-1", "ore"), timeout=30), str(wal))
+        damage_wal_header(damaged.db_path)
+        refused_for_storage(httpx.post(f"{damaged.url}/v1/dumps", json=dump_body("w-1", "ore"), timeout=30),
+                            "header of the write-ahead log", "damaged")
+        for server in (removed, damaged):
+            assert httpx.get(f"{server.url}/readyz").json()["fault"]["kind"] == "storage_fault"
 
 
 def test_a_row_or_snapshot_the_replay_cannot_use_is_skipped_logged_and_said_in_readyz(tmp_path):

@@ -64,6 +64,12 @@ def corrupt(path, offset: int = 8192, size: int = 16384):
         file.write(bytes(range(256)) * (size // 256))
 
 
+def damage_wal_header(database):
+    """Garbage over the header of a log's write-ahead log, so that SQLite would ignore the log."""
+    with open(database.with_name(database.name + "-wal"), "r+b") as file:
+        file.write(bytes(range(32)))
+
+
 def logged(path, charges: int = 0):
     """A dump log at ``path`` with ``charges`` coke-and-ore pairs, written by an in-process app."""
     with make_client(Settings(db=str(path))) as client:
@@ -76,6 +82,17 @@ def test_a_corrupted_log_is_refused_at_start_naming_the_file(tmp_path):
     path = logged(tmp_path / "burden.db", 8)
     corrupt(path)
     assert_refused(serve(path), str(path), "damaged", "restore it from a backup")
+
+
+def test_a_log_whose_write_ahead_log_header_is_damaged_is_refused(tmp_path):
+    """SQLite would ignore the write-ahead log a kill -9 left, and the dumps it holds, and start."""
+    with running_server(tmp_path) as server:
+        for body in charge_bodies("wal", 2):
+            assert httpx.post(f"{server.url}/v1/dumps", json=body, timeout=30).status_code == 201
+        server.kill9()
+    damage_wal_header(server.db_path)
+    assert_refused(serve(server.db_path), str(server.db_path), "header of the write-ahead log", "damaged",
+                   "move", "away")
 
 
 @pytest.mark.parametrize("content, words", [
