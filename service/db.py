@@ -282,6 +282,15 @@ class Database:
             found = [row[0] for row in connection.exec_driver_sql("PRAGMA quick_check")]
         return [] if found == ["ok"] else found
 
+    def missing_bytes(self, path: Path) -> int:
+        """How much shorter the SQLite file is than its pages once the write-ahead log is copied into
+        it: 0 when it is whole, or when a reader kept the copy from finishing."""
+        with self.engine.connect() as connection:
+            busy, _, _ = connection.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)").one()
+            pages = connection.exec_driver_sql("PRAGMA page_count").scalar()
+            page_size = connection.exec_driver_sql("PRAGMA page_size").scalar()
+        return 0 if busy else max(0, pages * page_size - path.stat().st_size)
+
     def check_files(self):
         """Raise a storage fault when the SQLite file or its write-ahead log is no longer the one
         opened, or the log's header is damaged: the dumps written then would be lost at the next start."""
@@ -442,7 +451,7 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
     db = Database(url, busy_timeout_ms, lock)
     try:
         if path is not None:
-            _check_sqlite_file(db, name)
+            _check_sqlite_file(db, path, name)
         _check_schema(db, name)
         db.upgrade()
         if path is not None:
@@ -456,9 +465,10 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
     return db
 
 
-def _check_sqlite_file(db: Database, name: str):
+def _check_sqlite_file(db: Database, path: Path, name: str):
     try:
         problems = db.quick_check()
+        missing = db.missing_bytes(path)
     except LogCorrupt as exc:
         raise LogRefused(name, exc.reason) from None
     if problems:
@@ -466,6 +476,9 @@ def _check_sqlite_file(db: Database, name: str):
         more = f" and {len(problems) - QUICK_CHECK_LISTED} more" if len(problems) > QUICK_CHECK_LISTED else ""
         raise LogRefused(name, f"the file is damaged: PRAGMA quick_check found {listed}{more}; restore the log "
                                "from a backup")
+    if missing:
+        raise LogRefused(name, f"the file is damaged: it is {missing} bytes shorter than its pages (truncated, as "
+                               "by a copy cut short); restore the log from a backup")
 
 
 def _check_schema(db: Database, name: str):

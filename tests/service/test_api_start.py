@@ -95,6 +95,15 @@ def test_a_log_whose_write_ahead_log_header_is_damaged_is_refused(tmp_path):
                    "move", "away")
 
 
+def test_a_log_truncated_mid_page_is_refused(tmp_path):
+    """Cut inside its last page, the file passes PRAGMA quick_check (and integrity_check): the
+    bytes past its end read as zeros, and the last dump's answer is damaged."""
+    path = logged(tmp_path / "burden.db", 8)
+    with open(path, "r+b") as file:
+        file.truncate(path.stat().st_size - 1500)
+    assert_refused(serve(path), str(path), "damaged", "1500 bytes shorter than its pages")
+
+
 @pytest.mark.parametrize("content, words", [
     (b"not a database at all, a text file" * 200, ("damaged", "file is not a database")),
     (None, ("not a burden dump log", "readings")),
