@@ -1,6 +1,6 @@
 """GET /ui: the operator page, rendered on the server from the dump log; read-only, no API key.
 
-It shows the furnace in use and the service's readiness; the latest dump with each gear's
+It shows the furnace in use and the service's readiness; the latest dump charged with each gear's
 nominal and corrected angle, falling point and warnings; that dump's picture
 (``/v1/dumps/{id}/plot.png``: the profile, the layers and the ore/coke ratio); the stock line and
 the corrected angles of the last dumps. ``static/ui.js`` fetches ``GET /ui/live`` (the same page
@@ -20,6 +20,7 @@ from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.templating import Jinja2Templates
 
 from .. import db as log_db
+from .. import present
 from ..errors import ApiError
 from ..ui_chart import GEAR_COLOURS, Chart, Series, line_chart
 from . import health
@@ -59,15 +60,24 @@ async def asset(name: str):
 def operator_view(request: Request, session, db) -> dict:
     """What the templates show, read from the log (answers as logged, so keys added later show too).
 
-    An answer that does not parse is the log's damage: :class:`~burden.service.errors.LogCorrupt`
-    (a 503), as for ``GET /v1/dumps/{id}``."""
+    The latest dump is the last one charged, whose bed ``/v1/state`` holds; void dumps are listed,
+    marked, and left out of the charts. An answer that does not parse is the log's damage:
+    :class:`~burden.service.errors.LogCorrupt` (a 503), as for ``GET /v1/dumps/{id}``."""
     summaries, _ = log_db.dump_page(session, RECENT_DUMPS, None)
-    logged = [db.logged_json(log_db.find_dump(session, s["dump_id"]).answer_json, s["dump_id"])
-              for s in reversed(summaries)]
+    recent = [logged_dump(session, db, s["dump_id"]) for s in summaries]
+    last = log_db.log_extent(session).last_charged
     return {"furnace": request.app.state.furnace_document, "ready": readiness(request),
-            "latest": logged[-1] if logged else None, "recent": logged[::-1], "charts": history_charts(logged),
+            "latest": None if last is None else db.logged_json(last.answer_json, last.dump_id), "recent": recent,
+            "charts": history_charts([a for a in reversed(recent) if a["void"] is None]),
             "refresh_s": REFRESH_S, "rendered_at": datetime.now(UTC).strftime("%H:%M:%S UTC"),
             "gear_notes": gear_notes}
+
+
+def logged_dump(session, db, dump_id: str) -> dict:
+    """A dump's answer as logged, with ``void``: its void record, or None."""
+    row, void = log_db.find_dump_and_void(session, dump_id)
+    return {**db.logged_json(row.answer_json, dump_id),
+            "void": None if void is None else present.void_answer(row, void).model_dump()}
 
 
 def readiness(request: Request) -> dict:

@@ -144,3 +144,21 @@ def test_a_null_breaks_a_line_and_a_depth_axis_runs_downward():
     assert [len(line.points.split()) for line in chart.lines] == [1, 2]
     ys = [float(p.split(",")[1]) for line in chart.lines for p in line.points.split()]
     assert ys == sorted(ys)  # deeper is lower on the screen
+
+
+def test_a_void_dump_is_marked_left_out_of_the_charts_and_never_the_latest(client):
+    for body in charge_bodies("v", 1):
+        assert client.post("/v1/dumps", json=body).status_code == 201
+    reason = '<script>alert(1)</script> & "logged twice"'
+    assert client.post("/v1/dumps/v-0-ore/void", json={"reason": reason}).status_code == 201
+    page = client.get("/ui").text
+    assert client.get("/v1/state").json()["last_dump_id"] == "v-0-coke"
+    assert '<span id="latest-dump-id" class="dump-id">v-0-coke</span>' in page
+    assert 'src="/v1/dumps/v-0-coke/plot.png"' in page
+    voided = page.split('id="recent-dumps"', 1)[1].split("</tr>", 2)[1]
+    assert '<tr class="void">' in voided and "v-0-ore" in voided
+    assert "void: &lt;script&gt;alert(1)&lt;/script&gt; &amp; &#34;logged twice&#34;" in voided
+    assert "<script>alert" not in page
+    charts = page.split('<section class="history">', 1)[1]
+    assert charts.count('class="series ore ') == 0 and charts.count('<circle class="dot stock-line"') == 1
+
