@@ -110,11 +110,17 @@ def warning_text(warning) -> str:
 TEMPLATES.env.filters["warning_text"] = warning_text
 
 
+def utc_clock(stamp: str) -> str:
+    """``HH:MM`` in UTC of an ISO 8601 time with an offset (``measured_at`` keeps the one it was sent in)."""
+    return datetime.fromisoformat(stamp).astimezone(UTC).strftime("%H:%M")
+
+
 def history_charts(logged: list[dict]) -> list[Chart]:
-    """The stock line, and the corrected angle of each gear, of ``logged`` (oldest first)."""
+    """The stock line, and the corrected angle of each gear, of ``logged`` (oldest first), against the
+    time each was measured (or logged) in UTC."""
     if not logged:
         return []
-    labels = [(a["measured_at"] or a["logged_at"])[11:16] for a in logged]
+    labels = [utc_clock(a["measured_at"] or a["logged_at"]) for a in logged]
     stock_line = Series("stock line [m]", "stock-line", list(enumerate(a["stock_line_m"] for a in logged)),
                         markers=True)
     numbers = sorted({g["gear"] for a in logged for g in a["gears"]}, reverse=True)

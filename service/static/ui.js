@@ -10,7 +10,7 @@
   const connection = document.getElementById("connection");
 
   function clock() {
-    return new Date().toLocaleTimeString();
+    return new Date().toISOString().slice(11, 19) + " UTC";
   }
 
   function showPicture(dumpId) {

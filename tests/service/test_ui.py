@@ -3,6 +3,7 @@ asset they load is the service's own and answers 200."""
 
 from __future__ import annotations
 
+import re
 from urllib.parse import urljoin, urlsplit
 
 import pytest
@@ -162,3 +163,14 @@ def test_a_void_dump_is_marked_left_out_of_the_charts_and_never_the_latest(clien
     charts = page.split('<section class="history">', 1)[1]
     assert charts.count('class="series ore ') == 0 and charts.count('<circle class="dot stock-line"') == 1
 
+
+def test_the_charts_read_every_time_in_utc_whatever_offset_it_was_sent_in(client):
+    times = ("2026-12-12T09:00:00+01:00", "2026-12-12T08:10:00Z", "2026-12-12T08:20:00+00:00",
+             "2026-12-12T10:00:00+01:30", "2026-12-12T03:40:00-05:00")
+    for body, measured_at in zip(charge_bodies("tz", 3), times):
+        assert client.post("/v1/dumps", json={**body, "measured_at": measured_at}).status_code == 201
+    history = client.get("/ui/live").text.split('<section class="history">', 1)[1]
+    for chart in history.split("<figure>")[1:]:
+        assert "against the time measured (or logged), UTC</figcaption>" in chart  # a label under every fourth dump, counted back from the last
+        assert re.findall(r'<text class="tick" x="[0-9.]+" y="[0-9.]+" text-anchor="middle">([^<]*)</text>',
+                          chart) == ["08:00", "08:40"]
