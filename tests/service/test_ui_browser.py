@@ -206,3 +206,26 @@ def test_an_open_page_follows_a_new_dump_and_loads_its_picture_once(chromium, se
     assert corrected == [f"{g['corrected_angle_deg']:.2f}" for g in new["gears"]]
     assert requests_to(server, f"/v1/dumps/{first}/plot.png") == 1
     assert requests_to(server, f"/v1/dumps/{new['dump_id']}/plot.png") == 1
+
+
+WARNED = [{"gear": 9, "angle_deg": 49.5, "rings": 3}, {"gear": 8, "angle_deg": 46, "rings": 3},
+          {"gear": 1, "angle_deg": 5, "rings": 2}]
+"""Ore gears that a 0.1 m stock line holds at the tilt limit with k extrapolated, and one that falls on the axis:
+the widest notes the latest dump's table has."""
+OVERFLOW = "document.documentElement.scrollWidth - document.documentElement.clientWidth"
+TABLES_FIT = ("[...document.querySelectorAll('table')]"
+              ".every(t => t.getBoundingClientRect().right <= t.closest('section').getBoundingClientRect().right)")
+
+
+@pytest.mark.parametrize("width", [390, 1280])
+def test_the_page_fits_a_narrow_and_a_wide_window(chromium, served, tmp_path, width):
+    server, _ = served
+    warned = post(server, dump_body("shift-6-ore", "ore", 0.1, matrix=WARNED))
+    assert any(g["status"] == "at_tilt_limit" for g in warned["gears"])
+    with devtools_page(chromium, tmp_path / "chromium-profile") as page:
+        page.call("Emulation.setDeviceMetricsOverride", width=width, height=900, deviceScaleFactor=1, mobile=False)
+        page.call("Page.navigate", url=f"{server.url}/ui")
+        wait_until(lambda: page.evaluate("document.getElementById('latest-dump-id')?.textContent") == "shift-6-ore")
+        assert page.evaluate(OVERFLOW) <= 0  # nothing runs off the side of the window
+        if width >= 1280:
+            assert page.evaluate(TABLES_FIT)  # and on a wide one no table needs scrolling in its card
