@@ -26,6 +26,7 @@ from .config import Settings
 from .edges import HeadAsGet
 from .logs import RequestLog
 from .metrics import Metrics
+from .page_headers import PageHeaders
 from .routes import ROUTERS
 from .state import DUMP_OUTPUTS
 from .whatif import RecentPlots, WhatIfs
@@ -66,6 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     errors.install(app)
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     app.add_middleware(HeadAsGet)
+    app.add_middleware(PageHeaders)
     app.add_middleware(RequestLog, metrics=metrics)  # added last: outermost, so it sees every answer
     for router in ROUTERS:
         app.include_router(router)

@@ -174,3 +174,15 @@ def test_the_charts_read_every_time_in_utc_whatever_offset_it_was_sent_in(client
         assert "against the time measured (or logged), UTC</figcaption>" in chart  # a label under every fourth dump, counted back from the last
         assert re.findall(r'<text class="tick" x="[0-9.]+" y="[0-9.]+" text-anchor="middle">([^<]*)</text>',
                           chart) == ["08:00", "08:40"]
+
+
+@pytest.mark.parametrize("page", ("/ui", "/ui/live", "/docs", "/redoc"))
+def test_the_pages_carry_a_policy_that_lets_them_load_from_this_host_only(logged, page):
+    client, _ = logged
+    headers = client.get(page).headers
+    directives = dict(d.strip().split(" ", 1) for d in headers["content-security-policy"].split(";"))
+    assert directives["default-src"] == "'self'" and directives["frame-ancestors"] == "'none'"
+    assert not any("http" in sources or "*" in sources for sources in directives.values()), directives
+    assert headers["x-content-type-options"] == "nosniff"
+    if page.startswith("/ui"):
+        assert set(directives) == {"default-src", "frame-ancestors", "base-uri", "form-action"}  # nothing inline

@@ -20,6 +20,7 @@ import time
 import warnings
 from collections.abc import Callable
 from html.parser import HTMLParser
+from urllib.parse import urlsplit
 
 import httpx
 import pytest
@@ -148,6 +149,8 @@ class DevTools:
     def __init__(self, url: str):
         self.socket = websocket.create_connection(url, timeout=BROWSER_TIMEOUT_S, suppress_origin=True)
         self.ids = itertools.count(1)
+        self.events: list[dict] = []
+        """The events (``Network.requestWillBeSent``...) the browser sent while calls were answered."""
 
     def call(self, method: str, **params) -> dict:
         sent = next(self.ids)
@@ -157,6 +160,13 @@ class DevTools:
             if message.get("id") == sent:
                 assert "error" not in message, message
                 return message["result"]
+            if "method" in message:
+                self.events.append(message)
+
+    def events_so_far(self) -> list[dict]:
+        """Every event the browser has sent so far (a call reads those sent before its answer)."""
+        self.evaluate("0")
+        return self.events
 
     def evaluate(self, expression: str):
         return self.call("Runtime.evaluate", expression=expression, returnByValue=True)["result"].get("value")
@@ -229,3 +239,39 @@ def test_the_page_fits_a_narrow_and_a_wide_window(chromium, served, tmp_path, wi
         assert page.evaluate(OVERFLOW) <= 0  # nothing runs off the side of the window
         if width >= 1280:
             assert page.evaluate(TABLES_FIT)  # and on a wide one no table needs scrolling in its card
+
+
+HOST = "burden-l2"
+"""A plant's name for the server, mapped to 127.0.0.1 in the browser: Swagger UI treats localhost apart."""
+
+
+def requests_of(events: list[dict]) -> dict[str, tuple[str, str | None]]:
+    """Each request a page made, by id: its URL, and why it failed (``"csp"``: the browser refused to
+    send it), ``None`` while it has not failed."""
+    sent = {e["params"]["requestId"]: e["params"]["request"]["url"] for e in events
+            if e["method"] == "Network.requestWillBeSent"}
+    failed = {e["params"]["requestId"]: e["params"].get("blockedReason") or e["params"]["errorText"] for e in events
+              if e["method"] == "Network.loadingFailed"}
+    return {request: (url, failed.get(request)) for request, url in sent.items()}
+
+
+def settled(events: list[dict]) -> bool:
+    """Whether every HTTP request of the page has finished or failed (a worker's ``blob:`` is its own target's)."""
+    ended = {e["params"]["requestId"] for e in events if e["method"] in ("Network.loadingFinished",
+                                                                          "Network.loadingFailed")}
+    return all(request in ended for request, (url, _) in requests_of(events).items() if url.startswith("http"))
+
+
+@pytest.mark.parametrize("path, rendered", [("/ui", "#latest-dump-id"),
+                                             ("/docs", '[data-path="/v1/dumps/{dump_id}/plot.png"]'),
+                                             ("/redoc", '[id="operation/post_dump_v1_dumps_post"]')])
+def test_no_page_sends_a_request_to_another_host(chromium, served, tmp_path, path, rendered):
+    server, _ = served
+    browser = [*chromium, f"--host-resolver-rules=MAP {HOST} 127.0.0.1"]
+    with devtools_page(browser, tmp_path / "chromium-profile") as page:
+        page.call("Network.enable")
+        page.call("Page.navigate", url=f"http://{HOST}:{urlsplit(server.url).port}{path}")
+        wait_until(lambda: page.evaluate(f"document.querySelector({json.dumps(rendered)}) !== null"))
+        wait_until(lambda: settled(page.events_so_far()))
+    foreign = [(url, why) for url, why in requests_of(page.events).values() if urlsplit(url).hostname not in (HOST, None)]
+    assert all(why == "csp" for _, why in foreign), foreign  # refused by the page's policy: never sent
