@@ -23,19 +23,29 @@
     picture.hidden = false;
   }
 
+  // Why the service refused (a damaged log, a storage fault): it is up, but its figures are not.
+  async function reason(answer) {
+    try {
+      return ": " + (await answer.json()).detail[0].reason;
+    } catch (error) {
+      return "";
+    }
+  }
+
   async function refresh() {
     try {
-      const answer = await fetch("/ui/live", { cache: "no-store" });
+      const answer = await fetch("/ui/live", { cache: "no-store" }).catch((error) => {
+        throw new Error("service unreachable (" + error.message + ")");
+      });
       if (!answer.ok) {
-        throw new Error("HTTP " + answer.status);
+        throw new Error("service answered HTTP " + answer.status + (await reason(answer)));
       }
       live.innerHTML = await answer.text();
       showPicture(live.querySelector(".live").dataset.latestDump);
       connection.textContent = "refreshed " + clock() + ", every " + period / 1000 + " s";
       connection.classList.remove("down");
     } catch (error) {
-      connection.textContent =
-        "service unreachable at " + clock() + " (" + error.message + "); the figures below are older";
+      connection.textContent = error.message + " at " + clock() + "; the figures below are older";
       connection.classList.add("down");
     }
     setTimeout(refresh, period);

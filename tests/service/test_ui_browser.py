@@ -15,6 +15,7 @@ import itertools
 import json
 import os
 import shutil
+import sqlite3
 import subprocess
 import time
 import warnings
@@ -275,3 +276,18 @@ def test_no_page_sends_a_request_to_another_host(chromium, served, tmp_path, pat
         wait_until(lambda: settled(page.events_so_far()))
     foreign = [(url, why) for url, why in requests_of(page.events).values() if urlsplit(url).hostname not in (HOST, None)]
     assert all(why == "csp" for _, why in foreign), foreign  # refused by the page's policy: never sent
+
+
+def test_an_open_page_says_the_log_is_damaged_not_that_the_service_is_unreachable(chromium, served, tmp_path):
+    server, answers = served
+    with devtools_page(chromium, tmp_path / "chromium-profile") as page:
+        page.call("Page.navigate", url=f"{server.url}/ui")
+        wait_until(lambda: page.evaluate("document.getElementById('latest-dump-id')?.textContent")
+                   == answers[-1]["dump_id"])
+        with contextlib.closing(sqlite3.connect(server.db_path, timeout=30)) as log:
+            log.execute("UPDATE dumps SET answer_json = '{damaged' WHERE dump_id = ?", (answers[-1]["dump_id"],))
+            log.commit()
+        said = "document.getElementById('connection').textContent"
+        wait_until(lambda: "HTTP 503: the dump log's file is damaged" in page.evaluate(said))
+        assert "unreachable" not in page.evaluate(said)
+        assert page.evaluate("document.getElementById('connection').classList.contains('down')")
