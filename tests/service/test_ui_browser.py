@@ -291,3 +291,16 @@ def test_an_open_page_says_the_log_is_damaged_not_that_the_service_is_unreachabl
         wait_until(lambda: "HTTP 503: the dump log's file is damaged" in page.evaluate(said))
         assert "unreachable" not in page.evaluate(said)
         assert page.evaluate("document.getElementById('connection').classList.contains('down')")
+
+
+def test_without_javascript_the_page_reloads_itself_and_follows_a_new_dump(chromium, served, tmp_path):
+    server, answers = served
+    with devtools_page(chromium, tmp_path / "chromium-profile") as page:
+        page.call("Emulation.setScriptExecutionDisabled", value=True)
+        page.call("Page.navigate", url=f"{server.url}/ui")
+        shown = "document.getElementById('latest-dump-id')?.textContent"
+        wait_until(lambda: page.evaluate(shown) == answers[-1]["dump_id"])
+        new = post(server, dump_body("shift-6-coke", "coke", 2.4))
+        wait_until(lambda: page.evaluate(shown) == new["dump_id"])
+        assert page.evaluate("document.getElementById('profile').getAttribute('src')") == (
+            f"/v1/dumps/{new['dump_id']}/plot.png")
