@@ -37,8 +37,9 @@ LABEL_GAP = 0.03
 """Least distance between two stream labels, as a fraction of the axis width."""
 LABEL_DROP = 0.06
 """Stream labels hang this far below the landing, as a fraction of the axis height."""
-LABEL_ROOM = 1.5
-"""Room [m] under the stock line of :func:`correction_figure` for the labels hung there."""
+LABEL_ROOM = 0.22
+"""Room under the deeper stock line of :func:`correction_figure` for the labels hung there, as a fraction
+of the axis height (the labels' length is fixed on the page, not in metres)."""
 HUES = 10
 """Gears get the hues of matplotlib's ``tab20`` pairs, outermost first; past ten they repeat."""
 
@@ -82,7 +83,7 @@ def correction_figure(result, config: FurnaceConfig) -> Figure:
     meets the reference stock line (``L``, open circle); the corrected stream lands on the measured
     stock line at the target ``L'`` (filled circle). The dotted segment from ``L`` to ``L'`` is the
     correction's shift of the target (Eq. 12's by default). A gear without a corrected angle has its
-    status as label.
+    status as label. The labels hang below the deeper of the two stock lines, clear of both.
 
     Parameters
     ----------
@@ -97,9 +98,10 @@ def correction_figure(result, config: FurnaceConfig) -> Figure:
     chain = BurdenChain(config, Scene(d.preset, d.effects, ("trajectories",)))
     hues = gear_hues(a.gear for a in result.angles)
     deeper = max(result.stock_line, result.reference_stock_line)
+    room = LABEL_ROOM * (deeper - config.furnace.chute.suspension_depth) / (1.0 - LABEL_ROOM)
     for ax, material in zip(axes, materials):
         gears = [a for a in result.angles if a.material == material]
-        _draw_furnace(ax, config, result.stock_line, result.reference_stock_line, below=LABEL_ROOM)
+        _draw_furnace(ax, config, result.stock_line, result.reference_stock_line, below=room)
         nominal = chain.trajectories(material, [g.chute_angle for g in gears], deeper)
         labels = []
         for i, g in enumerate(gears):
@@ -117,7 +119,7 @@ def correction_figure(result, config: FurnaceConfig) -> Figure:
                     [result.reference_stock_line, result.stock_line], color=colour, linestyle=":")
             labels.append((g.falling_point, result.stock_line,
                            _angle_label(g.gear, g.chute_angle, g.corrected_angle), colour))
-        _label_streams(ax, labels)
+        _label_streams(ax, labels, below=deeper)
         ax.set_title(material)
     for ax in axes[1:]:
         ax.set_ylabel("")
@@ -299,15 +301,16 @@ def _angle_label(gear: int, nominal: float, corrected: float) -> str:
     return f"{gear}: {degrees(nominal):g}°→{degrees(corrected):.2f}°"
 
 
-def _label_streams(ax, labels):
-    """Labels hung below the streams' ends, moved apart sideways so that none overlaps another."""
+def _label_streams(ax, labels, below: float = -np.inf):
+    """Labels hung below the streams' ends (and below the depth ``below`` [m]), moved apart sideways
+    so that none overlaps another."""
     if not labels:
         return
     labels = sorted(labels)
     (x0, x1), (bottom, top) = ax.get_xlim(), ax.get_ylim()
     xs = spread([x for x, *_ in labels], LABEL_GAP * (x1 - x0), x0, x1)
     for x, (r, z, text, colour) in zip(xs, labels):
-        ax.annotate(text, (r, z), xytext=(x, z + LABEL_DROP * (bottom - top)), rotation=90, ha="center",
+        ax.annotate(text, (r, z), xytext=(x, max(z, below) + LABEL_DROP * (bottom - top)), rotation=90, ha="center",
                     va="top", fontsize=7, color=colour,
                     arrowprops={"arrowstyle": "-", "color": colour, "linewidth": 0.5},
                     bbox={"boxstyle": "square,pad=0.1", "fc": "white", "ec": "none", "alpha": 0.85})

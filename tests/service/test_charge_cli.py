@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.text import Text
 from typer.testing import CliRunner
 
 from burden.model import BurdenChain, Scene
@@ -165,6 +166,18 @@ def test_the_correction_figure_draws_nominal_and_corrected_streams_of_every_gear
             f"{g.gear}: {math.degrees(g.chute_angle):g}°→{math.degrees(g.corrected_angle):.2f}°" for g in gears)
         assert not overlaps(ax.texts, drawn(figure))
     assert "at a 4 m stock line (reference 1.4 m)" in figure.get_suptitle()
+
+
+@pytest.mark.parametrize("stock_line", [0.3, 4.0])
+def test_the_correction_figures_labels_hang_below_both_stock_lines_inside_the_axes(stock_line):
+    result = BurdenChain(CONFIG, Scene.build("improved", {}, ("angles",))).run(stock_line)
+    figure = plots.correction_figure(result, CONFIG)
+    renderer = drawn(figure)
+    for ax in figure.axes:
+        line = ax.transData.transform((0.0, max(stock_line, result.reference_stock_line)))[1]
+        boxes = [Text.get_window_extent(t, renderer) for t in ax.texts]  # the text, not its arrow
+        assert boxes and all(box.y1 < line for box in boxes)  # under the deeper line: clear of L and L' (y is up)
+        assert all(box.y0 >= ax.bbox.y0 for box in boxes)  # and not cut by the axes' bottom
 
 
 def test_the_figure_needs_the_charge_profile():
