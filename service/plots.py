@@ -38,8 +38,8 @@ LABEL_GAP = 0.03
 LABEL_DROP = 0.06
 """Stream labels hang this far below the landing, as a fraction of the axis height."""
 LABEL_ROOM = 0.22
-"""Room under the deeper stock line of :func:`correction_figure` for the labels hung there, as a fraction
-of the axis height (the labels' length is fixed on the page, not in metres)."""
+"""Room under the deeper stock line for the stream labels hung there, as a fraction of the axis height
+(the labels' length is fixed on the page, not in metres)."""
 HUES = 10
 """Gears get the hues of matplotlib's ``tab20`` pairs, outermost first; past ten they repeat."""
 
@@ -98,10 +98,9 @@ def correction_figure(result, config: FurnaceConfig) -> Figure:
     chain = BurdenChain(config, Scene(d.preset, d.effects, ("trajectories",)))
     hues = gear_hues(a.gear for a in result.angles)
     deeper = max(result.stock_line, result.reference_stock_line)
-    room = LABEL_ROOM * (deeper - config.furnace.chute.suspension_depth) / (1.0 - LABEL_ROOM)
     for ax, material in zip(axes, materials):
         gears = [a for a in result.angles if a.material == material]
-        _draw_furnace(ax, config, result.stock_line, result.reference_stock_line, below=room)
+        _draw_furnace(ax, config, result.stock_line, result.reference_stock_line)
         nominal = chain.trajectories(material, [g.chute_angle for g in gears], deeper)
         labels = []
         for i, g in enumerate(gears):
@@ -238,13 +237,16 @@ def _draw_layers(ax, structure) -> list[tuple]:
         (surface, "burden surface")]
 
 
-def _draw_furnace(ax, config, stock_line, reference, structure=None, below: float = 0.6):
+def _draw_furnace(ax, config, stock_line, reference, structure=None):
     """The wall, the axis, the measured and reference stock lines, and the limits and labels; the
-    axis reaches ``below`` [m] under the deeper stock line (and under the layers of ``structure``)."""
+    axis reaches under the deeper stock line by :data:`LABEL_ROOM` of its height, for the stream
+    labels hung there (and under the layers of ``structure``)."""
     furnace = config.furnace
-    top, bottom = furnace.chute.suspension_depth, max(stock_line, reference) + below
+    deeper, top = max(stock_line, reference), furnace.chute.suspension_depth
     if structure is not None:
         top = min(top, float(np.min(structure.depth)))
+    bottom = deeper + LABEL_ROOM * (deeper - top) / (1.0 - LABEL_ROOM)
+    if structure is not None:
         bottom = max(float(np.max(structure.depth[0])) + 0.3, bottom)
     z = np.linspace(top, bottom, 200)
     ax.plot(furnace.wall_radius(z), z, color="black", linewidth=2.0)

@@ -180,6 +180,14 @@ def test_the_correction_figures_labels_hang_below_both_stock_lines_inside_the_ax
         assert all(box.y0 >= ax.bbox.y0 for box in boxes)  # and not cut by the axes' bottom
 
 
+@pytest.mark.parametrize("stock_line", [1.4, 6.0])
+def test_the_charge_figures_stream_labels_stay_inside_the_axes(stock_line):
+    chain = BurdenChain(CONFIG, Scene.build("improved", {}, ("angles", "profile", "ratio_profile", "layers")))
+    figure = plots.charge_figure(chain.run(stock_line), CONFIG)
+    renderer, profile_axes = drawn(figure), figure.axes[0]
+    assert all(Text.get_window_extent(t, renderer).y0 >= profile_axes.bbox.y0 for t in profile_axes.texts)
+
+
 def test_the_figure_needs_the_charge_profile():
     chain = BurdenChain(CONFIG, Scene.build("improved", {}, ("angles", "layers")))
     with pytest.raises(InvalidInput, match="profile"):
