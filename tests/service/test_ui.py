@@ -170,8 +170,8 @@ def test_the_charts_read_every_time_in_utc_whatever_offset_it_was_sent_in(client
     for body, measured_at in zip(charge_bodies("tz", 3), times):
         assert client.post("/v1/dumps", json={**body, "measured_at": measured_at}).status_code == 201
     history = client.get("/ui/live").text.split('<section class="history">', 1)[1]
-    for chart in history.split("<figure>")[1:]:
-        assert "against the time measured (or logged), UTC</figcaption>" in chart  # a label under every fourth dump, counted back from the last
+    for chart in history.split("<figure>")[1:]:  # a label under every fourth dump, counted back from the last
+        assert "against the time measured (or logged), UTC</figcaption>" in chart
         assert re.findall(r'<text class="tick" x="[0-9.]+" y="[0-9.]+" text-anchor="middle">([^<]*)</text>',
                           chart) == ["08:00", "08:40"]
 

@@ -274,7 +274,8 @@ def test_no_page_sends_a_request_to_another_host(chromium, served, tmp_path, pat
         page.call("Page.navigate", url=f"http://{HOST}:{urlsplit(server.url).port}{path}")
         wait_until(lambda: page.evaluate(f"document.querySelector({json.dumps(rendered)}) !== null"))
         wait_until(lambda: settled(page.events_so_far()))
-    foreign = [(url, why) for url, why in requests_of(page.events).values() if urlsplit(url).hostname not in (HOST, None)]
+    foreign = [(url, why) for url, why in requests_of(page.events).values()
+               if urlsplit(url).hostname not in (HOST, None)]
     assert all(why == "csp" for _, why in foreign), foreign  # refused by the page's policy: never sent
 
 
