@@ -65,7 +65,8 @@ def serve_options(argv: list[str]) -> dict[str, str]:
     return dict(zip(argv[2::2], argv[3::2]))
 
 
-SERVE_OPTIONS = {"--host": "BURDEN_HOST", "--port": "BURDEN_PORT", "--db": "BURDEN_DB", "--furnace": "BURDEN_FURNACE_FILE"}
+SERVE_OPTIONS = {"--host": "BURDEN_HOST", "--port": "BURDEN_PORT", "--db": "BURDEN_DB",
+                 "--furnace": "BURDEN_FURNACE_FILE"}
 """``burden serve``'s options and the variables they override."""
 
 
