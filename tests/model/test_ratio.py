@@ -61,10 +61,16 @@ def test_layer_thickness_of_a_sloping_layer():
 
 
 def test_the_ratio_is_only_given_for_ore_lying_on_coke():
-    assert top_charge_ratio(FURNACE, level_charge(1.0, 0.6), "ore", 0.01) is not None
     assert top_charge_ratio(FURNACE, level_charge(1.0, 0.6, order=("ore", "coke")), "ore", 0.01) is None
-    assert top_charge_ratio(FURNACE, level_charge(1.0, 0.6, order=("ore", "coke")), "coke", 0.01) is not None
     assert top_charge_ratio(FURNACE, flat_bed(FURNACE, 1.4, 10), "ore", 0.01) is None
+
+
+@pytest.mark.parametrize("order, ore, coke", [(("coke", "ore"), 0.4, 0.3), (("ore", "coke"), 0.3, 0.4)])
+def test_the_top_charge_reads_each_layer_as_its_own_kind(order, ore, coke):
+    # floor 1.3 m, first layer 1.3-1.0 m (0.3 m), second 1.0-0.6 m (0.4 m): the kind charged last is on top
+    r = top_charge_ratio(FURNACE, level_charge(1.0, 0.6, order=order), order[-1], 0.01)
+    assert r.ore_thickness == pytest.approx(np.full(31, ore), abs=1e-12)
+    assert r.coke_thickness == pytest.approx(np.full(31, coke), abs=1e-12)
 
 
 def test_a_ratio_needs_one_ore_and_one_coke_layer():
