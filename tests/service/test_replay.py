@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from burden.model import default_furnace
 from burden.model.errors import InvalidInput
 from burden.service.app import create_app
-from burden.service.bench.server import free_port, running_server
+from burden.service.bench.server import running_server
 from burden.service.cli import app
 from burden.service.config import Settings
 from burden.service.replay import (
@@ -28,6 +28,7 @@ from burden.service.replay import (
 from burden.service.replay_plot import replay_figure
 from tests.paper import furnace_file
 from tests.service.figure_checks import drawn, overlaps
+from tests.service.raw_http import refusing_port
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")  # Starlette's notice that its TestClient will move to httpx2
@@ -85,7 +86,7 @@ def test_a_missing_api_key_is_an_unexpected_refusal_and_the_key_is_accepted(tmp_
 
 def test_an_unreachable_service_is_reported_per_row_and_the_replay_goes_on(tmp_path):
     rows = [read_trace(trace(tmp_path, "gone", ["0,{p}-1,coke,1.4,8800", "1,{p}-2,ore,1.4,36000"]))]
-    with httpx.Client(base_url=f"http://127.0.0.1:{free_port()}", timeout=2.0) as nowhere:
+    with refusing_port() as port, httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=2.0) as nowhere:
         report = Replayer(nowhere, furnace_matrices(default_furnace())).play(rows)
         with pytest.raises(InvalidInput, match="cannot read the furnace's matrices"):
             service_matrices(nowhere)
@@ -170,7 +171,8 @@ def test_burden_replay_exits_2_on_a_malformed_trace_or_an_unreachable_service(se
     bad.write_text("time_s,dump,material,stock_line_m,batch_mass_kg\n0,x,coke,1.4,8800\n")
     result = run(bad, "--url", served.url)
     assert result.exit_code == 2 and "unknown: dump" in result.output
-    result = run(trace(tmp_path, "nowhere", ["0,{p}-1,coke,1.4,8800"]), "--url", f"http://127.0.0.1:{free_port()}")
+    with refusing_port() as port:
+        result = run(trace(tmp_path, "nowhere", ["0,{p}-1,coke,1.4,8800"]), "--url", f"http://127.0.0.1:{port}")
     assert result.exit_code == 2 and "cannot read the furnace's matrices" in result.output
 
 
