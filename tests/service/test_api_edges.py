@@ -14,7 +14,7 @@ import pytest
 import uvicorn
 
 from burden.service.app import create_app
-from burden.service.bench.server import free_port, running_server
+from burden.service.bench.server import running_server
 from burden.service.config import Settings
 from tests.service.api_bodies import dump_body
 from tests.service.conftest import make_client
@@ -95,19 +95,24 @@ def test_a_write_without_the_key_is_refused_before_its_body_is_read(tmp_path):
 
 @contextmanager
 def uvicorn_in_a_thread(app):
-    """The app served by uvicorn over real HTTP inside this process (so that the test can break it)."""
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=free_port(), log_config=None))
-    thread = threading.Thread(target=server.run)
+    """The app served by uvicorn over real HTTP inside this process (so that the test can break it).
+
+    The socket is bound here and handed to uvicorn: a port found free and bound later can be taken meanwhile."""
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    server = uvicorn.Server(uvicorn.Config(app, log_config=None))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [listener]})
     thread.start()
     try:
         deadline = time.monotonic() + SOCKET_TIMEOUT_S
         while not server.started:
             assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
             time.sleep(0.02)
-        yield server.config.port
+        yield listener.getsockname()[1]
     finally:
         server.should_exit = True
         thread.join(SOCKET_TIMEOUT_S)
+        listener.close()
 
 
 def test_a_500_carries_the_request_id_and_keeps_the_connection(tmp_path):
