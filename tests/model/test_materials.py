@@ -44,6 +44,7 @@ def test_attenuation_eqs_9_to_11_at_30_deg(materials, name, expected):
     ("coke", [0.75, 0.67, 0.60, 0.53, 0.49, 0.46]),     # Table 5
 ])
 def test_attenuation_fits_stay_near_the_dem_points(materials, name, table):
+    # the paper's own fits miss its DEM points by up to 0.025 (coke at 45 deg: 0.966 - 0.0118 * 45 = 0.435)
     for angle, k_dem in zip(range(20, 50, 5), table):
         assert attenuation_coefficient(materials[name], math.radians(angle)) == pytest.approx(k_dem, abs=0.03)
 

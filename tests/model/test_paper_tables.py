@@ -1,4 +1,5 @@
-"""Acceptance: the paper's Table 7 and Tables 3-5 (docs/model.md, "Acceptance data")."""
+"""Acceptance: the paper's Table 7 and Tables 3-5 (docs/model.md, "Acceptance data", which says why
+each tolerance is what it is)."""
 
 import numpy as np
 import pytest
