@@ -46,7 +46,7 @@ def test_impact_speed_sect_3():
 
 
 def test_speed_after_impact_eq_1():
-    # v1 = k cos(alpha) v_b with k = 0.593 (Eq. 1, Eq. 10)
+    # v1 = k cos(alpha) v_b with k = v_c/v_b = 0.593 (Eq. 1; Eq. 8's k, from Eq. 10)
     assert speed_after_impact(0.593, A30, V_B_30) == pytest.approx(V1_30, rel=1e-12)
 
 
