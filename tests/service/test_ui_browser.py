@@ -124,7 +124,8 @@ def test_chromium_shows_the_latest_dump_and_every_corrected_angle(chromium, serv
     assert seen.by_id["latest-dump-id"] == latest["dump_id"]
     assert seen.corrected == [f"{g['corrected_angle_deg']:.2f}" for g in latest["gears"]]
     assert seen.by_id["connection"].startswith("refreshed ")  # the script fetched /ui/live and swapped it in
-    assert requests_to(server, "/ui/live") - live_before >= 3
+    # a request is logged just after its answer is sent, so the last refresh's line may still be on its way
+    wait_until(lambda: requests_to(server, "/ui/live") - live_before >= 3)
     assert requests_to(server, plot) - plots_before == 1  # the refreshes did not ask for the picture again
     screenshot = tmp_path / "operator-page.png"
     subprocess.run([*chromium, "--window-size=1500,1250", "--hide-scrollbars", "--virtual-time-budget=6000",
@@ -206,14 +207,17 @@ def test_an_open_page_follows_a_new_dump_and_loads_its_picture_once(chromium, se
     with devtools_page(chromium, tmp_path / "chromium-profile") as page:
         page.call("Page.navigate", url=f"{server.url}/ui")
         shown = "document.getElementById('latest-dump-id')?.textContent"
-        wait_until(lambda: page.evaluate(shown) == first)
-        new = post(server, dump_body("shift-6-coke", "coke", 2.4))
         picture = "document.getElementById('profile')"
+        loaded = f"{picture}.complete && {picture}.naturalWidth > 0"
+        wait_until(lambda: page.evaluate(shown) == first)
+        wait_until(lambda: page.evaluate(loaded))  # else the new dump's picture may replace it while it loads
+        new = post(server, dump_body("shift-6-coke", "coke", 2.4))
         wait_until(lambda: page.evaluate(f"{picture}.dataset.dumpId") == new["dump_id"])
-        wait_until(lambda: page.evaluate(f"{picture}.complete && {picture}.naturalWidth > 0"))
+        wait_until(lambda: page.evaluate(loaded))
         corrected = page.evaluate("[...document.querySelectorAll('#latest-gears td.corrected')]"
                                   ".map(c => c.textContent)")
         assert page.evaluate(shown) == new["dump_id"]
+    server.stop()  # a request is logged after its answer is sent: once stopped, the log is complete
     assert corrected == [f"{g['corrected_angle_deg']:.2f}" for g in new["gears"]]
     assert requests_to(server, f"/v1/dumps/{first}/plot.png") == 1
     assert requests_to(server, f"/v1/dumps/{new['dump_id']}/plot.png") == 1
