@@ -140,7 +140,9 @@ DUMPS = st.fixed_dictionaries({
 
 
 @given(body=DUMPS)
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# The list replaces the profile's, which suppresses too_slow (a wall-clock check of the draws: tests/conftest.py).
+@settings(max_examples=30, deadline=None,
+          suppress_health_check=[*settings.default.suppress_health_check, HealthCheck.function_scoped_fixture])
 def test_any_valid_dump_is_logged_or_refused_for_its_physics(shared_client, body):
     """Over the whole valid input box: 201 with finite numbers, or 422 naming the physics or the range."""
     body = {**body, "dump_id": f"prop-{uuid.uuid4().hex}"}
