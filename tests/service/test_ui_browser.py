@@ -241,6 +241,7 @@ def test_the_page_fits_a_narrow_and_a_wide_window(chromium, served, tmp_path, wi
         page.call("Emulation.setDeviceMetricsOverride", width=width, height=900, deviceScaleFactor=1, mobile=False)
         page.call("Page.navigate", url=f"{server.url}/ui")
         wait_until(lambda: page.evaluate("document.getElementById('latest-dump-id')?.textContent") == "shift-6-ore")
+        wait_until(lambda: page.evaluate("document.readyState") == "complete")  # the stylesheet applied, too
         assert page.evaluate(OVERFLOW) <= 0  # nothing runs off the side of the window
         if width >= 1280:
             assert page.evaluate(TABLES_FIT)  # and on a wide one no table needs scrolling in its card
