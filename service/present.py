@@ -153,6 +153,12 @@ def void_answer(row, void) -> answers.VoidAnswer:
     return answers.VoidAnswer(dump_id=row.dump_id, seq=row.seq, reason=void.reason, voided_at=void.voided_at)
 
 
+def logged_void(row, void) -> dict | None:
+    """A dump's void record as JSON-ready data, as ``GET /v1/dumps/{id}`` and the operator page show
+    it; ``None`` when the dump is not void."""
+    return None if void is None else void_answer(row, void).model_dump()
+
+
 def plain(value):
     """Any result dataclass as nested lists and dicts with finite floats (for fingerprints and reports)."""
     if is_dataclass(value):

@@ -86,7 +86,7 @@ def get_dump(dump_id: DumpId, session: ReadSession, db: Db):
     return as_logged({"seq": row.seq, "dump_id": row.dump_id, "logged_at": row.logged_at,
                       "request": db.logged_json(row.request_json, dump_id),
                       "answer": db.logged_json(row.answer_json, dump_id),
-                      "void": None if void is None else present.void_answer(row, void).model_dump()})
+                      "void": present.logged_void(row, void)})
 
 
 def as_logged(content: dict, status_code: int = 200, headers: dict[str, str] | None = None) -> Response:

@@ -77,7 +77,7 @@ def logged_dump(session, db, dump_id: str) -> dict:
     """A dump's answer as logged, with ``void``: its void record, or None."""
     row, void = log_db.find_dump_and_void(session, dump_id)
     return {**db.logged_json(row.answer_json, dump_id),
-            "void": None if void is None else present.void_answer(row, void).model_dump()}
+            "void": present.logged_void(row, void)}
 
 
 def readiness(request: Request) -> dict:
