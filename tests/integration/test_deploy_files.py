@@ -81,20 +81,29 @@ def unit_environment() -> dict[str, str]:
     return dict(pair.split("=", 1) for line in lines for pair in shlex.split(line))
 
 
-def deployed_settings(argv: list[str], env: dict[str, str]) -> dict[str, str]:
+def deployed(source: str) -> tuple[list[str], dict[str, str]]:
+    """A deployed command and the environment it sets: the image's ``CMD`` and ``ENV``, or the unit's
+    ``ExecStart`` and ``Environment=``."""
+    if source == "Dockerfile":
+        runtime = dockerfile_stages()["runtime"]
+        return exec_form(instruction(runtime, "CMD")[-1]), stage_environment(runtime)
+    return shlex.split(unit()["Service"]["ExecStart"]), unit_environment()
+
+
+def deployed_settings(source: str) -> dict[str, str]:
     """``BURDEN_*`` settings that a deployed command runs with: its environment, then its options."""
+    argv, env = deployed(source)
     settings = {k: v for k, v in env.items() if k.startswith("BURDEN_")}
     settings.update({SERVE_OPTIONS[option]: value for option, value in serve_options(argv).items()})
     return settings
 
 
 def image_settings() -> dict[str, str]:
-    runtime = dockerfile_stages()["runtime"]
-    return deployed_settings(exec_form(instruction(runtime, "CMD")[-1]), stage_environment(runtime))
+    return deployed_settings("Dockerfile")
 
 
 def unit_settings() -> dict[str, str]:
-    return deployed_settings(shlex.split(unit()["Service"]["ExecStart"]), unit_environment())
+    return deployed_settings("burden.service")
 
 
 def compose() -> dict:
@@ -151,11 +160,7 @@ def test_the_service_runs_as_a_non_root_user_with_its_database_on_a_volume():
 def test_the_deployed_settings_are_variables_that_the_plant_can_override(source):
     """An option wins over its variable, so a host, port or database given as an option in the
     image's CMD or the unit's ExecStart would make -e BURDEN_DB=... (or burden.env) silently moot."""
-    if source == "Dockerfile":
-        runtime = dockerfile_stages()["runtime"]
-        argv, env = exec_form(instruction(runtime, "CMD")[-1]), stage_environment(runtime)
-    else:
-        argv, env = shlex.split(unit()["Service"]["ExecStart"]), unit_environment()
+    argv, env = deployed(source)
     assert set(serve_options(argv)) & set(SERVE_OPTIONS) == set(), argv
     burden_variables = {k: v for k, v in env.items() if k.startswith("BURDEN_")}
     assert {"BURDEN_HOST", "BURDEN_PORT", "BURDEN_DB"} <= set(burden_variables)
@@ -341,8 +346,7 @@ def test_the_health_check_asks_where_the_variables_say_the_service_listens():
 
 def deployed_commands() -> dict[str, tuple[list[str], dict[str, str]]]:
     """Each deployed command and the ``BURDEN_*`` settings it runs with."""
-    return {"Dockerfile": (exec_form(instruction(dockerfile_stages()["runtime"], "CMD")[-1]), image_settings()),
-            "burden.service": (shlex.split(unit()["Service"]["ExecStart"]), unit_settings())}
+    return {source: (deployed(source)[0], deployed_settings(source)) for source in ("Dockerfile", "burden.service")}
 
 
 @pytest.mark.parametrize("source", ["Dockerfile", "burden.service"])
