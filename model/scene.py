@@ -579,6 +579,18 @@ def _number(value, name: str, quantity: str) -> float:
     return float(value)
 
 
+def _table_lines(stock_lines) -> list:
+    """A correction table's ``stock_lines``, a sequence or a 1-d array of 1 to :data:`MAX_TABLE_LINES`
+    entries, as a list; each entry is checked as a stock line after this."""
+    if isinstance(stock_lines, np.ndarray) and stock_lines.ndim == 1:
+        return stock_lines.tolist()
+    if isinstance(stock_lines, (str, bytes)) or not isinstance(stock_lines, Sequence):
+        raise InvalidInput("stock_lines", f"expected a sequence of stock lines [m], got {type(stock_lines).__name__}")
+    if not 1 <= len(stock_lines) <= MAX_TABLE_LINES:
+        raise InvalidInput("stock_lines", f"must hold 1 to {MAX_TABLE_LINES} stock lines")
+    return list(stock_lines)
+
+
 def _check_type(name: str, value, kind: type, how: str):
     if not isinstance(value, kind):
         raise InvalidInput(name, f"expected {kind.__name__}, got {type(value).__name__} ({how})")
@@ -777,12 +789,10 @@ class BurdenChain:
         vectorised over the stock lines (:func:`burden.model.correction.correct_angles_table`)."""
         started = time.perf_counter()
         furnace = self.config.furnace
-        lines = np.atleast_1d(np.asarray(stock_lines, dtype=float))
-        if not 1 <= lines.size <= MAX_TABLE_LINES or lines.ndim != 1:
-            raise InvalidInput("stock_lines", f"must hold 1 to {MAX_TABLE_LINES} stock lines")
-        _, reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
-        for i, line in enumerate(lines.tolist()[1:], 1):
-            self._check_stock_line(line, f"stock_lines[{i}]")
+        first, *rest = _table_lines(stock_lines)
+        first, reference, matrix = self._checked(first, reference_stock_line, matrix, "stock_lines[0]")
+        rest = [self._check_stock_line(line, f"stock_lines[{i}]") for i, line in enumerate(rest, 1)]
+        lines = np.array([first, *rest])
         if self.correction not in TARGETS:
             raise InvalidInput("scene.correction", f"a correction table needs a closed-form target "
                                                    f"({', '.join(TARGETS)}): {self.correction} matches the charged "

@@ -191,7 +191,11 @@ def test_a_correction_table_row_equals_the_single_correction_at_its_stock_line()
 
 
 @pytest.mark.parametrize("lines, field", [([], "stock_lines"), ([3.0, 99.0], "stock_lines[1]"),
-                                          ([12.0], "stock_lines[0]"), ([3.0] * 1001, "stock_lines")])
+                                          ([12.0], "stock_lines[0]"), ([3.0] * 1001, "stock_lines"),
+                                          (["3"], "stock_lines[0]"), ([3.0, True], "stock_lines[1]"),
+                                          ([3.0, None], "stock_lines[1]"), ([[3.0], [3.0, 4.0]], "stock_lines[0]"),
+                                          (3.0, "stock_lines"),
+                                          (np.array([3.0, 4.0], dtype=np.float32).reshape(2, 1), "stock_lines")])
 def test_a_correction_table_refuses_bad_stock_lines(lines, field):
     with pytest.raises(InvalidInput) as caught:
         chain("angles").correction_table(lines)
