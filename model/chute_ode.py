@@ -25,7 +25,7 @@ MIN_RTOL = 1e-13
 
 
 def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_length,
-                      rotation_speed, gravity, rotation_term, rtol=1e-8):
+                      rotation_speed, gravity, rotation_term, rtol=1e-8, stalls_anyway=False):
     """``v^2`` at the chute tip [m^2/s^2] with Coriolis side-wall friction, and a stall flag.
 
     Parameters
@@ -41,18 +41,41 @@ def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_lengt
         ``f(sin(alpha), cos(alpha), mu)`` of Eq. 2.
     rtol : float [-]
         Relative tolerance of the Runge-Kutta integration (``atol`` is ``rtol * 1e-3 m^2/s^2``).
+    stalls_anyway : bool or ndarray of bool
+        Where the stream stalls on the chute without the side-wall friction (Eq. 2's ``v^2``
+        reaches zero: :func:`burden.model.trajectory.stalls_on_chute`). These are not integrated.
 
     Returns
     -------
     w_tip : ndarray [m^2/s^2]
+        0 where ``stalls_anyway``.
     stalled : ndarray of bool
         Where ``w`` reaches zero on the chute: the stream stops there.
-    """
-    from scipy.integrate import solve_ivp  # about 1 s of import: only scenes with coriolis pay it
 
+    Notes
+    -----
+    The side-wall term only takes speed off, so up to a stall ``w`` is nowhere above Eq. 2's: a
+    stream that stalls without it stalls with it. Those streams are left out of the integration
+    because a stall is a kink in ``w``, which makes the integrator's steps tiny for every stream of
+    the system: on the correction's 1 deg grid, 25 of 73 angles stall without the side wall, and
+    leaving them out takes the integration from about 7,900 to 1,000 evaluations of the system.
+    """
     shape = np.shape(chute_angle)
     alpha, v1, mu, l_beta = (np.ravel(np.broadcast_to(x, shape)).astype(float)
                              for x in (chute_angle, speed_after_impact, friction, effective_length))
+    stalled = np.ravel(np.broadcast_to(stalls_anyway, shape)).copy()
+    w_tip = np.zeros(stalled.size)
+    moving = ~stalled
+    if moving.any():
+        w_tip[moving], stalled[moving] = _integrated(alpha[moving], v1[moving], mu[moving], l_beta[moving],
+                                                     rotation_speed, gravity, rotation_term, rtol)
+    return w_tip.reshape(shape), stalled.reshape(shape)
+
+
+def _integrated(alpha, v1, mu, l_beta, rotation_speed, gravity, rotation_term, rtol):
+    """``w`` at the tip and the stall flags of :func:`tip_speed_squared`, integrated (1-d arrays)."""
+    from scipy.integrate import solve_ivp  # about 1 s of import: only scenes with coriolis pay it
+
     sin_a, cos_a = np.sin(alpha), np.cos(alpha)
     slide = 2.0 * gravity * (cos_a - mu * sin_a)
     spin = 2.0 * rotation_speed**2 * rotation_term(sin_a, cos_a, mu)
@@ -65,5 +88,4 @@ def tip_speed_squared(speed_after_impact, chute_angle, friction, effective_lengt
     solution = solve_ivp(rhs, (0.0, 1.0), np.square(v1), method="RK45", rtol=rtol,
                          atol=rtol * 1e-3, t_eval=np.linspace(0.0, 1.0, CHECKPOINTS))
     w = solution.y
-    stalled = (w <= 0.0).any(axis=1) & (l_beta > 0)
-    return w[:, -1].reshape(shape), stalled.reshape(shape)
+    return w[:, -1], (w <= 0.0).any(axis=1) & (l_beta > 0)

@@ -614,11 +614,17 @@ class _GridLaunches(NamedTuple):
     """The depth [m] of the lowest chute tip on the grid: a stock line below it leaves every tip above."""
 
 
+def bracketing_grid(furnace: Furnace, grid_step: float) -> np.ndarray:
+    """The angles [rad] of the root search's bracketing grid: from just past the chute's contact
+    angle to 90 deg, ``grid_step`` [rad] apart."""
+    return np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, grid_step)
+
+
 @lru_cache(maxsize=CACHE_SIZE)
 def _grid_launches(furnace, rows, effects, grid_step, ode_rtol) -> _GridLaunches:
-    """The bracketing grid, from just past the contact angle to 90 deg, and the launches on it,
-    shaped (distinct streams, grid points), for the distinct ``rows`` of :meth:`Stream.rows`."""
-    angles = np.arange(furnace.chute.contact_angle + 1e-6, np.pi / 2, grid_step)
+    """The :func:`bracketing_grid` and the launches on it, shaped (distinct streams, grid points),
+    for the distinct ``rows`` of :meth:`Stream.rows`."""
+    angles = bracketing_grid(furnace, grid_step)
     stream = Stream.of_rows(rows).expanded()
     columns = tuple(np.broadcast_to(c, (len(rows), angles.size)).copy()
                     for c in tip_launch(furnace, stream, angles, effects, ode_rtol))

@@ -325,12 +325,13 @@ def chute_slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects,
     k = stream.attenuation(alpha)
     v1 = k * cos_a * v_b  # Eq. 1
     mu = stream.friction
+    a, b = _speed_profile(sin_a, cos_a, mu, omega, g, effects.chute_rotation)
+    v1_squared = v1 * v1
     if effects.coriolis:
         w_tip, stalled = chute_ode.tip_speed_squared(v1, alpha, mu, l_beta, omega, g,
-                                                     ROTATION_TERMS[effects.chute_rotation], ode_rtol)
+                                                     ROTATION_TERMS[effects.chute_rotation], ode_rtol,
+                                                     _stalls(v1_squared, a, b, l_beta))
     else:
-        a, b = _speed_profile(sin_a, cos_a, mu, omega, g, effects.chute_rotation)
-        v1_squared = v1 * v1
         w_tip = _tip_speed_squared(v1_squared, a, b, l_beta)
         stalled = _stalls(v1_squared, a, b, l_beta) if checked else None
     return Slide(alpha, sin_a, cos_a, contact, l_beta, v_b, k, v1, w_tip, stalled, r_tip, z_tip, omega)

@@ -20,14 +20,21 @@ import anyio
 
 from burden.model import BurdenChain
 from burden.model.charging import ChargingMatrix
+from burden.model.correction import bracketing_grid
 
 from .errors import ApiError, WhatIfsBusy
 from .metrics import Metrics
 
 T = TypeVar("T")
 
-CORIOLIS_CORRECTION_COST = 170.0
-"""The correction's root search with the Coriolis ODE: about 170 ms, whatever the gears."""
+CORIOLIS_SEARCH_COST = 30.0
+"""The correction's root search with the Coriolis ODE, the bracketing grid's launches aside."""
+CORIOLIS_GRID_POINT_COST = 0.55
+"""The Coriolis ODE of each point of the bracketing grid for each distinct stream, at ``ode_rtol``
+1e-8 (the grid's launches, integrated once per grid and then cached)."""
+CORIOLIS_RTOL_POWER = 1.0 / 8.0
+"""The grid's ODE costs ``(1e-8 / ode_rtol) ** CORIOLIS_RTOL_POWER`` times more: 0.3-0.4 times at
+1e-4, 2.5-4 times at 1e-12, measured."""
 GEAR_COST = 0.05
 """Each gear of the correction without the ODE."""
 CHARGE_COST = 5.0
@@ -61,7 +68,7 @@ def correction_cost(chain: BurdenChain, matrix: ChargingMatrix) -> Cost:
     (every ring of the matrix, laid once per warm-up charge and once more)."""
     effects, scene = chain.scene.effects, chain.scene
     gears = [g for rows in matrix.gears.values() for g in rows]
-    units = GEAR_COST * len(gears) + (CORIOLIS_CORRECTION_COST if effects.coriolis else 0.0)
+    units = GEAR_COST * len(gears) + coriolis_search_cost(chain, matrix)
     fields = ["matrix"] + (["scene.effects.coriolis"] if effects.coriolis else [])
     rings_per_charge = sum(g.rings for g in gears) * (scene.numerics.warmup_charges + 1)
     per_ring = RING_COST[effects.landing] * (CORIOLIS_RING_FACTOR if effects.coriolis and effects.landing == "surface"
@@ -82,8 +89,22 @@ def table_cost(chain: BurdenChain, matrix: ChargingMatrix, lines: int) -> Cost:
     """The cost of ``chain.correction_table`` on ``matrix`` for ``lines`` stock lines."""
     coriolis = chain.scene.effects.coriolis
     gears = sum(len(rows) for rows in matrix.gears.values())
-    units = lines * TABLE_LINE_COST[coriolis] + GEAR_COST * gears + (CORIOLIS_CORRECTION_COST if coriolis else 0.0)
+    units = lines * TABLE_LINE_COST[coriolis] + GEAR_COST * gears + coriolis_search_cost(chain, matrix)
     return Cost(units, gears, 0, ("stock_lines_m", "matrix") + (("scene.effects.coriolis",) if coriolis else ()))
+
+
+def coriolis_search_cost(chain: BurdenChain, matrix: ChargingMatrix) -> float:
+    """The Coriolis ODE's part of a correction's root search (0 without ``coriolis``): mostly the
+    launches on the bracketing grid, which grow with its points (``angle_grid_step``), the distinct
+    streams (one per material charged) and the tolerance (``ode_rtol``). It is counted whether or
+    not this grid's launches are cached already."""
+    if not chain.scene.effects.coriolis:
+        return 0.0
+    numerics = chain.scene.numerics
+    points = bracketing_grid(chain.config.furnace, numerics.angle_grid_step).size
+    streams = sum(1 for rows in matrix.gears.values() if rows)
+    return CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST * points * streams * (
+        1e-8 / numerics.ode_rtol) ** CORIOLIS_RTOL_POWER
 
 
 def check_cost(cost: Cost, limit: float):

@@ -135,6 +135,30 @@ def test_coriolis_integration_converges_with_the_tolerance(config):
     assert np.max(np.abs(points[1] - points[2])) < 0.01 * np.max(np.abs(points[0] - points[2])) + 1e-9
 
 
+def test_coriolis_leaves_streams_that_stall_without_the_side_wall_out_of_the_integration(config, monkeypatch):
+    """The side-wall term only slows a stream (chute_ode.tip_speed_squared, Notes): what stalls by
+    Eq. 2 stalls with it, and is not integrated, where its kink would shrink every stream's steps."""
+    import scipy.integrate
+
+    integrated = []
+    solve_ivp = scipy.integrate.solve_ivp
+
+    def recording(rhs, span, w0, **options):
+        integrated.append(len(w0))
+        return solve_ivp(rhs, span, w0, **options)
+
+    monkeypatch.setattr(scipy.integrate, "solve_ivp", recording)
+    effects = Effects(coriolis=True)
+    stream = Stream.of(config.material("sinter"), config.furnace, effects)
+    angles = np.radians([30.0, 45.0, 64.25, 66.0, 72.0])  # Eq. 2 stalls above 64.5-65 deg
+    without = solve_trajectories(config.furnace, stream, angles, FlatStockLine(2.0), Effects())
+    assert without.status == ["ok", "ok", "ok", "stalled", "stalled"]
+    with_side_wall = solve_trajectories(config.furnace, stream, angles, FlatStockLine(2.0), effects)
+    assert with_side_wall.status == ["ok", "ok", "stalled", "stalled", "stalled"]  # 64.25: the side wall's
+    assert integrated == [3]
+    assert np.isnan(with_side_wall.tip_speed[2:]).all()
+
+
 def test_wall_collision_lands_the_burden_at_the_wall(config, sinter):
     t = solve_trajectories(config.furnace, sinter, math.radians(45), FlatStockLine(8.0))
     assert bool(t.wall_collision)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from burden.service.config import Settings
@@ -108,6 +109,26 @@ def test_the_papers_matrix_with_every_effect_and_output_is_within_the_cap(shared
             "scene": {"effects": {"coriolis": True, "landing": "surface"},
                       "outputs": ["angles", "trajectories", "profile", "ratio_profile", "layers"]}}
     assert shared_client.post("/v1/corrections", json=body).status_code == 200
+
+
+def test_the_coriolis_search_is_costed_by_its_grid_streams_and_tolerance():
+    from burden.model import BurdenChain, Scene
+    from burden.model.charging import ChargingMatrix
+    from burden.service.whatif import CORIOLIS_GRID_POINT_COST, CORIOLIS_SEARCH_COST, coriolis_search_cost
+    from tests.paper import CONFIG
+
+    def cost(matrix=CONFIG.matrix, coriolis=True, **numerics):
+        return coriolis_search_cost(BurdenChain(CONFIG, Scene.build(effects={"coriolis": coriolis},
+                                                                    numerics=numerics)), matrix)
+
+    assert cost(coriolis=False) == 0.0
+    # The 1 deg grid from the contact angle (17.1 deg here) to 90 deg: 73 points, for ore and coke.
+    assert cost() == pytest.approx(CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST * 73 * 2)
+    ore_only = ChargingMatrix({"ore": CONFIG.matrix.gears["ore"]}, ("ore",))
+    assert cost(ore_only) == pytest.approx(CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST * 73)
+    assert cost(angle_grid_step=np.radians(0.01)) == pytest.approx(CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST
+                                                                   * 7290 * 2)
+    assert cost(ode_rtol=1e-12) > 3 * cost() - 3 * CORIOLIS_SEARCH_COST
 
 
 def test_the_profile_matching_correction_is_costed_by_the_charges_it_lays():
