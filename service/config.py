@@ -27,7 +27,8 @@ class Settings(BaseSettings):
     furnace_file: Path | None = Field(None, description="Furnace TOML file; the paper's 1080 m^3 furnace when unset.")
     api_key: SecretStr | None = Field(None, description="When set, POST /v1/dumps needs it in X-API-Key.")
     host: str = Field("127.0.0.1", description="Address `burden serve` listens on.")
-    port: int = Field(8000, ge=1, le=65535)
+    port: int = Field(8000, ge=0, le=65535, description="Port `burden serve` listens on; 0: one the system picks, "
+                                                        "named in the `listening` log line.")
     max_body_bytes: int = Field(1_048_576, ge=1024, description="Larger request bodies get 413.")
     max_page: int = Field(1000, ge=1, description="Largest `limit` of GET /v1/dumps.")
     busy_timeout_ms: int = Field(30_000, ge=0, description="SQLite busy timeout.")

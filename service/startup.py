@@ -78,7 +78,9 @@ def listening_sockets(host: str, port: int, backlog: int = BACKLOG) -> list[sock
 
     Bound as asyncio's ``create_server(host=..., port=...)`` would bind them (every address the
     name resolves to, ``SO_REUSEADDR``, IPv6 sockets IPv6-only), and listening before they are
-    handed over, so that no other process can take the port in between. Raises
+    handed over, so that no other process can take the port in between. Port 0 is a port the
+    system picks, the same for every address; the ``listening`` log line names the port bound
+    (``port``), so that whoever started the process can read it. Raises
     :class:`~burden.model.errors.BurdenError` naming ``--host`` or ``--port`` and why.
     """
     try:
@@ -89,22 +91,24 @@ def listening_sockets(host: str, port: int, backlog: int = BACKLOG) -> list[sock
                                     "interface (--host or BURDEN_HOST)") from None
     sockets: list[socket.socket] = []
     try:
-        for family, kind, proto, _, address in dict.fromkeys(found):
+        for family, kind, proto, _, found_address in dict.fromkeys(found):
             sock = socket.socket(family, kind, proto)
             sockets.append(sock)
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             if family == socket.AF_INET6 and hasattr(socket, "IPPROTO_IPV6"):
                 sock.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            address = (found_address[0], port, *found_address[2:])
             try:
                 sock.bind(address)
                 sock.listen(backlog)
             except OSError as exc:
                 raise listen_refusal(address, port, exc) from None
+            port = sock.getsockname()[1]  # port 0: the one the system gave, for the other addresses too
     except BaseException:
         for sock in sockets:
             sock.close()
         raise
-    log.info("listening", addresses=[endpoint(sock.getsockname()) for sock in sockets])
+    log.info("listening", host=host, port=port, addresses=[endpoint(sock.getsockname()) for sock in sockets])
     return sockets
 
 

@@ -53,6 +53,32 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def json_lines(path: Path, offset: int = 0) -> list[dict]:
+    """The JSON objects among a log's lines, from byte ``offset`` on (other lines are skipped)."""
+    with open(path, "rb") as log:
+        log.seek(offset)
+        text = log.read().decode(errors="replace")
+    lines = []
+    for line in text.splitlines():
+        with contextlib.suppress(json.JSONDecodeError):
+            value = json.loads(line)
+            if isinstance(value, dict):
+                lines.append(value)
+    return lines
+
+
+def logged_port(process: subprocess.Popen, log_path: Path, offset: int = 0, timeout: float = READY_TIMEOUT_S) -> int:
+    """The port that a ``burden serve`` logging to ``log_path`` (from byte ``offset`` on) says it listens
+    on, in its ``listening`` line (``--port 0`` included); 0 if it exits first or says nothing in time."""
+    deadline = time.monotonic() + timeout
+    while process.poll() is None and time.monotonic() < deadline:
+        for line in json_lines(log_path, offset):
+            if line.get("event") == "listening" and line.get("port"):
+                return line["port"]
+        time.sleep(0.05)
+    return 0
+
+
 def burden_command() -> list[str]:
     """The installed ``burden`` script next to this interpreter, else the same entry point via ``-c``."""
     script = Path(sys.executable).with_name("burden")
@@ -138,13 +164,7 @@ class Server:
 
     def log_lines(self) -> list[dict]:
         """The JSON log lines written so far (other lines are skipped)."""
-        lines = []
-        for text in self.log_path.read_text(errors="replace").splitlines():
-            with contextlib.suppress(json.JSONDecodeError):
-                value = json.loads(text)
-                if isinstance(value, dict):
-                    lines.append(value)
-        return lines
+        return json_lines(self.log_path)
 
 
 @contextlib.contextmanager

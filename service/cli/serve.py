@@ -21,7 +21,8 @@ STARTUP_FAILURE = 3
 @app.command()
 def serve(
     host: Annotated[str | None, typer.Option("--host", help="Address to listen on [BURDEN_HOST, 127.0.0.1].")] = None,
-    port: Annotated[int | None, typer.Option("--port", help="Port [BURDEN_PORT, 8000].")] = None,
+    port: Annotated[int | None, typer.Option(
+        "--port", help="Port [BURDEN_PORT, 8000]; 0: one the system picks, logged in the \"listening\" line.")] = None,
     db: Annotated[str | None, typer.Option(
         "--db", help="SQLite file or SQLAlchemy URL [BURDEN_DB, burden.db].")] = None,
     furnace: Annotated[Path | None, typer.Option("--furnace", help="Furnace TOML file [BURDEN_FURNACE_FILE].")] = None,

@@ -1,5 +1,6 @@
 """``burden serve`` refusing a database it cannot use and an address it cannot listen on, as a real
-process: ``error: <what>: <why>`` naming the option, exit status 2, never a traceback."""
+process: ``error: <what>: <why>`` naming the option, exit status 2, never a traceback; and the port it
+listens on named in its log, a port the system picks (``--port 0``) included."""
 
 from __future__ import annotations
 
@@ -11,7 +12,15 @@ import subprocess
 import httpx
 import pytest
 
-from burden.service.bench.server import STOP_TIMEOUT_S, burden_command, environment, free_port, running_server
+from burden.service.bench.server import (
+    STOP_TIMEOUT_S,
+    burden_command,
+    environment,
+    free_port,
+    json_lines,
+    logged_port,
+    running_server,
+)
 from burden.service.startup import listening_sockets
 from tests.service.test_api_start import START_TIMEOUT_S, assert_refused
 
@@ -101,6 +110,35 @@ def test_listening_sockets_listen_on_every_address_of_the_name():
             pass
         with pytest.raises(ValueError, match=r"^--port: .* is already in use"):
             listening_sockets("localhost", port)
+    finally:
+        for sock in sockets:
+            sock.close()
+
+
+@pytest.mark.parametrize("option, settings", [(["--port", "0"], {}), ([], {"port": 0})])
+def test_port_0_listens_on_a_port_the_system_picks_and_names_it_in_the_listening_line(tmp_path, option, settings):
+    log_path = tmp_path / "serve.log"
+    with open(log_path, "wb") as log:
+        process = subprocess.Popen(burden_command() + ["serve", *option, "--db", str(tmp_path / "burden.db")],
+                                   stdout=log, stderr=subprocess.STDOUT, env=environment(settings))
+    try:
+        port = logged_port(process, log_path)
+        assert port > 0, log_path.read_text()
+        assert httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=30).status_code == 200
+        (listening,) = [line for line in json_lines(log_path) if line.get("event") == "listening"]
+        assert (listening["host"], listening["addresses"]) == ("127.0.0.1", [f"127.0.0.1:{port}"])
+    finally:
+        process.kill()
+        process.wait()
+
+
+def test_port_0_is_one_port_for_every_address_of_the_name(monkeypatch):
+    loopbacks = [(socket.AF_INET, socket.SOCK_STREAM, 6, "", (address, 0)) for address in ("127.0.0.1", "127.0.0.2")]
+    monkeypatch.setattr(socket, "getaddrinfo", lambda *args, **kwargs: loopbacks)
+    sockets = listening_sockets("two-loopbacks", 0)
+    try:
+        assert [sock.getsockname()[0] for sock in sockets] == ["127.0.0.1", "127.0.0.2"]
+        assert len({sock.getsockname()[1] for sock in sockets}) == 1 and sockets[0].getsockname()[1] > 0
     finally:
         for sock in sockets:
             sock.close()
