@@ -1,4 +1,4 @@
-"""A real ``burden serve`` subprocess: free port, fresh SQLite file, ready when /readyz is.
+"""A real ``burden serve`` subprocess: a port the system picks, fresh SQLite file, ready when /readyz is.
 
 ``burden bench speed`` measures the service through it, and the tests use it to test over real
 HTTP. Usage::
@@ -14,6 +14,11 @@ HTTP. Usage::
 Keyword arguments become ``BURDEN_<NAME>`` variables (``api_key="k"`` is ``BURDEN_API_KEY=k``;
 dicts are passed as JSON). The server's stdout and stderr (JSON log lines) are appended to
 ``server.log_path``; :meth:`Server.log_lines` parses them.
+
+The server is started with ``--port 0`` and the port is read from its ``listening`` line, so no
+other process can take it between being picked and being listened on (docs/service.md,
+"Settings"). A release from before port 0 was allowed, as ``burden bench speed --previous`` may
+run, refuses it; that one is given a port found free, and another if that is taken meanwhile.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -48,18 +54,24 @@ class ServerNotReady(BurdenError):
 
 
 def free_port() -> int:
+    """A port free now, for a release that refuses ``--port 0``: another process may take it before that
+    release listens on it."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
 
-def json_lines(path: Path, offset: int = 0) -> list[dict]:
-    """The JSON objects among a log's lines, from byte ``offset`` on (other lines are skipped)."""
+def log_text(path: Path, offset: int = 0) -> str:
+    """What a log holds from byte ``offset`` on."""
     with open(path, "rb") as log:
         log.seek(offset)
-        text = log.read().decode(errors="replace")
+        return log.read().decode(errors="replace")
+
+
+def json_lines(path: Path, offset: int = 0) -> list[dict]:
+    """The JSON objects among a log's lines, from byte ``offset`` on (other lines are skipped)."""
     lines = []
-    for line in text.splitlines():
+    for line in log_text(path, offset).splitlines():
         with contextlib.suppress(json.JSONDecodeError):
             value = json.loads(line)
             if isinstance(value, dict):
@@ -106,29 +118,48 @@ class Server:
     process: subprocess.Popen | None = None
     command: list[str] = field(default_factory=burden_command)
     """The ``burden`` to run: this package's by default, another release's for a side-by-side benchmark."""
+    log_offset: int = field(default=0, init=False)
+    """Where the output of the process last started begins in ``log_path``."""
 
     @property
     def url(self) -> str:
         return f"http://127.0.0.1:{self.port}"
 
     def start(self):
-        """Start the process and wait until /readyz answers 200 (retries on a port taken meanwhile)."""
-        for _ in range(3):
-            self.port = self.port or free_port()
-            command = self.command + ["serve", "--host", "127.0.0.1", "--port", str(self.port),
-                                      "--db", str(self.db_path)]
-            with open(self.log_path, "ab") as log:
-                try:
-                    self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                                                    env=environment(self.settings))
-                except OSError as exc:
-                    raise ServerNotReady(self.command, self.log_path, f"cannot be run: {exc.strerror}") from None
-            if self.wait_ready():
-                return self
-            self.process.kill()
-            self.process.wait()
-            self.port = 0
+        """Start the process and wait until /readyz answers 200: on the port it had (a restart) while that
+        is free, else on a port the system picks (``--port 0``), as its ``listening`` line names it."""
+        if self.port and self.serve_on(self.port):
+            return self
+        if self.serve_on(0):
+            return self
+        if self.refused_port_0():
+            for _ in range(3):
+                if self.serve_on(free_port()):
+                    return self
         raise ServerNotReady(self.command, self.log_path)
+
+    def serve_on(self, port: int) -> bool:
+        """Run ``serve`` on ``port`` (0: one the system picks) until /readyz answers 200; False, the
+        process ended, if it exits or does not become ready in time."""
+        command = self.command + ["serve", "--host", "127.0.0.1", "--port", str(port), "--db", str(self.db_path)]
+        with open(self.log_path, "ab") as log:
+            self.log_offset = log.tell()
+            try:
+                self.process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
+                                                env=environment(self.settings))
+            except OSError as exc:
+                raise ServerNotReady(self.command, self.log_path, f"cannot be run: {exc.strerror}") from None
+        self.port = port or logged_port(self.process, self.log_path, self.log_offset)
+        if self.port and self.wait_ready():
+            return True
+        self.kill9()
+        return False
+
+    def refused_port_0(self) -> bool:
+        """Whether the last start was refused for its ``--port 0``, as a release from before port 0 was
+        allowed refuses it: ``error: bad setting: BURDEN_PORT: ...`` and status 2."""
+        refusal = re.search(r"^error: bad setting: .*BURDEN_PORT: ", log_text(self.log_path, self.log_offset), re.M)
+        return self.process.returncode == 2 and refusal is not None
 
     def wait_ready(self, timeout: float = READY_TIMEOUT_S) -> bool:
         deadline = time.monotonic() + timeout
