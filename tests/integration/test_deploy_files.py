@@ -24,7 +24,7 @@ from burden.service.bench.server import (
     STOP_TIMEOUT_S,
     burden_command,
     environment,
-    free_port,
+    logged_port,
 )
 from burden.service.config import Settings, unknown_variables
 
@@ -352,14 +352,17 @@ def deployed_commands() -> dict[str, tuple[list[str], dict[str, str]]]:
 @pytest.mark.parametrize("source", ["Dockerfile", "burden.service"])
 def test_the_deployed_command_serves_passes_the_health_check_and_stops_on_sigterm(source, tmp_path):
     """The same command and settings, outside a container: only the port and the database path
-    are moved, through the variables, as ``-e`` or burden.env would move them."""
+    are moved, through the variables, as ``-e`` or burden.env would move them. The port is one the
+    system picks (``BURDEN_PORT=0``), and the health check is given the one the service names."""
     argv, settings = deployed_commands()[source]
-    port = free_port()
-    settings.update({"BURDEN_PORT": str(port), "BURDEN_DB": str(tmp_path / Path(settings["BURDEN_DB"]).name)})
+    settings.update({"BURDEN_PORT": "0", "BURDEN_DB": str(tmp_path / Path(settings["BURDEN_DB"]).name)})
     env = {**environment({}), **settings}
     with open(tmp_path / "serve.log", "wb") as log:
         process = subprocess.Popen(burden_command() + argv[1:], stdout=log, stderr=subprocess.STDOUT, env=env)
     try:
+        port = logged_port(process, tmp_path / "serve.log")
+        assert port, (tmp_path / "serve.log").read_text()
+        env["BURDEN_PORT"] = str(port)
         deadline = time.monotonic() + READY_TIMEOUT_S
         while healthcheck(env=env) != 0:
             assert process.poll() is None and time.monotonic() < deadline, (tmp_path / "serve.log").read_text()

@@ -5,8 +5,9 @@ from __future__ import annotations
 import pytest
 from typer.testing import CliRunner
 
-from burden.service.bench.server import free_port, running_server
+from burden.service.bench.server import running_server
 from burden.service.cli import app
+from tests.service.raw_http import refusing_port
 
 HEADER = "time_s,dump_id,material,stock_line_m,batch_mass_kg\n"
 
@@ -44,12 +45,14 @@ def trace(tmp_path, text: str | bytes):
 
 def test_a_trace_that_is_not_utf8_is_refused(tmp_path):
     path = trace(tmp_path, (HEADER + "0,caf\xe9,coke,1.4,8800\n").encode("latin-1"))
-    refused(run("replay", path, "--url", f"http://127.0.0.1:{free_port()}"), str(path), "not UTF-8")
+    with refusing_port() as port:
+        refused(run("replay", path, "--url", f"http://127.0.0.1:{port}"), str(path), "not UTF-8")
 
 
 def test_a_field_over_the_csv_limit_is_refused_naming_its_line(tmp_path):
     path = trace(tmp_path, HEADER + "0,a,coke,1.4,8800\n" + "1,b,coke,1.4," + "9" * 131_073 + "\n")
-    refused(run("replay", path, "--url", f"http://127.0.0.1:{free_port()}"), f"{path}:3", "field limit")
+    with refusing_port() as port:
+        refused(run("replay", path, "--url", f"http://127.0.0.1:{port}"), f"{path}:3", "field limit")
 
 
 @pytest.mark.parametrize("time_s", ["1e308", "inf", "-inf", "nan"])

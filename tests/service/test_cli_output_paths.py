@@ -10,8 +10,9 @@ import pytest
 
 from burden.service import plots
 from burden.service.bench.accuracy import STUDIES
-from burden.service.bench.server import free_port, running_server
+from burden.service.bench.server import running_server
 from burden.service.cli import options
+from tests.service.raw_http import refusing_port
 from tests.service.test_cli_errors import HEADER, refused, run
 
 PNG, PDF, SVG = b"\x89PNG\r\n\x1a\n", b"%PDF-", b"<?xml"
@@ -101,8 +102,9 @@ def test_a_plot_is_written_in_the_format_of_its_extension_under_the_name_given(t
 @pytest.mark.parametrize("value", ["0", "-1", "nan", "inf", "1e300"])
 def test_a_timeout_that_is_no_positive_number_of_seconds_is_refused_naming_it(tmp_path, value):
     (tmp_path / "t.csv").write_text(HEADER + "0,t-1,coke,1.4,8800\n")
-    out = refused(run("replay", tmp_path / "t.csv", "--url", f"http://127.0.0.1:{free_port()}", "--timeout", value),
-                  "error: --timeout: ")
+    with refusing_port() as port:
+        out = refused(run("replay", tmp_path / "t.csv", "--url", f"http://127.0.0.1:{port}", "--timeout", value),
+                      "error: --timeout: ")
     assert "--url" not in out
 
 

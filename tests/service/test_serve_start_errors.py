@@ -16,7 +16,6 @@ from burden.service.bench.server import (
     STOP_TIMEOUT_S,
     burden_command,
     environment,
-    free_port,
     json_lines,
     logged_port,
     running_server,
@@ -26,8 +25,8 @@ from tests.service.test_api_start import START_TIMEOUT_S, assert_refused
 
 
 def serve(tmp_path, *options: str, **settings) -> subprocess.CompletedProcess:
-    """``burden serve`` with ``options`` (after defaults of a fresh file and a free port), expected to refuse."""
-    command = burden_command() + ["serve", "--port", str(free_port()), "--db", str(tmp_path / "burden.db"), *options]
+    """``burden serve`` with ``options`` (after defaults of a fresh file and port 0), expected to refuse."""
+    command = burden_command() + ["serve", "--port", "0", "--db", str(tmp_path / "burden.db"), *options]
     return subprocess.run(command, env=environment(settings), capture_output=True, text=True,
                           timeout=START_TIMEOUT_S, check=False)
 
@@ -41,7 +40,7 @@ def test_a_database_url_whose_driver_is_not_installed_names_the_setting_and_the_
 
 
 def test_the_same_from_the_environment(tmp_path):
-    done = subprocess.run(burden_command() + ["serve", "--port", str(free_port())],
+    done = subprocess.run(burden_command() + ["serve", "--port", "0"],
                           env=environment({"db": "nosuchdialect+nodriver://user@127.0.0.1/burden"}),
                           capture_output=True, text=True, timeout=START_TIMEOUT_S, check=False, cwd=tmp_path)
     assert_refused(done, "error: --db: ", "'nosuchdialect+nodriver'", "BURDEN_DB", "SQLite file path")
@@ -102,10 +101,10 @@ def test_sigint_stops_the_server_cleanly(tmp_path):
 
 
 def test_listening_sockets_listen_on_every_address_of_the_name():
-    port = free_port()
-    sockets = listening_sockets("localhost", port)
+    sockets = listening_sockets("localhost", 0)
     try:
-        assert sockets and all(sock.getsockname()[1] == port for sock in sockets)
+        port = sockets[0].getsockname()[1]
+        assert all(sock.getsockname()[1] == port for sock in sockets)
         with socket.create_connection(("localhost", port), timeout=30):
             pass
         with pytest.raises(ValueError, match=r"^--port: .* is already in use"):
