@@ -16,6 +16,12 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 ENV_PREFIX = "BURDEN_"
 
+DEPLOYMENT_VARIABLES = frozenset({"BURDEN_HEALTH_URL"})
+"""``BURDEN_*`` variables of the deployment that are no setting of ``burden serve`` but live in its
+environment, so that :func:`unknown_variables` does not take them for misspelt settings:
+``BURDEN_HEALTH_URL``, the URL the container's health check asks (deploy/healthcheck.py; by default
+``/readyz`` where ``BURDEN_HOST`` and ``BURDEN_PORT`` say the service listens)."""
+
 
 class Settings(BaseSettings):
     """Everything a plant installation sets; each field is the variable ``BURDEN_<NAME>``."""
@@ -96,9 +102,10 @@ def database_problem(url: str) -> str | None:
 
 
 def unknown_variables(environ=None) -> list[str]:
-    """``BURDEN_*`` variables that name no setting (a misspelt one must not go unnoticed)."""
+    """``BURDEN_*`` variables that name no setting and no deployment variable (a misspelt one must not go
+    unnoticed)."""
     environ = os.environ if environ is None else environ
-    known = {ENV_PREFIX + name.upper() for name in Settings.model_fields}
+    known = {ENV_PREFIX + name.upper() for name in Settings.model_fields} | DEPLOYMENT_VARIABLES
     return sorted(k for k in environ if k.upper().startswith(ENV_PREFIX) and k.upper() not in known)
 
 

@@ -336,6 +336,13 @@ def healthcheck(url: str | None = None, env: dict[str, str] | None = None) -> in
                           env=env, check=False).returncode
 
 
+def test_the_health_checks_variables_are_known_to_the_service():
+    """The check runs in the service's environment: a variable it reads must not be warned about at
+    the service's start as a misspelt setting."""
+    names = set(re.findall(r"BURDEN_[A-Z_]+", (DEPLOY / "healthcheck.py").read_text()))
+    assert "BURDEN_HEALTH_URL" in names and unknown_variables(dict.fromkeys(names, "set")) == []
+
+
 def test_the_health_check_asks_where_the_variables_say_the_service_listens():
     default_url = healthcheck_module().default_url
     assert default_url({}) == "http://127.0.0.1:8000/readyz"

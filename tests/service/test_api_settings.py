@@ -41,6 +41,13 @@ def test_misspelt_variables_are_named():
     assert unknown_variables(env) == ["BURDEN_API_KEYY"]
 
 
+def test_the_health_checks_url_is_no_unknown_setting_and_a_clients_url_is():
+    """``BURDEN_HEALTH_URL`` is read by the container's health check in the service's own environment;
+    ``BURDEN_URL`` belongs to clients (``burden replay``, the integration tests), not to the service's."""
+    env = {"BURDEN_HEALTH_URL": "http://127.0.0.1:8000/readyz", "BURDEN_URL": "http://burden:8000"}
+    assert unknown_variables(env) == ["BURDEN_URL"]
+
+
 def test_limits_are_checked():
     with pytest.raises(ValueError):
         Settings(max_body_bytes=0)
