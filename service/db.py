@@ -354,25 +354,59 @@ class LogFiles:
         self.paths = (database, wal_path(database))
         self._keeper = sqlite3.connect(database, check_same_thread=False)
         self._keeper.execute("SELECT count(*) FROM sqlite_master").fetchall()  # opens the write-ahead log
-        self.identities = [file_identity(path) for path in self.paths]
+        self.identities = [file_identity(file_status(path)) for path in self.paths]
 
     def problem(self) -> str | None:
-        """What is wrong with the files now: one removed or replaced, or a damaged log header."""
+        """What is wrong with the files now: one removed, replaced or given a second name, or a
+        damaged log header."""
         for path, identity in zip(self.paths, self.identities, strict=True):
-            if file_identity(path) != identity:
+            found = file_status(path)
+            if file_identity(found) != identity:
                 return f"{path} was removed or replaced while the service ran, so the dumps written since would be lost"
+            problem = links_problem(path, found)
+            if problem is not None:
+                return problem
         return wal_problem(self.paths[1])
 
     def close(self):
         self._keeper.close()
 
 
-def file_identity(path: Path) -> tuple[int, int] | None:
+def file_status(path: Path) -> os.stat_result | None:
     try:
-        found = path.stat()
+        return path.stat()
     except FileNotFoundError:
         return None
-    return found.st_dev, found.st_ino
+
+
+def file_identity(found: os.stat_result | None) -> tuple[int, int] | None:
+    return None if found is None else (found.st_dev, found.st_ino)
+
+
+def links_problem(path: Path, found: os.stat_result | None) -> str | None:
+    """What is wrong with a file of the log that has more than one name (hard links), which SQLite
+    does not support: it names a database's write-ahead log after the name it was opened by, and the
+    lock beside one name does not keep a ``burden serve`` on another off the log."""
+    if found is None or found.st_nlink < 2:
+        return None
+    return (f"{path} has {found.st_nlink} names (hard links), which SQLite does not support: a program that opens "
+            "the log by another name keeps a write-ahead log of its own, and a burden serve there takes no lock "
+            "this one holds, so dumps could be lost or the file damaged; remove the other names (find <its file "
+            f"system's mount point> -samefile {path} lists them), and copy a log rather than link it")
+
+
+def opening_problem(database: Path) -> str | None:
+    """What refuses a SQLite file before it is read: it or its write-ahead log has a second name,
+    or the write-ahead log's header is damaged."""
+    wal = wal_path(database)
+    problem = links_problem(database, file_status(database)) or links_problem(wal, file_status(wal))
+    if problem is not None:
+        return problem
+    problem = wal_problem(wal)
+    if problem is not None:
+        return (f"{problem}: restore the log from a backup, or move {wal} away to serve what the database file "
+                "alone holds")
+    return None
 
 
 def wal_path(database: Path) -> Path:
@@ -431,8 +465,9 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
     """The dump log at ``url`` held, checked and migrated to the code's head revision.
 
     Raises :class:`LogRefused`, naming the file (or the URL without its password) and why: the
-    folder is missing, another process holds the log, the file is damaged or is no burden log,
-    its schema is one this version does not know, or the storage fails.
+    folder is missing, another process holds the log, the file or its write-ahead log has a second
+    name (the lock beside one name would not hold a process on another), the file is damaged or is
+    no burden log, its schema is one this version does not know, or the storage fails.
     """
     path, name, lock = sqlite_file(url), log_name(url), None
     if path is not None:
@@ -443,11 +478,10 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
             raise LogRefused(name, "is a folder; BURDEN_DB names the database file")
         lock = LogLock(path)
         lock.hold()
-        problem = wal_problem(wal_path(path))
+        problem = opening_problem(path)
         if problem is not None:
             lock.release()
-            raise LogRefused(name, f"{problem}: restore the log from a backup, or move {wal_path(path)} away to "
-                                   "serve what the database file alone holds")
+            raise LogRefused(name, problem)
     db = Database(url, busy_timeout_ms, lock)
     try:
         if path is not None:

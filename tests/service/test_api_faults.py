@@ -133,6 +133,19 @@ def test_a_write_ahead_log_removed_or_damaged_while_serving_refuses_dumps(tmp_pa
             assert httpx.get(f"{server.url}/readyz").json()["fault"]["kind"] == "storage_fault"
 
 
+@pytest.mark.parametrize("linked", ["burden.db", "burden.db-wal"])
+def test_a_second_name_given_to_a_log_file_while_serving_refuses_dumps_until_it_is_removed(tmp_path, linked):
+    with running_server(tmp_path) as server, httpx.Client(base_url=server.url, timeout=30) as http:
+        assert http.post("/v1/dumps", json=dump_body("l-0", "coke")).status_code == 201
+        other = tmp_path / "other"
+        os.link(tmp_path / linked, other)
+        refused_for_storage(http.post("/v1/dumps", json=dump_body("l-1", "ore")), f"{tmp_path / linked} has 2 names")
+        assert http.get("/readyz").json()["fault"]["kind"] == "storage_fault"
+        other.unlink()
+        assert http.post("/v1/dumps", json=dump_body("l-1", "ore")).status_code == 201
+        assert http.get("/readyz").status_code == 200
+
+
 def test_a_row_or_snapshot_the_replay_cannot_use_is_skipped_logged_and_said_in_readyz(tmp_path):
     with running_server(tmp_path, snapshot_every=2) as server:
         for body in charge_bodies("old", 3):  # 6 dumps, snapshots after 2, 4 and 6

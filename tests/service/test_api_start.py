@@ -3,6 +3,7 @@ setting it cannot use refused with ``error: <what>: <why>`` and exit status 2, n
 
 from __future__ import annotations
 
+import os
 import sqlite3
 import subprocess
 
@@ -46,6 +47,30 @@ def test_a_second_server_on_a_held_log_is_refused_and_a_standby_takes_over_after
             assert (state["dumps_logged"], state["last_dump_id"]) == (6, "own-2-ore")
         finally:
             standby.stop()
+
+
+def test_a_hard_link_to_a_live_log_starts_no_second_server(tmp_path):
+    """The lock sits beside a name: a burden serve on another name of the same file would take no
+    lock the first holds, and SQLite would give it a write-ahead log of its own."""
+    with running_server(tmp_path) as first:
+        assert httpx.post(f"{first.url}/v1/dumps", json=charge_bodies("own", 1)[0], timeout=30).status_code == 201
+        other = tmp_path / "other.db"
+        os.link(first.db_path, other)
+        assert_refused(serve(other), str(other), "has 2 names (hard links)", "remove the other names",
+                       f"-samefile {other}")
+    assert_refused(serve(first.db_path), "has 2 names")  # nor does the first start again while the link is there
+    other.unlink()
+    first.start()
+    first.stop()
+
+
+def test_a_write_ahead_log_with_a_second_name_is_refused(tmp_path):
+    with running_server(tmp_path) as server:
+        assert httpx.post(f"{server.url}/v1/dumps", json=charge_bodies("own", 1)[0], timeout=30).status_code == 201
+        server.kill9()  # the write-ahead log stays, with the dump in it
+    wal = tmp_path / "burden.db-wal"
+    os.link(wal, tmp_path / "saved-wal")
+    assert_refused(serve(server.db_path), str(server.db_path), f"{wal} has 2 names")
 
 
 def test_two_apps_in_one_process_cannot_hold_one_log(tmp_path):
