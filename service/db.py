@@ -443,11 +443,13 @@ def wal_checksum(data: bytes, order: str) -> tuple[int, int]:
 
 
 def sqlite_file(url: str) -> Path | None:
-    """The file of a SQLite URL (``None`` for another database or an in-memory one)."""
+    """The file of a SQLite URL (``None`` for another database or an in-memory one), its symbolic
+    links resolved as SQLite resolves them, so that the lock and the checks are those of the file
+    SQLite opens, not of a link to it."""
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
         return None
-    return Path(parsed.database)
+    return Path(parsed.database).resolve()
 
 
 def redacted(url: str) -> str:

@@ -64,6 +64,14 @@ def test_a_hard_link_to_a_live_log_starts_no_second_server(tmp_path):
     first.stop()
 
 
+def test_a_symbolic_link_to_a_live_log_is_the_log_itself(tmp_path):
+    """SQLite follows a link to the file it names, and so does the lock: a database URL through a
+    link to a served log once took a lock beside the link and started a second writer."""
+    with running_server(tmp_path) as first:
+        (tmp_path / "link.db").symlink_to("burden.db")
+        assert_refused(serve(f"sqlite:///{tmp_path / 'link.db'}"), str(first.db_path), "held by another burden serve")
+
+
 def test_a_write_ahead_log_with_a_second_name_is_refused(tmp_path):
     with running_server(tmp_path) as server:
         assert httpx.post(f"{server.url}/v1/dumps", json=charge_bodies("own", 1)[0], timeout=30).status_code == 201
