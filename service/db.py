@@ -291,10 +291,14 @@ class Database:
             page_size = connection.exec_driver_sql("PRAGMA page_size").scalar()
         return 0 if busy else max(0, pages * page_size - path.stat().st_size)
 
+    def files_problem(self) -> str | None:
+        """What is wrong with the SQLite file and its write-ahead log now (:meth:`LogFiles.problem`)."""
+        return self.files.problem() if self.files is not None else None
+
     def check_files(self):
         """Raise a storage fault when the SQLite file or its write-ahead log is no longer the one
         opened, or the log's header is damaged: the dumps written then would be lost at the next start."""
-        problem = self.files.problem() if self.files is not None else None
+        problem = self.files_problem()
         if problem is not None:
             fault = self.health.note(StorageFault, problem)
             raise StorageFault("database", FAULT_REASONS[StorageFault].format(problem), fault.since)

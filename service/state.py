@@ -184,6 +184,16 @@ class FurnaceState:
         if self.unsure:
             self._catch_up(db)
 
+    def check_files(self, db: Database):
+        """For ``/readyz``: the check of the log's files that a write makes first. A write-ahead log's
+        header read while this process's writer rewrites it (SQLite does when it starts the log afresh,
+        once all of it is copied into the database) can be half old, half new, and look damaged: what
+        looks wrong is read again under the dump lock, where no write runs, before it is noted as a
+        fault; what looks right needs no lock, so the probe does not wait behind each dump."""
+        if db.files_problem() is not None:
+            with self.lock:
+                db.check_files()
+
     def _sequence_warnings(self, request: DumpRequest) -> tuple[RunWarning, ...]:
         """A material charged twice in a row against a charging sequence that alternates."""
         view, sequence = self.view, self.config.matrix.sequence

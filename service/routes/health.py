@@ -31,7 +31,7 @@ def readyz(request: Request):
     db, state, head = request.app.state.db, request.app.state.furnace_state, head_revision()
     try:
         db.ping()
-        db.check_files()
+        state.check_files(db)
         revision, database = db.revision(), "ok"
     except (SQLAlchemyError, ServiceFault) as exc:
         revision, database = None, f"error: {type(exc).__name__}"

@@ -7,6 +7,8 @@ import json
 import os
 import resource
 import sqlite3
+import threading
+from pathlib import Path
 
 import httpx
 import pytest
@@ -144,6 +146,47 @@ def test_a_second_name_given_to_a_log_file_while_serving_refuses_dumps_until_it_
         other.unlink()
         assert http.post("/v1/dumps", json=dump_body("l-1", "ore")).status_code == 201
         assert http.get("/readyz").status_code == 200
+
+
+class Watched:
+    """A lock that sets ``wanted`` when it is asked for, before it is taken."""
+
+    def __init__(self, lock: threading.Lock, wanted: threading.Event):
+        self.lock, self.wanted = lock, wanted
+
+    def __enter__(self):
+        self.wanted.set()
+        return self.lock.__enter__()
+
+    def __exit__(self, *exc):
+        return self.lock.__exit__(*exc)
+
+
+def write_wal_header(database: str, header: bytes):
+    with open(database + "-wal", "r+b") as file:
+        file.write(header)
+
+
+def test_readyz_reads_a_write_ahead_log_header_that_looks_torn_again_under_the_dump_lock(client, api_settings,
+                                                                                        monkeypatch):
+    """Deterministic: the test holds the dump lock, as the writer does while SQLite starts the
+    write-ahead log afresh, with the header half rewritten (its checkpoint number new, its checksums
+    not yet), as a read may find it then. /readyz waits for the write to end and finds it sound,
+    rather than noting a storage fault that would last until the next dump."""
+    assert client.post("/v1/dumps", json=dump_body("t-0", "coke")).status_code == 201
+    state, asked_or_answered, answers = client.app.state.furnace_state, threading.Event(), []
+    writer = state.lock
+    monkeypatch.setattr(state, "lock", Watched(writer, asked_or_answered))
+    probe = threading.Thread(target=lambda: (answers.append(client.get("/readyz")), asked_or_answered.set()))
+    sound = Path(api_settings.db + "-wal").read_bytes()[:32]
+    with writer:
+        write_wal_header(api_settings.db, sound[:12] + (int.from_bytes(sound[12:16], "big") + 1).to_bytes(4, "big"))
+        probe.start()
+        asked_or_answered.wait()
+        assert not answers, f"/readyz answered from a torn header without the dump lock: {answers[0].json()}"
+        write_wal_header(api_settings.db, sound)
+    probe.join()
+    assert answers[0].status_code == 200 and answers[0].json()["fault"] is None, answers[0].json()
 
 
 def test_a_row_or_snapshot_the_replay_cannot_use_is_skipped_logged_and_said_in_readyz(tmp_path):
