@@ -377,7 +377,7 @@ class HealthAnswer(Answer):
 class FaultAnswer(Answer):
     """A fault of the dump log's storage, since when and why."""
 
-    kind: Literal["storage_fault", "log_corrupt"] = Field(description="storage_fault lasts until a write commits "
+    kind: Literal["storage_fault", "log_corrupt"] = Field(description="storage_fault lasts until a dump commits "
                                                                       "again; log_corrupt until a restart.")
     reason: str
     since: str = Field(description="When the fault began (UTC, ISO 8601).")

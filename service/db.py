@@ -185,7 +185,7 @@ class Fault:
 class StorageHealth:
     """The fault the database is in, for ``/readyz``: noted by any operation that meets one.
 
-    A storage fault lasts until a write commits again; a damaged file until the process ends
+    A storage fault lasts until a dump's write commits again; a damaged file until the process ends
     (start-up refuses it). A lock held by another program is answered but is no fault.
     """
 
@@ -204,7 +204,10 @@ class StorageHealth:
                 self.fault = Fault(kind, error, utc_now())
             return self.fault
 
-    def committed(self):
+    def dump_committed(self):
+        """A dump's write committed, so the storage takes a dump's pages again and a storage fault is
+        over. A void's or a snapshot's write is no such evidence: a void writes one page, a dump
+        several, and a disk with room for one page may have none for the others."""
         with self._lock:
             if self.fault is not None and self.fault.kind is StorageFault:
                 self.fault = None
@@ -231,7 +234,6 @@ class Database:
         self.health = StorageHealth()
         self.lock = lock
         event.listen(self.engine, "handle_error", self._raise_fault)
-        event.listen(self.write_session, "after_commit", lambda _session: self.health.committed())
 
     @property
     def name(self) -> str:

@@ -168,6 +168,7 @@ class FurnaceState:
             except ServiceFault:
                 self.unsure = True
                 raise
+            db.health.dump_committed()
             self.view = replace(view, bed=result.bed, last_seq=seq, dumps_logged=view.dumps_logged + 1,
                                 last_dump_id=request.dump_id, last_material=request.material)
             self.metrics.dumps_in_log.set(self.view.dumps_logged)

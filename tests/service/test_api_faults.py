@@ -23,6 +23,8 @@ from tests.service.conftest import make_client
 from tests.service.test_api_start import corrupt, damage_wal_header
 
 MAX_DUMPS_TO_FILL = 200
+WAL_FRAME_HEADER = 24
+"""Bytes before each page in a write-ahead log."""
 
 
 @pytest.mark.parametrize("error, kind", [
@@ -70,7 +72,7 @@ def test_a_disk_that_fails_writes_is_a_503_until_writes_succeed_again(tmp_path):
         assert http.post("/v1/dumps", json=dump_body("f-0", "coke")).status_code == 201
         sizes = [p.stat().st_size for p in (server.db_path, server.db_path.with_name("burden.db-wal"), server.log_path)]
         limit = max(sizes) + 256 * 1024
-        resource.prlimit(server.process.pid, resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
+        limit_file_size(server, limit)
         bodies = [dump_body(f"f-{n}", ("ore", "coke")[n % 2], 1.5 + 0.05 * (n % 9))
                   for n in range(1, MAX_DUMPS_TO_FILL)]
         answers = []
@@ -88,14 +90,41 @@ def test_a_disk_that_fails_writes_is_a_503_until_writes_succeed_again(tmp_path):
         assert ready.json()["fault"]["kind"] == "storage_fault" and ready.json()["fault"]["since"] == item["since"]
         assert http.get("/v1/dumps").status_code == 200  # reads go on
 
-        resource.prlimit(server.process.pid, resource.RLIMIT_FSIZE, (resource.RLIM_INFINITY, resource.RLIM_INFINITY))
-        assert http.get("/readyz").status_code == 503  # until a write succeeds again
+        limit_file_size(server, resource.RLIM_INFINITY)
+        assert http.get("/readyz").status_code == 503  # until a dump commits again
         retried = http.post("/v1/dumps", json=bodies[len(answers) - 1])
         assert retried.status_code == 201, retried.text
         assert http.get("/readyz").status_code == 200
         logged = [d["dump_id"] for d in whole_log(http)]
         assert sorted(logged) == sorted(["f-0"] + [b["dump_id"] for b in bodies[:len(answers)]])
         assert http.get("/v1/state").json()["dumps_logged"] == len(logged)
+
+
+def limit_file_size(server, limit: int):
+    """The largest file the server may write [B] (RLIMIT_FSIZE): a write past it fails with EFBIG."""
+    resource.prlimit(server.process.pid, resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
+
+
+def test_a_void_that_commits_leaves_the_storage_fault_a_dump_still_meets(tmp_path):
+    """A void writes one page of the write-ahead log, a dump three to ten: with the server's file
+    size limit two pages past the log's end (its size: the log has not started afresh), a dump
+    fails, a void fits, and the fault lasts until a dump commits."""
+    with running_server(tmp_path, snapshot_every=0) as server, httpx.Client(base_url=server.url, timeout=30) as http:
+        for body in charge_bodies("v", 3):
+            assert http.post("/v1/dumps", json=body).status_code == 201
+        wal = server.db_path.with_name("burden.db-wal")
+        end, page_size = wal.stat().st_size, int.from_bytes(wal.read_bytes()[8:12], "big")
+        assert server.log_path.stat().st_size < end // 2  # the server's log stays under the limit
+        limit_file_size(server, end + 2 * (WAL_FRAME_HEADER + page_size))
+        ore = dump_body("v-3-ore", "ore")
+        refused_for_storage(http.post("/v1/dumps", json=ore), "disk I/O error")
+        voided = http.post("/v1/dumps/v-0-coke/void", json={"reason": "logged twice"})
+        assert voided.status_code == 201, voided.text
+        assert http.get("/readyz").status_code == 503, "the void's one page cleared the fault a dump still meets"
+        refused_for_storage(http.post("/v1/dumps", json=ore), "disk I/O error")
+        limit_file_size(server, resource.RLIM_INFINITY)
+        assert http.post("/v1/dumps", json=ore).status_code == 201
+        assert http.get("/readyz").status_code == 200
 
 
 def refused_for_storage(answer: httpx.Response, *words: str):
