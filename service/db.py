@@ -379,9 +379,11 @@ class LogFiles:
 
 
 def file_status(path: Path) -> os.stat_result | None:
+    """``path``'s status; ``None`` when there is no file there to see: removed, or a folder on the
+    way moved away or replaced by a file (not a directory), or out of reach."""
     try:
         return path.stat()
-    except FileNotFoundError:
+    except OSError:
         return None
 
 

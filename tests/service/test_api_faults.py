@@ -133,16 +133,23 @@ def refused_for_storage(answer: httpx.Response, *words: str):
     assert item["type"] == "storage_fault" and all(word in item["reason"] for word in words), item
 
 
-def test_a_log_moved_away_while_serving_refuses_dumps_until_it_is_back(tmp_path):
+@pytest.mark.parametrize("file_in_its_place", [False, True])
+def test_a_log_moved_away_while_serving_refuses_dumps_until_it_is_back(tmp_path, file_in_its_place):
     """SQLite keeps writing to the files it has open wherever they went: the dumps it took while the
-    log's folder was gone would be lost at the next start, so none is taken."""
-    with running_server(tmp_path / "plant") as server, httpx.Client(base_url=server.url, timeout=30) as http:
+    log's folder was gone would be lost at the next start, so none is taken. A file where the folder
+    was (the log's path is then "not a directory") was a 500 for dumps and /readyz."""
+    folder = tmp_path / "plant"
+    with running_server(folder) as server, httpx.Client(base_url=server.url, timeout=30) as http:
         assert http.post("/v1/dumps", json=dump_body("m-0", "coke")).status_code == 201
-        os.rename(tmp_path / "plant", tmp_path / "moved")
+        os.rename(folder, tmp_path / "moved")
+        if file_in_its_place:
+            folder.write_text("not the log's folder")
         refused_for_storage(http.post("/v1/dumps", json=dump_body("m-1", "ore")), str(server.db_path), "removed")
         ready = http.get("/readyz")
         assert ready.status_code == 503 and ready.json()["fault"]["kind"] == "storage_fault"
-        os.rename(tmp_path / "moved", tmp_path / "plant")
+        if file_in_its_place:
+            folder.unlink()
+        os.rename(tmp_path / "moved", folder)
         assert http.post("/v1/dumps", json=dump_body("m-1", "ore")).status_code == 201
         assert http.get("/readyz").status_code == 200
         server.kill9()
