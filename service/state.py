@@ -133,7 +133,8 @@ class FurnaceState:
         self.view = StateView(self.initial_bed(), 0, 0)
         self.replay = ReplayReport()
         self.unsure = False
-        """A write failed: whether it reached the log is checked before the next dump."""
+        """A write, or the rebuild after a void, failed: whether the state is the log's is checked
+        before the next write."""
 
     def initial_bed(self) -> BurdenBed:
         """A level bed at the reference stock line: the state before the first dump."""
@@ -224,10 +225,10 @@ class FurnaceState:
             try:
                 with db.write_session() as session, session.begin():
                     void = log_db.add_void(session, row.seq, reason)
+                self.rebuild(db)  # a fault here leaves the void logged and the state still charging its dump
             except ServiceFault:
                 self.unsure = True
                 raise
-            self.rebuild(db)
         log.info("dump_voided", dump_id=dump_id, seq=row.seq, reason=reason)
         return present.void_answer(row, void), False
 
@@ -250,7 +251,7 @@ class FurnaceState:
         return db.logged_json(row.answer_json, dump_id)
 
     def _catch_up(self, db: Database):
-        """After a failed write: rebuild the state if that dump reached the log after all."""
+        """After a failed write or rebuild: rebuild the state if the log holds a dump or a void it lacks."""
         with db.read_session() as session:
             extent = log_db.log_extent(session)
         if (extent.last_seq, extent.voided) != (self.view.last_seq, self.view.dumps_voided):

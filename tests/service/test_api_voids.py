@@ -9,6 +9,7 @@ import httpx
 import pytest
 
 from burden.service.config import Settings
+from burden.service.errors import StorageFault
 from tests.paper import furnace_file
 from tests.service.api_bodies import charge_bodies, dump_body
 from tests.service.conftest import make_client
@@ -70,6 +71,24 @@ def test_voiding_is_idempotent_and_a_void_dump_is_not_charged_again(three):
     assert void(three, "d-9").status_code == 404
     assert void(three, "d-1", reason="  ").status_code == 422
     assert three.get("/v1/state").json()["dumps_voided"] == 1
+
+
+def test_a_void_logged_before_its_state_rebuild_failed_is_caught_up_by_the_next_write(three, monkeypatch):
+    """Simulated: the void commits and the rebuild's read then meets a storage fault (which no real
+    fault here can be timed to do). Its retry, answered from the log, must not leave the void dump
+    charged in the state that the next dumps are laid on."""
+    state = three.app.state.furnace_state
+
+    def read_fails(*_):
+        raise StorageFault("database", "the storage of the dump log failed: disk I/O error")
+
+    monkeypatch.setattr(state, "bed_before", read_fails)
+    assert void(three, "d-3").status_code == 503
+    monkeypatch.undo()
+    retry = void(three, "d-3")
+    assert retry.status_code == 201 and retry.headers["X-Idempotent-Replay"] == "true"
+    after = three.get("/v1/state").json()
+    assert (after["dumps_voided"], after["last_dump_id"]) == (1, "d-2")
 
 
 def test_the_api_key_applies_to_a_void(tmp_path):
