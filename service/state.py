@@ -273,7 +273,7 @@ class FurnaceState:
             # sort_keys=False: a retry's answer reads the same as the first
             row.answer_json = canonical_json(answer.model_dump(mode="json", exclude_unset=True), sort_keys=False)
             if self.snapshot_every and row.seq % self.snapshot_every == 0:
-                session.add(self._snapshot(row.seq, result.bed))
+                session.merge(self._snapshot(row.seq, result.bed))  # a cache: a stale row under its key is replaced
         return answer, row.seq
 
     def _snapshot(self, seq: int, bed: BurdenBed) -> SnapshotRecord:

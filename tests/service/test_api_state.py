@@ -9,7 +9,7 @@ from burden.service.config import Settings
 from burden.service.db import Database
 from burden.service.metrics import Metrics
 from burden.service.state import DUMP_OUTPUTS, FurnaceState
-from tests.service.api_bodies import charge_bodies
+from tests.service.api_bodies import charge_bodies, dump_body
 from tests.service.conftest import make_client
 
 
@@ -62,6 +62,23 @@ def test_a_snapshot_rebuild_equals_a_rebuild_from_scratch(tmp_path):
     assert from_snapshot.view.bed.to_dict() == from_scratch.view.bed.to_dict()
     assert from_snapshot.describe().layers.model_dump(mode="json") == live["layers"]
     db.dispose()
+
+
+def test_a_stale_snapshot_where_the_next_dumps_goes_is_replaced_and_the_dump_logged(tmp_path):
+    """A snapshot is a cache. One a tool left (the sqlite3 shell does not enforce foreign keys) under
+    the seq and key of the next dump's snapshot made that dump's write fail on the snapshot's
+    primary key, which was taken for a retry: 201 with a null body, and nothing logged."""
+    settings = Settings(db=str(tmp_path / "t.db"), snapshot_every=1)
+    with make_client(settings) as client:
+        post_all(client, [dump_body("t-0", "coke")])
+        with sqlite3.connect(settings.db) as connection:
+            connection.execute("INSERT INTO snapshots (seq, state_key, created_at, bed_json) VALUES (2, ?, '', 'x')",
+                               (client.app.state.furnace_state.key,))
+        answer = client.post("/v1/dumps", json=dump_body("t-1", "ore"))
+        assert answer.status_code == 201 and answer.headers["X-Idempotent-Replay"] == "false", answer.text
+        assert answer.json()["dump_id"] == "t-1" and client.get("/v1/state").json()["dumps_logged"] == 2
+    with sqlite3.connect(settings.db) as connection:
+        assert connection.execute("SELECT bed_json FROM snapshots WHERE seq = 2").fetchone()[0] != "x"
 
 
 def test_snapshots_of_another_furnace_or_scene_are_not_used(tmp_path):
