@@ -24,6 +24,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException
 
 from burden.model.errors import BurdenError, UnknownName
@@ -100,6 +101,14 @@ class LogBusy(ServiceFault):
     """Another program holds the database's write lock for longer than the busy timeout."""
 
     kind, retry_after_s = "log_busy", 1
+
+
+class ConnectionsBusy(ServiceFault):
+    """Every connection of the service's pool to the dump log stayed in use past the pool's timeout:
+    as many requests at once as it has connections, each waiting (on a lock another program holds,
+    say)."""
+
+    kind, retry_after_s = "connections_busy", 1
 
 
 class WhatIfsBusy(ServiceFault):
@@ -282,6 +291,11 @@ async def service_faulted(request: Request, exc: ServiceFault) -> JSONResponse:
     return error_answer(request, 503, [item], exc.kind, headers)
 
 
+async def pool_exhausted(request: Request, exc: PoolTimeout) -> JSONResponse:
+    return await service_faulted(request, ConnectionsBusy(
+        "database", f"every connection to the dump log stayed in use past the pool's timeout ({exc.args[0]})"))
+
+
 def internal_error(request: Request, exc: Exception) -> JSONResponse:
     """The 500 of an unexpected exception, logged with its traceback. Sent by the request-log
     middleware (:mod:`burden.service.logs`), so that it carries the request id and the connection
@@ -295,5 +309,6 @@ def install(app: FastAPI):
     app.add_exception_handler(RequestValidationError, validation_failed)
     app.add_exception_handler(BurdenError, domain_refused)
     app.add_exception_handler(ServiceFault, service_faulted)
+    app.add_exception_handler(PoolTimeout, pool_exhausted)
     app.add_exception_handler(ApiError, api_refused)
     app.add_exception_handler(HTTPException, http_refused)

@@ -225,6 +225,24 @@ def test_readyz_reads_a_write_ahead_log_header_that_looks_torn_again_under_the_d
     assert answers[0].status_code == 200 and answers[0].json()["fault"] is None, answers[0].json()
 
 
+def test_every_pool_connection_in_use_past_the_pools_timeout_is_a_503_not_a_500(client, monkeypatch):
+    """As when as many requests as the pool has connections wait on a lock another program holds:
+    here the test holds them all, with the pool's 30 s timeout cut (a private of SQLAlchemy's QueuePool)."""
+    pool = client.app.state.db.engine.pool
+    monkeypatch.setattr(pool, "_timeout", 0.05)
+    held = [pool.connect() for _ in range(pool.size() + pool._max_overflow)]
+    try:
+        busy = client.get("/v1/dumps")
+        assert busy.status_code == 503 and busy.headers["Retry-After"] == "1"
+        [item] = busy.json()["detail"]
+        assert item["type"] == "connections_busy" and item["field"] == "database"
+        assert "pool's timeout" in item["reason"]
+    finally:
+        for connection in held:
+            connection.close()
+    assert client.get("/v1/dumps").status_code == 200
+
+
 def test_a_row_or_snapshot_the_replay_cannot_use_is_skipped_logged_and_said_in_readyz(tmp_path):
     with running_server(tmp_path, snapshot_every=2) as server:
         for body in charge_bodies("old", 3):  # 6 dumps, snapshots after 2, 4 and 6
