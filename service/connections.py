@@ -9,12 +9,13 @@ Here:
 - a connection that has not sent a whole request head ``header_timeout`` seconds after it was
   opened, or after its last answer, is answered 408 and closed (a connection waiting for its
   answer or sending its body is left alone);
-- a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed;
+- a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed, after the
+  answers to the requests before it on the connection (pipelined ones);
 - a connection beyond ``max_connections`` open ones is answered 503 with ``Retry-After`` as
   soon as it is accepted and closed, so that descriptors stay below the cap (keep the cap under
   the process's descriptor limit, systemd's ``LimitNOFILE``, with room for the database's).
 
-Either answer is followed by a lingering close: the sending side is shut, what the client still
+Each answer is followed by a lingering close: the sending side is shut, what the client still
 sends is read and dropped until it closes or :data:`LINGER_S` passes. Closing at once with
 unread data would send a reset, and the client's TCP stack would then drop the answer unread.
 
@@ -33,8 +34,11 @@ from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 RETRY_AFTER_S = 1
 LINGER_S = 2.0
 MAX_HEAD_BYTES = 64 * 1024
-"""The longest request head read [bytes], counted by what the connection received while waiting
-for it (h11, uvicorn's other protocol, keeps heads to 16 KiB by default)."""
+"""The longest request head read [bytes]: from the end of the previous request on the connection
+(or its opening) to the blank line that ends the head, whatever the reads it came in (h11,
+uvicorn's other protocol, keeps heads to 16 KiB by default)."""
+BLANK_LINE = b"\r\n\r\n"
+"""What ends a request head (llhttp, httptools' parser, wants CRLF line ends) and a chunked body."""
 
 
 def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[str, str]) -> bytes:
@@ -46,19 +50,45 @@ def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[
     return ("\r\n".join(lines) + "\r\n\r\n").encode() + body
 
 
+def blank_line_end(before: bytes, data: bytes) -> int:
+    """Where in ``data`` its first blank line ends (one begun in the ``before`` bytes included), else its length."""
+    joined = (before + data[:3]).find(BLANK_LINE)
+    if joined >= 0:
+        return joined + len(BLANK_LINE) - len(before)
+    at = data.find(BLANK_LINE)
+    return len(data) if at < 0 else at + len(BLANK_LINE)
+
+
+def declared_length(headers: list[tuple[bytes, bytes]]) -> int | None:
+    """A request's ``Content-Length`` (llhttp has refused a malformed or repeated one), or ``None``."""
+    return next((int(value) for name, value in headers if name == b"content-length"), None)
+
+
 class GuardedProtocol(HttpToolsProtocol):
-    """uvicorn's httptools protocol, with the head timeout and the connection cap of this module.
+    """uvicorn's httptools protocol, with the head timeout, the head size limit and the connection
+    cap of this module.
 
     The head timer runs from the connection's opening, and from each answer that leaves no
-    pipelined request waiting, until a request head is complete.
+    pipelined request waiting, until a request head is complete. A head's bytes are counted by
+    feeding the parser in pieces that end wherever a head or a body may end (after each blank
+    line, at the end of a body of known length): so the body that shares a read with its head is
+    not counted, a pipelined request's head is counted on its own, and the parser never reads
+    more of a head than :data:`MAX_HEAD_BYTES`.
     """
 
     def __init__(self, *args, header_timeout: float, max_connections: int, **kwargs):
         super().__init__(*args, **kwargs)
         self.header_timeout, self.max_connections = header_timeout, max_connections
         self.header_timer: asyncio.TimerHandle | None = None
-        self.head_bytes = 0
+        self.head_bytes: int | None = 0
+        """Bytes of the request head being read; ``None`` from its end to the end of its body."""
+        self.body_left: int | None = None
+        """Bytes still to come of a body of known length (``None``: chunked)."""
+        self.fed_tail = b""
+        """The last bytes fed to the parser, where a blank line may have begun."""
         self.refused = False
+        self.due: bytes | None = None
+        """A refusal to send once the requests before it are answered."""
 
     def connection_made(self, transport):
         super().connection_made(transport)
@@ -70,24 +100,49 @@ class GuardedProtocol(HttpToolsProtocol):
         self._await_head()
 
     def data_received(self, data: bytes):
-        if self.refused:
-            return
-        waiting = self.header_timer is not None
-        super().data_received(data)
-        if waiting:
-            self.head_bytes += len(data)
-            if self.header_timer is not None and self.head_bytes > MAX_HEAD_BYTES and not self.transport.is_closing():
+        while data and self._reading():
+            cut = self._piece_end(data)
+            piece, data = data[:cut], data[cut:]
+            if self.head_bytes is not None:
+                self.head_bytes += len(piece)
+            elif self.body_left is not None:
+                self.body_left -= len(piece)
+            self.fed_tail = (self.fed_tail + piece[-3:])[-3:]
+            super().data_received(piece)
+            if self.head_bytes is not None and self.head_bytes >= MAX_HEAD_BYTES:  # and the head goes on
                 self._refuse(raw_answer(431, "Request Header Fields Too Large", f"the request head is longer than "
                                         f"{MAX_HEAD_BYTES} bytes", "header_too_large", {}))
 
+    def _reading(self) -> bool:
+        """Whether the connection's reads are still parsed here: not after a refusal, a close, or an
+        upgrade to a WebSocket (uvicorn hands the connection over and drops the rest of the read)."""
+        return not (self.refused or self.transport.is_closing()) and self.transport.get_protocol() is self
+
+    def _piece_end(self, data: bytes) -> int:
+        """Where the next piece to feed ends in ``data``: at the end of a body of known length, else after
+        the next blank line, and within a head, before it passes :data:`MAX_HEAD_BYTES`."""
+        if self.head_bytes is None and self.body_left is not None:
+            return self.body_left
+        room = len(data) if self.head_bytes is None else MAX_HEAD_BYTES - self.head_bytes
+        return min(room, blank_line_end(self.fed_tail, data))
+
     def on_headers_complete(self):
         self._stop_waiting()
+        self.head_bytes, self.body_left = None, declared_length(self.headers)
         super().on_headers_complete()
+
+    def on_message_complete(self):
+        self.head_bytes = 0
+        super().on_message_complete()
 
     def on_response_complete(self):
         next_head_complete = bool(self.pipeline)
         super().on_response_complete()
-        if not (next_head_complete or self.transport.is_closing()):
+        if next_head_complete or self.transport.is_closing():
+            return
+        if self.due is not None:
+            self._answer_and_close(self.due)
+        else:
             self._await_head()
 
     def connection_lost(self, exc):
@@ -96,7 +151,6 @@ class GuardedProtocol(HttpToolsProtocol):
 
     def _await_head(self):
         self._stop_waiting()
-        self.head_bytes = 0
         self.header_timer = self.loop.call_later(self.header_timeout, self._head_timed_out)
 
     def _stop_waiting(self):
@@ -111,9 +165,17 @@ class GuardedProtocol(HttpToolsProtocol):
                                     f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "header_timeout", {}))
 
     def _refuse(self, answer: bytes):
-        """Send ``answer`` and close lingering (see the module's docstring)."""
+        """Read no more requests, and send ``answer`` once the requests read are answered (a head
+        too long may follow pipelined requests)."""
         self._stop_waiting()
         self.refused = True
+        if self.cycle is not None and not self.cycle.response_complete:
+            self.due = answer
+        else:
+            self._answer_and_close(answer)
+
+    def _answer_and_close(self, answer: bytes):
+        """Send ``answer`` and close lingering (see the module's docstring)."""
         self.transport.write(answer)
         self.transport.write_eof()
         self.loop.call_later(LINGER_S, self.transport.close)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import socket
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -35,6 +36,18 @@ def read_until_closed(sock: socket.socket) -> bytes:
     while chunk := sock.recv(65536):
         data += chunk
     return data
+
+
+def answers_in(data: bytes) -> list[tuple[int, bytes]]:
+    """The status and body of each answer in ``data``: answers framed by their Content-Length, one
+    after another (to pipelined requests)."""
+    answers = []
+    while data:
+        head, data = data.split(b"\r\n\r\n", 1)
+        length = int(re.search(rb"(?im)^content-length: *(\d+)", head)[1])
+        answers.append((int(head.split()[1]), data[:length]))
+        data = data[length:]
+    return answers
 
 
 @contextmanager

@@ -1,7 +1,7 @@
 """Slow and surplus clients against a real ``burden serve``, over raw sockets: half-sent requests
-are closed after the head timeout, connections over the cap are answered 503 at once, an endless
-head is answered 431, and a normal client is served or told 503, never left hanging or refused
-by a descriptor shortage."""
+are closed after the head timeout, connections over the cap are answered 503 at once, a head over
+the limit is answered 431 whatever the reads it comes in (and only heads are counted), and a
+normal client is served or told 503, never left hanging or refused by a descriptor shortage."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ import socket
 import pytest
 
 from burden.service.bench.server import running_server
-from burden.service.connections import MAX_HEAD_BYTES
-from tests.service.raw_http import read_answer, read_until_closed
+from burden.service.connections import BLANK_LINE, MAX_HEAD_BYTES, blank_line_end
+from tests.service.api_bodies import CORRECTION
+from tests.service.raw_http import answers_in, read_answer, read_until_closed
 
 CAP = 20
 HALF_SENT = CAP + 10
@@ -85,3 +86,115 @@ def test_a_head_longer_than_the_limit_is_answered_431_and_a_long_one_is_served(s
         endless.shutdown(socket.SHUT_WR)
         status, body = status_and_body(read_until_closed(endless))
     assert status == 431 and body["detail"][0]["type"] == "header_too_large"
+
+
+@pytest.fixture(scope="module")
+def patient(tmp_path_factory):
+    """A server with the default head timeout, far longer than sending the tests' requests takes."""
+    with running_server(tmp_path_factory.mktemp("heads")) as s:
+        yield s
+
+
+def head_of(size: int) -> bytes:
+    """A ``GET /healthz`` head of exactly ``size`` bytes, a long header making up the size."""
+    start, end = b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Long: ", b"\r\n\r\n"
+    return start + b"a" * (size - len(start) - len(end)) + end
+
+
+PADDED = json.dumps(CORRECTION).encode() + (BLANK_LINE + b" " * 1020) * (2 * MAX_HEAD_BYTES // 1024)
+"""A correction's body twice as long as the head limit, padded with white space and blank lines."""
+
+
+def posted(body: bytes, chunked: bool = False) -> bytes:
+    """A ``POST /v1/corrections`` of ``body``, with its length or chunked (in one chunk)."""
+    head = b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+    if chunked:
+        return head + b"Transfer-Encoding: chunked\r\n\r\n%x\r\n" % len(body) + body + b"\r\n0\r\n\r\n"
+    return head + b"Content-Length: %d\r\n\r\n" % len(body) + body
+
+
+def one_send(data: bytes) -> list[bytes]:
+    return [data]
+
+
+def kilobytes(data: bytes) -> list[bytes]:
+    return [data[i:i + 1024] for i in range(0, len(data), 1024)]
+
+
+def inside_blank_lines(data: bytes) -> list[bytes]:
+    """Pieces that end between the two line ends of each blank line."""
+    cuts, at = [0], data.find(BLANK_LINE)
+    while at >= 0:
+        cuts.append(at + 2)
+        at = data.find(BLANK_LINE, at + len(BLANK_LINE))
+    return [data[start:end] for start, end in zip(cuts, cuts[1:] + [len(data)])]
+
+
+SENDS = pytest.mark.parametrize("pieces", [one_send, kilobytes, inside_blank_lines])
+
+
+def send(sock: socket.socket, data: bytes, pieces):
+    for piece in pieces(data):
+        sock.sendall(piece)
+
+
+def answered(sock: socket.socket) -> int:
+    return int(read_answer(sock)[0].split()[1])
+
+
+def answers_to_the_end(sock: socket.socket) -> list[str | int]:
+    """The status of each answer until the server closes, and the error type of the last one."""
+    answers = answers_in(read_until_closed(sock))
+    return [status for status, _ in answers] + [json.loads(answers[-1][1])["detail"][0]["type"]]
+
+
+def test_a_blank_line_is_found_across_two_reads():
+    assert blank_line_end(b"", b"GET / HTTP/1.1\r\n\r\nbody") == 18
+    assert [blank_line_end(b"ab\r", b"\n\r\nGET"), blank_line_end(b"b\r\n", b"\r\nGET"),
+            blank_line_end(b"\r\n\r", b"\nGET")] == [3, 2, 1]
+    assert blank_line_end(b"ab\r", b"\nxyz") == 4
+
+
+@SENDS
+def test_a_head_over_the_limit_is_answered_431_whatever_the_sends_and_one_at_it_is_served(patient, pieces):
+    with connect(patient) as sock:
+        send(sock, head_of(MAX_HEAD_BYTES), pieces)
+        assert answered(sock) == 200
+        send(sock, head_of(MAX_HEAD_BYTES + 1), pieces)
+        assert answers_to_the_end(sock) == [431, "header_too_large"]
+
+
+@SENDS
+def test_pipelined_heads_are_counted_each_on_its_own_and_the_431_follows_their_answers(patient, pieces):
+    with connect(patient) as sock:
+        send(sock, GET_HEALTHZ + head_of(MAX_HEAD_BYTES) + GET_HEALTHZ + head_of(MAX_HEAD_BYTES + 1), pieces)
+        assert answers_to_the_end(sock) == [200, 200, 200, 431, "header_too_large"]
+
+
+@SENDS
+def test_bodies_sent_with_the_heads_are_not_counted(patient, pieces):
+    with connect(patient) as sock:
+        send(sock, posted(PADDED) + posted(PADDED, chunked=True) + GET_HEALTHZ + head_of(MAX_HEAD_BYTES + 1),
+             pieces)
+        assert answers_to_the_end(sock) == [200, 200, 200, 431, "header_too_large"]
+
+
+@SENDS
+def test_the_body_of_a_request_answered_before_it_is_sent_is_not_counted(patient, pieces):
+    with connect(patient) as sock:
+        sock.sendall(b"POST /nowhere HTTP/1.1\r\nHost: x\r\nContent-Length: %d\r\n\r\n" % len(PADDED))
+        assert answered(sock) == 404  # answered without reading the body
+        send(sock, PADDED + GET_HEALTHZ, pieces)
+        assert answered(sock) == 200
+
+
+def test_what_follows_a_websocket_upgrade_in_the_same_read_is_not_parsed_as_requests(patient):
+    upgrade = (b"GET /healthz HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+               b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
+    with connect(patient) as sock:
+        sock.sendall(upgrade + b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Request-ID: after-the-upgrade\r\n\r\n")
+        assert answers_in(read_until_closed(sock)) == [(403, b"")]  # no WebSocket route
+    with connect(patient) as sock:  # a request that the one after the upgrade would have preceded
+        sock.sendall(GET_HEALTHZ)
+        assert answered(sock) == 200
+    assert not [line for line in patient.log_lines() if line.get("request_id") == "after-the-upgrade"]
