@@ -50,6 +50,15 @@ per gear (a warm-up and the charge each; 90-115 for the paper's 11 gears, docs/m
 TABLE_LINE_COST = {False: 0.02, True: 0.06}
 """Each stock line of a correction table, without and with the Coriolis ODE (20 and 60 ms for
 1,000 lines, measured)."""
+REMEDIES = {
+    "stock_lines_m": "send fewer stock lines",
+    "matrix": "send fewer gears or rings",
+    "scene.effects.coriolis": "switch off coriolis",
+    "scene.effects.landing": "land the rings on the stock line (landing=stock_line)",
+    "scene.correction": "choose a correction other than ratio_profile",
+    "scene.outputs": "leave out the outputs that charge (profile, ratio_profile, layers)",
+}
+"""What lowers the cost that each field of :attr:`Cost.fields` brings, for the 422's reason."""
 
 
 @dataclass(frozen=True)
@@ -73,10 +82,10 @@ def correction_cost(chain: BurdenChain, matrix: ChargingMatrix) -> Cost:
     rings_per_charge = sum(g.rings for g in gears) * (scene.numerics.warmup_charges + 1)
     per_ring = RING_COST[effects.landing] * (CORIOLIS_RING_FACTOR if effects.coriolis and effects.landing == "surface"
                                              else 1.0)
-    if effects.landing == "surface" and "charge" in scene.stages:
-        fields.append("scene.effects.landing")
     charges = (1 if "charge" in scene.stages else 0) + (
         MATCH_CHARGES_PER_GEAR * len(gears) if chain.correction == "ratio_profile" else 0)
+    if effects.landing == "surface" and charges:
+        fields.append("scene.effects.landing")
     if chain.correction == "ratio_profile":
         fields.append("scene.correction")
     elif charges:
@@ -114,8 +123,8 @@ def check_cost(cost: Cost, limit: float):
     laid = f", {cost.rings_laid:,} rings laid (warm-up charges included)" if cost.rings_laid else ""
     raise ApiError(422, "matrix", f"this what-if would cost about {cost.units:,.0f} units (ms of CPU) for "
                                   f"{cost.gears} gears{laid}, from {', '.join(cost.fields)}; the cap is "
-                                  f"{limit:,.0f} (BURDEN_WHATIF_MAX_COST): send fewer gears or rings, or switch "
-                                  "off coriolis or landing=surface", "too_costly",
+                                  f"{limit:,.0f} (BURDEN_WHATIF_MAX_COST): "
+                                  f"{', or '.join(REMEDIES[field] for field in cost.fields)}", "too_costly",
                    fields=list(cost.fields), cost=round(cost.units), limit=limit)
 
 

@@ -100,8 +100,18 @@ def test_a_what_if_over_the_cost_cap_is_a_422_naming_what_makes_it_costly(shared
     assert item["type"] == "too_costly" and item["field"] == "matrix" and item["cost"] > item["limit"] == 5000
     assert set(item["fields"]) == {"matrix", "scene.effects.coriolis", "scene.effects.landing", "scene.outputs"}
     assert "BURDEN_WHATIF_MAX_COST" in item["reason"] and "5,400 rings laid" in item["reason"]
+    assert "switch off coriolis" in item["reason"] and "landing=stock_line" in item["reason"]
     cheaper = {**costly, "scene": {"effects": {"coriolis": True}, "outputs": ["angles", "profile"]}}
     assert shared_client.post("/v1/corrections", json=cheaper).status_code == 200  # flat landing: rings are cheap
+
+
+def test_the_surface_landing_of_the_profile_matchs_charges_is_named_and_only_what_applies_suggested(shared_client):
+    matched = {**CORRECTION, "scene": {"correction": "ratio_profile", "effects": {"landing": "surface"}}}
+    answer = shared_client.post("/v1/corrections", json=matched)
+    assert answer.status_code == 422
+    item = answer.json()["detail"][0]
+    assert item["type"] == "too_costly" and item["fields"] == ["matrix", "scene.effects.landing", "scene.correction"]
+    assert "landing=stock_line" in item["reason"] and "coriolis" not in item["reason"]
 
 
 def test_the_papers_matrix_with_every_effect_and_output_is_within_the_cap(shared_client):
