@@ -209,20 +209,26 @@ def valid_fields(request: Request, loc) -> list[str] | None:
     return sorted(node.model_fields) if isinstance(node, type) and issubclass(node, BaseModel) else None
 
 
+def pydantic_reason(error: dict) -> str:
+    """pydantic's message of an error, without the prefix it puts before the message of the exception
+    behind it: "Value error, " before a validator's ``ValueError``, "Invalid JSON: " before the decoder's."""
+    ctx = error.get("ctx") or {}
+    return str(ctx["error"]) if error["type"] in ("value_error", "json_invalid") and "error" in ctx else error["msg"]
+
+
 def type_reason(error: dict) -> str:
-    """The reason of a pydantic type error: what to send instead (:data:`TYPE_REASONS`), except for
-    an integer too large for a float, which is a JSON number, just out of range."""
+    """The reason of a pydantic error: for a type error, what to send instead (:data:`TYPE_REASONS`),
+    except for an integer too large for a float, which is a JSON number, just out of range; else
+    :func:`pydantic_reason`."""
     value = error.get("input")
     if error["type"] == "float_type" and isinstance(value, int) and not isinstance(value, bool):
         return f"is out of range: too large for a float (at most about {sys.float_info.max:.1e} in magnitude)"
-    return TYPE_REASONS.get(error["type"], error["msg"])
+    return TYPE_REASONS.get(error["type"]) or pydantic_reason(error)
 
 
 def _validation_item(request: Request, error: dict) -> dict:
     loc = list(error.get("loc", ()))
-    ctx = error.get("ctx") or {}
-    reason = str(ctx["error"]) if error["type"] in ("value_error", "json_invalid") and "error" in ctx else \
-        type_reason(error)
+    reason = type_reason(error)
     if error["type"] == "json_invalid":
         reason = f"body is not valid JSON: {reason} at character {loc[-1] if len(loc) > 1 else 0}"
         loc = ["body"]

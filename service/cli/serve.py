@@ -40,7 +40,7 @@ def serve(
     from ..app import create_app
     from ..config import Settings
     from ..connections import guarded_protocol
-    from ..errors import LogRefused
+    from ..errors import LogRefused, pydantic_reason
     from ..logs import configure_logging
     from ..startup import close_service, listening_sockets, open_service
 
@@ -53,7 +53,8 @@ def serve(
         web = create_app(settings)
         open_service(web)
     except ValidationError as exc:
-        problems = "; ".join(f"BURDEN_{'.'.join(map(str, e['loc'])).upper()}: {e['msg']}" for e in exc.errors())
+        problems = "; ".join(f"BURDEN_{'.'.join(map(str, e['loc'])).upper()}: {pydantic_reason(e)}"
+                             for e in exc.errors())
         fail(f"bad setting: {problems}")
     except SettingsError as exc:  # a JSON-valued setting that is not JSON
         named = re.search(r'field "(\w+)"', str(exc))

@@ -87,3 +87,9 @@ def test_burden_serve_refuses_a_bad_setting_with_status_2(tmp_path):
     assert done.returncode == 2 and "scene.effects.landing" in done.stderr and "stock_line" in done.stderr
     port = CliRunner().invoke(cli, ["serve", "--port", "70000"])
     assert port.exit_code == 2 and "BURDEN_PORT" in port.output
+
+
+def test_a_validators_message_is_printed_without_pydantics_prefix():
+    refused = CliRunner().invoke(cli, ["serve"], env={"BURDEN_API_KEY": "  "})
+    assert refused.exit_code == 2 and "Value error" not in refused.output
+    assert "error: bad setting: BURDEN_API_KEY: is set but empty, which would refuse every dump" in refused.output
