@@ -31,7 +31,8 @@ class Settings(BaseSettings):
     db: str = Field("burden.db", description="SQLite file path, or a SQLAlchemy URL such as "
                                              "postgresql+psycopg://user@host/burden (its driver installed).")
     furnace_file: Path | None = Field(None, description="Furnace TOML file; the paper's 1080 m^3 furnace when unset.")
-    api_key: SecretStr | None = Field(None, description="When set, POST /v1/dumps needs it in X-API-Key.")
+    api_key: SecretStr | None = Field(None, description="When set, POST /v1/dumps and POST /v1/dumps/{dump_id}/void "
+                                                       "need it in X-API-Key.")
     host: str = Field("127.0.0.1", description="Address `burden serve` listens on.")
     port: int = Field(8000, ge=0, le=65535, description="Port `burden serve` listens on; 0: one the system picks, "
                                                         "named in the `listening` log line.")

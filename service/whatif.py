@@ -46,7 +46,8 @@ CORIOLIS_RING_FACTOR = 1.9
 """A ring laid on the surface with the Coriolis ODE costs this many times more."""
 MATCH_CHARGES_PER_GEAR = 10
 """The profile-matching correction (``ratio_profile``) lays about this many steady-state charges
-per gear (a warm-up and the charge each; 90-115 for the paper's 11 gears, docs/model.md)."""
+per gear (a warm-up and the charge each): 89 and 138 charge evaluations for the paper's 11 gears
+at 3 and 4 m (docs/model.md, "Cost")."""
 TABLE_LINE_COST = {False: 0.02, True: 0.06}
 """Each stock line of a correction table, without and with the Coriolis ODE (20 and 60 ms for
 1,000 lines, measured)."""

@@ -22,7 +22,8 @@ from ..schemas import TrajectoryScene
 from ..state import FurnaceState
 
 api_key_header = APIKeyHeader(name="X-API-Key", auto_error=False,
-                              description="Needed by POST /v1/dumps when the service has an API key.")
+                              description="Needed by POST /v1/dumps and POST /v1/dumps/{dump_id}/void when the "
+                                          "service has an API key.")
 
 REFUSALS = {
     401: "X-API-Key missing or wrong (only when the service has an API key).",

@@ -93,3 +93,14 @@ def test_a_validators_message_is_printed_without_pydantics_prefix():
     refused = CliRunner().invoke(cli, ["serve"], env={"BURDEN_API_KEY": "  "})
     assert refused.exit_code == 2 and "Value error" not in refused.output
     assert "error: bad setting: BURDEN_API_KEY: is set but empty, which would refuse every dump" in refused.output
+
+
+def test_the_api_keys_descriptions_name_every_route_that_needs_it():
+    from burden.service.routes import ROUTERS
+    from burden.service.routes.deps import KeyedWrite, api_key_header
+
+    keyed = [f"{method} {route.path}" for router in ROUTERS for route in router.routes
+             if isinstance(route, KeyedWrite) for method in route.methods]
+    assert "POST /v1/dumps/{dump_id}/void" in keyed
+    for description in (Settings.model_fields["api_key"].description, api_key_header.model.description):
+        assert all(route in description for route in keyed), description
