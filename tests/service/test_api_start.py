@@ -3,9 +3,11 @@ setting it cannot use refused with ``error: <what>: <why>`` and exit status 2, n
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import sqlite3
 import subprocess
+from pathlib import Path
 
 import httpx
 import pytest
@@ -198,3 +200,14 @@ def test_a_furnace_file_that_is_not_utf8_is_refused_by_burden_serve(tmp_path):
 ])
 def test_bad_dump_effects_are_refused_naming_the_setting(tmp_path, effects, words):
     assert_refused(serve(tmp_path / "e.db", dump_effects=effects), *words)
+
+
+def test_a_clean_stop_leaves_the_log_and_its_lock_file_which_the_repository_ignores(tmp_path):
+    with running_server(tmp_path) as server:
+        pass
+    left = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(server.db_path.name))
+    assert left == ["burden.db", "burden.db.lock"]  # the lock file stays (docs/service.md, "One process per log")
+    lines = (Path(__file__).resolve().parents[2] / ".gitignore").read_text().splitlines()
+    patterns = [line for line in lines if line and not line.startswith(("#", "/"))]
+    for name in left + ["burden.db-wal", "burden.db-shm"]:
+        assert any(fnmatch.fnmatch(name, pattern) for pattern in patterns), name
