@@ -65,7 +65,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.whatifs = WhatIfs(settings.whatif_workers, settings.whatif_queue, metrics)
     app.state.plots = RecentPlots(settings.plots_kept)
     errors.install(app)
-    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes,
+                       routes=[route for router in ROUTERS for route in router.routes])
     app.add_middleware(HeadAsGet)
     app.add_middleware(PageHeaders)
     app.add_middleware(RequestLog, metrics=metrics)  # added last: outermost, so it sees every answer

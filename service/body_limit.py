@@ -6,15 +6,20 @@ way the answer is the service's JSON 413, and the rest of the body is read and d
 (up to :data:`DRAIN_BYTES` within :data:`DRAIN_SECONDS`): a server that answers and closes while
 the client is still sending makes the client's TCP stack see a reset, and the client may never
 read the 413. A body past that bound is answered with ``Connection: close`` instead; so is one
-whose client waits for ``100 Continue`` (it sends nothing more).
+whose client waits for ``100 Continue`` (it sends nothing more). A body refused before routing
+is given the route the router would take (:func:`route_of`), so that the metrics and the log
+line name its template as for any other refusal.
 """
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import anyio
 from starlette.datastructures import Headers
 from starlette.exceptions import HTTPException
 from starlette.requests import Request
+from starlette.routing import BaseRoute, Match
 
 from . import errors
 
@@ -39,9 +44,22 @@ async def drain(receive, received: int) -> bool:
     return False
 
 
+def route_of(routes: Sequence[BaseRoute], scope) -> BaseRoute | None:
+    """The route a router of ``routes`` takes for the request: the first that matches its path and
+    method, else the first that matches its path (answered 405), else ``None``."""
+    partial = None
+    for route in routes:
+        match, _ = route.matches(scope)
+        if match is Match.FULL:
+            return route
+        if match is Match.PARTIAL and partial is None:
+            partial = route
+    return partial
+
+
 class BodyLimit:
-    def __init__(self, app, max_bytes: int):
-        self.app, self.max_bytes = app, max_bytes
+    def __init__(self, app, max_bytes: int, routes: Sequence[BaseRoute]):
+        self.app, self.max_bytes, self.routes = app, max_bytes, routes
 
     async def __call__(self, scope, receive, send):
         if scope["type"] != "http":
@@ -50,6 +68,9 @@ class BodyLimit:
         headers = Headers(scope=scope)
         declared = headers.get("content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
+            route = route_of(self.routes, scope)
+            if route is not None:
+                scope["route"] = route  # as the router would set it
             waits = headers.get("expect", "").lower() == "100-continue"
             drained = not waits and int(declared) <= DRAIN_BYTES and await drain(receive, 0)
             response = await errors.http_refused(Request(scope, receive), too_large(drained))

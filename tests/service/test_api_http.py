@@ -82,6 +82,16 @@ def test_bodies_over_the_limit_get_413_with_or_without_a_length(http):
         assert answer.status_code == 413 and answer.json()["detail"][0]["type"] == "body_too_large"
 
 
+def test_a_body_over_its_declared_limit_is_counted_under_the_route_it_was_sent_to(http):
+    big = b" " * (1_048_576 + 1)
+    for path in ("/v1/trajectories", "/v1/dumps/h-big/void", "/v1/nowhere"):
+        assert http.post(path, content=big, headers={"content-type": "application/json"}).status_code == 413
+    metrics = http.get("/metrics").text
+    for route in ("/v1/trajectories", "/v1/dumps/{dump_id}/void", "unmatched"):
+        assert f'burden_inputs_rejected_total{{reason="body_too_large",route="{route}"}} 1.0' in metrics, route
+        assert f'burden_http_requests_total{{method="POST",route="{route}",status="413"}} 1.0' in metrics, route
+
+
 def test_dumps_need_the_api_key(server):
     body = dump_body("h-key", "coke")
     assert httpx.post(f"{server.url}/v1/dumps", json=body).status_code == 401
