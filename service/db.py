@@ -318,7 +318,8 @@ class LogLock:
 
     One ``burden serve`` per dump log: a second one is refused at start. The operating system
     releases the lock when the holder ends in any way (``kill -9``, a crash, a power cut), so a
-    standby that starts after that takes the log over. The file names the holder.
+    standby that starts after that takes the log over. The file names its holder (after a stop,
+    the last one: it stays, docs/service.md, 'One process per log').
     """
 
     def __init__(self, database: Path):
@@ -339,10 +340,18 @@ class LogLock:
             raise LogRefused(str(self.database), f"the dump log is held by another burden serve ({holder}; lock file "
                              f"{self.path}); one process serves a log: stop that one, or run this one as a standby "
                              "that starts when the lock is free (docs/service.md, 'One process per log')") from None
-        file.seek(0)
-        file.truncate()
-        file.write(f"pid {os.getpid()} on {socket.gethostname()} since {utc_now()}\n")
-        file.flush()
+        except OSError as exc:  # ENOLCK, EINVAL: a file system without flock
+            file.close()
+            raise LogRefused(str(self.path), f"cannot be locked: {exc.strerror}; keep the log on a file system "
+                                             "with flock, such as a local disk") from None
+        try:
+            file.seek(0)
+            file.truncate()
+            file.write(f"pid {os.getpid()} on {socket.gethostname()} since {utc_now()}\n")
+            file.flush()
+        except OSError as exc:
+            file.close()
+            raise LogRefused(str(self.path), f"cannot be written: {exc.strerror}") from None
         self._file = file
 
     def release(self):

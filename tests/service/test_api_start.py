@@ -92,6 +92,21 @@ def test_two_apps_in_one_process_cannot_hold_one_log(tmp_path):
         assert again.get("/readyz").status_code == 200
 
 
+def test_a_file_system_without_flock_refuses_the_log_naming_the_lock_file(tmp_path, monkeypatch):
+    """Some network file systems answer flock with ENOLCK; none is at hand here, so flock is made to."""
+    import errno
+    import fcntl
+
+    def no_locks(file, operation):
+        raise OSError(errno.ENOLCK, os.strerror(errno.ENOLCK))
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    with pytest.raises(LogRefused) as refused, make_client(Settings(db=str(tmp_path / "burden.db"))):
+        pass
+    assert refused.value.what == str(tmp_path / "burden.db.lock")
+    assert "cannot be locked: No locks available" in refused.value.why and "local disk" in refused.value.why
+
+
 def corrupt(path, offset: int = 8192, size: int = 16384):
     """Garbage over part of a SQLite file, as a failing disk or a stray write leaves it."""
     with open(path, "r+b") as file:
