@@ -27,14 +27,15 @@ from .metrics import Metrics
 
 T = TypeVar("T")
 
-CORIOLIS_SEARCH_COST = 30.0
+CORIOLIS_SEARCH_COST = 18.0
 """The correction's root search with the Coriolis ODE, the bracketing grid's launches aside."""
-CORIOLIS_GRID_POINT_COST = 0.55
+CORIOLIS_GRID_POINT_COST = 0.01
 """The Coriolis ODE of each point of the bracketing grid for each distinct stream, at ``ode_rtol``
 1e-8 (the grid's launches, integrated once per grid and then cached)."""
 CORIOLIS_RTOL_POWER = 1.0 / 8.0
-"""The grid's ODE costs ``(1e-8 / ode_rtol) ** CORIOLIS_RTOL_POWER`` times more: 0.3-0.4 times at
-1e-4, 2.5-4 times at 1e-12, measured."""
+"""Below 1e-8, ``ode_rtol`` makes the search cost ``f = (1e-8 / ode_rtol) ** CORIOLIS_RTOL_POWER``
+times more and each grid point ``f^2`` times more (fitted to 12-1,800 ms measured at 1e-4 to
+1e-13 and 1 to 0.01 deg; a looser tolerance is counted as 1e-8)."""
 GEAR_COST = 0.05
 """Each gear of the correction without the ODE."""
 CHARGE_COST = 5.0
@@ -113,8 +114,8 @@ def coriolis_search_cost(chain: BurdenChain, matrix: ChargingMatrix) -> float:
     numerics = chain.scene.numerics
     points = bracketing_grid(chain.config.furnace, numerics.angle_grid_step).size
     streams = sum(1 for rows in matrix.gears.values() if rows)
-    return CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST * points * streams * (
-        1e-8 / numerics.ode_rtol) ** CORIOLIS_RTOL_POWER
+    finer = max(1.0, 1e-8 / numerics.ode_rtol) ** CORIOLIS_RTOL_POWER
+    return finer * (CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST * points * streams * finer)
 
 
 def check_cost(cost: Cost, limit: float):

@@ -4,7 +4,7 @@ Against a real ``burden serve`` (:mod:`burden.service.bench.server`) with its de
 first ``samples`` dumps and ``/healthz`` calls on an idle server, then the same while ``whatifs``
 client threads keep posting a costly ``/v1/corrections`` (the Coriolis ODE, landing on the
 burden surface, a charge with ratio and layers, the furnace's 9 gears of 11 rings for each
-material: about 740 units, as the 20 gears of 10 rings it once was), each posting again as
+material: about 590 units), each posting again as
 soon as it is answered, or after the ``Retry-After`` of a 503 (``--no-retry-after``: at once,
 as a client that ignores it would). Latencies are measured by the client over HTTP on the same
 machine, whose two cores the clients share with the server. Bounded in count: it stops by itself.

@@ -137,17 +137,17 @@ def test_coriolis_integration_converges_with_the_tolerance(config):
 
 def test_coriolis_leaves_streams_that_stall_without_the_side_wall_out_of_the_integration(config, monkeypatch):
     """The side-wall term only slows a stream (chute_ode.tip_speed_squared, Notes): what stalls by
-    Eq. 2 stalls with it, and is not integrated, where its kink would shrink every stream's steps."""
+    Eq. 2 stalls with it, and is not integrated."""
     import scipy.integrate
 
     integrated = []
-    solve_ivp = scipy.integrate.solve_ivp
+    rk45 = scipy.integrate.RK45
 
-    def recording(rhs, span, w0, **options):
-        integrated.append(len(w0))
-        return solve_ivp(rhs, span, w0, **options)
+    def recording(rates, t0, y0, t_bound, **options):
+        integrated.append(len(y0) // 2)
+        return rk45(rates, t0, y0, t_bound, **options)
 
-    monkeypatch.setattr(scipy.integrate, "solve_ivp", recording)
+    monkeypatch.setattr(scipy.integrate, "RK45", recording)
     effects = Effects(coriolis=True)
     stream = Stream.of(config.material("sinter"), config.furnace, effects)
     angles = np.radians([30.0, 45.0, 64.25, 66.0, 72.0])  # Eq. 2 stalls above 64.5-65 deg

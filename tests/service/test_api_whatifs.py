@@ -138,7 +138,10 @@ def test_the_coriolis_search_is_costed_by_its_grid_streams_and_tolerance():
     assert cost(ore_only) == pytest.approx(CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST * 73)
     assert cost(angle_grid_step=np.radians(0.01)) == pytest.approx(CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST
                                                                    * 7290 * 2)
-    assert cost(ode_rtol=1e-12) > 3 * cost() - 3 * CORIOLIS_SEARCH_COST
+    finer = 10 ** 0.5  # 1e-12 is 1e4 times finer: (1e4)^(1/8)
+    assert cost(ode_rtol=1e-12) == pytest.approx(finer * (CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST * 73 * 2
+                                                          * finer))
+    assert cost(ode_rtol=1e-4) == cost()
 
 
 def test_the_profile_matching_correction_is_costed_by_the_charges_it_lays():
