@@ -7,8 +7,8 @@ the process's descriptors so that no client is served, and an endless head fills
 Here:
 
 - a connection that has not sent a whole request head ``header_timeout`` seconds after it was
-  opened, or after its last answer, is answered 408 and closed (a connection waiting for its
-  answer or sending its body is left alone);
+  opened, or after its last answer and the end of that request's body, is answered 408 and closed
+  (a connection waiting for its answer or sending a body, answered already or not, is left alone);
 - a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed, after the
   answers to the requests before it on the connection (pipelined ones);
 - a connection beyond ``max_connections`` open ones is answered 503 with ``Retry-After`` as
@@ -69,11 +69,12 @@ class GuardedProtocol(HttpToolsProtocol):
     cap of this module.
 
     The head timer runs from the connection's opening, and from each answer that leaves no
-    pipelined request waiting, until a request head is complete. A head's bytes are counted by
-    feeding the parser in pieces that end wherever a head or a body may end (after each blank
-    line, at the end of a body of known length): so the body that shares a read with its head is
-    not counted, a pipelined request's head is counted on its own, and the parser never reads
-    more of a head than :data:`MAX_HEAD_BYTES`.
+    pipelined request waiting (or from its request's end, for an answer sent before its body
+    ended), until a request head is complete. A head's bytes are counted by feeding the parser in
+    pieces that end wherever a head or a body may end (after each blank line, at the end of a body
+    of known length): so the body that shares a read with its head is not counted, a pipelined
+    request's head is counted on its own, and the parser never reads more of a head than
+    :data:`MAX_HEAD_BYTES`.
     """
 
     def __init__(self, *args, header_timeout: float, max_connections: int, **kwargs):
@@ -134,6 +135,13 @@ class GuardedProtocol(HttpToolsProtocol):
     def on_message_complete(self):
         self.head_bytes = 0
         super().on_message_complete()
+        if self._answered_before_its_body_ended():
+            self._await_head()
+
+    def _answered_before_its_body_ended(self) -> bool:
+        """Whether the request just read was answered before its body ended (a 404 that reads no body,
+        say). A WebSocket upgrade request has no cycle of its own: ``self.cycle`` is the one before it."""
+        return not self.parser.should_upgrade() and self.cycle.response_complete
 
     def on_response_complete(self):
         next_head_complete = bool(self.pipeline)
@@ -142,7 +150,7 @@ class GuardedProtocol(HttpToolsProtocol):
             return
         if self.due is not None:
             self._answer_and_close(self.due)
-        else:
+        elif self.head_bytes is not None:  # else the body is still arriving: the head is awaited from its end
             self._await_head()
 
     def connection_lost(self, exc):

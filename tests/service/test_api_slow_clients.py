@@ -1,7 +1,8 @@
 """Slow and surplus clients against a real ``burden serve``, over raw sockets: half-sent requests
-are closed after the head timeout, connections over the cap are answered 503 at once, a head over
-the limit is answered 431 whatever the reads it comes in (and only heads are counted), and a
-normal client is served or told 503, never left hanging or refused by a descriptor shortage."""
+are closed after the head timeout (a body still arriving after its answer is not a slow head),
+connections over the cap are answered 503 at once, a head over the limit is answered 431 whatever
+the reads it comes in (and only heads are counted), and a normal client is served or told 503,
+never left hanging or refused by a descriptor shortage."""
 
 from __future__ import annotations
 
@@ -72,6 +73,22 @@ def test_an_idle_connection_is_closed_after_the_timeout(server):
     with connect(server) as idle:
         status, body = status_and_body(read_until_closed(idle))
     assert status == 408 and body["detail"][0]["type"] == "header_timeout"
+
+
+@pytest.mark.parametrize("framing, first_half, second_half", [
+    (b"Content-Length: 10", b"01234", b"56789"),
+    (b"Transfer-Encoding: chunked", b"5\r\n01234\r\n", b"5\r\n56789\r\n0\r\n\r\n"),
+], ids=["length", "chunked"])
+def test_a_body_still_arriving_after_its_answer_is_not_a_slow_head(server, framing, first_half, second_half):
+    with connect(server) as sock:
+        sock.sendall(b"POST /nowhere HTTP/1.1\r\nHost: x\r\n" + framing + b"\r\n\r\n")
+        assert read_answer(sock)[0].startswith("HTTP/1.1 404")  # answered before the body is read
+        sock.sendall(first_half)
+        with connect(server) as clock:  # opened after the 404: its head timer runs out after one the 404 started
+            assert status_and_body(read_until_closed(clock))[0] == 408
+        sock.sendall(second_half + GET_HEALTHZ)
+        status, _, body = read_answer(sock)
+        assert status.startswith("HTTP/1.1 200") and body == b'{"status":"ok"}'
 
 
 def test_a_head_longer_than_the_limit_is_answered_431_and_a_long_one_is_served(server):
