@@ -74,7 +74,9 @@ class GuardedProtocol(HttpToolsProtocol):
     pieces that end wherever a head or a body may end (after each blank line, at the end of a body
     of known length): so the body that shares a read with its head is not counted, a pipelined
     request's head is counted on its own, and the parser never reads more of a head than
-    :data:`MAX_HEAD_BYTES`.
+    :data:`MAX_HEAD_BYTES`. The head of a request with an ``Upgrade`` other than a WebSocket's thus
+    ends its piece, and the requests after it are parsed as HTTP, as uvicorn's h11 protocol does
+    (its httptools protocol drops the rest of that read; docs/service.md has why not here).
     """
 
     def __init__(self, *args, header_timeout: float, max_connections: int, **kwargs):

@@ -215,3 +215,12 @@ def test_what_follows_a_websocket_upgrade_in_the_same_read_is_not_parsed_as_requ
         sock.sendall(GET_HEALTHZ)
         assert answered(sock) == 200
     assert not [line for line in patient.log_lines() if line.get("request_id") == "after-the-upgrade"]
+
+
+@SENDS
+def test_a_request_pipelined_after_a_non_websocket_upgrade_is_served(patient, pieces):
+    upgrade = (b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: Upgrade, HTTP2-Settings\r\nUpgrade: h2c\r\n"
+               b"HTTP2-Settings: AAMAAABkAAQCAAAAAAIAAAAA\r\n\r\n")
+    with connect(patient) as sock:
+        send(sock, upgrade + b"GET /nowhere HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n", pieces)
+        assert [status for status, _ in answers_in(read_until_closed(sock))] == [200, 404]
