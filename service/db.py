@@ -294,12 +294,12 @@ class Database:
         return 0 if busy else max(0, pages * page_size - path.stat().st_size)
 
     def files_problem(self) -> str | None:
-        """What is wrong with the SQLite file and its write-ahead log now (:meth:`LogFiles.problem`)."""
+        """What is wrong with the SQLite file, its write-ahead log and its wal-index now (:meth:`LogFiles.problem`)."""
         return self.files.problem() if self.files is not None else None
 
     def check_files(self):
-        """Raise a storage fault when the SQLite file or its write-ahead log is no longer the one
-        opened, or the log's header is damaged: the dumps written then would be lost at the next start."""
+        """Raise a storage fault when the SQLite file, its write-ahead log or its wal-index is no longer
+        the one opened, or the log's header is damaged: the dumps written then could be lost."""
         problem = self.files_problem()
         if problem is not None:
             fault = self.health.note(StorageFault, problem)
@@ -360,24 +360,32 @@ class LogLock:
             self._file = None
 
 
+DUMPS_LOST = "the dumps written since would be lost"
+LOCKS_UNSEEN = ("a program that opens the log now builds a wal-index of its own and does not see this service's "
+                "locks, so a write of its could overwrite the dumps written since; restart the service, which "
+                "builds the wal-index afresh")
+REPLACED_MEANS = (DUMPS_LOST, DUMPS_LOST, LOCKS_UNSEEN)
+"""What each file of a log (:func:`log_paths`) removed or replaced while the service runs means."""
+
+
 class LogFiles:
-    """A SQLite file and its write-ahead log as they were once the log was opened, kept open by an
-    idle connection of its own, so that SQLite never deletes and recreates the write-ahead log
-    while the service runs (it does when its last connection closes)."""
+    """A SQLite file, its write-ahead log and its wal-index as they were once the log was opened, kept
+    open by an idle connection of its own, so that SQLite never deletes and recreates the write-ahead
+    log and the wal-index while the service runs (it does when its last connection closes)."""
 
     def __init__(self, database: Path):
-        self.paths = (database, wal_path(database))
+        self.paths = log_paths(database)
         self._keeper = sqlite3.connect(database, check_same_thread=False)
-        self._keeper.execute("SELECT count(*) FROM sqlite_master").fetchall()  # opens the write-ahead log
+        self._keeper.execute("SELECT count(*) FROM sqlite_master").fetchall()  # opens the -wal and the -shm
         self.identities = [file_identity(file_status(path)) for path in self.paths]
 
     def problem(self) -> str | None:
         """What is wrong with the files now: one removed, replaced or given a second name, or a
         damaged log header."""
-        for path, identity in zip(self.paths, self.identities, strict=True):
+        for path, identity, meaning in zip(self.paths, self.identities, REPLACED_MEANS, strict=True):
             found = file_status(path)
             if file_identity(found) != identity:
-                return f"{path} was removed or replaced while the service ran, so the dumps written since would be lost"
+                return f"{path} was removed or replaced while the service ran, so {meaning}"
             problem = links_problem(path, found)
             if problem is not None:
                 return problem
@@ -413,12 +421,13 @@ def links_problem(path: Path, found: os.stat_result | None) -> str | None:
 
 
 def opening_problem(database: Path) -> str | None:
-    """What refuses a SQLite file before it is read: it or its write-ahead log has a second name,
-    or the write-ahead log's header is damaged."""
+    """What refuses a SQLite file before it is read: it, its write-ahead log or its wal-index has a
+    second name, or the write-ahead log's header is damaged."""
+    for path in log_paths(database):
+        problem = links_problem(path, file_status(path))
+        if problem is not None:
+            return problem
     wal = wal_path(database)
-    problem = links_problem(database, file_status(database)) or links_problem(wal, file_status(wal))
-    if problem is not None:
-        return problem
     problem = wal_problem(wal)
     if problem is not None:
         return (f"{problem}: restore the log from a backup, or move {wal} away to serve what the database file "
@@ -428,6 +437,12 @@ def opening_problem(database: Path) -> str | None:
 
 def wal_path(database: Path) -> Path:
     return database.with_name(database.name + "-wal")
+
+
+def log_paths(database: Path) -> tuple[Path, Path, Path]:
+    """A SQLite file's files in WAL mode: itself, its write-ahead log and its wal-index (``-shm``),
+    where the programs on the log see each other's locks."""
+    return database, wal_path(database), database.with_name(database.name + "-shm")
 
 
 def wal_problem(wal: Path) -> str | None:
@@ -484,9 +499,9 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
     """The dump log at ``url`` held, checked and migrated to the code's head revision.
 
     Raises :class:`LogRefused`, naming the file (or the URL without its password) and why: the
-    folder is missing, another process holds the log, the file or its write-ahead log has a second
-    name (the lock beside one name would not hold a process on another), the file is damaged or is
-    no burden log, its schema is one this version does not know, or the storage fails.
+    folder is missing, another process holds the log, the file, its write-ahead log or its wal-index
+    has a second name (the lock beside one name would not hold a process on another), the file is
+    damaged or is no burden log, its schema is one this version does not know, or the storage fails.
     """
     path, name, lock = sqlite_file(url), log_name(url), None
     if path is not None:

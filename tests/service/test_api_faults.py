@@ -171,7 +171,28 @@ def test_a_write_ahead_log_removed_or_damaged_while_serving_refuses_dumps(tmp_pa
             assert httpx.get(f"{server.url}/readyz").json()["fault"]["kind"] == "storage_fault"
 
 
-@pytest.mark.parametrize("linked", ["burden.db", "burden.db-wal"])
+@pytest.mark.parametrize("replaced", [False, True])
+def test_a_wal_index_removed_or_replaced_while_serving_refuses_dumps_until_a_restart(tmp_path, replaced):
+    """The -shm (the wal-index) is where the programs on a log see each other's locks: this service's
+    connections go on sharing the one they opened, but a program that opens the log once it is removed
+    or replaced (as by copying files back) builds one of its own and does not see this service's write
+    lock; a tool's write then overwrote two dumps answered 201 meanwhile. A restart builds a new one."""
+    with running_server(tmp_path) as server, httpx.Client(base_url=server.url, timeout=30) as http:
+        assert http.post("/v1/dumps", json=dump_body("s-0", "coke")).status_code == 201
+        shm = tmp_path / "burden.db-shm"
+        content = shm.read_bytes()
+        shm.unlink()
+        if replaced:
+            shm.write_bytes(content)
+        refused_for_storage(http.post("/v1/dumps", json=dump_body("s-1", "ore")), f"{shm} was removed or replaced",
+                            "wal-index of its own")
+        assert http.get("/readyz").json()["fault"]["kind"] == "storage_fault"
+        server.restart()
+        assert http.post("/v1/dumps", json=dump_body("s-1", "ore")).status_code == 201
+        assert [d["dump_id"] for d in whole_log(http)] == ["s-0", "s-1"]
+
+
+@pytest.mark.parametrize("linked", ["burden.db", "burden.db-wal", "burden.db-shm"])
 def test_a_second_name_given_to_a_log_file_while_serving_refuses_dumps_until_it_is_removed(tmp_path, linked):
     with running_server(tmp_path) as server, httpx.Client(base_url=server.url, timeout=30) as http:
         assert http.post("/v1/dumps", json=dump_body("l-0", "coke")).status_code == 201

@@ -74,13 +74,13 @@ def test_a_symbolic_link_to_a_live_log_is_the_log_itself(tmp_path):
         assert_refused(serve(f"sqlite:///{tmp_path / 'link.db'}"), str(first.db_path), "held by another burden serve")
 
 
-def test_a_write_ahead_log_with_a_second_name_is_refused(tmp_path):
+@pytest.mark.parametrize("linked", ["burden.db-wal", "burden.db-shm"])
+def test_a_write_ahead_log_or_wal_index_with_a_second_name_is_refused(tmp_path, linked):
     with running_server(tmp_path) as server:
         assert httpx.post(f"{server.url}/v1/dumps", json=charge_bodies("own", 1)[0], timeout=30).status_code == 201
-        server.kill9()  # the write-ahead log stays, with the dump in it
-    wal = tmp_path / "burden.db-wal"
-    os.link(wal, tmp_path / "saved-wal")
-    assert_refused(serve(server.db_path), str(server.db_path), f"{wal} has 2 names")
+        server.kill9()  # the write-ahead log and the wal-index stay, with the dump in the first
+    os.link(tmp_path / linked, tmp_path / "saved")
+    assert_refused(serve(server.db_path), str(server.db_path), f"{tmp_path / linked} has 2 names")
 
 
 def test_two_apps_in_one_process_cannot_hold_one_log(tmp_path):
