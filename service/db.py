@@ -15,6 +15,7 @@ disk, a damaged file, a lock held too long) is raised as a
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import json
 import os
@@ -385,7 +386,7 @@ class LogFiles:
         for path, identity, meaning in zip(self.paths, self.identities, REPLACED_MEANS, strict=True):
             found = file_status(path)
             if file_identity(found) != identity:
-                return f"{path} was removed or replaced while the service ran, so {meaning}"
+                return f"{path} {how_changed(found)} while the service ran, so {meaning}"
             problem = links_problem(path, found)
             if problem is not None:
                 return problem
@@ -395,24 +396,33 @@ class LogFiles:
         self._keeper.close()
 
 
-def file_status(path: Path) -> os.stat_result | None:
-    """``path``'s status; ``None`` when there is no file there to see: removed, or a folder on the
-    way moved away or replaced by a file (not a directory), or out of reach."""
+def file_status(path: Path) -> os.stat_result | OSError:
+    """``path``'s status, or the error met when there is no file there to see: removed, or a folder
+    on the way moved away or replaced (by a file: not a directory; by a loop of symbolic links), or
+    out of reach."""
     try:
         return path.stat()
-    except OSError:
-        return None
+    except OSError as exc:
+        return exc
 
 
-def file_identity(found: os.stat_result | None) -> tuple[int, int] | None:
-    return None if found is None else (found.st_dev, found.st_ino)
+def file_identity(found: os.stat_result | OSError) -> tuple[int, int] | None:
+    return None if isinstance(found, OSError) else (found.st_dev, found.st_ino)
 
 
-def links_problem(path: Path, found: os.stat_result | None) -> str | None:
+def how_changed(found: os.stat_result | OSError) -> str:
+    """How a file of the log is no longer the one opened: gone from its path or another file there,
+    or, for any other error, the operating system's reason."""
+    if isinstance(found, OSError) and found.errno != errno.ENOENT:
+        return f"could not be reached ({found.strerror})"
+    return "was removed or replaced"
+
+
+def links_problem(path: Path, found: os.stat_result | OSError) -> str | None:
     """What is wrong with a file of the log that has more than one name (hard links), which SQLite
     does not support: it names a database's write-ahead log after the name it was opened by, and the
     lock beside one name does not keep a ``burden serve`` on another off the log."""
-    if found is None or found.st_nlink < 2:
+    if isinstance(found, OSError) or found.st_nlink < 2:
         return None
     return (f"{path} has {found.st_nlink} names (hard links), which SQLite does not support: a program that opens "
             "the log by another name keeps a write-ahead log of its own, and a burden serve there takes no lock "

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import resource
@@ -133,21 +134,34 @@ def refused_for_storage(answer: httpx.Response, *words: str):
     assert item["type"] == "storage_fault" and all(word in item["reason"] for word in words), item
 
 
-@pytest.mark.parametrize("file_in_its_place", [False, True])
-def test_a_log_moved_away_while_serving_refuses_dumps_until_it_is_back(tmp_path, file_in_its_place):
+def put_a_file(folder: Path):
+    folder.write_text("not the log's folder")
+
+
+def put_a_symbolic_link_loop(folder: Path):
+    folder.symlink_to(folder.name)
+
+
+@pytest.mark.parametrize("put_in_its_place, words", [
+    (None, "was removed or replaced"),
+    (put_a_file, f"could not be reached ({os.strerror(errno.ENOTDIR)})"),
+    (put_a_symbolic_link_loop, f"could not be reached ({os.strerror(errno.ELOOP)})"),
+])
+def test_a_log_moved_away_while_serving_refuses_dumps_until_it_is_back(tmp_path, put_in_its_place, words):
     """SQLite keeps writing to the files it has open wherever they went: the dumps it took while the
     log's folder was gone would be lost at the next start, so none is taken. A file where the folder
-    was (the log's path is then "not a directory") was a 500 for dumps and /readyz."""
+    was (the log's path is then "not a directory") was a 500 for dumps and /readyz; it and a loop of
+    symbolic links there were said to be the log "removed or replaced"."""
     folder = tmp_path / "plant"
     with running_server(folder) as server, httpx.Client(base_url=server.url, timeout=30) as http:
         assert http.post("/v1/dumps", json=dump_body("m-0", "coke")).status_code == 201
         os.rename(folder, tmp_path / "moved")
-        if file_in_its_place:
-            folder.write_text("not the log's folder")
-        refused_for_storage(http.post("/v1/dumps", json=dump_body("m-1", "ore")), str(server.db_path), "removed")
+        if put_in_its_place:
+            put_in_its_place(folder)
+        refused_for_storage(http.post("/v1/dumps", json=dump_body("m-1", "ore")), f"{server.db_path} {words}")
         ready = http.get("/readyz")
         assert ready.status_code == 503 and ready.json()["fault"]["kind"] == "storage_fault"
-        if file_in_its_place:
+        if put_in_its_place:
             folder.unlink()
         os.rename(tmp_path / "moved", folder)
         assert http.post("/v1/dumps", json=dump_body("m-1", "ore")).status_code == 201
