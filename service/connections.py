@@ -11,6 +11,9 @@ Here:
   (a connection waiting for its answer or sending a body, answered already or not, is left alone);
 - a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed, after the
   answers to the requests before it on the connection (pipelined ones);
+- a request that offers an ``Upgrade`` other than a WebSocket's is served as HTTP/1.1, body
+  included (llhttp, httptools' parser, would skip it, taking what follows the head for the other
+  protocol);
 - a connection beyond ``max_connections`` open ones is answered 503 with ``Retry-After`` as
   soon as it is accepted and closed, so that descriptors stay below the cap (keep the cap under
   the process's descriptor limit, systemd's ``LimitNOFILE``, with room for the database's).
@@ -28,7 +31,9 @@ from __future__ import annotations
 import asyncio
 import functools
 import json
+from types import SimpleNamespace
 
+import httptools
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 RETRY_AFTER_S = 1
@@ -39,6 +44,8 @@ MAX_HEAD_BYTES = 64 * 1024
 uvicorn's other protocol, keeps heads to 16 KiB by default)."""
 BLANK_LINE = b"\r\n\r\n"
 """What ends a request head (llhttp, httptools' parser, wants CRLF line ends) and a chunked body."""
+FRAMING = (b"content-length", b"transfer-encoding")
+"""The headers that say where a request's body ends."""
 
 
 def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[str, str]) -> bytes:
@@ -64,6 +71,20 @@ def declared_length(headers: list[tuple[bytes, bytes]]) -> int | None:
     return next((int(value) for name, value in headers if name == b"content-length"), None)
 
 
+def framing_of(headers: list[tuple[bytes, bytes]]) -> bytes:
+    """A request's ``Content-Length`` and ``Transfer-Encoding`` header lines."""
+    return b"".join(name + b": " + value + b"\r\n" for name, value in headers if name in FRAMING)
+
+
+def body_parser(framing: bytes, on_body, on_message_complete) -> httptools.HttpRequestParser:
+    """A parser for the body alone of a request whose head another parser read: fed a head with the
+    request's ``framing`` first, so that it reads the body as llhttp reads any (and refuses what
+    llhttp refuses, a ``Transfer-Encoding`` that does not end in ``chunked``, say)."""
+    parser = httptools.HttpRequestParser(SimpleNamespace(on_body=on_body, on_message_complete=on_message_complete))
+    parser.feed_data(b"POST / HTTP/1.1\r\n" + framing + b"\r\n")
+    return parser
+
+
 class GuardedProtocol(HttpToolsProtocol):
     """uvicorn's httptools protocol, with the head timeout, the head size limit and the connection
     cap of this module.
@@ -75,8 +96,11 @@ class GuardedProtocol(HttpToolsProtocol):
     of known length): so the body that shares a read with its head is not counted, a pipelined
     request's head is counted on its own, and the parser never reads more of a head than
     :data:`MAX_HEAD_BYTES`. The head of a request with an ``Upgrade`` other than a WebSocket's thus
-    ends its piece, and the requests after it are parsed as HTTP, as uvicorn's h11 protocol does
-    (its httptools protocol drops the rest of that read; docs/service.md has why not here).
+    ends its piece, its body is read by a :func:`body_parser` (llhttp ends such a request at its
+    head), and the requests after it are parsed as HTTP, as uvicorn's h11 protocol does (its
+    httptools protocol reads no body and drops the rest of that read; docs/service.md has why not).
+    A chunked body ends after a blank line, so at the end of a piece: nothing after it reaches the
+    body's parser.
     """
 
     def __init__(self, *args, header_timeout: float, max_connections: int, **kwargs):
@@ -87,6 +111,8 @@ class GuardedProtocol(HttpToolsProtocol):
         """Bytes of the request head being read; ``None`` from its end to the end of its body."""
         self.body_left: int | None = None
         """Bytes still to come of a body of known length (``None``: chunked)."""
+        self.head_parser: httptools.HttpRequestParser | None = None
+        """The parser that read an ignored upgrade's head, set aside while ``self.parser`` reads its body."""
         self.fed_tail = b""
         """The last bytes fed to the parser, where a blank line may have begun."""
         self.refused = False
@@ -132,9 +158,25 @@ class GuardedProtocol(HttpToolsProtocol):
     def on_headers_complete(self):
         self._stop_waiting()
         self.head_bytes, self.body_left = None, declared_length(self.headers)
+        upgrade_body_parser = self._upgrade_body_parser()  # before the request is run: it may refuse the framing
         super().on_headers_complete()
+        if upgrade_body_parser is not None:
+            self.head_parser, self.parser = self.parser, upgrade_body_parser
+
+    def _upgrade_body_parser(self) -> httptools.HttpRequestParser | None:
+        """A parser for the body of the request just read if it offers an upgrade that is ignored, and has one."""
+        if not self._ignores_upgrade() or self.body_left == 0:
+            return None
+        framing = framing_of(self.headers)
+        return body_parser(framing, self.on_body, self._upgrade_body_complete) if framing else None
+
+    def _upgrade_body_complete(self):
+        self.parser, self.head_parser = self.head_parser, None
+        self.on_message_complete()
 
     def on_message_complete(self):
+        if self.head_parser is not None:  # llhttp ends an ignored upgrade's request at its head
+            return
         self.head_bytes = 0
         super().on_message_complete()
         if self._answered_before_its_body_ended():
@@ -143,7 +185,16 @@ class GuardedProtocol(HttpToolsProtocol):
     def _answered_before_its_body_ended(self) -> bool:
         """Whether the request just read was answered before its body ended (a 404 that reads no body,
         say). A WebSocket upgrade request has no cycle of its own: ``self.cycle`` is the one before it."""
-        return not self.parser.should_upgrade() and self.cycle.response_complete
+        return not self._upgrades_to_websocket() and self.cycle.response_complete
+
+    def _upgrades_to_websocket(self) -> bool:
+        """Whether the request just read hands the connection over to a WebSocket (uvicorn's test)."""
+        return self.parser.should_upgrade() and self._should_upgrade()
+
+    def _ignores_upgrade(self) -> bool:
+        """Whether the request just read offers an upgrade that is ignored (any but a WebSocket's, or a
+        CONNECT): llhttp ends it at its head and takes what follows for the other protocol."""
+        return self.parser.should_upgrade() and not self._should_upgrade()
 
     def on_response_complete(self):
         next_head_complete = bool(self.pipeline)

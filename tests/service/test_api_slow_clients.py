@@ -1,8 +1,9 @@
 """Slow and surplus clients against a real ``burden serve``, over raw sockets: half-sent requests
 are closed after the head timeout (a body still arriving after its answer is not a slow head),
 connections over the cap are answered 503 at once, a head over the limit is answered 431 whatever
-the reads it comes in (and only heads are counted), and a normal client is served or told 503,
-never left hanging or refused by a descriptor shortage."""
+the reads it comes in (and only heads are counted), a request offering an upgrade other than a
+WebSocket's is served as HTTP/1.1, its body and the requests after it included, and a normal client
+is served or told 503, never left hanging or refused by a descriptor shortage."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import pytest
 from burden.service.bench.server import running_server
 from burden.service.connections import BLANK_LINE, MAX_HEAD_BYTES, blank_line_end
 from tests.service.api_bodies import CORRECTION
-from tests.service.raw_http import answers_in, read_answer, read_until_closed
+from tests.service.raw_http import answers_in, read_answer, read_head, read_until_closed
 
 CAP = 20
 HALF_SENT = CAP + 10
@@ -217,10 +218,79 @@ def test_what_follows_a_websocket_upgrade_in_the_same_read_is_not_parsed_as_requ
     assert not [line for line in patient.log_lines() if line.get("request_id") == "after-the-upgrade"]
 
 
+H2C_OFFER = b"Connection: Upgrade, HTTP2-Settings\r\nUpgrade: h2c\r\nHTTP2-Settings: AAMAAABkAARAAAAAAAIAAAAA\r\n"
+"""The offer of an upgrade to HTTP/2 that ``curl --http2`` and Java's ``HttpClient`` send to ``http://``."""
+LAST_GET = b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+
+
+def offering_h2c(request: bytes) -> bytes:
+    line_end = request.index(b"\r\n") + 2
+    return request[:line_end] + H2C_OFFER + request[line_end:]
+
+
+def untimed(answers: list[tuple[int, bytes]]) -> list[tuple[int, dict]]:
+    """Each answer's status and JSON body, without the seconds each stage of a computation took."""
+    bodies = [json.loads(body) for _, body in answers]
+    for stage in (stage for body in bodies for stage in body.get("diagnostics", {}).get("stages", [])):
+        del stage["seconds"]
+    return [(status, body) for (status, _), body in zip(answers, bodies)]
+
+
+def served(server, data: bytes, pieces=one_send) -> list[tuple[int, dict]]:
+    """The answers to ``data``, requests the last of which closes the connection, untimed."""
+    with connect(server) as sock:
+        send(sock, data, pieces)
+        return untimed(answers_in(read_until_closed(sock)))
+
+
 @SENDS
 def test_a_request_pipelined_after_a_non_websocket_upgrade_is_served(patient, pieces):
-    upgrade = (b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: Upgrade, HTTP2-Settings\r\nUpgrade: h2c\r\n"
-               b"HTTP2-Settings: AAMAAABkAAQCAAAAAAIAAAAA\r\n\r\n")
     with connect(patient) as sock:
-        send(sock, upgrade + b"GET /nowhere HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n", pieces)
+        send(sock, offering_h2c(GET_HEALTHZ) + b"GET /nowhere HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
+             pieces)
         assert [status for status, _ in answers_in(read_until_closed(sock))] == [200, 404]
+
+
+@SENDS
+@pytest.mark.parametrize("chunked", [False, True], ids=["length", "chunked"])
+@pytest.mark.parametrize("body", [json.dumps(CORRECTION).encode(), PADDED], ids=["correction", "padded"])
+def test_the_body_of_a_request_offering_an_upgrade_is_read_as_without_the_offer(patient, pieces, body, chunked):
+    plain = served(patient, posted(body, chunked) + LAST_GET, pieces)
+    assert [status for status, _ in plain] == [200, 200]
+    assert served(patient, offering_h2c(posted(body, chunked)) + LAST_GET, pieces) == plain
+
+
+@pytest.mark.parametrize("chunked", [False, True], ids=["length", "chunked"])
+def test_the_body_of_a_request_offering_an_upgrade_may_come_in_later_sends(patient, chunked):
+    body = json.dumps(CORRECTION).encode()
+    request = offering_h2c(posted(body, chunked))
+    head_end = request.index(BLANK_LINE) + len(BLANK_LINE)
+    with connect(patient) as sock:
+        sock.sendall(request[:head_end].replace(b"Content-Type", b"Expect: 100-continue\r\nContent-Type"))
+        assert read_head(sock)[0] == "HTTP/1.1 100 Continue"  # the head is read: the body comes in later reads
+        sock.sendall(request[head_end:head_end + 100])
+        sock.sendall(request[head_end + 100:] + LAST_GET)
+        assert untimed(answers_in(read_until_closed(sock))) == served(patient, posted(body, chunked) + LAST_GET)
+
+
+def test_a_request_offering_an_upgrade_is_refused_a_transfer_encoding_as_without_the_offer(patient):
+    request = b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: gzip\r\n\r\n"
+    answers = []
+    for data in (request, offering_h2c(request)):
+        with connect(patient) as sock:
+            sock.sendall(data)
+            answers.append(answers_in(read_until_closed(sock)))
+    assert answers[0] == answers[1] == [(400, b"Invalid HTTP request received.")]
+
+
+@pytest.mark.parametrize("framing, body", [
+    (b"Content-Length: 10", b"0123456789"),
+    (b"Transfer-Encoding: chunked", b"5\r\n01234\r\n5\r\n56789\r\n0\r\n\r\n"),
+], ids=["length", "chunked"])
+def test_a_body_sent_after_its_answer_to_an_upgrade_offer_restarts_the_head_timer(server, framing, body):
+    with connect(server) as sock:
+        sock.sendall(offering_h2c(b"POST /nowhere HTTP/1.1\r\nHost: x\r\n" + framing + b"\r\n\r\n"))
+        assert read_answer(sock)[0].startswith("HTTP/1.1 404")  # answered before the body is read
+        sock.sendall(body)
+        status, answer = status_and_body(read_until_closed(sock))
+    assert status == 408 and answer["detail"][0]["type"] == "header_timeout"
