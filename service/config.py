@@ -14,6 +14,8 @@ from typing import Any
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from burden.model.errors import BurdenError
+
 ENV_PREFIX = "BURDEN_"
 
 DEPLOYMENT_VARIABLES = frozenset({"BURDEN_HEALTH_URL"})
@@ -64,10 +66,26 @@ class Settings(BaseSettings):
         return key
 
     def database_url(self) -> str:
-        """A SQLAlchemy URL: ``db`` itself when it is one, else a SQLite file URL."""
+        """A SQLAlchemy URL: ``db`` itself when it is one, else a SQLite file URL, ``~`` expanded and
+        symbolic links resolved as far as they lead (a path that cannot be looked up, a loop of links
+        say, is refused with the reason when the log is opened, :func:`burden.service.db.open_log`).
+
+        Raises :class:`~burden.model.errors.BurdenError` for ``--db`` when the path starts with a
+        ``~user`` that has no home folder here.
+        """
         if "://" in self.db:
             return self.db
-        return f"sqlite:///{Path(self.db).expanduser().resolve()}"
+        try:
+            path = Path(self.db).expanduser()
+        except RuntimeError:  # "Could not determine home directory."
+            home = Path(self.db).parts[0]
+            whose = f"there is no user {home[1:]} here" if home != "~" else "this user has no home folder here"
+            raise BurdenError("--db", f"{self.db} starts with {home}, but {whose} to expand it to; give the full "
+                                      f"path ({DB_SETTING})") from None
+        return f"sqlite:///{os.path.realpath(path)}"
+
+
+DB_SETTING = "--db or BURDEN_DB"
 
 
 DB_EXAMPLES = ("give a SQLite file path, or a SQLAlchemy URL such as sqlite:////var/lib/burden/burden.db or "

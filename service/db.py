@@ -53,7 +53,9 @@ from sqlalchemy import (
 from sqlalchemy.engine import ExceptionContext, make_url
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
+from .config import DB_SETTING
 from .errors import LogBusy, LogCorrupt, LogRefused, ServiceFault, StorageFault
+from .paths import file_problem, unreachable
 
 BEGIN_OPTION = "burden_begin"
 REPLAY_BATCH = 500
@@ -431,10 +433,14 @@ def links_problem(path: Path, found: os.stat_result | OSError) -> str | None:
 
 
 def opening_problem(database: Path) -> str | None:
-    """What refuses a SQLite file before it is read: it, its write-ahead log or its wal-index has a
-    second name, or the write-ahead log's header is damaged."""
+    """What refuses a SQLite file before it is read: it, its write-ahead log or its wal-index cannot
+    be looked up (a loop of symbolic links: SQLite could not open it, said as a failing disk) or has
+    a second name, or the write-ahead log's header is damaged."""
     for path in log_paths(database):
-        problem = links_problem(path, file_status(path))
+        found = file_status(path)
+        if isinstance(found, OSError) and found.errno != errno.ENOENT:
+            return unreachable(str(path), found)
+        problem = links_problem(path, found)
         if problem is not None:
             return problem
     wal = wal_path(database)
@@ -487,11 +493,13 @@ def wal_checksum(data: bytes, order: str) -> tuple[int, int]:
 def sqlite_file(url: str) -> Path | None:
     """The file of a SQLite URL (``None`` for another database or an in-memory one), its symbolic
     links resolved as SQLite resolves them, so that the lock and the checks are those of the file
-    SQLite opens, not of a link to it."""
+    SQLite opens, not of a link to it. A path that cannot be looked up (a loop of links, a name too
+    long) is resolved as far as it can be, never an error: :func:`open_log` refuses it with the
+    reason (``Path.resolve`` raised RuntimeError on a loop, a traceback from ``burden serve``)."""
     parsed = make_url(url)
     if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
         return None
-    return Path(parsed.database).resolve()
+    return Path(os.path.realpath(parsed.database))
 
 
 def redacted(url: str) -> str:
@@ -508,18 +516,18 @@ def log_name(url: str) -> str:
 def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
     """The dump log at ``url`` held, checked and migrated to the code's head revision.
 
-    Raises :class:`LogRefused`, naming the file (or the URL without its password) and why: the
-    folder is missing, another process holds the log, the file, its write-ahead log or its wal-index
-    has a second name (the lock beside one name would not hold a process on another), the file is
-    damaged or is no burden log, its schema is one this version does not know, or the storage fails.
+    Raises :class:`LogRefused`, naming the file (or the URL without its password) and why: its
+    folder is missing or a file, the path cannot be looked up (a loop of symbolic links, a name too
+    long: :func:`~burden.service.paths.file_problem`), another process holds the log, the file, its
+    write-ahead log or its wal-index has a second name (the lock beside one name would not hold a
+    process on another), the file is damaged or is no burden log, its schema is one this version
+    does not know, or the storage fails.
     """
     path, name, lock = sqlite_file(url), log_name(url), None
     if path is not None:
-        if not path.parent.is_dir():
-            raise LogRefused(name, f"the folder {path.parent} does not exist; create it first "
-                                   "(the service never creates folders)")
-        if path.is_dir():
-            raise LogRefused(name, "is a folder; BURDEN_DB names the database file")
+        problem = file_problem(path)  # a missing folder, a file for one, a loop of links, a name too long...
+        if problem is not None:
+            raise LogRefused(name, f"{problem} ({DB_SETTING})")
         lock = LogLock(path)
         lock.hold()
         problem = opening_problem(path)

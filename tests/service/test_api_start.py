@@ -3,6 +3,7 @@ setting it cannot use refused with ``error: <what>: <why>`` and exit status 2, n
 
 from __future__ import annotations
 
+import errno
 import fnmatch
 import os
 import sqlite3
@@ -187,14 +188,68 @@ def test_another_programs_database_at_a_revision_named_as_burdens_is_refused_and
 
 
 def test_a_missing_folder_or_a_folder_as_the_database_is_refused(tmp_path):
-    assert_refused(serve(tmp_path / "nowhere" / "burden.db"), str(tmp_path / "nowhere"), "does not exist")
-    assert_refused(serve(tmp_path), str(tmp_path), "is a folder")
+    assert_refused(serve(tmp_path / "nowhere" / "burden.db"), str(tmp_path / "nowhere"), "does not exist",
+                   "create it first", "BURDEN_DB")
+    assert_refused(serve(tmp_path), str(tmp_path), "is a folder", "BURDEN_DB")
+
+
+def looped(path: Path) -> Path:
+    """``path`` made a symbolic link to itself, a loop that no lookup through it gets out of."""
+    path.symlink_to(path.name)
+    return path
+
+
+LOOP, TOO_LONG = os.strerror(errno.ELOOP), os.strerror(errno.ENAMETOOLONG)
+LOG_PATHS = {  # how the log's path is made, and what the refusal says besides its setting
+    "a loop of links for its folder": (lambda tmp: looped(tmp / "plant") / "burden.db",
+                                       (LOOP, "fix or remove the link")),
+    "a loop of links for the file": (lambda tmp: looped(tmp / "burden.db"), (LOOP, "fix or remove the link")),
+    "the loop in a SQLite URL": (lambda tmp: f"sqlite:///{looped(tmp / 'plant') / 'burden.db'}", (LOOP,)),
+    "a folder's name too long": (lambda tmp: tmp / ("p" * 300) / "burden.db", (TOO_LONG, "shorter")),
+    "the file's name too long": (lambda tmp: tmp / ("b" * 300 + ".db"), (TOO_LONG, "shorter")),
+    "a file for its folder": (lambda tmp: touched(tmp / "plant") / "burden.db", ("plant is a file, not a folder",)),
+    "a file further up": (lambda tmp: touched(tmp / "plant") / "logs" / "burden.db",
+                          ("plant is a file, not a folder",)),
+    "a user unknown here": (lambda tmp: "~no-such-user-of-burden/burden.db",
+                            ("~no-such-user-of-burden", "no user", "give the full path")),
+}
+
+
+def touched(path: Path) -> Path:
+    path.write_text("")
+    return path
+
+
+@pytest.mark.parametrize("where", LOG_PATHS)
+def test_a_log_path_that_cannot_be_looked_up_is_refused_naming_the_setting_and_the_reason(tmp_path, where):
+    """A loop of symbolic links was a traceback (RuntimeError from Path.resolve, status 1), as was a
+    name too long (from Path.is_dir) and a ~user with no home; a file where a folder of the path
+    should be was said to be "the folder ... does not exist"."""
+    make, words = LOG_PATHS[where]
+    done = serve(make(tmp_path))
+    assert_refused(done, *words, "(--db or BURDEN_DB)")
+    assert "does not exist" not in done.stderr
+
+
+def test_a_looped_log_path_from_the_environment_is_refused_the_same(tmp_path):
+    done = subprocess.run(burden_command() + ["serve", "--port", "1"],
+                          env=environment({"db": str(looped(tmp_path / "plant") / "burden.db")}),
+                          capture_output=True, text=True, timeout=START_TIMEOUT_S, check=False)
+    assert_refused(done, str(tmp_path / "plant" / "burden.db"), LOOP, "(--db or BURDEN_DB)")
 
 
 def test_a_log_whose_storage_fails_at_start_is_refused(tmp_path):
     """A real fault: the WAL's path is a folder, so SQLite cannot open the log's write-ahead log."""
     (tmp_path / "burden.db-wal").mkdir()
     assert_refused(serve(tmp_path / "burden.db"), str(tmp_path / "burden.db"), "storage")
+
+
+@pytest.mark.parametrize("name", ["burden.db-wal", "burden.db-shm"])
+def test_a_write_ahead_log_or_wal_index_that_cannot_be_looked_up_is_refused_with_the_reason(tmp_path, name):
+    """Was "the storage of the dump log failed: unable to open database file; check the disk"."""
+    looped(tmp_path / name)
+    assert_refused(serve(tmp_path / "burden.db"), str(tmp_path / "burden.db"), f"{tmp_path / name} cannot be reached",
+                   LOOP, "fix or remove the link")
 
 
 def test_an_empty_api_key_is_refused(tmp_path):

@@ -1,0 +1,78 @@
+"""Why a path given for a file cannot be used, said once for every command: the dump log of
+``burden serve`` (``--db``) and the output files of the others (``--plot``, ``--csv``, ...).
+
+A lookup that fails on the way (a loop of symbolic links, a name too long, a folder that cannot
+be searched, a file where a folder should be) is said with the operating system's reason and,
+where a slip is likely, the fix; it is never a traceback, nor "the folder ... does not exist".
+Only the standard library is imported: ``burden --help`` must stay cheap.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import stat
+from pathlib import Path
+
+FIXES = {
+    errno.ELOOP: "a symbolic link in the path leads back to itself, or through more links than the system "
+                 "follows; fix or remove the link",
+    errno.ENAMETOOLONG: "a name in the path is longer than its file system allows (255 bytes on most), or the "
+                        "whole path is; give a shorter one",
+    errno.EACCES: "the user this runs as may not search a folder in the path; give it that permission, or "
+                  "choose another folder",
+}
+"""What a lookup's failure means and what to do, by its error; none for one no slip explains (EIO)."""
+
+
+def unreachable(named: str, error: OSError) -> str:
+    """A path (``named``) that could not be looked up: the system's words, and what to do where a slip
+    is likely."""
+    said = f"{named} cannot be reached ({error.strerror or error})"
+    fix = FIXES.get(error.errno)
+    return f"{said}: {fix}" if fix else said
+
+
+def folder_problem(folder: Path) -> str | None:
+    """Why no file can be put in ``folder``: it does not exist, it or a folder above it is a file,
+    or it cannot be reached (the system's reason); ``None`` if it is a folder."""
+    try:
+        found = folder.stat()
+    except OSError as exc:
+        if exc.errno == errno.ENOENT:
+            return f"the folder {folder} does not exist; create it first"
+        above = _file_above(folder) if exc.errno == errno.ENOTDIR else None
+        return above or unreachable(f"the folder {folder}", exc)
+    return None if stat.S_ISDIR(found.st_mode) else not_a_folder(folder, found)
+
+
+def file_problem(path: Path) -> str | None:
+    """Why ``path`` cannot be a file to open or create: :func:`folder_problem` of its folder, the
+    path a folder, or the path itself out of reach; ``None`` if a file is there or none is yet."""
+    problem = folder_problem(path.parent)
+    if problem is not None:
+        return problem
+    try:
+        found = path.stat()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return unreachable(str(path), exc)
+    return f"{path} is a folder; give a file's name" if stat.S_ISDIR(found.st_mode) else None
+
+
+def not_a_folder(path: Path, found: os.stat_result) -> str:
+    return f"{path} is a file, not a folder" if stat.S_ISREG(found.st_mode) else f"{path} is not a folder"
+
+
+def _file_above(folder: Path) -> str | None:
+    """:func:`not_a_folder` of the first of ``folder``'s folders that is none, where its lookup said
+    "not a directory" (``None`` if it changed meanwhile)."""
+    for above in [*reversed(folder.parents), folder]:
+        try:
+            found = above.stat()
+        except OSError:
+            return None
+        if not stat.S_ISDIR(found.st_mode):
+            return not_a_folder(above, found)
+    return None
