@@ -79,13 +79,13 @@ def matrix_option(config: FurnaceConfig, ore: str | None, coke: str | None) -> C
 
 def output_file(path: Path | None, option: str) -> Path | None:
     """``path`` if a file can be written there, checked before any work is done; else the error."""
+    from ..paths import file_problem
+
     if path is None:
         return None
-    if path.is_dir():
-        raise BurdenError(option, f"{path} is a folder; give a file name")
-    if not path.parent.is_dir():
-        raise BurdenError(option, f"the folder {path.parent} does not exist" if not path.parent.exists()
-                          else f"{path.parent} is not a folder")
+    problem = file_problem(path)  # a folder there, a missing folder or a file for one, a loop of links...
+    if problem is not None:
+        raise BurdenError(option, problem)
     reason = _unwritable(path)
     if reason:
         raise BurdenError(option, f"cannot write {path}: {reason}")

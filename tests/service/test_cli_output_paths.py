@@ -3,8 +3,11 @@ their extension names, and a failure while writing is still ``error: <option>: .
 
 from __future__ import annotations
 
+import errno
 import importlib
+import os
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -49,7 +52,32 @@ def test_an_output_the_kernel_refuses_is_refused_before_any_work(monkeypatch, co
 def test_an_output_under_a_file_is_refused_naming_it(monkeypatch, tmp_path, command, option, name, module):
     no_work(monkeypatch, module, "make_chain")
     (tmp_path / "file").write_text("")
-    refused(run(*command, option, tmp_path / "file" / name), f"error: {option}: {tmp_path / 'file'} is not a folder")
+    refused(run(*command, option, tmp_path / "file" / name),
+            f"error: {option}: {tmp_path / 'file'} is a file, not a folder")
+
+
+def looped(path: Path) -> Path:
+    path.symlink_to(path.name)
+    return path
+
+
+OUTPUT_PATHS = {  # an output path that cannot be looked up, and what its refusal says
+    "a loop of links for its folder": (lambda tmp: looped(tmp / "out"),
+                                       (os.strerror(errno.ELOOP), "fix or remove the link")),
+    "a folder's name too long": (lambda tmp: tmp / ("o" * 300), (os.strerror(errno.ENAMETOOLONG), "shorter")),
+}
+
+
+@pytest.mark.parametrize("where", OUTPUT_PATHS)
+@pytest.mark.parametrize(("command", "option", "name", "module"), FILE_OPTIONS)
+def test_an_output_whose_folder_cannot_be_looked_up_is_refused_with_the_reason(monkeypatch, tmp_path, command,
+                                                                             option, name, module, where):
+    """A name too long was a traceback (OSError from Path.is_dir, status 1); a loop of symbolic links
+    was "the folder ... does not exist"."""
+    no_work(monkeypatch, module, "make_chain")
+    make, words = OUTPUT_PATHS[where]
+    out = refused(run(*command, option, make(tmp_path) / name), f"error: {option}: ", *words)
+    assert "does not exist" not in out
 
 
 @pytest.mark.parametrize(("command", "option", "name", "module"), FILE_OPTIONS)
