@@ -369,6 +369,14 @@ LOCKS_UNSEEN = ("a program that opens the log now builds a wal-index of its own 
                 "builds the wal-index afresh")
 REPLACED_MEANS = (DUMPS_LOST, DUMPS_LOST, LOCKS_UNSEEN)
 """What each file of a log (:func:`log_paths`) removed or replaced while the service runs means."""
+SECOND_NAME_MEANS = (
+    "a program that opens the log by another name keeps a write-ahead log of its own",
+    ("a program that opens a database by a name whose write-ahead log this file is (<that name>-wal) takes this "
+     "log's write-ahead log for its own and writes into it"),
+    ("a program that opens a database by a name whose wal-index this file is (<that name>-shm) takes this log's "
+     "wal-index for its own and writes into it"),
+)
+"""What a second name (a hard link) of each file of a log (:func:`log_paths`) lets another program do."""
 
 
 class LogFiles:
@@ -385,11 +393,12 @@ class LogFiles:
     def problem(self) -> str | None:
         """What is wrong with the files now: one removed, replaced or given a second name, or a
         damaged log header."""
-        for path, identity, meaning in zip(self.paths, self.identities, REPLACED_MEANS, strict=True):
+        for path, identity, meaning, named in zip(self.paths, self.identities, REPLACED_MEANS, SECOND_NAME_MEANS,
+                                                  strict=True):
             found = file_status(path)
             if file_identity(found) != identity:
                 return f"{path} {how_changed(found)} while the service ran, so {meaning}"
-            problem = links_problem(path, found)
+            problem = links_problem(path, found, named)
             if problem is not None:
                 return problem
         return wal_problem(self.paths[1])
@@ -420,27 +429,28 @@ def how_changed(found: os.stat_result | OSError) -> str:
     return "was removed or replaced"
 
 
-def links_problem(path: Path, found: os.stat_result | OSError) -> str | None:
+def links_problem(path: Path, found: os.stat_result | OSError, means: str) -> str | None:
     """What is wrong with a file of the log that has more than one name (hard links), which SQLite
-    does not support: it names a database's write-ahead log after the name it was opened by, and the
-    lock beside one name does not keep a ``burden serve`` on another off the log."""
+    does not support: it names a database's write-ahead log and wal-index after the name it was
+    opened by, and the lock beside one name does not keep a ``burden serve`` on another off the log.
+    ``means`` is what the second name of this file lets another program do (:data:`SECOND_NAME_MEANS`)."""
     if isinstance(found, OSError) or found.st_nlink < 2:
         return None
-    return (f"{path} has {found.st_nlink} names (hard links), which SQLite does not support: a program that opens "
-            "the log by another name keeps a write-ahead log of its own, and a burden serve there takes no lock "
-            "this one holds, so dumps could be lost or the file damaged; remove the other names (find <its file "
-            f"system's mount point> -samefile {path} lists them), and copy a log rather than link it")
+    return (f"{path} has {found.st_nlink} names (hard links), which SQLite does not support: {means}, and a "
+            "burden serve on that name takes no lock this one holds, so dumps could be lost or the file damaged; "
+            f"remove the other names (find <its file system's mount point> -samefile {path} lists them), and copy a "
+            "log rather than link it")
 
 
 def opening_problem(database: Path) -> str | None:
     """What refuses a SQLite file before it is read: it, its write-ahead log or its wal-index cannot
     be looked up (a loop of symbolic links: SQLite could not open it, said as a failing disk) or has
     a second name, or the write-ahead log's header is damaged."""
-    for path in log_paths(database):
+    for path, means in zip(log_paths(database), SECOND_NAME_MEANS, strict=True):
         found = file_status(path)
         if isinstance(found, OSError) and found.errno != errno.ENOENT:
             return unreachable(str(path), found)
-        problem = links_problem(path, found)
+        problem = links_problem(path, found, means)
         if problem is not None:
             return problem
     wal = wal_path(database)

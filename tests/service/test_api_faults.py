@@ -206,13 +206,18 @@ def test_a_wal_index_removed_or_replaced_while_serving_refuses_dumps_until_a_res
         assert [d["dump_id"] for d in whole_log(http)] == ["s-0", "s-1"]
 
 
-@pytest.mark.parametrize("linked", ["burden.db", "burden.db-wal", "burden.db-shm"])
-def test_a_second_name_given_to_a_log_file_while_serving_refuses_dumps_until_it_is_removed(tmp_path, linked):
+@pytest.mark.parametrize("linked, means", [
+    ("burden.db", "opens the log by another name keeps a write-ahead log of its own"),
+    ("burden.db-wal", "by a name whose write-ahead log this file is"),
+    ("burden.db-shm", "by a name whose wal-index this file is"),
+])
+def test_a_second_name_given_to_a_log_file_while_serving_refuses_dumps_until_it_is_removed(tmp_path, linked, means):
     with running_server(tmp_path) as server, httpx.Client(base_url=server.url, timeout=30) as http:
         assert http.post("/v1/dumps", json=dump_body("l-0", "coke")).status_code == 201
         other = tmp_path / "other"
         os.link(tmp_path / linked, other)
-        refused_for_storage(http.post("/v1/dumps", json=dump_body("l-1", "ore")), f"{tmp_path / linked} has 2 names")
+        refused_for_storage(http.post("/v1/dumps", json=dump_body("l-1", "ore")), f"{tmp_path / linked} has 2 names",
+                            means)
         assert http.get("/readyz").json()["fault"]["kind"] == "storage_fault"
         other.unlink()
         assert http.post("/v1/dumps", json=dump_body("l-1", "ore")).status_code == 201

@@ -59,8 +59,8 @@ def test_a_hard_link_to_a_live_log_starts_no_second_server(tmp_path):
         assert httpx.post(f"{first.url}/v1/dumps", json=charge_bodies("own", 1)[0], timeout=30).status_code == 201
         other = tmp_path / "other.db"
         os.link(first.db_path, other)
-        assert_refused(serve(other), str(other), "has 2 names (hard links)", "remove the other names",
-                       f"-samefile {other}")
+        assert_refused(serve(other), str(other), "has 2 names (hard links)", "opens the log by another name keeps "
+                       "a write-ahead log of its own", "remove the other names", f"-samefile {other}")
     assert_refused(serve(first.db_path), "has 2 names")  # nor does the first start again while the link is there
     other.unlink()
     first.start()
@@ -75,13 +75,22 @@ def test_a_symbolic_link_to_a_live_log_is_the_log_itself(tmp_path):
         assert_refused(serve(f"sqlite:///{tmp_path / 'link.db'}"), str(first.db_path), "held by another burden serve")
 
 
-@pytest.mark.parametrize("linked", ["burden.db-wal", "burden.db-shm"])
-def test_a_write_ahead_log_or_wal_index_with_a_second_name_is_refused(tmp_path, linked):
+@pytest.mark.parametrize("linked, means", [
+    ("burden.db-wal", ("a program that opens a database by a name whose write-ahead log this file is (<that "
+                       "name>-wal) takes this log's write-ahead log for its own")),
+    ("burden.db-shm", ("a program that opens a database by a name whose wal-index this file is (<that name>-shm) "
+                       "takes this log's wal-index for its own")),
+])
+def test_a_write_ahead_log_or_wal_index_with_a_second_name_is_refused(tmp_path, linked, means):
+    """Said of a -wal or a -shm, "a program that opens the log by another name keeps a write-ahead
+    log of its own" was about the database file, not the file with the second name."""
     with running_server(tmp_path) as server:
         assert httpx.post(f"{server.url}/v1/dumps", json=charge_bodies("own", 1)[0], timeout=30).status_code == 201
         server.kill9()  # the write-ahead log and the wal-index stay, with the dump in the first
     os.link(tmp_path / linked, tmp_path / "saved")
-    assert_refused(serve(server.db_path), str(server.db_path), f"{tmp_path / linked} has 2 names")
+    done = serve(server.db_path)
+    assert_refused(done, str(server.db_path), f"{tmp_path / linked} has 2 names", means, "remove the other names")
+    assert "by another name keeps a write-ahead log of its own" not in done.stderr
 
 
 def test_two_apps_in_one_process_cannot_hold_one_log(tmp_path):
