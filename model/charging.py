@@ -25,7 +25,7 @@ from .furnace import Furnace, chute_geometry
 from .landing import BurdenSurface
 from .materials import Material
 from .profile import grid_nodes, lay_heap, lay_heaps, volume_between
-from .trajectory import Stream, solve_trajectories
+from .trajectory import Stream, chute_slide, trajectories_after
 
 
 @dataclass(frozen=True)
@@ -95,8 +95,12 @@ def ring_angles(gears, angles=None):
 
     ``angles`` overrides the gears' nominal angles, one per gear (the corrected angles).
     """
-    per_gear = np.array([g.chute_angle for g in gears]) if angles is None else np.asarray(angles, float)
-    return per_gear.repeat([g.rings for g in gears])
+    return gear_angles(gears, angles).repeat([g.rings for g in gears])
+
+
+def gear_angles(gears, angles=None):
+    """Chute angle [rad] of each gear: ``angles`` (the corrected ones) or else the nominal ones."""
+    return np.array([g.chute_angle for g in gears]) if angles is None else np.asarray(angles, float)
 
 
 def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
@@ -351,14 +355,16 @@ def aim_at_stock_line(furnace: Furnace, material: Material, gears, angles, falli
 
 def aim_at_surface(furnace: Furnace, material: Material, gears, angles, falling_points,
                    effects: Effects, ode_rtol: float) -> Aim:
-    """Each ring's trajectory is followed to the surface as the rings before it left it."""
+    """Each ring's trajectory is followed to the surface as the rings before it left it. The slide
+    down the chute does not depend on the surface, so it is worked out once for each gear."""
     stream = Stream.of(material, furnace, effects)
-    ring_angles_ = ring_angles(gears, angles)
+    slides = chute_slide(furnace, stream, gear_angles(gears, angles), effects, ode_rtol)
+    gear_of_ring = np.repeat(np.arange(len(gears)), [g.rings for g in gears])
     numbers = np.repeat([g.number for g in gears], [g.rings for g in gears])
 
     def aim(ring: int, surface) -> float:
         landing = BurdenSurface(*boundary_points(furnace, grid_nodes(surface.size - 1), surface))
-        t = solve_trajectories(furnace, stream, ring_angles_[ring], landing, effects, ode_rtol)
+        t = trajectories_after(furnace, stream, slides.entry(gear_of_ring[ring]), landing)
         if not t.moving:
             raise PhysicallyImpossible(
                 f"matrix.{material.name}.gear_{numbers[ring]}",

@@ -300,6 +300,10 @@ class Slide(NamedTuple):
     tip_depth: np.ndarray
     omega: float
 
+    def entry(self, i: int) -> Slide:
+        """The slide of the ``i``-th stream alone."""
+        return Slide(*(field[i] for field in self[:-1]), self.omega)
+
 
 def chute_slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects, ode_rtol: float,
                 checked: bool = True, xp=np) -> Slide:
@@ -471,7 +475,12 @@ def solve_trajectories(furnace: Furnace, stream: Stream, chute_angle, landing,
     are statuses (:data:`STATUS_NAMES`), checked in that order: the tip buried under the surface,
     then ``k <= 0``, then a stall on the chute.
     """
-    s = chute_slide(furnace, stream, chute_angle, effects, ode_rtol)
+    return trajectories_after(furnace, stream, chute_slide(furnace, stream, chute_angle, effects, ode_rtol), landing)
+
+
+def trajectories_after(furnace: Furnace, stream: Stream, s: Slide, landing) -> Trajectories:
+    """:func:`solve_trajectories` from the slide down the chute, worked out already (a checked
+    :func:`chute_slide`): the statuses, the flight and the landing."""
     buried = landing.depth_at(s.tip_radius) <= s.tip_depth
     contact = s.contact
     status = _status(s, buried)

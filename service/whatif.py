@@ -43,8 +43,6 @@ CHARGE_COST = 5.0
 RING_COST = {"stock_line": 0.01, "surface": 0.5}
 """Each ring laid, by landing: on the flat stock line, or on the burden surface (each ring's
 streams are followed to their crossing with the surface as it grows)."""
-CORIOLIS_RING_FACTOR = 1.9
-"""A ring laid on the surface with the Coriolis ODE costs this many times more."""
 MATCH_CHARGES_PER_GEAR = 10
 """The profile-matching correction (``ratio_profile``) lays about this many steady-state charges
 per gear (a warm-up and the charge each): 89 and 138 charge evaluations for the paper's 11 gears
@@ -52,6 +50,8 @@ at 3 and 4 m (docs/model.md, "Cost")."""
 TABLE_LINE_COST = {False: 0.02, True: 0.06}
 """Each stock line of a correction table, without and with the Coriolis ODE (20 and 60 ms for
 1,000 lines, measured)."""
+NAMED_SHARE = 0.1
+"""The Coriolis search is named among what makes a correction costly from this share of its cost on."""
 REMEDIES = {
     "stock_lines_m": "send fewer stock lines",
     "matrix": "send fewer gears or rings",
@@ -79,11 +79,10 @@ def correction_cost(chain: BurdenChain, matrix: ChargingMatrix) -> Cost:
     (every ring of the matrix, laid once per warm-up charge and once more)."""
     effects, scene = chain.scene.effects, chain.scene
     gears = [g for rows in matrix.gears.values() for g in rows]
-    units = GEAR_COST * len(gears) + coriolis_search_cost(chain, matrix)
-    fields = ["matrix"] + (["scene.effects.coriolis"] if effects.coriolis else [])
+    search = coriolis_search_cost(chain, matrix)
+    units = GEAR_COST * len(gears) + search
+    fields = ["matrix"]
     rings_per_charge = sum(g.rings for g in gears) * (scene.numerics.warmup_charges + 1)
-    per_ring = RING_COST[effects.landing] * (CORIOLIS_RING_FACTOR if effects.coriolis and effects.landing == "surface"
-                                             else 1.0)
     charges = (1 if "charge" in scene.stages else 0) + (
         MATCH_CHARGES_PER_GEAR * len(gears) if chain.correction == "ratio_profile" else 0)
     if effects.landing == "surface" and charges:
@@ -92,7 +91,9 @@ def correction_cost(chain: BurdenChain, matrix: ChargingMatrix) -> Cost:
         fields.append("scene.correction")
     elif charges:
         fields.append("scene.outputs")
-    units += charges * (CHARGE_COST + per_ring * rings_per_charge)
+    units += charges * (CHARGE_COST + RING_COST[effects.landing] * rings_per_charge)
+    if search >= NAMED_SHARE * units:
+        fields.insert(1, "scene.effects.coriolis")
     return Cost(units, len(gears), charges * rings_per_charge, tuple(fields))
 
 

@@ -3,9 +3,9 @@
 Against a real ``burden serve`` (:mod:`burden.service.bench.server`) with its default settings:
 first ``samples`` dumps and ``/healthz`` calls on an idle server, then the same while ``whatifs``
 client threads keep posting a costly ``/v1/corrections`` (the Coriolis ODE, landing on the
-burden surface, a charge with ratio and layers, the furnace's 9 gears of 11 rings for each
-material: about 590 units), each posting again as
-soon as it is answered, or after the ``Retry-After`` of a 503 (``--no-retry-after``: at once,
+burden surface, a charge with ratio and layers, the furnace's 9 gears of 21 rings for each
+material: about 590 units, as 11 rings were while each ring slid down the chute on its own), each
+posting again as soon as it is answered, or after the ``Retry-After`` of a 503 (``--no-retry-after``: at once,
 as a client that ignores it would). Latencies are measured by the client over HTTP on the same
 machine, whose two cores the clients share with the server. Bounded in count: it stops by itself.
 
@@ -32,7 +32,7 @@ from .server import running_server
 
 COSTLY_WHATIF = {
     "stock_line_m": 2.0,
-    "matrix": {m: [{"gear": 9 - i, "angle_deg": 40.0 - 2.0 * i, "rings": 11} for i in range(9)]
+    "matrix": {m: [{"gear": 9 - i, "angle_deg": 40.0 - 2.0 * i, "rings": 21} for i in range(9)]
                for m in ("ore", "coke")},
     "scene": {"effects": {"coriolis": True, "landing": "surface"},
               "outputs": ["angles", "profile", "ratio_profile", "layers"]},

@@ -6,10 +6,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from burden.model import BurdenChain, Scene
-from burden.model.charging import ChargingMatrix, Gear, lay_batch, ring_volume, stream_start
-from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed
+from burden.model.charging import ChargingMatrix, Gear, lay_batch, ring_angles, ring_volume, stream_start
+from burden.model.descent import BurdenBed, boundary_points, descend_to_stock_line, flat_bed
 from burden.model.errors import InvalidInput, PhysicallyImpossible
-from burden.model.profile import volume_between
+from burden.model.landing import BurdenSurface
+from burden.model.profile import grid_nodes, volume_between
+from burden.model.trajectory import Stream, solve_trajectories
 from tests.paper import CONFIG, FURNACE
 
 ORE, COKE = CONFIG.material("ore"), CONFIG.material("coke")
@@ -151,6 +153,39 @@ def test_surface_landing_follows_each_ring_to_the_current_surface():
     # the burden surface lies above the stock line inward of the ridge: rings land shorter there
     assert surface[-1].falling_point < flat[-1].falling_point - 0.1
     assert all(r.residual <= 1e-6 for r in surface)
+
+
+def aim_ring_by_ring(furnace, material, gears, angles, falling_points, effects, ode_rtol):
+    """:func:`~burden.model.charging.aim_at_surface` with each ring slid down the chute on its own."""
+    stream = Stream.of(material, furnace, effects)
+    angles = ring_angles(gears, angles)
+
+    def aim(ring, surface):
+        landing = BurdenSurface(*boundary_points(furnace, grid_nodes(surface.size - 1), surface))
+        return float(solve_trajectories(furnace, stream, angles[ring], landing, effects, ode_rtol).falling_point)
+
+    return aim
+
+
+@pytest.mark.parametrize("coriolis", [False, True])
+def test_surface_landing_slides_each_gear_down_the_chute_once(coriolis, monkeypatch):
+    """The slide does not depend on the surface: one per batch plan (its gears together), not one per
+    ring of each charge, and the rings land where ring-by-ring slides put them (to the ODE's
+    tolerance with it)."""
+    import burden.model.charging as charging
+
+    def falling_points():
+        batches = chain(("profile",), {"landing": "surface", "coriolis": coriolis}).run(3.0).profile.batches
+        return [r.falling_point for b in batches for r in b.rings]
+
+    slid, chute_slide = [], charging.chute_slide
+    monkeypatch.setattr(charging, "chute_slide", lambda furnace, stream, angles, *args: slid.append(np.size(angles))
+                        or chute_slide(furnace, stream, angles, *args))
+    batched = falling_points()
+    assert slid == [len(CONFIG.matrix.gears[m]) for m in CONFIG.matrix.sequence]  # the plans serve the warm-ups too
+    monkeypatch.setitem(charging.AIMS, "surface", aim_ring_by_ring)
+    ring_by_ring = falling_points()
+    assert batched == (pytest.approx(ring_by_ring, abs=1e-7) if coriolis else ring_by_ring)
 
 
 def test_the_warmup_converges_by_the_second_charge():

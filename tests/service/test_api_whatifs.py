@@ -91,18 +91,22 @@ def gears(rings: int) -> list[dict]:
     return [{"gear": 9 - i, "angle_deg": 44.0 - 3.0 * i, "rings": rings} for i in range(9)]
 
 
-def test_a_what_if_over_the_cost_cap_is_a_422_naming_what_makes_it_costly(shared_client):
+def test_a_what_if_over_the_cost_cap_is_a_422_naming_what_makes_it_costly(tmp_path):
+    """5,400 rings laid on the surface, about 2,700 units: over a cap of 2,000 (the default 5,000
+    leaves any surface charge the schema allows under it; docs/service.md, "A cost cap per request")."""
     costly = {"stock_line_m": 2.0, "matrix": {"ore": gears(100), "coke": gears(100)},
               "scene": {"effects": {"coriolis": True, "landing": "surface"}, "outputs": ["angles", "profile"]}}
-    answer = shared_client.post("/v1/corrections", json=costly)
-    assert answer.status_code == 422
-    item = answer.json()["detail"][0]
-    assert item["type"] == "too_costly" and item["field"] == "matrix" and item["cost"] > item["limit"] == 5000
-    assert set(item["fields"]) == {"matrix", "scene.effects.coriolis", "scene.effects.landing", "scene.outputs"}
-    assert "BURDEN_WHATIF_MAX_COST" in item["reason"] and "5,400 rings laid" in item["reason"]
-    assert "switch off coriolis" in item["reason"] and "landing=stock_line" in item["reason"]
-    cheaper = {**costly, "scene": {"effects": {"coriolis": True}, "outputs": ["angles", "profile"]}}
-    assert shared_client.post("/v1/corrections", json=cheaper).status_code == 200  # flat landing: rings are cheap
+    with make_client(Settings(db=str(tmp_path / "burden.db"), whatif_max_cost=2000.0)) as client:
+        answer = client.post("/v1/corrections", json=costly)
+        assert answer.status_code == 422
+        item = answer.json()["detail"][0]
+        assert item["type"] == "too_costly" and item["field"] == "matrix" and item["cost"] > item["limit"] == 2000
+        # the rings on the surface, not the Coriolis search (about 20 of the 2,700 units), make it costly
+        assert item["fields"] == ["matrix", "scene.effects.landing", "scene.outputs"]
+        assert "BURDEN_WHATIF_MAX_COST" in item["reason"] and "5,400 rings laid" in item["reason"]
+        assert "landing=stock_line" in item["reason"] and "coriolis" not in item["reason"]
+        cheaper = {**costly, "scene": {"effects": {"coriolis": True}, "outputs": ["angles", "profile"]}}
+        assert client.post("/v1/corrections", json=cheaper).status_code == 200  # flat landing: rings are cheap
 
 
 def test_the_surface_landing_of_the_profile_matchs_charges_is_named_and_only_what_applies_suggested(shared_client):
@@ -142,6 +146,20 @@ def test_the_coriolis_search_is_costed_by_its_grid_streams_and_tolerance():
     assert cost(ode_rtol=1e-12) == pytest.approx(finer * (CORIOLIS_SEARCH_COST + CORIOLIS_GRID_POINT_COST * 73 * 2
                                                           * finer))
     assert cost(ode_rtol=1e-4) == cost()
+
+
+def test_the_coriolis_search_is_named_where_it_is_a_tenth_of_the_cost_or_more():
+    from burden.model import BurdenChain, Scene
+    from burden.service.whatif import correction_cost
+    from tests.paper import CONFIG
+
+    def fields(**scene):
+        return correction_cost(BurdenChain(CONFIG, Scene.build(**scene)), CONFIG.matrix).fields
+
+    assert fields(effects={"coriolis": True}) == ("matrix", "scene.effects.coriolis")
+    assert fields(effects={"coriolis": True, "landing": "surface"}, outputs=("angles", "profile")) == (
+        "matrix", "scene.effects.coriolis", "scene.effects.landing", "scene.outputs")  # about 20 of 66 units
+    # test_a_what_if_over_the_cost_cap_is_a_422_naming_what_makes_it_costly: 20 of 2,700 units, not named
 
 
 def test_the_profile_matching_correction_is_costed_by_the_charges_it_lays():
