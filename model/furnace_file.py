@@ -158,7 +158,9 @@ def load_furnace(path) -> FurnaceConfig:
     except UnicodeDecodeError as exc:
         raise InvalidInput("furnace_file", f"cannot read {path}: not UTF-8 text ({exc.reason} at byte "
                                            f"{exc.start}); a furnace file is TOML, which is UTF-8") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except OSError as exc:
+        raise InvalidInput("furnace_file", f"cannot read {path}: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
         raise InvalidInput("furnace_file", f"cannot read {path}: {exc}") from None
     return parse_furnace(data)
 

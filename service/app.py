@@ -17,13 +17,14 @@ import anyio
 from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 
-from burden.model import Scene, default_furnace, load_furnace
+from burden.model import Scene
 
 from . import config as settings_module
 from . import errors, startup
 from .body_limit import BodyLimit
 from .config import Settings
 from .edges import HeadAsGet
+from .furnace_input import FURNACE_SETTING, read_furnace
 from .logs import RequestLog
 from .metrics import Metrics
 from .page_headers import PageHeaders
@@ -43,7 +44,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     by ``burden serve`` before it listens, else in the lifespan.
     """
     settings = settings or settings_module.settings()
-    config = default_furnace() if settings.furnace_file is None else load_furnace(settings.furnace_file)
+    config = read_furnace(settings.furnace_file, FURNACE_SETTING)
     scene = Scene.build(settings.dump_preset, settings.dump_effects, DUMP_OUTPUTS, settings.dump_numerics)
     metrics = Metrics()
 

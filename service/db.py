@@ -55,7 +55,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sess
 
 from .config import DB_SETTING
 from .errors import LogBusy, LogCorrupt, LogRefused, ServiceFault, StorageFault
-from .paths import file_problem, unreachable
+from .paths import file_problem, special_file, unreachable
 
 BEGIN_OPTION = "burden_begin"
 REPLAY_BATCH = 500
@@ -316,6 +316,9 @@ class Database:
             self.lock.release()
 
 
+LOCK_SUFFIX = ".lock"
+
+
 class LogLock:
     """An exclusive ``flock`` on ``<database>.lock`` beside a SQLite file, for the process's life.
 
@@ -326,14 +329,14 @@ class LogLock:
     """
 
     def __init__(self, database: Path):
-        self.database, self.path = database, database.with_name(database.name + ".lock")
+        self.database, self.path = database, database.with_name(database.name + LOCK_SUFFIX)
         self._file: IO[str] | None = None
 
     def hold(self):
         try:
             file = open(self.path, "a+")  # noqa: SIM115 - held open for the process's life
         except OSError as exc:
-            raise LogRefused(str(self.path), f"cannot open the lock file: {exc.strerror}") from None
+            raise LogRefused(str(self.path), self.open_problem(exc)) from None
         try:
             fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -356,6 +359,14 @@ class LogLock:
             file.close()
             raise LogRefused(str(self.path), f"cannot be written: {exc.strerror}") from None
         self._file = file
+
+    def open_problem(self, error: OSError) -> str:
+        """Why the lock file could not be opened, and what to do."""
+        if error.errno == errno.ENAMETOOLONG:
+            return (f"cannot open the lock file: {error.strerror}: the lock file's name is the database's and "
+                    f"{LOCK_SUFFIX}, so the database's name must be {len(LOCK_SUFFIX)} bytes shorter than the file "
+                    f"system allows (250 bytes on most); give a shorter one ({DB_SETTING})")
+        return f"cannot open the lock file: {error.strerror or error} ({DB_SETTING})"
 
     def release(self):
         if self._file is not None:
@@ -450,6 +461,9 @@ def opening_problem(database: Path) -> str | None:
         found = file_status(path)
         if isinstance(found, OSError) and found.errno != errno.ENOENT:
             return unreachable(str(path), found)
+        special = None if isinstance(found, OSError) else special_file(str(path), found)
+        if special is not None:  # SQLite would wait on a named pipe, or say a disk fails
+            return f"{special}, where SQLite keeps a file of the log; move it away"
         problem = links_problem(path, found, means)
         if problem is not None:
             return problem
@@ -535,7 +549,7 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
     """
     path, name, lock = sqlite_file(url), log_name(url), None
     if path is not None:
-        problem = file_problem(path)  # a missing folder, a file for one, a loop of links, a name too long...
+        problem = file_problem(path, stored=True)  # a missing folder, a loop of links, a device, a named pipe...
         if problem is not None:
             raise LogRefused(name, f"{problem} ({DB_SETTING})")
         lock = LogLock(path)

@@ -1,5 +1,6 @@
 """Why a path given for a file cannot be used, said once for every command: the dump log of
-``burden serve`` (``--db``) and the output files of the others (``--plot``, ``--csv``, ...).
+``burden serve`` (``--db``), the files read (``--furnace``, the traces of ``burden replay``) and
+the output files of the others (``--plot``, ``--csv``, ...).
 
 A lookup that fails on the way (a loop of symbolic links, a name too long, a folder that cannot
 be searched, a file where a folder should be) is said with the operating system's reason and,
@@ -23,6 +24,9 @@ FIXES = {
                   "choose another folder",
 }
 """What a lookup's failure means and what to do, by its error; none for one no slip explains (EIO)."""
+SPECIAL_FILES = ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                 (stat.S_ISFIFO, "a named pipe (FIFO)"), (stat.S_ISSOCK, "a socket"))
+"""What is at a path that is neither a file nor a folder, by the test of its mode."""
 
 
 def unreachable(named: str, error: OSError) -> str:
@@ -46,9 +50,11 @@ def folder_problem(folder: Path) -> str | None:
     return None if stat.S_ISDIR(found.st_mode) else not_a_folder(folder, found)
 
 
-def file_problem(path: Path) -> str | None:
+def file_problem(path: Path, stored: bool = False) -> str | None:
     """Why ``path`` cannot be a file to open or create: :func:`folder_problem` of its folder, the
-    path a folder, or the path itself out of reach; ``None`` if a file is there or none is yet."""
+    path a folder (or, for a file data is ``stored`` in, anything but a file: :func:`not_a_file`),
+    or the path itself out of reach; ``None`` if a file is there or none is yet. An output may be
+    a device or a pipe (``/dev/stdout``); a database may not."""
     problem = folder_problem(path.parent)
     if problem is not None:
         return problem
@@ -58,7 +64,38 @@ def file_problem(path: Path) -> str | None:
         return None
     except OSError as exc:
         return unreachable(str(path), exc)
-    return f"{path} is a folder; give a file's name" if stat.S_ISDIR(found.st_mode) else None
+    return not_a_file(str(path), found) if stored or stat.S_ISDIR(found.st_mode) else None
+
+
+def input_problem(path: Path, named: str | None = None) -> str | None:
+    """Why ``path`` (``named`` so in the message; itself by default) is no file to read: there is
+    none, it cannot be looked up, or it is no file (:func:`not_a_file`), checked before it is opened:
+    reading a named pipe waits for a writer, and a device may never end."""
+    named = named or str(path)
+    try:
+        found = path.stat()
+    except FileNotFoundError:
+        return f"{named} does not exist"
+    except OSError as exc:
+        above = _file_above(path.parent) if exc.errno == errno.ENOTDIR else None
+        return above or unreachable(named, exc)
+    return not_a_file(named, found)
+
+
+def not_a_file(named: str, found: os.stat_result) -> str | None:
+    """Why what ``named`` names (``found``) is no file to read or keep data in: a folder, or a
+    :func:`special_file`; ``None`` for a file."""
+    if stat.S_ISDIR(found.st_mode):
+        return f"{named} is a folder; give a file's name"
+    special = special_file(named, found)
+    return f"{special}; give a file's name" if special else None
+
+
+def special_file(named: str, found: os.stat_result) -> str | None:
+    """``"<named> is a named pipe (FIFO), not a file"`` for a device, a named pipe or a socket
+    (``found`` its status); ``None`` for a file or a folder."""
+    kind = next((kind for is_kind, kind in SPECIAL_FILES if is_kind(found.st_mode)), None)
+    return None if kind is None else f"{named} is {kind}, not a file"
 
 
 def not_a_folder(path: Path, found: os.stat_result) -> str:

@@ -27,6 +27,7 @@ from burden.model.errors import BurdenError, InvalidInput
 
 from . import present
 from .matrix import parse_notation, to_rows
+from .paths import input_problem
 
 REQUEST_COLUMNS = ("dump_id", "material", "stock_line_m", "batch_mass_kg")
 TIME_COLUMNS = ("time_s", "time")
@@ -112,6 +113,9 @@ def read_trace(path, gears: Sequence[int] | None = None) -> Trace:
     """
     path = Path(path)
     gears = default_furnace().gears if gears is None else gears
+    problem = input_problem(path, "the trace")
+    if problem is not None:
+        raise InvalidInput(str(path), problem)
     try:
         lines = path.read_text(encoding="utf-8-sig").splitlines()  # a spreadsheet's BOM or not
     except OSError as exc:

@@ -19,6 +19,8 @@ import typer
 
 from burden.model.errors import BurdenError
 
+from ..furnace_input import read_furnace
+
 if TYPE_CHECKING:
     from pydantic import BaseModel
 
@@ -42,12 +44,6 @@ CorrectionOption = Annotated[str | None, typer.Option(
                          "file's by default.")]
 
 
-def load_config(path: Path | None) -> FurnaceConfig:
-    from burden.model import default_furnace, load_furnace
-
-    return default_furnace() if path is None else load_furnace(path)
-
-
 def parse_effects(items: list[str] | None) -> dict:
     """``key=value`` pairs; values are read as JSON where they can be (true, 0.8), else as text."""
     effects = {}
@@ -66,7 +62,8 @@ def make_chain(furnace: Path | None, preset: str, effects: list[str] | None, out
                numerics: dict | None = None, correction: str | None = None) -> BurdenChain:
     from burden.model import BurdenChain, Scene
 
-    return BurdenChain(load_config(furnace), Scene.build(preset, parse_effects(effects), outputs, numerics, correction))
+    config = read_furnace(furnace)  # refused before the scene, as the command line names them
+    return BurdenChain(config, Scene.build(preset, parse_effects(effects), outputs, numerics, correction))
 
 
 def matrix_option(config: FurnaceConfig, ore: str | None, coke: str | None) -> ChargingMatrix:

@@ -164,3 +164,10 @@ def test_the_throat_height_and_the_specified_stock_line_are_separate_keys(tmp_pa
     config = load_furnace(edited(tmp_path, ("throat_height_m = 1.7", "throat_height_m = 2.2"),
                                  ("reference_stock_line_m = 1.4", "reference_stock_line_m = 1.2")))
     assert (config.furnace.throat_height, config.reference_stock_line) == (2.2, 1.2)
+
+
+def test_a_furnace_file_that_cannot_be_read_is_refused_with_the_reason_once(tmp_path):
+    """Was "cannot read X: [Errno 2] No such file or directory: 'X'": the path twice."""
+    with pytest.raises(InvalidInput) as caught:
+        load_furnace(tmp_path / "missing.toml")
+    assert caught.value.reason == f"cannot read {tmp_path / 'missing.toml'}: No such file or directory"

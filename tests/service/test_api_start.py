@@ -6,6 +6,7 @@ from __future__ import annotations
 import errno
 import fnmatch
 import os
+import socket
 import sqlite3
 import subprocess
 from pathlib import Path
@@ -229,6 +230,27 @@ def touched(path: Path) -> Path:
     return path
 
 
+def fifo(path: Path) -> Path:
+    """A named pipe at ``path``, which no one writes: reading it would wait for ever."""
+    os.mkfifo(path)
+    return path
+
+
+def unix_socket(path: Path) -> Path:
+    """A socket file at ``path``, as a program listening on it leaves one."""
+    with socket.socket(socket.AF_UNIX) as sock:
+        sock.bind(str(path))
+    return path
+
+
+NO_FILES = {  # what is at a path given for a file, and what the refusal says of it
+    "a loop of symbolic links": (lambda tmp: looped(tmp / "given"), (LOOP, "fix or remove the link")),
+    "a folder": (lambda tmp: tmp, ("is a folder; give a file's name",)),
+    "a named pipe": (lambda tmp: fifo(tmp / "given"), ("is a named pipe (FIFO), not a file",)),
+    "a character device": (lambda tmp: Path("/dev/null"), ("/dev/null is a character device, not a file",)),
+}
+
+
 @pytest.mark.parametrize("where", LOG_PATHS)
 def test_a_log_path_that_cannot_be_looked_up_is_refused_naming_the_setting_and_the_reason(tmp_path, where):
     """A loop of symbolic links was a traceback (RuntimeError from Path.resolve, status 1), as was a
@@ -238,6 +260,52 @@ def test_a_log_path_that_cannot_be_looked_up_is_refused_naming_the_setting_and_t
     done = serve(make(tmp_path))
     assert_refused(done, *words, "(--db or BURDEN_DB)")
     assert "does not exist" not in done.stderr
+
+
+@pytest.mark.parametrize("where", ["a named pipe", "a character device"])
+def test_a_device_or_named_pipe_as_the_log_is_refused_before_sqlite_opens_it(tmp_path, where):
+    """Was "the storage of the dump log failed: disk I/O error; check the disk", after a lock file
+    was made beside it (/dev/null.lock)."""
+    make, words = NO_FILES[where]
+    path = make(tmp_path)
+    done = serve(path)
+    assert_refused(done, *words, "give a file's name (--db or BURDEN_DB)")
+    assert "storage" not in done.stderr
+    if path.parent == tmp_path:
+        assert not path.with_name(path.name + ".lock").exists()
+
+
+def test_a_socket_as_the_log_is_refused_naming_the_setting(tmp_path):
+    """Was "the storage of the dump log failed: unable to open database file"."""
+    path = unix_socket(tmp_path / "burden.db")
+    assert_refused(serve(path), f"{path} is a socket, not a file", "(--db or BURDEN_DB)")
+
+
+@pytest.mark.parametrize("name", ["burden.db-wal", "burden.db-shm"])
+def test_a_named_pipe_as_the_write_ahead_log_or_wal_index_is_refused(tmp_path, name):
+    """A named pipe for the -wal held the start for ever (the header check waited for a writer); for
+    the -shm it was "disk I/O error; check the disk"."""
+    fifo(tmp_path / name)
+    assert_refused(serve(tmp_path / "burden.db"), f"{tmp_path / name} is a named pipe (FIFO), not a file",
+                   "where SQLite keeps a file of the log; move it away")
+
+
+def test_a_database_name_too_long_for_its_lock_file_names_the_setting_and_the_fix(tmp_path):
+    """251 bytes fit, the lock file's 256 do not: was "<path>.lock: cannot open the lock file: File name
+    too long", without the setting or what to do."""
+    path = tmp_path / ("d" * 251)
+    assert_refused(serve(path), f"{path}.lock", TOO_LONG, "the database's name must be 5 bytes shorter",
+                   "give a shorter one", "(--db or BURDEN_DB)")
+
+
+@pytest.mark.parametrize("where", NO_FILES)
+def test_a_furnace_file_that_is_no_file_to_read_is_refused_naming_the_setting(tmp_path, where):
+    """A loop of links was "error: furnace_file: cannot read X: [Errno 40] Too many levels of symbolic
+    links: 'X'", the model's field and the path twice; a named pipe held the start for ever."""
+    make, words = NO_FILES[where]
+    done = serve(tmp_path / "f.db", furnace_file=str(make(tmp_path)))
+    assert_refused(done, "error: --furnace: ", *words, "(--furnace or BURDEN_FURNACE_FILE)")
+    assert "error: furnace_file" not in done.stderr and "Errno" not in done.stderr
 
 
 def test_a_looped_log_path_from_the_environment_is_refused_the_same(tmp_path):

@@ -2,18 +2,28 @@
 
 from __future__ import annotations
 
+import subprocess
+
 import pytest
 from typer.testing import CliRunner
 
-from burden.service.bench.server import running_server
+from burden.service.bench.server import burden_command, running_server
 from burden.service.cli import app
 from tests.service.raw_http import refusing_port
+from tests.service.test_api_start import NO_FILES, START_TIMEOUT_S, assert_refused
 
 HEADER = "time_s,dump_id,material,stock_line_m,batch_mass_kg\n"
 
 
 def run(*args):
     return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def burden(*args) -> subprocess.CompletedProcess:
+    """A real ``burden`` process: one that waits on a named pipe fails its timeout, where the same
+    command in-process would hang the test run."""
+    return subprocess.run(burden_command() + [str(a) for a in args], capture_output=True, text=True,
+                          timeout=START_TIMEOUT_S, check=False)
 
 
 def refused(result, *words):
@@ -70,3 +80,30 @@ def test_an_output_that_cannot_be_written_is_refused_before_any_dump_is_sent(ser
     path = trace(tmp_path, HEADER + "0,o-1,coke,1.4,8800\n")
     refused(run("replay", path, "--url", served.url, option, tmp_path / where), option)
     assert not [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
+
+
+@pytest.mark.parametrize("where", NO_FILES)
+def test_a_furnace_file_that_is_no_file_to_read_is_refused_naming_the_option(tmp_path, where):
+    """Was "error: furnace_file: cannot read X: [Errno 40] ...: 'X'" (a loop of links), and the
+    command waited for ever on a named pipe."""
+    make, words = NO_FILES[where]
+    done = burden("correct", "--stock-line", "3", "--furnace", make(tmp_path))
+    assert_refused(done, "error: --furnace: ", *words)
+    assert "error: furnace_file" not in done.stderr and "Errno" not in done.stderr
+
+
+@pytest.mark.parametrize("command", [["trajectory"], ["charge", "--stock-line", "3"],
+                                     ["replay", "trace.csv", "--url", "http://127.0.0.1:1"]])
+def test_every_command_taking_a_furnace_file_names_the_option(tmp_path, command):
+    make, words = NO_FILES["a named pipe"]
+    assert_refused(burden(*command, "--furnace", make(tmp_path)), "error: --furnace: ", *words)
+
+
+@pytest.mark.parametrize("where", NO_FILES)
+def test_a_trace_that_is_no_file_to_read_is_refused_before_anything_is_sent(tmp_path, where):
+    """A named pipe as a trace held burden replay for ever; /dev/null was "the trace is empty"."""
+    make, words = NO_FILES[where]
+    path = make(tmp_path)
+    with refusing_port() as port:
+        done = burden("replay", path, "--url", f"http://127.0.0.1:{port}")
+    assert_refused(done, f"error: {path}: ", *(w.replace(str(path), "the trace") for w in words))

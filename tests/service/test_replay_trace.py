@@ -124,7 +124,7 @@ def test_an_unknown_expectation_is_refused(tmp_path):
 def test_an_empty_or_missing_trace_is_refused(tmp_path):
     with pytest.raises(InvalidInput, match="empty"):
         read_trace(write(tmp_path, "# nothing\n"))
-    with pytest.raises(InvalidInput, match="cannot read"):
+    with pytest.raises(InvalidInput, match="the trace does not exist"):
         read_trace(tmp_path / "absent.csv")
 
 

@@ -21,7 +21,7 @@ from burden.service.bench.server import (
     running_server,
 )
 from burden.service.startup import listening_sockets
-from tests.service.test_api_start import START_TIMEOUT_S, assert_refused
+from tests.service.test_api_start import LOOP, START_TIMEOUT_S, assert_refused, fifo, looped
 
 
 def serve(tmp_path, *options: str, **settings) -> subprocess.CompletedProcess:
@@ -54,6 +54,16 @@ def test_a_database_url_sqlalchemy_cannot_use_is_refused(tmp_path, url, words):
     done = serve(tmp_path, "--db", url)
     assert_refused(done, "error: --db: ", *words)
     assert "s3cret-pass" not in done.stderr + done.stdout
+
+
+@pytest.mark.parametrize("make, words", [
+    (looped, (LOOP, "fix or remove the link")),
+    (fifo, ("is a named pipe (FIFO), not a file; give a file's name",)),
+])
+def test_a_furnace_option_that_is_no_file_to_read_is_refused_naming_it(tmp_path, make, words):
+    done = serve(tmp_path, "--furnace", str(make(tmp_path / "furnace.toml")))
+    assert_refused(done, "error: --furnace: ", *words, "(--furnace or BURDEN_FURNACE_FILE)")
+    assert "error: furnace_file" not in done.stderr
 
 
 def test_a_port_another_program_listens_on_is_refused_naming_the_port(tmp_path):
