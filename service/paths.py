@@ -45,8 +45,7 @@ def folder_problem(folder: Path) -> str | None:
     except OSError as exc:
         if exc.errno == errno.ENOENT:
             return f"the folder {folder} does not exist; create it first"
-        above = _file_above(folder) if exc.errno == errno.ENOTDIR else None
-        return above or unreachable(f"the folder {folder}", exc)
+        return _lookup_failed(folder, f"the folder {folder}", exc)
     return None if stat.S_ISDIR(found.st_mode) else not_a_folder(folder, found)
 
 
@@ -77,8 +76,7 @@ def input_problem(path: Path, named: str | None = None) -> str | None:
     except FileNotFoundError:
         return f"{named} does not exist"
     except OSError as exc:
-        above = _file_above(path.parent) if exc.errno == errno.ENOTDIR else None
-        return above or unreachable(named, exc)
+        return _lookup_failed(path.parent, named, exc)
     return not_a_file(named, found)
 
 
@@ -100,6 +98,13 @@ def special_file(named: str, found: os.stat_result) -> str | None:
 
 def not_a_folder(path: Path, found: os.stat_result) -> str:
     return f"{path} is a file, not a folder" if stat.S_ISREG(found.st_mode) else f"{path} is not a folder"
+
+
+def _lookup_failed(folder: Path, named: str, error: OSError) -> str:
+    """Why a lookup under ``folder`` failed: a file where one of its folders should be ("not a
+    directory"), else :func:`unreachable`."""
+    above = _file_above(folder) if error.errno == errno.ENOTDIR else None
+    return above or unreachable(named, error)
 
 
 def _file_above(folder: Path) -> str | None:
