@@ -1,14 +1,20 @@
-"""Slow and surplus clients: uvicorn's httptools protocol with a request-head timeout and a connection cap.
+"""Slow and surplus clients: uvicorn's httptools protocol with request-head and body timeouts and a connection cap.
 
 uvicorn bounds the time between requests on a kept connection (``timeout_keep_alive``), but
-neither the time a client may take to send a request head nor, with httptools, its size: a
-connection that sends half a request holds a file descriptor for ever, enough of them exhaust
-the process's descriptors so that no client is served, and an endless head fills the memory.
-Here:
+neither the time a client may take to send a request head or body nor, with httptools, a head's
+size: a connection that sends half a request holds a file descriptor for ever, enough of them
+exhaust the process's descriptors so that no client is served, and an endless head fills the
+memory. Here:
 
 - a connection that has not sent a whole request head ``header_timeout`` seconds after it was
   opened, or after its last answer and the end of that request's body, is answered 408 and closed
-  (a connection waiting for its answer or sending a body, answered already or not, is left alone);
+  (a connection waiting for its answer is left alone);
+- a request whose body is due, answered already or not, and of which no byte arrives for
+  ``header_timeout`` seconds is ended: answered 408 and closed if its answer has not begun, else
+  closed, the app seeing the client gone. A body is timed only while it is read: not while a
+  pipelined request waits for the answers before its own, nor while uvicorn holds what it read
+  until the app takes it, nor while the client waits for the ``100 Continue`` that the app's first
+  read sends; it then has a whole timeout again from the first time it is seen let go;
 - a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed, after the
   answers to the requests before it on the connection (pipelined ones);
 - a request that offers an ``Upgrade`` other than a WebSocket's is served as HTTP/1.1, body
@@ -49,7 +55,8 @@ FRAMING = (b"content-length", b"transfer-encoding")
 
 
 def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[str, str]) -> bytes:
-    """A whole HTTP/1.1 answer in the service's error shape, for a connection with no request on it."""
+    """A whole HTTP/1.1 answer in the service's error shape, for a connection with no request on it or a
+    request that the app does not answer."""
     body = json.dumps({"detail": [{"field": "connection", "reason": reason, "type": type_}],
                        "request_id": None}).encode()
     lines = [f"HTTP/1.1 {status} {phrase}", "Content-Type: application/json", f"Content-Length: {len(body)}",
@@ -86,27 +93,31 @@ def body_parser(framing: bytes, on_body, on_message_complete) -> httptools.HttpR
 
 
 class GuardedProtocol(HttpToolsProtocol):
-    """uvicorn's httptools protocol, with the head timeout, the head size limit and the connection
-    cap of this module.
+    """uvicorn's httptools protocol, with the head and body timeouts, the head size limit and the
+    connection cap of this module.
 
     The head timer runs from the connection's opening, and from each answer that leaves no
     pipelined request waiting (or from its request's end, for an answer sent before its body
-    ended), until a request head is complete. A head's bytes are counted by feeding the parser in
-    pieces that end wherever a head or a body may end (after each blank line, at the end of a body
-    of known length): so the body that shares a read with its head is not counted, a pipelined
-    request's head is counted on its own, and the parser never reads more of a head than
-    :data:`MAX_HEAD_BYTES`. The head of a request with an ``Upgrade`` other than a WebSocket's thus
-    ends its piece, its body is read by a :func:`body_parser` (llhttp ends such a request at its
-    head), and the requests after it are parsed as HTTP, as uvicorn's h11 protocol does (its
-    httptools protocol reads no body and drops the rest of that read; docs/service.md has why not).
-    A chunked body ends after a blank line, so at the end of a piece: nothing after it reaches the
-    body's parser.
+    ended), until a request head is complete. The body timer runs from the end of a head whose
+    request does not end with it, and again from each read, until the request's end. A head's
+    bytes are counted by feeding the parser in pieces that end wherever a head or a body may end
+    (after each blank line, at the end of a body of known length): so the body that shares a read
+    with its head is not counted, a pipelined request's head is counted on its own, and the parser
+    never reads more of a head than :data:`MAX_HEAD_BYTES`. The head of a request with an
+    ``Upgrade`` other than a WebSocket's thus ends its piece, its body is read by a
+    :func:`body_parser` (llhttp ends such a request at its head), and the requests after it are
+    parsed as HTTP, as uvicorn's h11 protocol does (its httptools protocol reads no body and drops
+    the rest of that read; docs/service.md has why not). A chunked body ends after a blank line, so
+    at the end of a piece: nothing after it reaches the body's parser.
     """
 
     def __init__(self, *args, header_timeout: float, max_connections: int, **kwargs):
         super().__init__(*args, **kwargs)
         self.header_timeout, self.max_connections = header_timeout, max_connections
-        self.header_timer: asyncio.TimerHandle | None = None
+        self.timer: asyncio.TimerHandle | None = None
+        """The head timer or the body timer: never both, a body being due only once its head is read."""
+        self.body_held = False
+        """Whether the due body was held back when its timer last ran out."""
         self.head_bytes: int | None = 0
         """Bytes of the request head being read; ``None`` from its end to the end of its body."""
         self.body_left: int | None = None
@@ -141,6 +152,8 @@ class GuardedProtocol(HttpToolsProtocol):
             if self.head_bytes is not None and self.head_bytes >= MAX_HEAD_BYTES:  # and the head goes on
                 self._refuse(raw_answer(431, "Request Header Fields Too Large", f"the request head is longer than "
                                         f"{MAX_HEAD_BYTES} bytes", "header_too_large", {}))
+        if self.head_bytes is None and self._reading():
+            self._await_body()
 
     def _reading(self) -> bool:
         """Whether the connection's reads are still parsed here: not after a refusal, a close, or an
@@ -177,6 +190,7 @@ class GuardedProtocol(HttpToolsProtocol):
     def on_message_complete(self):
         if self.head_parser is not None:  # llhttp ends an ignored upgrade's request at its head
             return
+        self._stop_waiting()
         self.head_bytes = 0
         super().on_message_complete()
         if self._answered_before_its_body_ended():
@@ -212,18 +226,46 @@ class GuardedProtocol(HttpToolsProtocol):
 
     def _await_head(self):
         self._stop_waiting()
-        self.header_timer = self.loop.call_later(self.header_timeout, self._head_timed_out)
+        self.timer = self.loop.call_later(self.header_timeout, self._head_timed_out)
+
+    def _await_body(self, held: bool = False):
+        self._stop_waiting()
+        self.body_held = held
+        self.timer = self.loop.call_later(self.header_timeout, self._body_timed_out)
 
     def _stop_waiting(self):
-        if self.header_timer is not None:
-            self.header_timer.cancel()
-            self.header_timer = None
+        if self.timer is not None:
+            self.timer.cancel()
+            self.timer = None
 
     def _head_timed_out(self):
-        self.header_timer = None
+        self.timer = None
         if not self.transport.is_closing():
             self._refuse(raw_answer(408, "Request Timeout", f"no whole request head within "
                                     f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "header_timeout", {}))
+
+    def _body_timed_out(self):
+        self.timer = None
+        if self.transport.is_closing():
+            return
+        held = self._body_held_back()
+        if held or self.body_held:  # or let go since the timer last ran out, just now maybe: a whole timeout more
+            self._await_body(held)
+            return
+        cycle = self.cycle
+        answer = b"" if cycle.response_started else raw_answer(
+            408, "Request Timeout", f"the request body stopped arriving: no byte of it for "
+            f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "body_timeout", {})
+        cycle.disconnected = True  # as uvicorn's connection_lost: the app reads a disconnect, its answer is dropped
+        cycle.message_event.set()
+        self.refused = True
+        self._answer_and_close(answer)
+
+    def _body_held_back(self) -> bool:
+        """Whether the due body is held back by the service rather than by the client: a pipelined request
+        waiting for the answers before it, reading paused until the app takes what uvicorn has read, or a
+        client waiting for its ``100 Continue``."""
+        return bool(self.pipeline) or self.flow.read_paused or self.cycle.waiting_for_100_continue
 
     def _refuse(self, answer: bytes):
         """Read no more requests, and send ``answer`` once the requests read are answered (a head

@@ -1,26 +1,31 @@
-"""Slow and surplus clients against a real ``burden serve``, over raw sockets: half-sent requests
-are closed after the head timeout (a body still arriving after its answer is not a slow head),
-connections over the cap are answered 503 at once, a head over the limit is answered 431 whatever
-the reads it comes in (and only heads are counted), a request offering an upgrade other than a
-WebSocket's is served as HTTP/1.1, its body and the requests after it included, and a normal client
-is served or told 503, never left hanging or refused by a descriptor shortage."""
+"""Slow and surplus clients against a real ``burden serve``, over raw sockets: half-sent heads and
+bodies are ended after the timeout (a body still arriving after its answer is not a slow head, and
+one that keeps arriving, each piece within the timeout, is not cut), connections over the cap are
+answered 503 at once, a head over the limit is answered 431 whatever the reads it comes in (and
+only heads are counted), a request offering an upgrade other than a WebSocket's is served as
+HTTP/1.1, its body and the requests after it included, and a normal client is
+served or told 503, never left hanging or refused by a descriptor shortage."""
 
 from __future__ import annotations
 
 import json
+import select
 import socket
+import sqlite3
+from collections.abc import Iterator
+from contextlib import closing
 
 import pytest
 
 from burden.service.bench.server import running_server
 from burden.service.connections import BLANK_LINE, MAX_HEAD_BYTES, blank_line_end
-from tests.service.api_bodies import CORRECTION
+from tests.service.api_bodies import CORRECTION, dump_body
 from tests.service.raw_http import answers_in, read_answer, read_head, read_until_closed
 
 CAP = 20
 HALF_SENT = CAP + 10
 HEAD_TIMEOUT_S = 2
-"""The server's head timeout: far longer than opening the test's connections takes."""
+"""The server's head (and body) timeout: far longer than opening the test's connections takes."""
 SOCKET_TIMEOUT_S = 30
 """Only a hung server makes a read wait this long."""
 GET_HEALTHZ = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
@@ -76,22 +81,6 @@ def test_an_idle_connection_is_closed_after_the_timeout(server):
     assert status == 408 and body["detail"][0]["type"] == "header_timeout"
 
 
-@pytest.mark.parametrize("framing, first_half, second_half", [
-    (b"Content-Length: 10", b"01234", b"56789"),
-    (b"Transfer-Encoding: chunked", b"5\r\n01234\r\n", b"5\r\n56789\r\n0\r\n\r\n"),
-], ids=["length", "chunked"])
-def test_a_body_still_arriving_after_its_answer_is_not_a_slow_head(server, framing, first_half, second_half):
-    with connect(server) as sock:
-        sock.sendall(b"POST /nowhere HTTP/1.1\r\nHost: x\r\n" + framing + b"\r\n\r\n")
-        assert read_answer(sock)[0].startswith("HTTP/1.1 404")  # answered before the body is read
-        sock.sendall(first_half)
-        with connect(server) as clock:  # opened after the 404: its head timer runs out after one the 404 started
-            assert status_and_body(read_until_closed(clock))[0] == 408
-        sock.sendall(second_half + GET_HEALTHZ)
-        status, _, body = read_answer(sock)
-        assert status.startswith("HTTP/1.1 200") and body == b'{"status":"ok"}'
-
-
 def test_a_head_longer_than_the_limit_is_answered_431_and_a_long_one_is_served(server):
     with connect(server) as sock:
         sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Long: " + b"a" * (MAX_HEAD_BYTES // 2) + b"\r\n\r\n")
@@ -123,12 +112,23 @@ PADDED = json.dumps(CORRECTION).encode() + (BLANK_LINE + b" " * 1020) * (2 * MAX
 """A correction's body twice as long as the head limit, padded with white space and blank lines."""
 
 
-def posted(body: bytes, chunked: bool = False) -> bytes:
-    """A ``POST /v1/corrections`` of ``body``, with its length or chunked (in one chunk)."""
-    head = b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+def post_head(path: bytes, framing: bytes) -> bytes:
+    """The head of a ``POST`` of JSON to ``path``, with the ``framing`` header lines."""
+    return b"POST " + path + b" HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n" + framing + BLANK_LINE
+
+
+def chunk(data: bytes) -> bytes:
+    return b"%x\r\n" % len(data) + data + b"\r\n"
+
+
+LAST_CHUNK = b"0\r\n\r\n"
+
+
+def posted(body: bytes, chunked: bool = False, path: bytes = b"/v1/corrections") -> bytes:
+    """A ``POST`` of ``body`` (to ``/v1/corrections`` unless told), with its length or chunked (in one chunk)."""
     if chunked:
-        return head + b"Transfer-Encoding: chunked\r\n\r\n%x\r\n" % len(body) + body + b"\r\n0\r\n\r\n"
-    return head + b"Content-Length: %d\r\n\r\n" % len(body) + body
+        return post_head(path, b"Transfer-Encoding: chunked") + chunk(body) + LAST_CHUNK
+    return post_head(path, b"Content-Length: %d" % len(body)) + body
 
 
 def one_send(data: bytes) -> list[bytes]:
@@ -294,3 +294,110 @@ def test_a_body_sent_after_its_answer_to_an_upgrade_offer_restarts_the_head_time
         sock.sendall(body)
         status, answer = status_and_body(read_until_closed(sock))
     assert status == 408 and answer["detail"][0]["type"] == "header_timeout"
+
+
+STALLED = {
+    "length": (b"Content-Length: 10000", b'{"a"'),
+    "chunked": (b"Transfer-Encoding: chunked", chunk(b'{"a"')),
+    "upgrade-offer": (H2C_OFFER + b"Content-Length: 10000", b'{"a"'),
+    "over-the-limit": (b"Content-Length: 2000000", b'{"a"'),  # the body limit reads it to drop it, then 413
+}
+"""The framing headers and the first bytes of bodies that stop arriving."""
+
+
+@pytest.mark.parametrize("case", STALLED)
+def test_a_body_that_stops_arriving_is_answered_408_and_the_app_sees_the_client_gone(server, case):
+    framing, partial = STALLED[case]
+    with connect(server) as sock:
+        sock.sendall(post_head(b"/v1/corrections", b"X-Request-ID: stalled-%s\r\n" % case.encode() + framing) + partial)
+        status, answer = status_and_body(read_until_closed(sock))
+    [item] = answer["detail"]
+    assert status == 408 and item["field"] == "connection" and item["type"] == "body_timeout"
+    assert "body stopped arriving" in item["reason"]
+    assert f"{HEAD_TIMEOUT_S} s (BURDEN_HEADER_TIMEOUT_S)" in item["reason"]
+    assert served(server, LAST_GET) == [(200, {"status": "ok"})]  # and the stalled request's line is logged by now
+    lines = server.log_lines()
+    assert [line["status"] < 500 for line in lines if line.get("request_id") == f"stalled-{case}"] == [True]
+    assert not [line for line in lines if line.get("level") in ("error", "critical")]
+    assert "Traceback" not in server.log_path.read_text()
+
+
+@pytest.mark.parametrize("framing, partial", [
+    (b"Content-Length: 10", b"01234"),
+    (b"Transfer-Encoding: chunked", chunk(b"01234")),
+], ids=["length", "chunked"])
+def test_a_body_that_stops_arriving_after_its_answer_is_closed(server, framing, partial):
+    with connect(server) as sock:
+        sock.sendall(post_head(b"/nowhere", framing))
+        assert answered(sock) == 404  # answered before the body is read
+        sock.sendall(partial)
+        assert read_until_closed(sock) == b""
+    assert served(server, LAST_GET) == [(200, {"status": "ok"})]
+
+
+TRICKLE_S = 0.1
+"""The pause after each piece of a slow body: a twentieth of the server's timeout."""
+PIECES = 200
+"""The spaces that pad a slow body, one a piece: far more than are sent within the server's timeout."""
+
+
+def slowly_posted(body: bytes, chunked: bool, path: bytes = b"/v1/corrections") -> tuple[bytes, Iterator[bytes]]:
+    """The head of a ``POST`` of ``body`` padded with :data:`PIECES` spaces, and its body's pieces:
+    ``body``, then a space each (a chunk each, then the last chunk)."""
+    spaces = [b" "] * PIECES
+    if chunked:
+        return post_head(path, b"Transfer-Encoding: chunked"), iter([*map(chunk, [body, *spaces]), LAST_CHUNK])
+    return post_head(path, b"Content-Length: %d" % (len(body) + PIECES)), iter([body, *spaces])
+
+
+def trickle(server, sock: socket.socket, pieces: Iterator[bytes]):
+    """Send ``pieces`` one by one, :data:`TRICKLE_S` apart, until a connection opened before the first is
+    answered its head timeout: so that they take longer than the timeout in all, each far within it."""
+    with connect(server) as clock:
+        for piece in pieces:
+            sock.sendall(piece)
+            if select.select([clock], [], [], TRICKLE_S)[0]:
+                assert status_and_body(read_until_closed(clock))[0] == 408
+                return
+    raise AssertionError("the pieces ran out before the head timeout")
+
+
+@pytest.mark.parametrize("chunked", [False, True], ids=["length", "chunked"])
+def test_a_body_that_keeps_arriving_is_read_however_long_it_takes(server, chunked):
+    body = json.dumps(CORRECTION).encode()
+    head, pieces = slowly_posted(body, chunked)
+    with connect(server) as sock:
+        sock.sendall(head)
+        trickle(server, sock, pieces)
+        sock.sendall(b"".join(pieces) + LAST_GET)
+        answers = untimed(answers_in(read_until_closed(sock)))
+    assert answers == served(server, posted(body, chunked) + LAST_GET)
+    assert [status for status, _ in answers] == [200, 200]
+
+
+@pytest.mark.parametrize("chunked", [False, True], ids=["length", "chunked"])
+def test_a_body_that_keeps_arriving_after_its_answer_is_not_a_slow_head(server, chunked):
+    head, pieces = slowly_posted(b"{}", chunked, b"/nowhere")
+    with connect(server) as sock:
+        sock.sendall(head)
+        assert answered(sock) == 404  # answered before the body is read
+        trickle(server, sock, pieces)
+        sock.sendall(b"".join(pieces) + LAST_GET)
+        assert untimed(answers_in(read_until_closed(sock))) == [(200, {"status": "ok"})]
+
+
+def test_a_pipelined_body_is_not_timed_while_the_answers_before_it_are_awaited(server):
+    """The dump before it waits for the log's write lock, held here for twice the timeout: uvicorn reads
+    nothing meanwhile, and the body's first bytes sent with its head wait unread, no fault of the client's."""
+    body = json.dumps(CORRECTION).encode()
+    head, pieces = slowly_posted(body, chunked=False)
+    with closing(sqlite3.connect(server.db_path, isolation_level=None)) as log, connect(server) as sock:
+        log.execute("BEGIN IMMEDIATE")
+        sock.sendall(posted(json.dumps(dump_body("pipelined-1")).encode(), path=b"/v1/dumps") + head + next(pieces))
+        for _ in range(2):  # two timeouts in a row: the body's timer, started before the first, runs out meanwhile
+            with connect(server) as clock:
+                assert status_and_body(read_until_closed(clock))[0] == 408
+        log.execute("ROLLBACK")
+        assert answered(sock) == 201
+        sock.sendall(b"".join(pieces) + LAST_GET)
+        assert [status for status, _ in answers_in(read_until_closed(sock))] == [200, 200]
