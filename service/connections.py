@@ -19,7 +19,8 @@ memory. Here:
   answers to the requests before it on the connection (pipelined ones);
 - a request that offers an ``Upgrade`` other than a WebSocket's is served as HTTP/1.1, body
   included (llhttp, httptools' parser, would skip it, taking what follows the head for the other
-  protocol);
+  protocol), and without uvicorn's warning of an unsupported upgrade: RFC 9110 (section 7.8) lets
+  a server ignore an upgrade;
 - a connection beyond ``max_connections`` open ones is answered 503 with ``Retry-After`` as
   soon as it is accepted and closed, so that descriptors stay below the cap (keep the cap under
   the process's descriptor limit, systemd's ``LimitNOFILE``, with room for the database's).
@@ -209,6 +210,10 @@ class GuardedProtocol(HttpToolsProtocol):
         """Whether the request just read offers an upgrade that is ignored (any but a WebSocket's, or a
         CONNECT): llhttp ends it at its head and takes what follows for the other protocol."""
         return self.parser.should_upgrade() and not self._should_upgrade()
+
+    def _unsupported_upgrade_warning(self):
+        """Nothing: uvicorn warns here of each upgrade it does not make, which this protocol ignores and
+        serves as HTTP/1.1."""
 
     def on_response_complete(self):
         next_head_complete = bool(self.pipeline)

@@ -3,7 +3,7 @@ bodies are ended after the timeout (a body still arriving after its answer is no
 one that keeps arriving, each piece within the timeout, is not cut), connections over the cap are
 answered 503 at once, a head over the limit is answered 431 whatever the reads it comes in (and
 only heads are counted), a request offering an upgrade other than a WebSocket's is served as
-HTTP/1.1, its body and the requests after it included, and a normal client is
+HTTP/1.1 without a warning, its body and the requests after it included, and a normal client is
 served or told 503, never left hanging or refused by a descriptor shortage."""
 
 from __future__ import annotations
@@ -294,6 +294,12 @@ def test_a_body_sent_after_its_answer_to_an_upgrade_offer_restarts_the_head_time
         sock.sendall(body)
         status, answer = status_and_body(read_until_closed(sock))
     assert status == 408 and answer["detail"][0]["type"] == "header_timeout"
+
+
+def test_a_request_offering_an_upgrade_is_served_without_a_warning_of_it(patient):
+    body = json.dumps(CORRECTION).encode()
+    assert [status for status, _ in served(patient, offering_h2c(posted(body)) + LAST_GET)] == [200, 200]
+    assert "Unsupported upgrade request." not in patient.log_path.read_text()  # uvicorn's, logged before answering
 
 
 STALLED = {
