@@ -26,6 +26,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException
+from starlette.requests import ClientDisconnect
 
 from burden.model.errors import BurdenError, UnknownName
 
@@ -275,7 +276,13 @@ async def api_refused(request: Request, exc: ApiError) -> JSONResponse:
 
 
 async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
-    if exc.status_code == 400:  # FastAPI's only 400: a body it could not decode (not UTF-8)
+    if exc.status_code == 400 and isinstance(exc.__cause__, ClientDisconnect):
+        # No one reads this answer: its status is for the request's log line (nginx's 499).
+        reason = ("the connection ended before the body did: the client closed it, or the service "
+                  "cut it when the body paused for BURDEN_HEADER_TIMEOUT_S")
+        return error_answer(request, 499, [{"field": "body", "reason": reason, "type": "client_disconnected"}],
+                            "client_disconnected")
+    if exc.status_code == 400:  # FastAPI's other 400: a body it could not decode (not UTF-8)
         reason = f"body is not valid JSON: {exc.__cause__ or exc.detail}"
         return error_answer(request, 422, [{"field": "body", "reason": reason, "type": "json_invalid"}], "json_invalid")
     kinds = {404: "not_found", 405: "method_not_allowed", 413: "body_too_large"}

@@ -302,18 +302,21 @@ def test_a_request_offering_an_upgrade_is_served_without_a_warning_of_it(patient
     assert "Unsupported upgrade request." not in patient.log_path.read_text()  # uvicorn's, logged before answering
 
 
+GONE = (499, "client_disconnected")
 STALLED = {
-    "length": (b"Content-Length: 10000", b'{"a"'),
-    "chunked": (b"Transfer-Encoding: chunked", chunk(b'{"a"')),
-    "upgrade-offer": (H2C_OFFER + b"Content-Length: 10000", b'{"a"'),
-    "over-the-limit": (b"Content-Length: 2000000", b'{"a"'),  # the body limit reads it to drop it, then 413
+    "length": (b"Content-Length: 10000", b'{"a"', GONE),
+    "chunked": (b"Transfer-Encoding: chunked", chunk(b'{"a"'), GONE),
+    "upgrade-offer": (H2C_OFFER + b"Content-Length: 10000", b'{"a"', GONE),
+    # The body limit reads it to drop it, and its 413 is the dropped answer.
+    "over-the-limit": (b"Content-Length: 2000000", b'{"a"', (413, "body_too_large")),
 }
-"""The framing headers and the first bytes of bodies that stop arriving."""
+"""The framing headers and the first bytes of bodies that stop arriving, and the status and kind
+that the request's log line gives (the app's own answer, which is dropped)."""
 
 
 @pytest.mark.parametrize("case", STALLED)
 def test_a_body_that_stops_arriving_is_answered_408_and_the_app_sees_the_client_gone(server, case):
-    framing, partial = STALLED[case]
+    framing, partial, (logged_status, logged_kind) = STALLED[case]
     with connect(server) as sock:
         sock.sendall(post_head(b"/v1/corrections", b"X-Request-ID: stalled-%s\r\n" % case.encode() + framing) + partial)
         status, answer = status_and_body(read_until_closed(sock))
@@ -323,7 +326,8 @@ def test_a_body_that_stops_arriving_is_answered_408_and_the_app_sees_the_client_
     assert f"{HEAD_TIMEOUT_S} s (BURDEN_HEADER_TIMEOUT_S)" in item["reason"]
     assert served(server, LAST_GET) == [(200, {"status": "ok"})]  # and the stalled request's line is logged by now
     lines = server.log_lines()
-    assert [line["status"] < 500 for line in lines if line.get("request_id") == f"stalled-{case}"] == [True]
+    [line] = [line for line in lines if line.get("request_id") == f"stalled-{case}"]
+    assert (line["status"], line["refused"]["reason"]) == (logged_status, logged_kind)
     assert not [line for line in lines if line.get("level") in ("error", "critical")]
     assert "Traceback" not in server.log_path.read_text()
 
