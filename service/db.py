@@ -55,7 +55,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sess
 
 from .config import DB_SETTING
 from .errors import LogBusy, LogCorrupt, LogRefused, ServiceFault, StorageFault
-from .paths import file_problem, special_file, unreachable
+from .paths import FIXES, denied, file_problem, no_file, unreachable
 
 BEGIN_OPTION = "burden_begin"
 REPLAY_BATCH = 500
@@ -333,23 +333,31 @@ class LogLock:
         self._file: IO[str] | None = None
 
     def hold(self):
+        """Take the lock, or raise :class:`LogRefused`: for the database when another process holds it,
+        else for the lock file's path (:func:`path_refused`)."""
+        named = f"the lock file {self.path}"
+        found = file_status(self.path)
+        problem = None if isinstance(found, OSError) else no_file(named, found)
+        if problem is not None:  # open() says "not seekable" of a named pipe, "Is a directory" of a folder
+            raise path_refused(f"{problem}; remove it, and burden serve makes the file again")
         try:
             file = open(self.path, "a+")  # noqa: SIM115 - held open for the process's life
         except OSError as exc:
-            raise LogRefused(str(self.path), self.open_problem(exc)) from None
+            raise path_refused(self.open_problem(named, exc)) from None
         try:
             fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             file.seek(0)
             holder = file.read().strip() or "a process"
             file.close()
-            raise LogRefused(str(self.database), f"the dump log is held by another burden serve ({holder}; lock file "
-                             f"{self.path}); one process serves a log: stop that one, or run this one as a standby "
-                             "that starts when the lock is free (docs/service.md, 'One process per log')") from None
+            raise LogRefused(str(self.database), f"the dump log is held by another burden serve ({holder}, as its "
+                             f"lock file {self.path.name} says); one process serves a log: stop that one, or run "
+                             "this one as a standby that starts when the lock is free (docs/service.md, 'One "
+                             "process per log')") from None
         except OSError as exc:  # ENOLCK, EINVAL: a file system without flock
             file.close()
-            raise LogRefused(str(self.path), f"cannot be locked: {exc.strerror}; keep the log on a file system "
-                                             "with flock, such as a local disk") from None
+            raise path_refused(f"{named} cannot be locked ({exc.strerror}): keep the log on a file system with "
+                               "flock, such as a local disk") from None
         try:
             file.seek(0)
             file.truncate()
@@ -357,16 +365,22 @@ class LogLock:
             file.flush()
         except OSError as exc:
             file.close()
-            raise LogRefused(str(self.path), f"cannot be written: {exc.strerror}") from None
+            raise path_refused(f"{named} cannot be written ({exc.strerror}); check the disk that holds it") from None
         self._file = file
 
-    def open_problem(self, error: OSError) -> str:
-        """Why the lock file could not be opened, and what to do."""
+    def open_problem(self, named: str, error: OSError) -> str:
+        """Why the lock file (``named``) could not be opened, and what to do."""
         if error.errno == errno.ENAMETOOLONG:
-            return (f"cannot open the lock file: {error.strerror}: the lock file's name is the database's and "
-                    f"{LOCK_SUFFIX}, so the database's name must be {len(LOCK_SUFFIX)} bytes shorter than the file "
-                    f"system allows (250 bytes on most); give a shorter one ({DB_SETTING})")
-        return f"cannot open the lock file: {error.strerror or error} ({DB_SETTING})"
+            return (f"{named} cannot be opened ({error.strerror}): its name is the database's and {LOCK_SUFFIX}, so "
+                    f"the database's name must be {len(LOCK_SUFFIX)} bytes shorter than the file system allows (250 "
+                    "bytes on most); give a shorter one")
+        if error.errno == errno.EACCES and os.path.lexists(self.path):
+            return denied(named, "opened", "write it", "folder")
+        if error.errno == errno.EACCES:
+            return denied(named, "made", "make files in its folder", "folder")
+        if error.errno in FIXES:  # a lookup that failed: a loop of links
+            return unreachable(named, error)
+        return f"{named} cannot be opened ({error.strerror or error})"
 
     def release(self):
         if self._file is not None:
@@ -449,29 +463,39 @@ def links_problem(path: Path, found: os.stat_result | OSError, means: str) -> st
         return None
     return (f"{path} has {found.st_nlink} names (hard links), which SQLite does not support: {means}, and a "
             "burden serve on that name takes no lock this one holds, so dumps could be lost or the file damaged; "
-            f"remove the other names (find <its file system's mount point> -samefile {path} lists them), and copy a "
-            "log rather than link it")
+            "remove the other names (find <its file system's mount point> -samefile <that path> lists them), and "
+            "copy a log rather than link it")
 
 
 def opening_problem(database: Path) -> str | None:
     """What refuses a SQLite file before it is read: it, its write-ahead log or its wal-index cannot
-    be looked up (a loop of symbolic links: SQLite could not open it, said as a failing disk) or has
-    a second name, or the write-ahead log's header is damaged."""
+    be looked up (a loop of symbolic links: SQLite could not open it, said as a failing disk), is no
+    file (a folder, a named pipe: SQLite would wait on a pipe, or say a disk fails; a folder's links
+    were taken for a second name), has a second name, or may not be read and written by this user,
+    its folder may not be written where one of them is still to be made (SQLite said "unable to open
+    database file" for both), or the write-ahead log's header is damaged."""
+    to_make = False
     for path, means in zip(log_paths(database), SECOND_NAME_MEANS, strict=True):
         found = file_status(path)
-        if isinstance(found, OSError) and found.errno != errno.ENOENT:
-            return unreachable(str(path), found)
-        special = None if isinstance(found, OSError) else special_file(str(path), found)
-        if special is not None:  # SQLite would wait on a named pipe, or say a disk fails
-            return f"{special}, where SQLite keeps a file of the log; move it away"
+        if isinstance(found, OSError):
+            if found.errno != errno.ENOENT:
+                return unreachable(str(path), found)
+            to_make = True
+            continue
+        problem = no_file(str(path), found)
+        if problem is not None:
+            return f"{problem}, where SQLite keeps a file of the log; move it away"
         problem = links_problem(path, found, means)
         if problem is not None:
             return problem
-    wal = wal_path(database)
-    problem = wal_problem(wal)
+        if not os.access(path, os.R_OK | os.W_OK):
+            return denied(str(path), "opened", "read and write it")
+    if to_make and not os.access(database.parent, os.W_OK):
+        return denied(f"the folder {database.parent}", "written", "make files in it, where SQLite keeps the log's "
+                      "files", "folder")
+    problem = wal_problem(wal_path(database))
     if problem is not None:
-        return (f"{problem}: restore the log from a backup, or move {wal} away to serve what the database file "
-                "alone holds")
+        return f"{problem}: restore the log from a backup, or move it away to serve what the database file alone holds"
     return None
 
 
@@ -540,24 +564,26 @@ def log_name(url: str) -> str:
 def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
     """The dump log at ``url`` held, checked and migrated to the code's head revision.
 
-    Raises :class:`LogRefused`, naming the file (or the URL without its password) and why: its
-    folder is missing or a file, the path cannot be looked up (a loop of symbolic links, a name too
-    long: :func:`~burden.service.paths.file_problem`), another process holds the log, the file, its
-    write-ahead log or its wal-index has a second name (the lock beside one name would not hold a
-    process on another), the file is damaged or is no burden log, its schema is one this version
+    Raises :class:`LogRefused` and why. For ``--db`` (:func:`path_refused`), the path in the reason:
+    its folder is missing or a file, the path cannot be looked up (a loop of symbolic links, a name
+    too long: :func:`~burden.service.paths.file_problem`), the lock file cannot be used
+    (:meth:`LogLock.hold`), the file, its write-ahead log or its wal-index is no file, has a second
+    name (the lock beside one name would not hold a process on another) or may not be read and
+    written (:func:`opening_problem`). For the file (or the URL without its password): another
+    process holds the log, the file is damaged or is no burden log, its schema is one this version
     does not know, or the storage fails.
     """
     path, name, lock = sqlite_file(url), log_name(url), None
     if path is not None:
         problem = file_problem(path, stored=True)  # a missing folder, a loop of links, a device, a named pipe...
         if problem is not None:
-            raise LogRefused(name, f"{problem} ({DB_SETTING})")
+            raise path_refused(problem)
         lock = LogLock(path)
         lock.hold()
         problem = opening_problem(path)
         if problem is not None:
             lock.release()
-            raise LogRefused(name, problem)
+            raise path_refused(problem)
     db = Database(url, busy_timeout_ms, lock)
     try:
         if path is not None:
@@ -573,6 +599,12 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
         db.dispose()
         raise
     return db
+
+
+def path_refused(problem: str) -> LogRefused:
+    """The log refused for a path that ``problem`` names (the log's, its folder's, a file's beside it):
+    as ``--db``, the setting the path comes from, so that the path is named once."""
+    return LogRefused("--db", f"{problem} ({DB_SETTING})")
 
 
 def _check_sqlite_file(db: Database, path: Path, name: str):

@@ -5,6 +5,8 @@ the output files of the others (``--plot``, ``--csv``, ...).
 A lookup that fails on the way (a loop of symbolic links, a name too long, a folder that cannot
 be searched, a file where a folder should be) is said with the operating system's reason and,
 where a slip is likely, the fix; it is never a traceback, nor "the folder ... does not exist".
+What the user this runs as may not do (read a file, write in a folder) is said with the permission
+to give (:func:`denied`).
 Only the standard library is imported: ``burden --help`` must stay cheap.
 """
 
@@ -15,18 +17,30 @@ import os
 import stat
 from pathlib import Path
 
+
+def permission_fix(may_not: str, instead: str | None = None) -> str:
+    """What to do where the user this runs as may not ``may_not``: give it that permission, or choose
+    another ``instead`` (a folder, a file)."""
+    other = f", or choose another {instead}" if instead else ""
+    return f"the user this runs as may not {may_not}; give it that permission{other}"
+
+
 FIXES = {
     errno.ELOOP: "a symbolic link in the path leads back to itself, or through more links than the system "
                  "follows; fix or remove the link",
     errno.ENAMETOOLONG: "a name in the path is longer than its file system allows (255 bytes on most), or the "
                         "whole path is; give a shorter one",
-    errno.EACCES: "the user this runs as may not search a folder in the path; give it that permission, or "
-                  "choose another folder",
+    errno.EACCES: permission_fix("search a folder in the path", "folder"),
 }
 """What a lookup's failure means and what to do, by its error; none for one no slip explains (EIO)."""
-SPECIAL_FILES = ((stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
-                 (stat.S_ISFIFO, "a named pipe (FIFO)"), (stat.S_ISSOCK, "a socket"))
-"""What is at a path that is neither a file nor a folder, by the test of its mode."""
+NO_FILE_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"),
+                 (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a named pipe (FIFO)"), (stat.S_ISSOCK, "a socket"))
+"""What is at a path that is no file, by the test of its mode."""
+
+
+def denied(named: str, done: str, may_not: str, instead: str | None = None) -> str:
+    """``"<named> cannot be <done> (Permission denied): "`` and :func:`permission_fix`."""
+    return f"{named} cannot be {done} ({os.strerror(errno.EACCES)}): {permission_fix(may_not, instead)}"
 
 
 def unreachable(named: str, error: OSError) -> str:
@@ -68,8 +82,8 @@ def file_problem(path: Path, stored: bool = False) -> str | None:
 
 def input_problem(path: Path, named: str | None = None) -> str | None:
     """Why ``path`` (``named`` so in the message; itself by default) is no file to read: there is
-    none, it cannot be looked up, or it is no file (:func:`not_a_file`), checked before it is opened:
-    reading a named pipe waits for a writer, and a device may never end."""
+    none, it cannot be looked up, it is no file (:func:`not_a_file`), or this user may not read it,
+    checked before it is opened: reading a named pipe waits for a writer, and a device may never end."""
     named = named or str(path)
     try:
         found = path.stat()
@@ -77,22 +91,23 @@ def input_problem(path: Path, named: str | None = None) -> str | None:
         return f"{named} does not exist"
     except OSError as exc:
         return _lookup_failed(path.parent, named, exc)
-    return not_a_file(named, found)
+    problem = not_a_file(named, found)
+    if problem is None and not os.access(path, os.R_OK):
+        return denied(named, "read", "read it", "file")
+    return problem
 
 
 def not_a_file(named: str, found: os.stat_result) -> str | None:
-    """Why what ``named`` names (``found``) is no file to read or keep data in: a folder, or a
-    :func:`special_file`; ``None`` for a file."""
-    if stat.S_ISDIR(found.st_mode):
-        return f"{named} is a folder; give a file's name"
-    special = special_file(named, found)
-    return f"{special}; give a file's name" if special else None
+    """Why what ``named`` names (``found``) is no file to read or keep data in (:func:`no_file`), and
+    what to do; ``None`` for a file."""
+    problem = no_file(named, found)
+    return f"{problem}; give a file's name" if problem else None
 
 
-def special_file(named: str, found: os.stat_result) -> str | None:
-    """``"<named> is a named pipe (FIFO), not a file"`` for a device, a named pipe or a socket
-    (``found`` its status); ``None`` for a file or a folder."""
-    kind = next((kind for is_kind, kind in SPECIAL_FILES if is_kind(found.st_mode)), None)
+def no_file(named: str, found: os.stat_result) -> str | None:
+    """``"<named> is a named pipe (FIFO), not a file"`` for a folder, a device, a named pipe or a
+    socket (``found`` its status); ``None`` for a file."""
+    kind = next((kind for is_kind, kind in NO_FILE_KINDS if is_kind(found.st_mode)), None)
     return None if kind is None else f"{named} is {kind}, not a file"
 
 

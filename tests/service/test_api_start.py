@@ -16,7 +16,8 @@ import pytest
 
 from burden.service.bench.server import Server, burden_command, environment, running_server
 from burden.service.config import Settings
-from burden.service.errors import LogRefused
+from burden.service.db import Database
+from burden.service.errors import LogRefused, StorageFault
 from tests.service.api_bodies import charge_bodies
 from tests.service.conftest import make_client
 
@@ -29,21 +30,30 @@ def serve(db, **settings) -> subprocess.CompletedProcess:
                           capture_output=True, text=True, timeout=START_TIMEOUT_S, check=False)
 
 
-def assert_refused(done: subprocess.CompletedProcess, *words: str):
+def assert_refused(done: subprocess.CompletedProcess, *words: str) -> str:
+    """The ``error: `` line of a refusal (exit status 2, no traceback) that holds every one of ``words``."""
     assert done.returncode == 2, done.stderr
     assert "Traceback" not in done.stderr and "Traceback" not in done.stdout, done.stderr
     error = [line for line in done.stderr.splitlines() if line.startswith("error: ")]
     assert error, done.stderr
     for word in words:
         assert word in error[0], error[0]
+    return error[0]
+
+
+def assert_path_refused(done: subprocess.CompletedProcess, path, *words: str):
+    """A refusal of the log's path (or of a file beside it) for ``--db``, naming ``path`` once."""
+    error = assert_refused(done, "error: --db: ", *words, "(--db or BURDEN_DB)")
+    assert error.count(str(path)) == 1, error
 
 
 def test_a_second_server_on_a_held_log_is_refused_and_a_standby_takes_over_after_a_kill_9(tmp_path):
     with running_server(tmp_path, snapshot_every=4) as first:
         for body in charge_bodies("own", 3):
             assert httpx.post(f"{first.url}/v1/dumps", json=body, timeout=30).status_code == 201
-        assert_refused(serve(first.db_path), str(first.db_path), "held by another burden serve",
-                       f"pid {first.process.pid}")
+        error = assert_refused(serve(first.db_path), f"error: {first.db_path}: ", "held by another burden serve",
+                               f"pid {first.process.pid}", "as its lock file burden.db.lock says")
+        assert error.count(str(first.db_path)) == 1, error
         first.kill9()  # the OS releases the lock of a killed process
         standby = Server(db_path=first.db_path, log_path=tmp_path / "standby.log").start()
         try:
@@ -60,8 +70,9 @@ def test_a_hard_link_to_a_live_log_starts_no_second_server(tmp_path):
         assert httpx.post(f"{first.url}/v1/dumps", json=charge_bodies("own", 1)[0], timeout=30).status_code == 201
         other = tmp_path / "other.db"
         os.link(first.db_path, other)
-        assert_refused(serve(other), str(other), "has 2 names (hard links)", "opens the log by another name keeps "
-                       "a write-ahead log of its own", "remove the other names", f"-samefile {other}")
+        assert_path_refused(serve(other), other, f"{other} has 2 names (hard links)", "opens the log by another "
+                            "name keeps a write-ahead log of its own", "remove the other names",
+                            "-samefile <that path> lists them")
     assert_refused(serve(first.db_path), "has 2 names")  # nor does the first start again while the link is there
     other.unlink()
     first.start()
@@ -90,7 +101,7 @@ def test_a_write_ahead_log_or_wal_index_with_a_second_name_is_refused(tmp_path, 
         server.kill9()  # the write-ahead log and the wal-index stay, with the dump in the first
     os.link(tmp_path / linked, tmp_path / "saved")
     done = serve(server.db_path)
-    assert_refused(done, str(server.db_path), f"{tmp_path / linked} has 2 names", means, "remove the other names")
+    assert_path_refused(done, tmp_path / linked, f"{tmp_path / linked} has 2 names", means, "remove the other names")
     assert "by another name keeps a write-ahead log of its own" not in done.stderr
 
 
@@ -114,8 +125,27 @@ def test_a_file_system_without_flock_refuses_the_log_naming_the_lock_file(tmp_pa
     monkeypatch.setattr(fcntl, "flock", no_locks)
     with pytest.raises(LogRefused) as refused, make_client(Settings(db=str(tmp_path / "burden.db"))):
         pass
-    assert refused.value.what == str(tmp_path / "burden.db.lock")
-    assert "cannot be locked: No locks available" in refused.value.why and "local disk" in refused.value.why
+    assert refused.value.what == "--db"
+    assert f"the lock file {tmp_path / 'burden.db.lock'} cannot be locked (No locks available)" in refused.value.why
+    assert "local disk" in refused.value.why
+
+
+def test_a_storage_fault_at_start_is_refused_naming_the_log_and_releases_it(tmp_path, monkeypatch):
+    """What a failing disk does while the log is migrated; no real fault is left at start that the
+    checks before it do not refuse by its path (a folder as the -wal was one)."""
+    reason = "the storage of the dump log failed: disk I/O error; check the disk"
+
+    def failing(db):
+        raise StorageFault("database", reason)
+
+    monkeypatch.setattr(Database, "upgrade", failing)
+    settings = Settings(db=str(tmp_path / "burden.db"))
+    with pytest.raises(LogRefused) as refused, make_client(settings):
+        pass
+    assert (refused.value.what, refused.value.why) == (str(tmp_path / "burden.db"), reason)
+    monkeypatch.undo()
+    with make_client(settings) as again:  # the lock was released with the refusal
+        assert again.get("/readyz").status_code == 200
 
 
 def corrupt(path, offset: int = 8192, size: int = 16384):
@@ -152,8 +182,9 @@ def test_a_log_whose_write_ahead_log_header_is_damaged_is_refused(tmp_path):
             assert httpx.post(f"{server.url}/v1/dumps", json=body, timeout=30).status_code == 201
         server.kill9()
     damage_wal_header(server.db_path)
-    assert_refused(serve(server.db_path), str(server.db_path), "header of the write-ahead log", "damaged",
-                   "move", "away")
+    wal = tmp_path / "burden.db-wal"
+    assert_path_refused(serve(server.db_path), wal, f"the header of the write-ahead log {wal} is damaged",
+                        "restore the log from a backup, or move it away")
 
 
 def test_a_log_truncated_mid_page_is_refused(tmp_path):
@@ -198,9 +229,10 @@ def test_another_programs_database_at_a_revision_named_as_burdens_is_refused_and
 
 
 def test_a_missing_folder_or_a_folder_as_the_database_is_refused(tmp_path):
-    assert_refused(serve(tmp_path / "nowhere" / "burden.db"), str(tmp_path / "nowhere"), "does not exist",
-                   "create it first", "BURDEN_DB")
-    assert_refused(serve(tmp_path), str(tmp_path), "is a folder", "BURDEN_DB")
+    """Each named the path twice: "error: <path>: <path> is a folder; ..."."""
+    assert_path_refused(serve(tmp_path / "nowhere" / "burden.db"), tmp_path / "nowhere",
+                        f"the folder {tmp_path / 'nowhere'} does not exist; create it first")
+    assert_path_refused(serve(tmp_path), tmp_path, f"{tmp_path} is a folder, not a file; give a file's name")
 
 
 def looped(path: Path) -> Path:
@@ -245,7 +277,7 @@ def unix_socket(path: Path) -> Path:
 
 NO_FILES = {  # what is at a path given for a file, and what the refusal says of it
     "a loop of symbolic links": (lambda tmp: looped(tmp / "given"), (LOOP, "fix or remove the link")),
-    "a folder": (lambda tmp: tmp, ("is a folder; give a file's name",)),
+    "a folder": (lambda tmp: tmp, ("is a folder, not a file; give a file's name",)),
     "a named pipe": (lambda tmp: fifo(tmp / "given"), ("is a named pipe (FIFO), not a file",)),
     "a character device": (lambda tmp: Path("/dev/null"), ("/dev/null is a character device, not a file",)),
 }
@@ -257,9 +289,11 @@ def test_a_log_path_that_cannot_be_looked_up_is_refused_naming_the_setting_and_t
     name too long (from Path.is_dir) and a ~user with no home; a file where a folder of the path
     should be was said to be "the folder ... does not exist"."""
     make, words = LOG_PATHS[where]
-    done = serve(make(tmp_path))
-    assert_refused(done, *words, "(--db or BURDEN_DB)")
+    given = make(tmp_path)
+    done = serve(given)
+    error = assert_refused(done, "error: --db: ", *words, "(--db or BURDEN_DB)")
     assert "does not exist" not in done.stderr
+    assert error.count(str(given)) <= 1, error  # was "error: <path>: <path> ..."
 
 
 @pytest.mark.parametrize("where", ["a named pipe", "a character device"])
@@ -269,7 +303,7 @@ def test_a_device_or_named_pipe_as_the_log_is_refused_before_sqlite_opens_it(tmp
     make, words = NO_FILES[where]
     path = make(tmp_path)
     done = serve(path)
-    assert_refused(done, *words, "give a file's name (--db or BURDEN_DB)")
+    assert_path_refused(done, path, *words, "give a file's name (--db or BURDEN_DB)")
     assert "storage" not in done.stderr
     if path.parent == tmp_path:
         assert not path.with_name(path.name + ".lock").exists()
@@ -278,24 +312,49 @@ def test_a_device_or_named_pipe_as_the_log_is_refused_before_sqlite_opens_it(tmp
 def test_a_socket_as_the_log_is_refused_naming_the_setting(tmp_path):
     """Was "the storage of the dump log failed: unable to open database file"."""
     path = unix_socket(tmp_path / "burden.db")
-    assert_refused(serve(path), f"{path} is a socket, not a file", "(--db or BURDEN_DB)")
+    assert_path_refused(serve(path), path, f"{path} is a socket, not a file")
 
 
+NOT_FILES_BESIDE = {  # what is where SQLite or the lock would keep a file beside the log, and what it is said to be
+    "a named pipe": (fifo, "a named pipe (FIFO)"),
+    "a folder": (lambda path: path.mkdir() or path, "a folder"),
+}
+
+
+@pytest.mark.parametrize("where", NOT_FILES_BESIDE)
 @pytest.mark.parametrize("name", ["burden.db-wal", "burden.db-shm"])
-def test_a_named_pipe_as_the_write_ahead_log_or_wal_index_is_refused(tmp_path, name):
+def test_no_file_as_the_write_ahead_log_or_wal_index_is_refused_naming_it(tmp_path, name, where):
     """A named pipe for the -wal held the start for ever (the header check waited for a writer); for
-    the -shm it was "disk I/O error; check the disk"."""
-    fifo(tmp_path / name)
-    assert_refused(serve(tmp_path / "burden.db"), f"{tmp_path / name} is a named pipe (FIFO), not a file",
-                   "where SQLite keeps a file of the log; move it away")
+    the -shm it was "disk I/O error; check the disk". A folder was said to have "2 names (hard links)"
+    (a folder's own link count)."""
+    make, kind = NOT_FILES_BESIDE[where]
+    path = make(tmp_path / name)
+    assert_path_refused(serve(tmp_path / "burden.db"), path, f"{path} is {kind}, not a file, where SQLite keeps a "
+                        "file of the log; move it away")
+    assert not (tmp_path / "burden.db").exists()
+
+
+LOCK_FILES = {**NOT_FILES_BESIDE, "a socket": (unix_socket, "a socket"),
+              "a link to a device": (lambda path: path.symlink_to("/dev/null") or path, "a character device")}
+
+
+@pytest.mark.parametrize("where", LOCK_FILES)
+def test_no_file_as_the_lock_file_is_refused_naming_it_and_the_fix(tmp_path, where):
+    """A named pipe was "cannot open the lock file: File or stream is not seekable.", a folder "Is a
+    directory", a socket "No such device or address", a device "cannot be written: Invalid argument"."""
+    make, kind = LOCK_FILES[where]
+    lock = make(tmp_path / "burden.db.lock")
+    done = serve(tmp_path / "burden.db")
+    assert_path_refused(done, lock, f"the lock file {lock} is {kind}, not a file; remove it")
+    assert "seekable" not in done.stderr and not (tmp_path / "burden.db").exists()
 
 
 def test_a_database_name_too_long_for_its_lock_file_names_the_setting_and_the_fix(tmp_path):
     """251 bytes fit, the lock file's 256 do not: was "<path>.lock: cannot open the lock file: File name
     too long", without the setting or what to do."""
     path = tmp_path / ("d" * 251)
-    assert_refused(serve(path), f"{path}.lock", TOO_LONG, "the database's name must be 5 bytes shorter",
-                   "give a shorter one", "(--db or BURDEN_DB)")
+    assert_path_refused(serve(path), f"{path}.lock", f"the lock file {path}.lock cannot be opened ({TOO_LONG})",
+                        "the database's name must be 5 bytes shorter", "give a shorter one")
 
 
 @pytest.mark.parametrize("where", NO_FILES)
@@ -312,21 +371,15 @@ def test_a_looped_log_path_from_the_environment_is_refused_the_same(tmp_path):
     done = subprocess.run(burden_command() + ["serve", "--port", "1"],
                           env=environment({"db": str(looped(tmp_path / "plant") / "burden.db")}),
                           capture_output=True, text=True, timeout=START_TIMEOUT_S, check=False)
-    assert_refused(done, str(tmp_path / "plant" / "burden.db"), LOOP, "(--db or BURDEN_DB)")
-
-
-def test_a_log_whose_storage_fails_at_start_is_refused(tmp_path):
-    """A real fault: the WAL's path is a folder, so SQLite cannot open the log's write-ahead log."""
-    (tmp_path / "burden.db-wal").mkdir()
-    assert_refused(serve(tmp_path / "burden.db"), str(tmp_path / "burden.db"), "storage")
+    assert_path_refused(done, tmp_path / "plant", f"the folder {tmp_path / 'plant'} cannot be reached ({LOOP})")
 
 
 @pytest.mark.parametrize("name", ["burden.db-wal", "burden.db-shm"])
 def test_a_write_ahead_log_or_wal_index_that_cannot_be_looked_up_is_refused_with_the_reason(tmp_path, name):
     """Was "the storage of the dump log failed: unable to open database file; check the disk"."""
     looped(tmp_path / name)
-    assert_refused(serve(tmp_path / "burden.db"), str(tmp_path / "burden.db"), f"{tmp_path / name} cannot be reached",
-                   LOOP, "fix or remove the link")
+    assert_path_refused(serve(tmp_path / "burden.db"), tmp_path / name, f"{tmp_path / name} cannot be reached",
+                        LOOP, "fix or remove the link")
 
 
 def test_an_empty_api_key_is_refused(tmp_path):
