@@ -13,7 +13,9 @@ from tests import paper
 
 settings.register_profile("default", max_examples=60, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile("thorough", max_examples=2000, deadline=None,
+# derandomize is set here because registering over the active profile ("default") loads it, so
+# without it this profile would inherit the default's derandomize=True and draw the same examples.
+settings.register_profile("thorough", max_examples=2000, deadline=None, derandomize=False,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
