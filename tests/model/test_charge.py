@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 
 from burden.model import BurdenChain, Scene
@@ -231,15 +231,20 @@ def test_a_thousand_charges_stay_finite_in_bounded_memory():
     assert np.max(FURNACE.depth_of_volume(bed.base)) < CONFIG.memory_depth + 3.0
 
 
-angles = st.floats(20.0, 50.0)
+angles = st.floats(*np.degrees(CONFIG.tilt_range))
 gear_lists = st.lists(st.tuples(angles, st.integers(1, 4)), min_size=1, max_size=6)
 
 
-@settings(max_examples=25, deadline=None)
-@given(gear_lists, gear_lists, st.floats(2.2e3, 3.52e4), st.floats(9e3, 6e4), st.floats(0.8, 5.0),
+def batch_masses(material: str):
+    """Batches [kg] of ``material`` over the furnace file's band around its nominal batch."""
+    return st.floats(*(CONFIG.batch_mass[material] * b for b in CONFIG.batch_mass_band))
+
+
+@given(gear_lists, gear_lists, batch_masses("coke"), batch_masses("ore"), st.floats(*CONFIG.stock_line_range),
        st.sampled_from(["stock_line", "surface"]))
 def test_any_valid_charge_gives_finite_bounded_profiles(coke_rows, ore_rows, coke_mass, ore_mass, stock_line,
                                                          landing):
+    """Over the furnace file's whole box: every tilt, batches across the band, every operating stock line."""
     matrix = ChargingMatrix({m: tuple(Gear(9 - i, np.radians(a), n) for i, (a, n) in enumerate(rows))
                              for m, rows in (("coke", coke_rows), ("ore", ore_rows))})
     c = chain(effects={"landing": landing}, grid_cells=40, warmup_charges=1)
