@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -161,7 +162,8 @@ def load_furnace(path) -> FurnaceConfig:
     except OSError as exc:
         raise InvalidInput("furnace_file", f"cannot read {path}: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise InvalidInput("furnace_file", f"cannot read {path}: {exc}") from None
+        hint = "; a furnace file is TOML (key = value, [tables]), not JSON" if text.lstrip().startswith("{") else ""
+        raise InvalidInput("furnace_file", f"cannot read {path}: {exc}{hint}") from None
     return parse_furnace(data)
 
 
@@ -189,7 +191,12 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
         table.done()
     materials = _materials(top.table("materials"), problems)
     charging = top.table("charging")
-    sequence = tuple(charging.take("sequence", list) or ())
+    sequence = charging.take("sequence", list)
+    if sequence is not None and (not sequence or not all(isinstance(m, str) for m in sequence)
+                                 or len(set(sequence)) != len(sequence)):
+        problems.append(("charging.sequence", (f"must name each material charged once, e.g. ['coke', 'ore'], got "
+                                               f"{sequence!r}")))
+    sequence = tuple(dict.fromkeys(m for m in sequence or () if isinstance(m, str)))
     rows = {m: _gear_rows(charging.take(m, list) or [], f"charging.{m}", problems) for m in sequence}
     masses = charging.table("batch_mass_kg")
     batch_mass = {m: masses.number(m) for m in sequence}
@@ -218,7 +225,7 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
                     lambda field: FILE_KEYS.get(field, field))
     for m in sequence:
         built(lambda m=m: choose(materials, m, "charging.sequence"))
-    matrix = built(lambda: ChargingMatrix(rows, sequence))
+    matrix = built(lambda: ChargingMatrix(rows, sequence), _charging_key)
     if furnace is not None:
         if not furnace.chute.suspension_depth < reference <= furnace.bottom_depth:
             problems.append(("charging.reference_stock_line_m", ("must lie between the chute's suspension point and "
@@ -230,12 +237,18 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
         raise FurnaceFileInvalid(problems)
     config = FurnaceConfig(name, furnace, materials, matrix, batch_mass, reference, memory_depth, gears, tilt,
                            stock_lines, band, correction)
-    built(lambda: config.check_matrix(matrix), lambda field: field.replace("matrix.", "charging.", 1))
+    built(lambda: config.check_matrix(matrix), _charging_key)
     if not stock_lines[0] <= reference <= stock_lines[1]:
         problems.append(("charging.reference_stock_line_m", "must lie inside charging.stock_line_range_m"))
     if problems:
         raise FurnaceFileInvalid(problems)
     return config
+
+
+def _charging_key(field: str) -> str:
+    """The furnace file's key of a field of the matrix as the model names it: ``matrix.ore[1].angle`` is
+    ``charging.ore[1].angle_deg``."""
+    return re.sub(r"\.angle$", ".angle_deg", re.sub(r"^matrix\b", "charging", field))
 
 
 def _materials(table: _Table, problems: list) -> dict[str, Material]:

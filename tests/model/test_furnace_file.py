@@ -62,10 +62,13 @@ def test_a_furnace_file_may_add_a_material(tmp_path):
     ("throat_height_m = 1.7", "", "geometry.throat_height_m"),
     ("blend = { sinter = 0.75, pellet = 0.20 }", "blend = { sinter = 0.75, slag = 0.20 }", "materials.ore.blend"),
     ('sequence = ["coke", "ore"]', 'sequence = ["coke", "ore", "coal"]', "charging.coal"),
-    ("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 9, angle_deg = 42.0, rings = 0 }", "matrix.ore[0].rings"),
+    ("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 9, angle_deg = 42.0, rings = 0 }", "charging.ore[0].rings"),
     ("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 12, angle_deg = 42.0, rings = 3 }", "charging.ore[0].gear"),
     ("{ gear = 9, angle_deg = 42.0, rings = 3 }", "{ gear = 9, angle_deg = 62.0, rings = 3 }",
-     "charging.ore[0].angle"),
+     "charging.ore[0].angle_deg"),
+    ("{ gear = 8, angle_deg = 40.0, rings = 3 }", "{ gear = 9, angle_deg = 40.0, rings = 3 }", "charging.ore"),
+    ('sequence = ["coke", "ore"]', 'sequence = ["coke", "ore", "ore"]', "charging.sequence"),
+    ('sequence = ["coke", "ore"]', 'sequence = [["coke"], "ore"]', "charging.sequence"),  # was a TypeError
 ])
 def test_a_wrong_key_is_named(tmp_path, old, new, field):
     """Misspelt, extra, mistyped, non-finite, missing and dangling entries name their key."""
@@ -135,6 +138,13 @@ def test_a_file_saved_with_a_byte_order_mark_reads_as_without(tmp_path):
 def test_an_unreadable_file_is_an_error(tmp_path):
     with pytest.raises(InvalidInput, match="cannot read"):
         load_furnace(tmp_path / "missing.toml")
+
+
+def test_a_furnace_file_in_json_is_told_to_be_toml(tmp_path):
+    path = tmp_path / "furnace.json"
+    path.write_text('{"name": "BF 1"}')
+    with pytest.raises(InvalidInput, match=r"Invalid statement \(at line 1, column 1\); a furnace file is TOML"):
+        load_furnace(path)
 
 
 def test_the_shipped_file_parses_as_plain_toml():
