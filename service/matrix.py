@@ -17,13 +17,14 @@ from burden.model.errors import InvalidInput
 ECHO_DIGITS = 9
 """Angles [deg] given back are rounded to this many decimals: 30 stays 30, never 29.999999999999996."""
 RADIANS_BELOW = 1.6
-"""A matrix whose every angle [deg] is below this (about 91.7 deg in radians) was typed in radians."""
+"""A matrix whose every angle [deg] is below this (about 91.7 deg in radians), and not every one 0 (a
+vertical chute in either unit), was typed in radians."""
 
 
 def check_degrees(angles_deg: Sequence[float], field: str):
     """Refuse chute angles that are all below :data:`RADIANS_BELOW`: degrees are asked, radians likely."""
-    if angles_deg and all(abs(a) < RADIANS_BELOW for a in angles_deg):
-        first = angles_deg[0]
+    if any(angles_deg) and all(abs(a) < RADIANS_BELOW for a in angles_deg):
+        first = next(a for a in angles_deg if a)
         raise InvalidInput(field, f"every angle is below {RADIANS_BELOW:g} deg: angles are in degrees from the "
                                   f"vertical, and these look like radians ({first:g} rad is "
                                   f"{math.degrees(first):.1f} deg)")

@@ -156,6 +156,14 @@ def test_every_help_text_renders(command):
     assert "Usage" in out.output
 
 
+def test_a_vertical_chute_is_not_taken_for_radians():
+    """--angles 0 was refused: "these look like radians (0 rad is 0.0 deg)"."""
+    out = run("trajectory", "--angles", "0", "--json")
+    assert out.exit_code == 0, out.output
+    assert json.loads(out.output)["results"][0]["status"] == "axis_fall"
+    assert "look like radians (0.7 rad is 40.1 deg)" in run("trajectory", "--angles", "0,0.7").output
+
+
 @pytest.mark.parametrize("where", ["missing/charge.png", "."])
 def test_a_plot_that_cannot_be_written_is_refused_before_any_work(tmp_path, where):
     done = run("charge", "--stock-line", "3.0", "--plot", str(tmp_path / where))
