@@ -16,6 +16,8 @@ from .options import fail
 
 STARTUP_FAILURE = 3
 """The status of a start that failed inside uvicorn (its lifespan), as ``uvicorn.run`` ends it."""
+OPTIONS = {"host": "--host", "port": "--port", "db": "--db", "furnace_file": "--furnace"}
+"""The setting each option of ``burden serve`` gives."""
 
 
 @app.command()
@@ -44,8 +46,8 @@ def serve(
     from ..logs import configure_logging
     from ..startup import close_service, listening_sockets, open_service
 
-    overrides = {k: v for k, v in {"host": host, "port": port, "db": db, "furnace_file": furnace}.items()
-                 if v is not None}
+    given = dict(zip(OPTIONS, (host, port, db, furnace)))
+    overrides = {k: v for k, v in given.items() if v is not None}
     try:
         settings = Settings(**overrides)
         secret = settings.api_key.get_secret_value() if settings.api_key else None
@@ -53,8 +55,7 @@ def serve(
         web = create_app(settings)
         open_service(web)
     except ValidationError as exc:
-        problems = "; ".join(f"BURDEN_{'.'.join(map(str, e['loc'])).upper()}: {pydantic_reason(e)}"
-                             for e in exc.errors())
+        problems = "; ".join(f"{_setting_name(e['loc'], overrides)}: {pydantic_reason(e)}" for e in exc.errors())
         fail(f"bad setting: {problems}")
     except SettingsError as exc:  # a JSON-valued setting that is not JSON
         named = re.search(r'field "(\w+)"', str(exc))
@@ -73,3 +74,9 @@ def serve(
         server.run(sockets=sockets)  # bound above: uvicorn would only log a failed bind, and exit 3
     if not server.started:
         raise typer.Exit(STARTUP_FAILURE)
+
+
+def _setting_name(loc: tuple, overrides: dict) -> str:
+    """The option a refused setting was given by, else its ``BURDEN_*`` variable."""
+    field = ".".join(map(str, loc))
+    return OPTIONS[field] if field in overrides else f"BURDEN_{field.upper()}"

@@ -85,8 +85,10 @@ def test_burden_serve_refuses_a_bad_setting_with_status_2(tmp_path):
     done = subprocess.run(burden_command() + ["serve", "--port", "1"], env=env, capture_output=True, text=True,
                           timeout=60, check=False)
     assert done.returncode == 2 and "scene.effects.landing" in done.stderr and "stock_line" in done.stderr
-    port = CliRunner().invoke(cli, ["serve", "--port", "70000"])
-    assert port.exit_code == 2 and "BURDEN_PORT" in port.output
+    port = CliRunner().invoke(cli, ["serve", "--port", "70000"])  # was named BURDEN_PORT
+    assert port.exit_code == 2 and "error: bad setting: --port: Input should be less than" in port.output
+    port = CliRunner().invoke(cli, ["serve"], env={"BURDEN_PORT": "70000"})
+    assert port.exit_code == 2 and "error: bad setting: BURDEN_PORT: Input should be less than" in port.output
 
 
 def test_a_validators_message_is_printed_without_pydantics_prefix():
