@@ -68,9 +68,7 @@ def charge(
     try:
         chain = make_chain(furnace, preset, effect, tuple(OUTPUTS), numerics, correction)
         matrix = matrix_option(chain.config, ore, coke)
-        masses = {**chain.config.batch_mass, **{m: v for m, v in (("ore", ore_mass), ("coke", coke_mass))
-                                                if v is not None}}
-        batches = [(m, masses[m]) for m in matrix.sequence if m in masses]
+        batches = _batches(chain.config, matrix, {"ore": ore_mass, "coke": coke_mass})
         result = chain.run(stock_line, reference, matrix, batches)
         if plot is not None:
             from .. import plots
@@ -85,6 +83,25 @@ def charge(
     _print_tables(chain, result, answer, preset)
     if plot is not None:
         typer.echo(f"plot written to {plot}")
+
+
+def _batches(config, matrix, given: dict) -> list[tuple[str, float]]:
+    """``(material, mass [kg])`` of each material of ``matrix`` in charging order: the mass of
+    ``--<material>-mass`` where given (refused naming it), else the furnace file's."""
+    masses = dict(config.batch_mass)
+    for material, mass in given.items():
+        if mass is None:
+            continue
+        option = f"--{material}-mass"
+        if material not in matrix.sequence:
+            raise BurdenError(option, f"this matrix charges no {material}, only {', '.join(matrix.sequence)}")
+        config.check_batch_mass(material, mass, option)
+        masses[material] = mass
+    for material in matrix.sequence:
+        if material not in masses:  # a material --ore or --coke added, of no nominal batch
+            raise BurdenError(f"--{material}-mass", f"give the mass [kg] of the {material} batch: the furnace "
+                                                    f"file has no nominal one")
+    return [(m, masses[m]) for m in matrix.sequence]
 
 
 def _print_tables(chain, result, answer, preset):

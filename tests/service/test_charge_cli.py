@@ -17,7 +17,7 @@ from burden.model.descent import flat_bed
 from burden.model.errors import InvalidInput
 from burden.service import plots, present
 from burden.service.cli import app
-from tests.paper import CONFIG
+from tests.paper import CONFIG, furnace_file
 from tests.service.figure_checks import drawn, overlaps, tick_labels
 
 runner = CliRunner()
@@ -68,6 +68,27 @@ def test_charge_errors_exit_with_status_2_and_name_the_field():
     assert out.exit_code == 2 and "stock_line" in out.output
     out = run("charge", "--stock-line", "2.0", "--cells", "2")
     assert out.exit_code == 2 and "grid_cells" in out.output
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["--ore-mass", "nan"], "error: --ore-mass: nan kg of ore lies outside"),  # was batches[1].mass
+    (["--coke-mass", "8.8"], "error: --coke-mass: 8.8 kg of coke lies outside"),
+])
+def test_a_batch_mass_option_is_named_by_the_option(args, words):
+    out = run("charge", "--stock-line", "3", *args)
+    assert out.exit_code == 2 and words in out.output, out.output
+
+
+def test_a_batch_mass_of_a_material_the_matrix_does_not_charge_is_refused(tmp_path):
+    """Was ignored: --ore-mass on a furnace charging sinter changed nothing."""
+    furnace = furnace_file(tmp_path / "sinter.toml", ('sequence = ["coke", "ore"]', 'sequence = ["coke", "sinter"]'),
+                           ("{ ore = 36000.0,", "{ sinter = 36000.0,"), ("\nore = [", "\nsinter = ["))
+    out = run("charge", "--stock-line", "3", "--furnace", str(furnace), "--ore-mass", "20000")
+    assert out.exit_code == 2 and "error: --ore-mass: this matrix charges no ore, only coke, sinter" in out.output
+    out = run("charge", "--stock-line", "3", "--furnace", str(furnace), "--ore", "40/3")
+    assert out.exit_code == 2 and "error: --ore-mass: give the mass [kg] of the ore batch" in out.output
+    out = run("charge", "--stock-line", "3", "--furnace", str(furnace), "--ore", "40/3", "--ore-mass", "20000")
+    assert out.exit_code == 0 and "ore: 20,000 kg" in out.output
 
 
 def test_the_console_script_charges():
