@@ -71,7 +71,7 @@ def charge_figure(result, config: FurnaceConfig) -> Figure:
                 loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8, frameon=False)
     _draw_ratio(right, result.ratio_profile)
     d = result.diagnostics
-    figure.suptitle(f"{config.name}: stock line {result.stock_line:g} m, reference "
+    figure.suptitle(f"{literal(config.name)}: stock line {result.stock_line:g} m, reference "
                     f"{result.reference_stock_line:g} m\n{scene_caption(d.preset, d.effects)}", fontsize=11)
     return figure
 
@@ -119,13 +119,13 @@ def correction_figure(result, config: FurnaceConfig) -> Figure:
             labels.append((g.falling_point, result.stock_line,
                            _angle_label(g.gear, g.chute_angle, g.corrected_angle), colour))
         _label_streams(ax, labels, below=deeper)
-        ax.set_title(material)
+        ax.set_title(literal(material))
     for ax in axes[1:]:
         ax.set_ylabel("")
     figure.legend(handles=_correction_legend(d.correction), loc="outside lower center", ncol=3, fontsize=9,
                   frameon=False)
-    figure.suptitle(f"{config.name}: nominal against corrected chute angles at a {result.stock_line:g} m stock "
-                    f"line (reference {result.reference_stock_line:g} m), {d.correction} correction\n"
+    figure.suptitle(f"{literal(config.name)}: nominal against corrected chute angles at a {result.stock_line:g} m "
+                    f"stock line (reference {result.reference_stock_line:g} m), {d.correction} correction\n"
                     f"{scene_caption(d.preset, d.effects)}", fontsize=11)
     return figure
 
@@ -157,12 +157,12 @@ def correction_table_figure(table, config: FurnaceConfig, scene: Scene) -> Figur
                     linewidth=1.2, label=f"gear {gear.number}, nominal {degrees(gear.chute_angle):g}°")
             ax.plot(table.reference_stock_line, degrees(gear.chute_angle), "*", color=colour, ms=9)
         ax.axvline(table.reference_stock_line, color="tab:green", linestyle=":", linewidth=1.0)
-        ax.set_title(f"{material}: corrected angle (* nominal at the reference "
+        ax.set_title(f"{literal(material)}: corrected angle (* nominal at the reference "
                      f"{table.reference_stock_line:g} m)", fontsize=10)
         ax.set_xlabel("stock line [m]")
         ax.legend(fontsize=8, loc="upper right")
     axes[0].set_ylabel("corrected chute angle [deg]")
-    figure.suptitle(f"{config.name}: corrected chute angles across stock lines\n"
+    figure.suptitle(f"{literal(config.name)}: corrected chute angles across stock lines\n"
                     f"{scene_caption(scene.preset, scene.effects)}", fontsize=11)
     return figure
 
@@ -183,6 +183,12 @@ def png_bytes(figure: Figure, dpi: int = 100) -> bytes:
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=dpi)
     return buffer.getvalue()
+
+
+def literal(text: str) -> str:
+    """A name from a furnace file or a trace, drawn as typed: matplotlib reads ``$...$`` as mathtext,
+    which garbles ``BF $5 and $6`` and fails the whole figure on ``$\\frac{1}$``."""
+    return text.replace("$", r"\$")
 
 
 def scene_caption(preset: str, effects) -> str:

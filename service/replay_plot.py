@@ -6,7 +6,7 @@ from collections import defaultdict
 
 from matplotlib.figure import Figure
 
-from .plots import gear_colour, gear_hues, spread
+from .plots import gear_colour, gear_hues, literal, spread
 from .replay import Report
 
 LINE_STYLES = {"coke": "--", "ore": "-"}
@@ -43,7 +43,7 @@ def replay_figure(report: Report) -> Figure:
     hues = gear_hues(gear for _, gear in series)
     for (material, gear), points in sorted(series.items(), key=lambda item: (item[0][0], -item[0][1])):
         hours, degrees = zip(*points)
-        angle.plot(hours, degrees, LINE_STYLES.get(material, ":"), lw=1.2, label=f"{material} gear {gear}",
+        angle.plot(hours, degrees, LINE_STYLES.get(material, ":"), lw=1.2, label=f"{literal(material)} gear {gear}",
                    color=gear_colour(hues[gear], light=material != "ore"))
     angle.set_ylabel("corrected chute angle [deg]")
     angle.set_xlabel("replay time [h]")
@@ -67,7 +67,7 @@ def _mark_traces(report: Report, band, axes):
     low, high = axes[0].get_xlim()
     places = spread(list(starts.values()), TRACE_LABEL_GAP * (high - low), low, high)
     for (name, hour), place in zip(starts.items(), places):
-        band.annotate(name, (hour, 0.0), xycoords=("data", "axes fraction"), xytext=(place, 0.22),
+        band.annotate(literal(name), (hour, 0.0), xycoords=("data", "axes fraction"), xytext=(place, 0.22),
                       textcoords=("data", "axes fraction"), rotation=90, ha="center", va="bottom",
                       fontsize="x-small", color="dimgrey",
                       arrowprops={"arrowstyle": "-", "color": "grey", "lw": 0.6})

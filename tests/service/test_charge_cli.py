@@ -1,5 +1,6 @@
 """``burden charge``, the charge presenters and the charge figure, as a process engineer uses them."""
 
+import dataclasses
 import json
 import math
 import subprocess
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib import cbook
 from matplotlib.text import Text
 from typer.testing import CliRunner
 
@@ -207,6 +209,20 @@ def test_the_charge_figures_stream_labels_stay_inside_the_axes(stock_line):
     figure = plots.charge_figure(chain.run(stock_line), CONFIG)
     renderer, profile_axes = drawn(figure), figure.axes[0]
     assert all(Text.get_window_extent(t, renderer).y0 >= profile_axes.bbox.y0 for t in profile_axes.texts)
+
+
+@pytest.mark.parametrize("name", [r"BF $\frac{1}$ 5", "BF $5 and $6"])
+def test_a_furnace_name_with_dollars_is_drawn_as_typed(name):
+    """The first failed every plot with a traceback (ParseSyntaxException: Expected \\frac{num}{den});
+    the second was drawn as mathtext, "5 and " in italics."""
+    config = dataclasses.replace(CONFIG, name=name)
+    chain = BurdenChain(config, Scene.build("improved", {}, ("angles", "profile", "ratio_profile", "layers")))
+    result = chain.run(3.0)
+    for figure in (plots.charge_figure(result, config), plots.correction_figure(result, config),
+                   plots.correction_table_figure(chain.correction_table([2.0, 3.0]), config, chain.scene)):
+        drawn(figure)
+        title = figure.get_suptitle()
+        assert not cbook.is_math_text(title) and title.replace(r"\$", "$").startswith(f"{name}: ")
 
 
 def test_the_figure_needs_the_charge_profile():

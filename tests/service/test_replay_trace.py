@@ -6,6 +6,7 @@ import json
 import math
 
 import pytest
+from matplotlib import cbook
 
 from burden.model import default_furnace
 from burden.model.errors import InvalidInput
@@ -26,6 +27,8 @@ from burden.service.replay import (
     read_trace,
     refusal_reason,
 )
+from burden.service.replay_plot import replay_figure
+from tests.service.figure_checks import drawn
 
 HEADER = "time_s,dump_id,material,stock_line_m,batch_mass_kg,matrix,expect\n"
 
@@ -241,3 +244,13 @@ def test_a_matrix_without_gear_numbers_takes_the_furnaces_own(tmp_path):
     path = write(tmp_path, HEADER + '0,g-1,ore,1.4,36000,"42,40/3,3",ok\n')
     assert [g["gear"] for g in read_trace(path).rows[0].matrix] == [9, 8]
     assert [g["gear"] for g in read_trace(path, (11, 10, 9)).rows[0].matrix] == [11, 10]
+
+
+def test_a_trace_name_with_dollars_is_drawn_as_typed():
+    """Was a traceback (ParseSyntaxException) as the figure was drawn."""
+    outcome = _outcome(ACCEPTED, True, gears=[{"gear": 9, "angle_deg": 42.0, "corrected_angle_deg": 41.5}])
+    outcome.trace = r"run $\frac{1}$.csv"
+    figure = replay_figure(Report([outcome.trace], [outcome]))
+    drawn(figure)
+    (name,) = figure.axes[0].texts
+    assert not cbook.is_math_text(name.get_text()) and name.get_text().replace(r"\$", "$") == outcome.trace
