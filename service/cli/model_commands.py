@@ -117,6 +117,8 @@ def correct(
                                               "(--stock-lines 1.4:4.0:0.2)")
         if as_json and len(lines) > 1:
             raise BurdenError("--json", "answers one stock line; for several, use --csv")
+        if as_json and csv_path == "-":
+            raise BurdenError("--json", "prints to standard output, as --csv - does; give --csv a file name")
         chain = make_chain(furnace, preset, effect, ("angles",), correction=correction)
         matrix = matrix_option(chain.config, ore, coke)
         result = chain.run(lines[0], reference, matrix) if len(lines) == 1 else None
@@ -159,7 +161,7 @@ def stock_line_range(text: str) -> list[float]:
         raise BurdenError("--stock-lines", "needs finite numbers, STEP > 0 and STOP >= START")
     count = math.floor((stop - start) / step + 1e-9) + 1
     if count > MAX_TABLE_LINES:
-        raise BurdenError("--stock-lines", f"gives {count} stock lines; a table holds at most {MAX_TABLE_LINES}")
+        raise BurdenError("--stock-lines", f"gives {count:.6g} stock lines; a table holds at most {MAX_TABLE_LINES}")
     return [round(start + i * step, 9) for i in range(count)]
 
 

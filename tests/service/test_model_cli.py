@@ -131,6 +131,8 @@ def test_correct_table_reports_the_solver():
     (("correct", "--stock-lines", "1.4:4"), "error: --stock-lines: expected START:STOP:STEP"),
     (("correct", "--stock-lines", "4:1.4:0.2"), "error: --stock-lines: needs finite numbers, STEP > 0"),
     (("correct", "--stock-lines", "1:10:0.001"), "error: --stock-lines: gives 9001 stock lines"),
+    (("correct", "--stock-lines", "1:2:1e-300"), "error: --stock-lines: gives 1e+300 stock lines"),  # 301 digits
+    (("correct", "--stock-line", "3", "--csv", "-", "--json"), "error: --json: prints to standard output"),
     (("correct", "--stock-line", "2", "--stock-line", "3", "--json"), "error: --json: answers one stock line"),
     (("correct", "--stock-line", "3", "--csv", "/nonexistent/t.csv"), "error: --csv: the folder"),
 ])
