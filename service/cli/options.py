@@ -37,8 +37,10 @@ StockLineOption = Annotated[float, typer.Option("--stock-line", help="Measured s
 ReferenceOption = Annotated[float | None, typer.Option(
     "--reference", help="Specified stock line [m]; the furnace file's by default.")]
 OreOption = Annotated[str | None, typer.Option(
-    "--ore", help="Ore matrix as angles/rings[/gears], e.g. 42,40,38,35,31/3,3,3,3,2.")]
-CokeOption = Annotated[str | None, typer.Option("--coke", help="Coke matrix, same notation.")]
+    "--ore", help="Ore matrix as chute angles from the vertical [deg] / ring counts, optionally / gear numbers, "
+                  "e.g. 42,40,38,35,31/3,3,3,3,2.")]
+CokeOption = Annotated[str | None, typer.Option(
+    "--coke", help="Coke matrix, as --ore: angles [deg] / ring counts, optionally / gear numbers.")]
 CorrectionOption = Annotated[str | None, typer.Option(
     "--correction", help="Chute-angle correction: eq12 (the paper's), path_line or ratio_profile; the furnace "
                          "file's by default.")]

@@ -29,7 +29,7 @@ def replay(
         help="Trace CSV files, played in the order given.", show_default=False)],
     url: Annotated[str, typer.Option("--url", envvar="BURDEN_URL", help="Base URL of the running service.")],
     speed: Annotated[float, typer.Option(
-        "--speed", help="Play the trace X times faster than recorded; 0 (the default) plays as fast as "
+        "--speed", help="Play the trace X times faster than recorded [-]; 0 (the default) plays as fast as "
                         "possible.")] = 0.0,
     report: Annotated[Path | None, output_option(
         "--report", "Write the full report as JSON to this file.")] = None,
@@ -41,7 +41,7 @@ def replay(
     furnace: Annotated[Path | None, typer.Option(
         "--furnace", help="Take the default matrices from this furnace file instead of GET /v1/furnace.")] = None,
     timeout: Annotated[float, typer.Option(
-        "--timeout", help="Seconds to wait for each answer (above 0, at most a day).",
+        "--timeout", help="Time to wait for each answer [s] (above 0, at most a day).",
         callback=checked(positive_seconds))] = 30.0,
 ):
     """Replay traces as dumps (POST /v1/dumps) and check every answer; exit 1 if any was not as expected.

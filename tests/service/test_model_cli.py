@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import typer
 from typer.testing import CliRunner
 
 from burden.service.cli import app
@@ -156,6 +157,20 @@ def test_every_help_text_renders(command):
     out = run(*command, "--help")
     assert out.exit_code == 0, out.output
     assert "Usage" in out.output
+
+
+UNITS = {("trajectory", "--stock-line"): "[m]", ("trajectory", "--angles"): "[deg]",
+         ("correct", "--stock-line"): "[m]", ("correct", "--stock-lines"): "[m]", ("correct", "--reference"): "[m]",
+         ("correct", "--ore"): "[deg]", ("correct", "--coke"): "[deg]", ("charge", "--stock-line"): "[m]",
+         ("charge", "--ore-mass"): "[kg]", ("charge", "--coke-mass"): "[kg]", ("replay", "--timeout"): "[s]",
+         ("replay", "--speed"): "[-]"}
+
+
+@pytest.mark.parametrize(("command", "option"), UNITS)
+def test_every_option_of_a_quantity_gives_its_unit_in_brackets(command, option):
+    """--timeout said "Seconds", --ore and --coke gave their angles no unit, --speed none."""
+    (param,) = [p for p in typer.main.get_command(app).commands[command].params if option in p.opts]
+    assert UNITS[command, option] in param.help
 
 
 def test_a_vertical_chute_is_not_taken_for_radians():
