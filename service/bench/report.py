@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import csv
-from pathlib import Path
+import io
 
 from .accuracy import Point
 from .harness import format_seconds
@@ -18,11 +18,12 @@ def accuracy_table(points: list[Point]) -> str:
     return "\n".join(lines)
 
 
-def write_csv(points: list[Point], path: Path):
-    with Path(path).open("w", newline="") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["knob", "setting", "error_name", "error", "unit", "median_s", "q1_s", "q3_s", "runs",
-                         "reference"])
-        for p in points:
-            writer.writerow([p.knob, p.setting, p.error_name, repr(p.error), p.unit, repr(p.timing.median),
-                             repr(p.timing.q1), repr(p.timing.q3), p.timing.runs, p.reference])
+def accuracy_csv(points: list[Point]) -> str:
+    """The points as CSV, a row each."""
+    out = io.StringIO()
+    writer = csv.writer(out)
+    writer.writerow(["knob", "setting", "error_name", "error", "unit", "median_s", "q1_s", "q3_s", "runs", "reference"])
+    for p in points:
+        writer.writerow([p.knob, p.setting, p.error_name, repr(p.error), p.unit, repr(p.timing.median),
+                         repr(p.timing.q1), repr(p.timing.q3), p.timing.runs, p.reference])
+    return out.getvalue()

@@ -10,7 +10,7 @@ import typer
 from burden.model.errors import BurdenError
 
 from .app import app
-from .options import checked, fail, output_option, plot_option, program_command, save_figure, write_text, writing
+from .options import checked, fail, output_option, plot_option, program_command, save_figure, write_text
 
 bench = typer.Typer(help="Benchmarks: what accuracy costs in time, and the speed targets.", no_args_is_help=True,
                     rich_markup_mode=None)
@@ -31,7 +31,7 @@ def accuracy(
     from tqdm import tqdm
 
     from ..bench.accuracy import STUDIES
-    from ..bench.report import accuracy_table, write_csv
+    from ..bench.report import accuracy_csv, accuracy_table
 
     names = list(only or STUDIES)
     unknown = [n for n in names if n not in STUDIES]
@@ -44,8 +44,7 @@ def accuracy(
     typer.echo(accuracy_table(points))
     try:
         if csv_path:
-            with writing(csv_path, "--csv"):
-                write_csv(points, csv_path)
+            write_text(csv_path, accuracy_csv(points), "--csv")
         if plot:
             from ..bench.figures import accuracy_figure
 

@@ -9,11 +9,13 @@ from __future__ import annotations
 import errno
 import json
 import os
+import secrets
+import stat
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any, BinaryIO
 
 import typer
 
@@ -178,27 +180,63 @@ def plot_option(help: str, **kwargs) -> Any:
 
 
 @contextmanager
-def writing(path: Path, option: str):
-    """Around the writing of ``path``: an ``OSError`` (what a parse-time check cannot foresee, as a full
-    disk) becomes the option's error ``cannot write <path>: <why>``."""
+def writing(path: Path, option: str) -> Iterator[BinaryIO]:
+    """A binary file to write the content of ``path`` into, written in full or not at all: a new file
+    beside it, which replaces the file (or the file a link names, keeping its permission bits) once
+    the block has ended, and is removed when it fails or is interrupted. A device, a pipe or the file
+    standard output goes to (``/dev/stdout``) cannot be replaced, and is written in place.
+
+    An ``OSError`` (what a parse-time check cannot foresee, as a full disk) becomes the option's
+    error ``cannot write <path>: <why>``.
+    """
     try:
-        yield
+        try:
+            found = os.stat(path)
+        except FileNotFoundError:
+            found = None
+        if found is not None and (not stat.S_ISREG(found.st_mode) or _standard_stream(found)):
+            with open(path, "wb") as out:
+                yield out
+            return
+        target = Path(os.path.realpath(path))
+        temporary = target.with_name(f".{target.name[:64]}.{secrets.token_hex(4)}.part")
+        out = os.fdopen(os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), "wb")
+        try:
+            with out:
+                yield out
+            if found is not None:
+                os.chmod(temporary, stat.S_IMODE(found.st_mode))
+            os.replace(temporary, target)
+        except BaseException:
+            temporary.unlink(missing_ok=True)
+            raise
     except OSError as exc:
         raise BurdenError(option, f"cannot write {path}: {exc.strerror or exc}") from None
 
 
+def _standard_stream(found: os.stat_result) -> bool:
+    """Whether ``found`` is the file standard output or standard error is redirected to."""
+    for fd in (1, 2):
+        try:
+            stream = os.fstat(fd)
+        except OSError:  # closed
+            continue
+        if (stream.st_dev, stream.st_ino) == (found.st_dev, found.st_ino):
+            return True
+    return False
+
+
 def write_text(path: Path, text: str, option: str):
-    """Write ``text`` to ``path``, a failure being the option's error."""
-    with writing(path, option):
-        path.write_text(text)
+    """Write ``text`` to ``path`` (:func:`writing`), a failure being the option's error."""
+    with writing(path, option) as out:
+        out.write(text.encode())
 
 
 def save_figure(figure, path: Path, option: str = "--plot", dpi: int = 100):
-    """Draw a matplotlib figure to ``path`` in the format its extension names (PNG without one, and then
-    matplotlib is told so: it would append ``.png``), at ``dpi`` [dots per inch]; a failure is the option's
-    error."""
-    with writing(path, option):
-        figure.savefig(path, format=path.suffix[1:].lower() or "png", dpi=dpi)
+    """Draw a matplotlib figure to ``path`` (:func:`writing`) in the format its extension names (PNG without
+    one), at ``dpi`` [dots per inch]; a failure is the option's error."""
+    with writing(path, option) as out:
+        figure.savefig(out, format=path.suffix[1:].lower() or "png", dpi=dpi)
 
 
 def gear_note(gear) -> str:

@@ -7,16 +7,19 @@ import errno
 import importlib
 import os
 import shutil
+import stat
 from pathlib import Path
 
 import pytest
+from matplotlib.figure import Figure
 
+from burden.model.errors import BurdenError
 from burden.service import plots
 from burden.service.bench.accuracy import STUDIES
 from burden.service.bench.server import running_server
 from burden.service.cli import options
 from tests.service.raw_http import refusing_port
-from tests.service.test_cli_errors import HEADER, refused, run
+from tests.service.test_cli_errors import HEADER, burden, refused, run
 
 PNG, PDF, SVG = b"\x89PNG\r\n\x1a\n", b"%PDF-", b"<?xml"
 KERNEL = ["/sys", "/proc"]
@@ -84,6 +87,49 @@ def test_an_output_whose_folder_cannot_be_looked_up_is_refused_with_the_reason(m
 def test_a_write_that_fails_after_the_checks_is_an_error_not_a_traceback(monkeypatch, command, option, name, module):
     monkeypatch.setattr(options, "_unwritable", lambda path: None)  # what no check can foresee (a full disk)
     refused(run(*command, option, f"/sys/{name}"), f"error: {option}: cannot write /sys/{name}: ")
+
+
+FULL_DISK = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+@pytest.mark.parametrize("failure", [FULL_DISK, KeyboardInterrupt()])
+def test_an_output_that_fails_halfway_leaves_the_file_it_replaces_and_nothing_else(tmp_path, failure):
+    """A full disk left 64 kB of a PNG in place of the file it was to replace."""
+    path = tmp_path / "out.csv"
+    path.write_text("old")
+    with pytest.raises(BurdenError if failure is FULL_DISK else KeyboardInterrupt):
+        with options.writing(path, "--csv") as out:
+            out.write(b"half")
+            raise failure
+    assert [p.name for p in tmp_path.iterdir()] == ["out.csv"] and path.read_text() == "old"
+
+
+def test_a_plot_the_disk_fills_under_is_not_left_behind(monkeypatch, tmp_path):
+    def full_disk(figure, out, **kwargs):
+        out.write(PNG)
+        raise FULL_DISK
+
+    monkeypatch.setattr(Figure, "savefig", full_disk)
+    refused(run("correct", "--stock-line", "3", "--plot", tmp_path / "a.png"),
+            f"error: --plot: cannot write {tmp_path / 'a.png'}: No space left on device")
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_replaced_output_keeps_its_permissions_and_a_link_stays_a_link(tmp_path):
+    target, link = tmp_path / "table.csv", tmp_path / "link.csv"
+    target.write_text("old")
+    target.chmod(0o640)
+    link.symlink_to(target.name)
+    assert run("correct", "--stock-line", "3", "--csv", link).exit_code == 0
+    assert link.is_symlink() and target.read_text().startswith("stock_line_m,")
+    assert stat.S_IMODE(target.stat().st_mode) == 0o640 and sorted(p.name for p in tmp_path.iterdir()) == [
+        "link.csv", "table.csv"]
+
+
+def test_standard_output_as_a_file_is_written_in_place():
+    done = burden("correct", "--stock-lines", "1.4:1.8:0.2", "--csv", "/dev/stdout")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("stock_line_m,") and "table written to /dev/stdout" in done.stdout
 
 
 @pytest.mark.parametrize("args", [["--only", "correction", "--csv", "nodir/a.csv"],
