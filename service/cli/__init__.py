@@ -1,5 +1,9 @@
 """``burden``: the command-line entry point."""
 
+import sys
+
+from burden.model.errors import BurdenError
+
 from . import (
     bench,  # noqa: F401  (registers bench accuracy, bench speed)
     charge,  # noqa: F401  (registers charge)
@@ -8,7 +12,13 @@ from . import (
     serve,  # noqa: F401  (registers serve)
 )
 from .app import app
+from .options import StandardOutput
 
 
 def main():
-    app()
+    sys.stdout = StandardOutput(sys.stdout)
+    try:
+        app()
+    except BurdenError as exc:  # raised by StandardOutput outside a command's own handling
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)

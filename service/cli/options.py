@@ -261,3 +261,38 @@ def fail(problem: Exception | str):
     status 2."""
     typer.echo(f"error: {problem}", err=True)
     raise typer.Exit(2)
+
+
+class StandardOutput:
+    """``sys.stdout`` for a ``burden`` process: a write that fails (a full disk; any write when the process
+    was started with standard output closed, which click would drop silently) raises the error of
+    ``standard output``, not a traceback, and so does every write after it (click's probes of the stream
+    swallow the first). A broken pipe is left to typer, which ends the command quietly with status 1, as
+    ``| head`` expects."""
+
+    def __init__(self, stream):
+        self.stream = stream
+        self.failed = None if stream is not None else BurdenError(
+            "standard output", "it is closed; redirect it (> file, or > /dev/null) instead")
+
+    def write(self, text: str) -> int:
+        if self.failed:
+            raise self.failed
+        return self._do(self.stream.write, text)
+
+    def flush(self):
+        if not self.failed:  # what failed to be written is lost: the exit's own flush must not fail again
+            self._do(self.stream.flush)
+
+    def _do(self, call, *args):
+        try:
+            return call(*args)
+        except OSError as exc:
+            if exc.errno == errno.EPIPE:
+                raise
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self.stream.fileno())  # drops what is still buffered
+            self.failed = BurdenError("standard output", f"cannot write: {exc.strerror or exc}")
+            raise self.failed from None
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)

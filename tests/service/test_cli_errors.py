@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 
 import pytest
@@ -19,10 +20,12 @@ def run(*args):
     return CliRunner().invoke(app, [str(a) for a in args])
 
 
-def burden(*args) -> subprocess.CompletedProcess:
+def burden(*args, **popen) -> subprocess.CompletedProcess:
     """A real ``burden`` process: one that waits on a named pipe fails its timeout, where the same
-    command in-process would hang the test run."""
-    return subprocess.run(burden_command() + [str(a) for a in args], capture_output=True, text=True,
+    command in-process would hang the test run. ``popen`` overrides how it is started (its
+    ``stdout``: a pipe by default)."""
+    return subprocess.run(burden_command() + [str(a) for a in args],
+                          **{"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, **popen}, text=True,
                           timeout=START_TIMEOUT_S, check=False)
 
 
@@ -107,3 +110,26 @@ def test_a_trace_that_is_no_file_to_read_is_refused_before_anything_is_sent(tmp_
     with refusing_port() as port:
         done = burden("replay", path, "--url", f"http://127.0.0.1:{port}")
     assert_refused(done, f"error: {path}: ", *(w.replace(str(path), "the trace") for w in words))
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full, a device every write to fails")
+@pytest.mark.parametrize("command", [["correct", "--stock-line", "3"], ["trajectory", "--json"], ["--help"]])
+def test_a_full_standard_output_is_an_error_not_a_traceback(command):
+    """Was a traceback (OSError: [Errno 28] No space left on device) and status 1."""
+    with open("/dev/full", "w") as full:
+        done = burden(*command, stdout=full)
+    assert (done.returncode, done.stderr) == (2, "error: standard output: cannot write: No space left on device\n")
+
+
+def test_a_closed_standard_output_is_an_error_not_a_result_lost_with_status_0():
+    done = burden("correct", "--stock-line", "3", preexec_fn=lambda: os.close(1))
+    assert (done.returncode, done.stderr) == (
+        2, "error: standard output: it is closed; redirect it (> file, or > /dev/null) instead\n")
+
+
+def test_a_reader_that_went_away_ends_the_command_quietly_with_status_1():
+    process = subprocess.Popen(burden_command() + ["correct", "--stock-line", "3"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    process.stdout.close()  # as `| head -1` does, before the table is printed
+    assert (process.wait(timeout=START_TIMEOUT_S), process.stderr.read()) == (1, "")
+    process.stderr.close()
