@@ -39,6 +39,9 @@ STOCK_LINE_BIN_M = 0.1
 LARGEST_TIME_S = 1e10
 """A ``time_s`` beyond this many seconds (about 317 years) from zero, or not finite, refuses the
 trace: the replay's clock runs on through every later row and trace, and it would be lost."""
+LONGEST_PACED_S = 366 * 86_400.0
+"""The longest a replay paced by ``--speed`` may last [s]: a year. Longer is a slip (0.01 for 100), and
+past about 292 years no clock can even wait for the last row."""
 
 
 @dataclass(frozen=True)
@@ -133,6 +136,8 @@ def read_trace(path, gears: Sequence[int] | None = None) -> Trace:
     except csv.Error as exc:  # a field over csv.field_size_limit(), a stray NUL
         raise InvalidInput(f"{path}:{numbered[min(reader.line_num, len(numbered) - 1)][0]}",
                            f"not a CSV row: {exc}") from None
+    if not rows:
+        raise InvalidInput(str(path), "the trace has a header but no rows")
     start = next((r.time_s for r in rows if r.time_s is not None), 0.0)
     return Trace(path.name, tuple(_since(r, start) for r in rows))
 
@@ -141,12 +146,14 @@ def _check_columns(path: Path, columns: Sequence[str]):
     missing = [c for c in REQUEST_COLUMNS if c not in columns]
     times = [c for c in TIME_COLUMNS if c in columns]
     unknown = [c for c in columns if c not in REQUEST_COLUMNS + TIME_COLUMNS + OPTIONAL_COLUMNS]
-    if missing or len(times) != 1 or unknown:
+    repeated = [c for c in dict.fromkeys(columns) if columns.count(c) > 1]  # csv would keep the last one's values
+    if missing or len(times) != 1 or unknown or repeated:
         raise InvalidInput(str(path), f"needs one time column ({' or '.join(TIME_COLUMNS)}), the columns "
-                                      f"{', '.join(REQUEST_COLUMNS)}, and may have {', '.join(OPTIONAL_COLUMNS)}; "
-                                      f"time columns: {', '.join(times) or 'none'}, "
+                                      f"{', '.join(REQUEST_COLUMNS)}, and may have {', '.join(OPTIONAL_COLUMNS)}, "
+                                      f"each once; time columns: {', '.join(times) or 'none'}, "
                                       f"missing: {', '.join(missing) or 'none'}, "
-                                      f"unknown: {', '.join(unknown) or 'none'}")
+                                      f"unknown: {', '.join(unknown) or 'none'}, "
+                                      f"repeated: {', '.join(repeated) or 'none'}")
 
 
 def _row(trace: str, line: int, record: Mapping[str, str], gears: Sequence[int]) -> TraceRow:
@@ -210,6 +217,11 @@ def _since(row: TraceRow, start: float) -> TraceRow:
     return replace(row, time_s=row.time_s - start)
 
 
+def _span(trace: Trace) -> float:
+    """The seconds from a trace's first timed row to its latest [s]."""
+    return max((r.time_s for r in trace.rows if r.time_s is not None), default=0.0)
+
+
 def furnace_matrices(config) -> dict[str, list[dict]]:
     """The request matrix per material of a :class:`model.FurnaceConfig`."""
     return {m: to_rows(gears) for m, gears in config.matrix.gears.items()}
@@ -249,15 +261,18 @@ def dump_body(row: TraceRow, matrices: Mapping[str, list[dict]]) -> dict:
 def check_answer(row: TraceRow, body: Mapping, status_code: int, answer) -> tuple[str, str, list[dict]]:
     """Judge one answer: ``(kind, reason, gears)``.
 
-    A 2xx answer must hold only finite numbers and a finite corrected angle for every gear that
-    was sent; a 4xx answer must say why. ``kind`` is ``accepted``, ``http_<status>``,
-    ``invalid_answer`` or ``unclear_refusal``.
+    A 2xx answer must be to a body of finite numbers (a NaN or infinite stock line must be refused),
+    hold only finite numbers and a finite corrected angle for every gear that was sent; a 4xx answer
+    must say why. ``kind`` is ``accepted``, ``http_<status>``, ``invalid_answer`` or ``unclear_refusal``.
     """
     if not 200 <= status_code < 300:
         reason = refusal_reason(answer)
         if 400 <= status_code < 500 and not reason:
             return UNCLEAR_REFUSAL, f"HTTP {status_code} without a reason", []
         return f"http_{status_code}", reason, []
+    sent_bad = non_finite_paths(dict(body))
+    if sent_bad:
+        return INVALID_ANSWER, f"HTTP {status_code} to non-finite numbers at {', '.join(sent_bad[:3])}", []
     bad = non_finite_paths(answer)
     if bad:
         return INVALID_ANSWER, f"non-finite numbers at {', '.join(bad[:3])}", []
@@ -335,7 +350,14 @@ class Replayer:
         self.headers = {"Content-Type": "application/json", **({"X-API-Key": api_key} if api_key else {})}
 
     def play(self, traces: Sequence[Trace], progress: Callable[[int], None] = lambda n: None) -> Report:
-        """Every row of every trace, in order; each trace starts where the previous one ended."""
+        """Every row of every trace, in order; each trace starts where the previous one ended. A pace that
+        would last longer than :data:`LONGEST_PACED_S` is refused before anything is sent."""
+        recorded = sum(map(_span, traces))
+        if self.speed > 0 and not recorded / self.speed <= LONGEST_PACED_S:
+            raise InvalidInput("--speed", f"the traces span {recorded:,.6g} s: {self.speed:g} times faster "
+                                          f"takes {recorded / self.speed:,.3g} s, more than a year "
+                                          f"({LONGEST_PACED_S:,.0f} s); --speed is how many times faster than "
+                                          "recorded (60: an hour a minute), 0 as fast as possible")
         outcomes, offset = [], 0.0
         for trace in traces:
             started = time.monotonic()
@@ -345,7 +367,7 @@ class Replayer:
                     time.sleep(max(0.0, started + row.time_s / self.speed - time.monotonic()))
                 outcomes.append(self.send(row, clock))
                 progress(1)
-            offset += max((r.time_s for r in trace.rows if r.time_s is not None), default=0.0)
+            offset += _span(trace)
         return Report([t.name for t in traces], outcomes)
 
     def send(self, row: TraceRow, clock: float | None = None) -> Outcome:

@@ -27,7 +27,8 @@ LISTED_ERRORS = 40
 def replay(
     traces: Annotated[list[Path], typer.Argument(
         help="Trace CSV files, played in the order given.", show_default=False)],
-    url: Annotated[str, typer.Option("--url", envvar="BURDEN_URL", help="Base URL of the running service.")],
+    url: Annotated[str, typer.Option("--url", envvar="BURDEN_URL", help="Base URL of the running service.",
+                                     callback=checked(service_url))],
     speed: Annotated[float, typer.Option(
         "--speed", help="Play the trace X times faster than recorded [-]; 0 (the default) plays as fast as "
                         "possible.")] = 0.0,
@@ -37,7 +38,8 @@ def replay(
         "Draw the stock line and the corrected angles over time to this file; its extension names the format "
         "(.png, .pdf, .svg ...).")] = None,
     api_key: Annotated[str | None, typer.Option(
-        "--api-key", envvar="BURDEN_API_KEY", help="Sent as X-API-Key.", show_default=False)] = None,
+        "--api-key", envvar="BURDEN_API_KEY", help="Sent as X-API-Key.", show_default=False,
+        callback=checked(header_value))] = None,
     furnace: Annotated[Path | None, typer.Option(
         "--furnace", help="Take the default matrices from this furnace file instead of GET /v1/furnace.")] = None,
     timeout: Annotated[float, typer.Option(
@@ -75,6 +77,27 @@ def replay(
     except BurdenError as exc:
         fail(exc)
     raise typer.Exit(0 if result.ok else 1)
+
+
+def service_url(value: str, option: str) -> str:
+    """``value`` if it is an http or https URL with a host; else the error."""
+    import httpx
+
+    try:
+        url = httpx.URL(value)
+    except httpx.InvalidURL as exc:
+        raise BurdenError(option, f"{value!r} is not a URL: {exc}") from None
+    if url.scheme not in ("http", "https") or not url.host:
+        raise BurdenError(option, f"expected the service's base URL, e.g. http://127.0.0.1:8000, got {value!r}")
+    return value
+
+
+def header_value(value: str | None, option: str) -> str | None:
+    """``value`` if it can be sent as an HTTP header: printable ASCII; else the error."""
+    if value is not None and not (value.isascii() and value.isprintable()):
+        raise BurdenError(option, "an HTTP header holds printable ASCII only (no accents, no control characters); "
+                                  "give the key the service was started with (BURDEN_API_KEY)")
+    return value
 
 
 def _write_outputs(result: Report, report: Path | None, plot: Path | None):

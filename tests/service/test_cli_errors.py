@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 
 from burden.service.bench.server import burden_command, running_server
 from burden.service.cli import app
+from tests.paper import furnace_file
 from tests.service.raw_http import refusing_port
 from tests.service.test_api_start import NO_FILES, START_TIMEOUT_S, assert_refused
 
@@ -133,3 +134,25 @@ def test_a_reader_that_went_away_ends_the_command_quietly_with_status_1():
     process.stdout.close()  # as `| head -1` does, before the table is printed
     assert (process.wait(timeout=START_TIMEOUT_S), process.stderr.read()) == (1, "")
     process.stderr.close()
+
+
+@pytest.mark.parametrize(("option", "value", "words"), [
+    ("--url", "http://[::1", ["'http://[::1' is not a URL"]),
+    ("--url", "ftp://127.0.0.1", ["expected the service's base URL"]),
+    ("--api-key", "clé", ["printable ASCII"]),
+    ("--api-key", "key\nX-Other: 1", ["printable ASCII"]),
+])
+def test_a_url_or_key_that_http_cannot_carry_is_refused_naming_it(tmp_path, option, value, words):
+    """Were tracebacks: httpx.InvalidURL, and UnicodeEncodeError as the key was sent."""
+    path = trace(tmp_path, HEADER + "0,u-1,coke,1.4,8800\n")
+    with refusing_port() as port:
+        given = {"--url": f"http://127.0.0.1:{port}", option: value}
+        refused(run("replay", path, *[word for pair in given.items() for word in pair]), f"error: {option}: ", *words)
+
+
+def test_a_pace_that_would_last_more_than_a_year_is_refused_naming_speed(tmp_path):
+    """Waited 115 days between the two dumps."""
+    path = trace(tmp_path, HEADER + "0,s-1,coke,1.4,8800\n3600,s-2,coke,1.4,8800\n")
+    with refusing_port() as port:
+        refused(run("replay", path, "--url", f"http://127.0.0.1:{port}", "--speed", "0.0001", "--furnace",
+                    furnace_file(tmp_path / "furnace.toml")), "error: --speed: ", "more than a year")

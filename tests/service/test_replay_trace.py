@@ -5,11 +5,13 @@ from __future__ import annotations
 import json
 import math
 
+import httpx
 import pytest
 from matplotlib import cbook
 
 from burden.model import default_furnace
 from burden.model.errors import InvalidInput
+from burden.service.cli.replay import summary
 from burden.service.replay import (
     ACCEPTED,
     INVALID_ANSWER,
@@ -17,6 +19,7 @@ from burden.service.replay import (
     UNCLEAR_REFUSAL,
     UNPARSEABLE,
     Outcome,
+    Replayer,
     Report,
     TraceRow,
     check_answer,
@@ -113,6 +116,8 @@ def test_rows_that_cannot_be_sent_say_why_and_the_rest_are_kept(tmp_path):
     ("dump_id,material,stock_line_m,batch_mass_kg\n", "time columns: none"),
     ("time_s,time,dump_id,material,stock_line_m,batch_mass_kg\n", "time columns: time_s, time"),
     ("time_s,dump_id,material,stock_line,batch_mass_kg\n", "missing: stock_line_m, unknown: stock_line"),
+    # was read, the second column's 9 m sent as the stock line
+    ("time_s,dump_id,material,stock_line_m,batch_mass_kg,stock_line_m\n", "repeated: stock_line_m"),
 ])
 def test_a_malformed_header_is_refused_naming_the_columns(tmp_path, header, missing):
     with pytest.raises(InvalidInput, match=missing):
@@ -127,6 +132,8 @@ def test_an_unknown_expectation_is_refused(tmp_path):
 def test_an_empty_or_missing_trace_is_refused(tmp_path):
     with pytest.raises(InvalidInput, match="empty"):
         read_trace(write(tmp_path, "# nothing\n"))
+    with pytest.raises(InvalidInput, match="the trace has a header but no rows"):  # was replayed: 0 rows, status 0
+        read_trace(write(tmp_path, HEADER))
     with pytest.raises(InvalidInput, match="the trace does not exist"):
         read_trace(tmp_path / "absent.csv")
 
@@ -244,6 +251,32 @@ def test_a_matrix_without_gear_numbers_takes_the_furnaces_own(tmp_path):
     path = write(tmp_path, HEADER + '0,g-1,ore,1.4,36000,"42,40/3,3",ok\n')
     assert [g["gear"] for g in read_trace(path).rows[0].matrix] == [9, 8]
     assert [g["gear"] for g in read_trace(path, (11, 10, 9)).rows[0].matrix] == [11, 10]
+
+
+def _service(handler) -> httpx.Client:
+    return httpx.Client(transport=httpx.MockTransport(handler), base_url="http://service")
+
+
+@pytest.mark.parametrize("speed", [1.0, 1e-300])
+def test_a_pace_longer_than_a_year_is_refused_before_anything_is_sent(tmp_path, speed):
+    """Was OverflowError (timestamp out of range for platform time_t) after the first dump."""
+    trace = read_trace(write(tmp_path, HEADER + "0,p-1,coke,1.4,8800,,ok\n1e10,p-2,coke,1.4,8800,,ok\n"))
+    client = _service(lambda request: pytest.fail(f"{request.url} was sent"))
+    with pytest.raises(InvalidInput, match=r"^--speed: the traces span 1e\+10 s: .* more than a year"):
+        Replayer(client, {}, speed).play([trace])
+
+
+def test_a_service_that_accepts_a_nan_stock_line_gives_an_invalid_answer_not_a_crash(tmp_path):
+    """Was ValueError (cannot convert float NaN to integer) as the summary binned the stock lines."""
+    def accept(request):
+        body = json.loads(request.content)
+        return httpx.Response(201, json={"gears": [_gear(body["material"], g["gear"], 40.0) for g in body["matrix"]]})
+
+    trace = read_trace(write(tmp_path, HEADER + "0,n-1,coke,nan,8800,,422\n1,n-2,coke,1.4,8800,,ok\n"))
+    report = Replayer(_service(accept), furnace_matrices(default_furnace())).play([trace])
+    assert [(o.kind, o.expected) for o in report.outcomes] == [(INVALID_ANSWER, False), (ACCEPTED, True)]
+    assert report.outcomes[0].reason == "HTTP 201 to non-finite numbers at $.stock_line_m"
+    assert "UNEXPECTED trace.csv:2 n-1 (expect 422) invalid_answer" in summary(report)
 
 
 def test_a_trace_name_with_dollars_is_drawn_as_typed():
