@@ -58,6 +58,13 @@ class Settings(BaseSettings):
     max_connections: int = Field(512, ge=1, le=100_000, description="Open connections; more are answered 503 "
                                                                     "and closed at once.")
 
+    @field_validator("host")
+    @classmethod
+    def _host_given(cls, host: str) -> str:
+        if not host.strip():  # the system would take it as every interface
+            raise ValueError("is empty: give an address such as 127.0.0.1, or 0.0.0.0 to listen on every interface")
+        return host
+
     @field_validator("api_key")
     @classmethod
     def _not_blank(cls, key: SecretStr | None) -> SecretStr | None:

@@ -84,10 +84,11 @@ def listening_sockets(host: str, port: int, backlog: int = BACKLOG) -> list[sock
     :class:`~burden.model.errors.BurdenError` naming ``--host`` or ``--port`` and why.
     """
     try:
-        found = socket.getaddrinfo(host or None, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
-    except socket.gaierror as exc:
+        found = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+    except (socket.gaierror, UnicodeError) as exc:  # UnicodeError: a label over 63 characters, or an empty one
+        why = exc.strerror if isinstance(exc, socket.gaierror) else f"not a host name: {exc}"
         raise BurdenError("--host", f"{host!r} is neither an address of this machine nor a name it can resolve "
-                                    f"({exc.strerror}); give one such as 127.0.0.1, or 0.0.0.0 for every "
+                                    f"({why}); give one such as 127.0.0.1, or 0.0.0.0 for every "
                                     "interface (--host or BURDEN_HOST)") from None
     sockets: list[socket.socket] = []
     try:

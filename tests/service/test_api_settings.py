@@ -97,6 +97,14 @@ def test_a_validators_message_is_printed_without_pydantics_prefix():
     assert "error: bad setting: BURDEN_API_KEY: is set but empty, which would refuse every dump" in refused.output
 
 
+@pytest.mark.parametrize("args, env, named", [(["--host", ""], {}, "--host"),
+                                              ([], {"BURDEN_HOST": " "}, "BURDEN_HOST")])
+def test_an_empty_host_is_refused_not_taken_as_every_interface(args, env, named):
+    refused = CliRunner().invoke(cli, ["serve", *args], env=env)
+    assert refused.exit_code == 2
+    assert f"error: bad setting: {named}: is empty: give an address such as 127.0.0.1, or 0.0.0.0" in refused.output
+
+
 def test_the_api_keys_descriptions_name_every_route_that_needs_it():
     from burden.service.routes import ROUTERS
     from burden.service.routes.deps import KeyedWrite, api_key_header

@@ -85,6 +85,8 @@ def test_the_port_of_a_running_burden_serve_is_refused_and_that_one_keeps_servin
 @pytest.mark.parametrize("host, words", [
     ("999.1.1.1", ("'999.1.1.1'", "Name or service not known", "BURDEN_HOST")),
     ("192.0.2.1", ("192.0.2.1 is not an address of this machine", "BURDEN_HOST")),  # TEST-NET-1, never assigned
+    ("a" * 64 + ".example", ("not a host name", "label", "BURDEN_HOST")),  # a label is 63 characters at most
+    ("a..b", ("not a host name", "BURDEN_HOST")),
 ])
 def test_a_host_that_is_no_address_of_this_machine_is_refused_naming_the_host(tmp_path, host, words):
     assert_refused(serve(tmp_path, "--host", host), "error: --host: ", *words)
