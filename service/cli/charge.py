@@ -20,13 +20,13 @@ from .options import (
     PresetOption,
     ReferenceOption,
     StockLineOption,
-    fail,
     gear_note,
     make_chain,
     matrix_option,
     plot_option,
     print_json,
     print_warnings,
+    refuse,
     save_figure,
 )
 
@@ -75,7 +75,7 @@ def charge(
 
             save_figure(plots.charge_figure(result, chain.config), plot)
     except BurdenError as exc:
-        fail(exc)
+        refuse(exc)
     answer = present.correction_answer(result, chain.scene.outputs)
     if as_json:
         print_json(answer)

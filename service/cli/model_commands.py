@@ -23,7 +23,6 @@ from .options import (
     PresetOption,
     ReferenceOption,
     checked,
-    fail,
     gear_note,
     make_chain,
     matrix_option,
@@ -31,6 +30,7 @@ from .options import (
     plot_option,
     print_json,
     print_warnings,
+    refuse,
     save_figure,
     write_text,
 )
@@ -73,7 +73,7 @@ def trajectory(
         stock_line = chain.config.reference_stock_line if stock_line is None else stock_line
         run = chain.trajectories(material, parse_angles(angles), stock_line)
     except BurdenError as exc:
-        fail(exc)
+        refuse(exc)
     answer = present.trajectory_answer(run, with_points=points)
     if as_json:
         print_json(answer)
@@ -132,7 +132,7 @@ def correct(
         if csv_path not in (None, "-"):
             write_text(Path(csv_path), _csv_text(table), "--csv")
     except BurdenError as exc:
-        fail(exc)
+        refuse(exc)
     if csv_path == "-":
         typer.echo(_csv_text(table), nl=False)
         return

@@ -9,6 +9,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import secrets
 import stat
 import tempfile
@@ -254,6 +255,38 @@ def print_warnings(answer):
 def print_json(answer: BaseModel):
     """An answer model as the service sends it."""
     typer.echo(answer.model_dump_json(indent=2, exclude_unset=True))
+
+
+OPTION_OF_FIELD = [
+    (re.compile(r"^stock_line$"), lambda m: "--stock-line"),
+    (re.compile(r"^stock_lines\[\d+\]$"), lambda m: "--stock-line or --stock-lines"),  # burden correct takes both
+    (re.compile(r"^reference_stock_line$"), lambda m: "--reference"),
+    (re.compile(r"^(chute_angle|angles)(\[\d+\])?$"), lambda m: "--angles"),
+    (re.compile(r"^material$"), lambda m: "--material"),
+    (re.compile(r"^scene\.(preset|correction)$"), lambda m: f"--{m[1]}"),
+    (re.compile(r"^scene\.effects(\.(\w+))?$"), lambda m: f"--effect {m[2]}" if m[2] else "--effect"),
+    (re.compile(r"^numerics\.grid_cells$"), lambda m: "--cells"),
+    (re.compile(r"^numerics\.warmup_charges$"), lambda m: "--warmup"),
+    (re.compile(r"^matrix\.(ore|coke)(\[(\d+)\])?(\.(\w+))?$"),
+     lambda m: f"--{m[1]}" + (f", entry {int(m[3]) + 1}" if m[3] else "") + (f" ({m[5]})" if m[5] else "")),
+]
+"""How a command names what the model calls a field: by the option it comes from (``stock_line`` is
+``--stock-line``, ``matrix.ore[0].rings`` is ``--ore, entry 1 (rings)``); a field no option gives
+(a furnace file's, say) keeps the model's name."""
+
+
+def option_of(field: str) -> str:
+    """The option that gives the model's ``field`` (:data:`OPTION_OF_FIELD`), or ``field`` itself."""
+    for pattern, option in OPTION_OF_FIELD:
+        found = pattern.match(field)
+        if found:
+            return option(found)
+    return field
+
+
+def refuse(problem: BurdenError):
+    """:func:`fail` for a model command's error, the field named by its option (:func:`option_of`)."""
+    fail(f"{option_of(problem.field)}: {problem.reason}")
 
 
 def fail(problem: Exception | str):

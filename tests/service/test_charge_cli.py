@@ -67,9 +67,9 @@ def test_charge_plot_writes_a_png(tmp_path):
 
 def test_charge_errors_exit_with_status_2_and_name_the_field():
     out = run("charge", "--stock-line", "99")
-    assert out.exit_code == 2 and "stock_line" in out.output
+    assert out.exit_code == 2 and out.output.startswith("error: --stock-line: ")
     out = run("charge", "--stock-line", "2.0", "--cells", "2")
-    assert out.exit_code == 2 and "grid_cells" in out.output
+    assert out.exit_code == 2 and out.output.startswith("error: --cells: ")
 
 
 @pytest.mark.parametrize(("args", "words"), [

@@ -42,7 +42,7 @@ def refused(result, *words):
 @pytest.mark.parametrize("command", [["correct", "--stock-line", "3"], ["trajectory"], ["charge", "--stock-line", "3"]])
 def test_a_constant_k_that_is_no_number_in_range_is_refused(command, value):
     refused(run(*command, "--effect", "attenuation=constant", "--effect", f"constant_k={value}"),
-            "scene.effects.constant_k")
+            "error: --effect constant_k: ")
 
 
 @pytest.fixture(scope="module")

@@ -122,12 +122,18 @@ def test_correct_table_reports_the_solver():
 
 
 @pytest.mark.parametrize("args, message", [
-    (("correct", "--stock-line", "20"), "stock_line"),
+    (("correct", "--stock-line", "20"), "error: --stock-line: must lie in"),
+    (("correct", "--stock-line", "3", "--stock-line", "8"), "error: --stock-line or --stock-lines: 8 m lies outside"),
+    (("correct", "--stock-line", "3", "--reference", "9"), "error: --reference: 9 m lies outside"),
+    (("correct", "--stock-line", "3", "--ore", "42,40/0,3"), "error: --ore, entry 1 (rings): must be an integer"),
+    (("correct", "--stock-line", "3", "--correction", "x"), "error: --correction: unknown value 'x'"),
+    (("charge", "--stock-line", "3", "--cells", "2"), "error: --cells: must be an integer in [4, 4096]"),
+    (("trajectory", "--angles", "95"), "error: --angles: must lie in [0, 90] deg"),
     (("correct", "--stock-line", "3", "--ore", "42,40/3"), "--ore"),
-    (("trajectory", "--material", "slag"), "material: unknown value 'slag'"),
+    (("trajectory", "--material", "slag"), "error: --material: unknown value 'slag'"),
     (("trajectory", "--angles", "20,abc"), "--angles"),
     (("trajectory", "--effect", "coriolis"), "key=value"),
-    (("trajectory", "--effect", "landing=moon"), "scene.effects.landing"),
+    (("trajectory", "--effect", "landing=moon"), "error: --effect landing: unknown value 'moon'"),
     (("correct",), "error: --stock-line: give a stock line"),
     (("correct", "--stock-lines", "1.4:4"), "error: --stock-lines: expected START:STOP:STEP"),
     (("correct", "--stock-lines", "4:1.4:0.2"), "error: --stock-lines: needs finite numbers, STEP > 0"),
