@@ -33,7 +33,7 @@ def accuracy(
     from ..bench.accuracy import STUDIES
     from ..bench.report import accuracy_csv, accuracy_table
 
-    names = list(only or STUDIES)
+    names = list(dict.fromkeys(only or STUDIES))  # a knob named twice runs once
     unknown = [n for n in names if n not in STUDIES]
     if unknown:
         typer.echo(f"error: --only: unknown knob {unknown[0]!r}; valid knobs are {', '.join(STUDIES)}", err=True)
