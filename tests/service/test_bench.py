@@ -1,6 +1,8 @@
 """The accuracy benchmark's references are converged: finer settings agree far better than the
 coarsest. Times are measured but never asserted (that is what ``burden bench`` is for)."""
 
+import csv
+
 import pytest
 
 from burden.service.bench.accuracy import STUDIES
@@ -69,9 +71,12 @@ def test_bench_accuracy_cli_writes_csv_and_plot(tmp_path):
     from burden.service.cli import app
 
     out = CliRunner().invoke(app, ["bench", "accuracy", "--quick", "--only", "trajectory model",
+                                   "--only", "trajectory model",  # given twice, run once
                                    "--csv", str(tmp_path / "a.csv"), "--plot", str(tmp_path / "a.png")])
     assert out.exit_code == 0, out.output
-    assert (tmp_path / "a.csv").read_text().startswith("knob,setting")
+    rows = list(csv.DictReader((tmp_path / "a.csv").open()))
+    measured = [(r["knob"], r["setting"], r["error_name"]) for r in rows]
+    assert measured and len(measured) == len(set(measured))
     assert (tmp_path / "a.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     bad = CliRunner().invoke(app, ["bench", "accuracy", "--only", "colour"])
     assert bad.exit_code == 2 and "valid knobs" in bad.output
