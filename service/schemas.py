@@ -2,8 +2,9 @@
 
 Requests carry units in their field names (``stock_line_m``, ``angle_deg``, ``batch_mass_kg``),
 forbid unknown fields (a misspelt field must never be silently ignored by a control system) and
-accept finite numbers only. Ranges that do not depend on the furnace are checked here; the rest
-(the stock line against the furnace's geometry, materials of the furnace file) by the model.
+accept finite numbers only (never ``true`` or ``false`` for one). Ranges that do not depend on the
+furnace are checked here; the rest (the stock line against the furnace's geometry, materials of the
+furnace file) by the model.
 Answers are :mod:`burden.service.answers`.
 """
 
@@ -12,17 +13,32 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo, model_validator
 from pydantic_core import PydanticCustomError
 
 from burden.model.correction import CORRECTIONS
 from burden.model.effects import ATTENUATION_MODELS, CONSTANT_K_RANGE, LANDINGS, ROTATION_TERMS
 from burden.model.scene import MAX_TABLE_LINES, OUTPUTS, PRESETS
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-ChuteAngle = Annotated[float, Field(ge=0.0, le=90.0, allow_inf_nan=False, description="[deg] from the vertical")]
+
+def _no_boolean(kind: str) -> BeforeValidator:
+    """Refuse ``true`` and ``false`` where a number belongs, as pydantic's ``kind`` error: its lax mode
+    (the what-ifs') would read them as 1 and 0, and ``"reference_stock_line_m": false`` as 0 m."""
+    def refuse(value):
+        if isinstance(value, bool):
+            raise PydanticCustomError(kind, "must be a JSON number, not true or false")
+        return value
+
+    return BeforeValidator(refuse)
+
+
+NOT_BOOLEAN_FLOAT, NOT_BOOLEAN_INT = _no_boolean("float_type"), _no_boolean("int_type")
+# each after its Field: constraints after a validator are not in the JSON schema
+ChuteAngle = Annotated[float, Field(ge=0.0, le=90.0, allow_inf_nan=False, description="[deg] from the vertical"),
+                       NOT_BOOLEAN_FLOAT]
 StockLine = Annotated[float, Field(allow_inf_nan=False, description="[m] below the zero stock line; "
-                                                                     "the furnace's range is checked by the model")]
+                                                                     "the furnace's range is checked by the model"),
+                      NOT_BOOLEAN_FLOAT]
 MAX_GEARS = 32
 MAX_ANGLES = 1000
 MAX_BATCH_MASS_KG = 1.0e6
@@ -51,9 +67,10 @@ class RequestModel(BaseModel):
 class GearRow(RequestModel):
     """One gear of a charging matrix."""
 
-    gear: int = Field(ge=0, le=99, description="The gear's label (9 is the outermost in the paper).")
+    gear: Annotated[int, Field(ge=0, le=99, description="The gear's label (9 is the outermost in the paper)."),
+                    NOT_BOOLEAN_INT]
     angle_deg: ChuteAngle
-    rings: int = Field(ge=1, le=100, description="Chute revolutions at this gear.")
+    rings: Annotated[int, Field(ge=1, le=100, description="Chute revolutions at this gear."), NOT_BOOLEAN_INT]
 
 
 def _distinct_gears(rows: list[GearRow]) -> list[GearRow]:
@@ -128,7 +145,8 @@ class EffectsRequest(RequestModel):
 
     initial_velocity: bool | None = None
     attenuation: names(ATTENUATION_MODELS) | None = None
-    constant_k: float | None = Field(None, gt=CONSTANT_K_RANGE[0], le=CONSTANT_K_RANGE[1], allow_inf_nan=False)
+    constant_k: Annotated[float, Field(gt=CONSTANT_K_RANGE[0], le=CONSTANT_K_RANGE[1], allow_inf_nan=False),
+                          NOT_BOOLEAN_FLOAT] | None = None
     chute_rotation: names(ROTATION_TERMS) | None = None
     coriolis: bool | None = None
     landing: names(LANDINGS) | None = None
@@ -198,7 +216,7 @@ class DumpRequest(RequestModel):
     dump_id: str = Field(pattern=DUMP_ID_PATTERN, description="Unique per dump; a retry reuses it.")
     material: Literal["ore", "coke"]
     stock_line_m: StockLine
-    batch_mass_kg: float = Field(gt=0.0, le=MAX_BATCH_MASS_KG, allow_inf_nan=False)
+    batch_mass_kg: Annotated[float, Field(gt=0.0, le=MAX_BATCH_MASS_KG, allow_inf_nan=False), NOT_BOOLEAN_FLOAT]
     matrix: DumpGears
     measured_at: MeasuredAt | None = Field(None, description="When the stock line was measured: ISO 8601 with a "
                                                              "UTC offset (Z or +01:00).")

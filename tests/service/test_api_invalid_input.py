@@ -112,6 +112,12 @@ def test_non_finite_numbers_are_refused_with_the_field(shared_client, path, body
     ("/v1/corrections", CORRECTION, "scene.effects.landing", "sideways", "literal_error"),
     ("/v1/corrections", CORRECTION, "scene.effects.constant_k", 0, "greater_than"),
     ("/v1/corrections", CORRECTION, "scene.effects.coriolis", "maybe", "bool_parsing"),
+    ("/v1/corrections", CORRECTION, "reference_stock_line_m", False, "float_type"),  # was 0 m
+    ("/v1/corrections", CORRECTION, "matrix.ore[0].rings", True, "int_type"),  # was 1 ring
+    ("/v1/corrections", CORRECTION, "matrix.ore[0].gear", True, "int_type"),
+    ("/v1/corrections", {**CORRECTION, **WITH_EFFECTS}, "scene.effects.constant_k", True, "float_type"),
+    ("/v1/trajectories", TRAJECTORY, "stock_line_m", True, "float_type"),
+    ("/v1/trajectories", TRAJECTORY, "angles_deg[0]", False, "float_type"),
     ("/v1/dumps", DUMP, "batch_mass_kg", 0, "greater_than"),
     ("/v1/dumps", DUMP, "batch_mass_kg", -8800, "greater_than"),
     ("/v1/dumps", DUMP, "batch_mass_kg", 1e7, "less_than_equal"),
@@ -138,6 +144,11 @@ def test_out_of_range_and_unknown_values_are_refused(shared_client, path, body, 
         named.pop(field)
     item = assert_refused(shared_client.post(path, json=with_value(body, field, value)), named.get(field, field))
     assert item["type"] == kind
+
+
+def test_a_what_if_still_reads_a_number_written_as_text(shared_client):
+    body = with_value(with_value(CORRECTION, "stock_line_m", "3.0"), "matrix.ore[0].rings", 3.0)
+    assert shared_client.post("/v1/corrections", json=body).status_code == 200
 
 
 def test_an_unknown_material_lists_the_valid_ones(shared_client):
