@@ -61,6 +61,16 @@ class NotInLog(BurdenError):
     """A dump the log does not hold."""
 
 
+class RepeatedKeys(ValueError):
+    """A JSON body with an object that gives a key more than once, at each of ``locs``
+    (``("body", "matrix", 0, "gear")``): JSON keeps the last value silently, and which one the
+    sender meant is ambiguous."""
+
+    def __init__(self, locs: list[tuple]):
+        super().__init__(f"repeated keys: {locs}")
+        self.locs = locs
+
+
 STATUS_OF = {LogConflict: (409, "conflict"), NotInLog: (404, "not_found")}
 """HTTP status and error type of the domain errors that are not a 422."""
 
@@ -282,6 +292,11 @@ async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
                   "cut it when the body paused for BURDEN_HEADER_TIMEOUT_S")
         return error_answer(request, 499, [{"field": "body", "reason": reason, "type": "client_disconnected"}],
                             "client_disconnected")
+    if exc.status_code == 400 and isinstance(exc.__cause__, RepeatedKeys):
+        items = [{"field": field_path(loc), "reason": "is given more than once in its object: JSON keeps one of "
+                  "the values silently, and which one was meant is ambiguous; send the key once",
+                  "type": "duplicate_key", "loc": list(loc)} for loc in exc.__cause__.locs]
+        return error_answer(request, 422, items, "invalid request")
     if exc.status_code == 400:  # FastAPI's other 400: a body it could not decode (not UTF-8)
         reason = f"body is not valid JSON: {exc.__cause__ or exc.detail}"
         return error_answer(request, 422, [{"field": "body", "reason": reason, "type": "json_invalid"}], "json_invalid")

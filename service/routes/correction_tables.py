@@ -9,9 +9,9 @@ from ..answers import CorrectionTableAnswer
 from ..schemas import CorrectionTableRequest
 from ..whatif import check_cost, table_cost
 from .corrections import charging_matrix
-from .deps import chain_for, refusals
+from .deps import JsonRoute, chain_for, refusals
 
-router = APIRouter(tags=["model"])
+router = APIRouter(tags=["model"], route_class=JsonRoute)
 
 
 @router.post("/v1/corrections/table", response_model=CorrectionTableAnswer, response_model_exclude_unset=True,

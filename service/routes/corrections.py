@@ -11,9 +11,9 @@ from ..answers import CorrectionAnswer
 from ..matrix import to_gears
 from ..schemas import CorrectionRequest, Matrix
 from ..whatif import check_cost, correction_cost
-from .deps import chain_for, refusals
+from .deps import JsonRoute, chain_for, refusals
 
-router = APIRouter(tags=["model"])
+router = APIRouter(tags=["model"], route_class=JsonRoute)
 
 
 def charging_matrix(config, matrix: Matrix):

@@ -1,10 +1,14 @@
-"""Dependencies shared by the routers: the app's state, its database, and the API key check of writes.
+"""Dependencies shared by the routers: the app's state, its database, the reading of a JSON body
+(:class:`JsonRoute`) and the API key check of writes.
 
 The trivial ones are ``async`` so that FastAPI does not hand them to the thread pool."""
 
 from __future__ import annotations
 
 import hmac
+import json
+import sys
+from collections import Counter
 from collections.abc import Callable, Coroutine
 from typing import Annotated, Any
 
@@ -17,7 +21,7 @@ from burden.model import BurdenChain, Scene
 
 from ..answers import ErrorAnswer
 from ..db import Database, read_session
-from ..errors import ApiError
+from ..errors import ApiError, RepeatedKeys
 from ..schemas import TrajectoryScene
 from ..state import FurnaceState
 
@@ -64,7 +68,68 @@ def check_api_key(request: Request):
         raise ApiError(401, "X-API-Key", "missing or wrong API key", "unauthorized")
 
 
-class KeyedWrite(APIRoute):
+def parse_json(body: bytes) -> Any:
+    """A request body as JSON, as FastAPI reads it, but for two things. An object that gives a key
+    twice raises :class:`RepeatedKeys`, naming where (``json`` keeps the last value silently: a
+    ``batch_mass_kg`` sent twice, in t and then in kg, would be logged with one of them). An integer
+    with more digits than Python reads (``sys.get_int_max_str_digits()``) is read as the largest it
+    reads, of its sign, so that its field refuses it as out of range, as it does 10**30, instead of
+    the whole body failing with advice for the server's code."""
+    repeats = []  # keeps each object alive, so that no other takes its id
+
+    def object_of(pairs: list[tuple[str, Any]]) -> dict:
+        value = dict(pairs)
+        if len(value) < len(pairs):
+            counts = Counter(key for key, _ in pairs)
+            repeats.append((value, [key for key, n in counts.items() if n > 1]))
+        return value
+
+    data = json.loads(body, object_pairs_hook=object_of, parse_int=integer)
+    if repeats:
+        raise RepeatedKeys(list(repeated_at(data, ("body",), {id(value): keys for value, keys in repeats})))
+    return data
+
+
+def integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:  # too many digits
+        largest = int("9" * sys.get_int_max_str_digits())
+        return -largest if text.startswith("-") else largest
+
+
+def repeated_at(value: Any, loc: tuple, repeats: dict[int, list[str]]):
+    """The locations of the repeated keys of ``value`` (found at ``loc``) and of the values within it."""
+    if isinstance(value, dict):
+        yield from (loc + (key,) for key in repeats.get(id(value), ()))
+        items = value.items()
+    elif isinstance(value, list):
+        items = enumerate(value)
+    else:
+        return
+    for key, item in items:
+        yield from repeated_at(item, loc + (key,), repeats)
+
+
+class JsonRequest(Request):
+    async def json(self) -> Any:
+        return parse_json(await self.body())
+
+
+class JsonRoute(APIRoute):
+    """A route whose JSON body is read by :func:`parse_json`; FastAPI answers what it raises as a
+    400 whose cause it is, which :func:`burden.service.errors.http_refused` turns into the 422."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+
+        async def parsed(request: Request) -> Response:
+            return await handler(JsonRequest(request.scope, request.receive))
+
+        return parsed
+
+
+class KeyedWrite(JsonRoute):
     """A write route: its API key is checked before its body is read, so that a caller without the
     key costs no parsing and learns nothing about the body. Declare ``Security(api_key_header)``
     on the route for the OpenAPI document."""

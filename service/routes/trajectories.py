@@ -9,9 +9,9 @@ from .. import present
 from ..answers import TrajectoryAnswer
 from ..matrix import check_degrees
 from ..schemas import TrajectoryRequest
-from .deps import State, chain_for, refusals
+from .deps import JsonRoute, State, chain_for, refusals
 
-router = APIRouter(tags=["model"])
+router = APIRouter(tags=["model"], route_class=JsonRoute)
 
 
 @router.post("/v1/trajectories", response_model=TrajectoryAnswer, response_model_exclude_unset=True,

@@ -151,6 +151,36 @@ def test_a_what_if_still_reads_a_number_written_as_text(shared_client):
     assert shared_client.post("/v1/corrections", json=body).status_code == 200
 
 
+TABLE = {"stock_lines_m": [1.4, 2.0], "matrix": MATRIX_EXAMPLE}
+
+
+@pytest.mark.parametrize("path, body, field", [
+    ("/v1/dumps", DUMP, "batch_mass_kg"), ("/v1/dumps", DUMP, "matrix[0].gear"),
+    ("/v1/trajectories", TRAJECTORY, "stock_line_m"), ("/v1/corrections/table", TABLE, "stock_lines_m"),
+    ("/v1/corrections", {**CORRECTION, **WITH_EFFECTS}, "scene.effects.constant_k"),
+], ids=lambda v: v if isinstance(v, str) else "")
+def test_a_key_given_twice_is_refused_naming_it(shared_client, path, body, field):
+    """json keeps the last of two values silently: a batch mass sent in t and then in kg is ambiguous."""
+    value = body
+    for key in parse_path(field):
+        value = value[key]
+    twice = raw(body, field, f'{json.dumps(value)}, "{parse_path(field)[-1]}": {json.dumps(value)}')
+    item = assert_refused(post_raw(shared_client, path, twice), field)
+    assert item["type"] == "duplicate_key" and "more than once" in item["reason"]
+    assert shared_client.get("/v1/dumps").json()["dumps"] == []
+
+
+@pytest.mark.parametrize("path, body, field, digits, kind", [
+    ("/v1/trajectories", TRAJECTORY, "stock_line_m", "9" * 5000, "float_type"),  # "is out of range: too large ..."
+    ("/v1/dumps", DUMP, "matrix[0].rings", "-" + "9" * 5000, "greater_than_equal"),
+    ("/v1/corrections", CORRECTION, "matrix.ore[0].gear", "9" * 10_000, "less_than_equal"),
+])
+def test_an_integer_too_long_to_read_is_out_of_its_fields_range(shared_client, path, body, field, digits, kind):
+    """Python reads at most 4,300 digits: the body failed whole, with advice for the server's code."""
+    item = assert_refused(post_raw(shared_client, path, raw(body, field, digits)), field)
+    assert item["type"] == kind
+
+
 def test_an_unknown_material_lists_the_valid_ones(shared_client):
     item = assert_refused(shared_client.post("/v1/trajectories", json={**TRAJECTORY, "material": "sand"}), "material")
     assert set(item["valid"]) == {"coke", "ore", "pellet", "sinter"}
