@@ -27,6 +27,7 @@ from pydantic import BaseModel
 from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException
 from starlette.requests import ClientDisconnect
+from starlette.routing import Match
 
 from burden.model.errors import BurdenError, UnknownName
 
@@ -300,13 +301,35 @@ async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
     if exc.status_code == 400:  # FastAPI's other 400: a body it could not decode (not UTF-8)
         reason = f"body is not valid JSON: {exc.__cause__ or exc.detail}"
         return error_answer(request, 422, [{"field": "body", "reason": reason, "type": "json_invalid"}], "json_invalid")
+    headers = exc.headers
+    if exc.status_code == 405:
+        allowed = allowed_methods(request, (headers or {}).get("Allow", ""))
+        headers = {**(headers or {}), "Allow": ", ".join(allowed)}
+        reason = f"{request.method} is not served here: this path answers {', '.join(allowed)}"
+    elif exc.status_code == 413:
+        reason = f"the body exceeds {request.app.state.settings.max_body_bytes} bytes"
+    else:
+        reason = str(exc.detail)
     kinds = {404: "not_found", 405: "method_not_allowed", 413: "body_too_large"}
     kind = kinds.get(exc.status_code, "http_error")
     field = "body" if exc.status_code == 413 else "path"
-    reason = (f"the body exceeds {request.app.state.settings.max_body_bytes} bytes" if exc.status_code == 413
-              else str(exc.detail))
-    return error_answer(request, exc.status_code, [{"field": field, "reason": reason, "type": kind}], kind,
-                        exc.headers)
+    return error_answer(request, exc.status_code, [{"field": field, "reason": reason, "type": kind}], kind, headers)
+
+
+def allowed_methods(request: Request, named: str) -> list[str]:
+    """The methods of every route on the request's path: those the router ``named`` (only the first
+    route's: ``PUT /v1/dumps`` was told ``Allow: POST``, though ``GET`` is served there too) and those
+    of every route of the service's routers, and ``HEAD`` wherever ``GET`` is (:mod:`burden.service.edges`
+    answers it)."""
+    from .routes import ROUTERS  # the routes import this module
+
+    methods = {method.strip() for method in named.split(",") if method.strip()}
+    for route in (route for router in ROUTERS for route in router.routes):
+        if route.matches(request.scope)[0] is not Match.NONE:
+            methods |= route.methods
+    if "GET" in methods:
+        methods.add("HEAD")
+    return sorted(methods)
 
 
 async def service_faulted(request: Request, exc: ServiceFault) -> JSONResponse:

@@ -1,6 +1,6 @@
-"""Edges of HTTP that gave 500s or worse: huge query numbers, an unexpected exception, HEAD, a
-trailing slash, bodies over the limit, bodies with every field unknown, writes without the key,
-and made-up methods in the metrics."""
+"""Edges of HTTP that gave 500s or worse: huge query numbers, an unexpected exception, HEAD, the
+methods a 405 names, a trailing slash, bodies over the limit, bodies with every field unknown,
+writes without the key, and made-up methods in the metrics."""
 
 from __future__ import annotations
 
@@ -62,6 +62,17 @@ def test_head_is_answered_as_get_without_a_body(shared_client):
         assert head.headers["content-length"] == get.headers["content-length"], path
     assert shared_client.head("/metrics").status_code == 200
     assert shared_client.head("/v1/dumps/none-such").status_code == 404
+
+
+@pytest.mark.parametrize("method, path, allowed", [
+    ("PUT", "/v1/dumps", "GET, HEAD, POST"), ("DELETE", "/v1/dumps/d-1", "GET, HEAD"),
+    ("GET", "/v1/dumps/d-1/void", "POST"), ("POST", "/v1/state", "GET, HEAD"), ("POST", "/openapi.json", "GET, HEAD"),
+])
+def test_a_405_names_every_method_its_path_answers(shared_client, method, path, allowed):
+    """The router named the first route's methods only: PUT /v1/dumps was told Allow: POST."""
+    answer = shared_client.request(method, path)
+    assert answer.status_code == 405 and answer.headers["allow"] == allowed
+    assert answer.json()["detail"][0]["reason"] == f"{method} is not served here: this path answers {allowed}"
 
 
 def test_a_trailing_slash_is_not_redirected(shared_client):
