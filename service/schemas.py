@@ -202,9 +202,16 @@ class CorrectionTableRequest(RequestModel):
         {"stock_lines_m": [1.4, 1.6, 1.8, 2.0, 2.5, 3.0, 3.5, 4.0], "matrix": MATRIX_EXAMPLE}]})
 
 
+def _said(text: str) -> str:
+    if not text.strip():
+        raise PydanticCustomError("blank", "is blank: say why the dump is void, e.g. 'coke dump logged as ore'")
+    return text
+
+
 class VoidRequest(RequestModel):
-    reason: str = Field(min_length=1, max_length=500, pattern=r"\S",
-                        description="Why the dump is void, for the log (e.g. 'coke dump logged as ore').")
+    reason: Annotated[str, AfterValidator(_said)] = Field(
+        min_length=1, max_length=500, json_schema_extra={"pattern": r"\S"},
+        description="Why the dump is void, for the log (e.g. 'coke dump logged as ore').")
 
     model_config = ConfigDict(json_schema_extra={"examples": [{"reason": "batch mass typed in t, not kg"}]})
 

@@ -69,7 +69,9 @@ def test_voiding_is_idempotent_and_a_void_dump_is_not_charged_again(three):
     resent = three.post("/v1/dumps", json=dump_body("d-2", "ore", 2.2))
     assert resent.status_code == 409 and "voided" in resent.json()["detail"][0]["reason"]
     assert void(three, "d-9").status_code == 404
-    assert void(three, "d-1", reason="  ").status_code == 422
+    blank = void(three, "d-1", reason="  ")
+    assert blank.status_code == 422 and blank.json()["detail"][0]["type"] == "blank"
+    assert "say why the dump is void" in blank.json()["detail"][0]["reason"]
     assert three.get("/v1/state").json()["dumps_voided"] == 1
 
 
