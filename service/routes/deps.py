@@ -40,9 +40,16 @@ REFUSALS = {
 }
 
 
+RETRY_AFTER = {"Retry-After": {"description": "Seconds to wait before a retry; absent where a retry cannot help.",
+                               "schema": {"type": "integer"}}}
+
+
 def refusals(*codes: int) -> dict:
     """OpenAPI entries for the error answers a route can give."""
-    return {code: {"model": ErrorAnswer, "description": REFUSALS[code]} for code in codes}
+    entries = {code: {"model": ErrorAnswer, "description": REFUSALS[code]} for code in codes}
+    if 503 in entries:
+        entries[503]["headers"] = RETRY_AFTER
+    return entries
 
 
 async def furnace_state(request: Request) -> FurnaceState:

@@ -19,13 +19,15 @@ writes = APIRouter(tags=["dumps"], route_class=KeyedWrite)
 router = APIRouter(tags=["dumps"])
 DumpId = Annotated[str, Path(pattern=DUMP_ID_PATTERN, description="The dump_id the dump was logged with.")]
 RETRY_HEADER = "X-Idempotent-Replay"
+REPLAY = {RETRY_HEADER: {"description": "true for a retry answered from the log, false otherwise.",
+                         "schema": {"type": "string", "enum": ["true", "false"]}}}
 
 
 @writes.post("/v1/dumps", status_code=201, response_model=DumpAnswer, response_model_exclude_unset=True,
              dependencies=[Security(api_key_header)],
              responses={**refusals(401, 409, 413, 422, 503),
                         201: {"description": "Logged (or, for a retry, the answer stored when it was logged; "
-                                             f"then `{RETRY_HEADER}: true`)."}})
+                                             f"then `{RETRY_HEADER}: true`).", "headers": REPLAY}})
 def post_dump(body: DumpRequest, response: Response, state: State, db: Db):
     """Correct the gears for the measured stock line, lay the batch on the furnace's burden, log it.
 
@@ -47,7 +49,7 @@ def post_dump(body: DumpRequest, response: Response, state: State, db: Db):
              dependencies=[Security(api_key_header)],
              responses={**refusals(401, 404, 409, 413, 422, 503),
                         201: {"description": "Voided (or, for a retry with the same reason, the void already "
-                                             f"logged; then `{RETRY_HEADER}: true`)."}})
+                                             f"logged; then `{RETRY_HEADER}: true`).", "headers": REPLAY}})
 def void_dump(dump_id: DumpId, body: VoidRequest, response: Response, state: State, db: Db):
     """Declare a logged dump void: a mistaken dump (a unit slip, a dump logged twice) is taken out
     of the burden state without deleting anything.

@@ -86,6 +86,19 @@ def test_every_key_of_the_error_answers_is_declared(checked):
     checked("GET", "/v1/dumps/nowhere", "/v1/dumps/{dump_id}")
 
 
+def test_the_headers_a_client_acts_on_are_declared(client):
+    spec = client.get("/openapi.json").json()
+    for path, operations in spec["paths"].items():
+        for method, operation in operations.items():
+            if "503" in operation["responses"] and path != "/readyz":
+                assert "Retry-After" in operation["responses"]["503"]["headers"], (method, path)
+    for path in ("/v1/dumps", "/v1/dumps/{dump_id}/void"):
+        declared = spec["paths"][path]["post"]["responses"]["201"]["headers"]["X-Idempotent-Replay"]
+        assert declared["schema"]["enum"] == ["true", "false"]
+    sent = [client.post("/v1/dumps", json=dump_body("h-1", "coke")).headers["X-Idempotent-Replay"] for _ in range(2)]
+    assert sent == ["false", "true"]
+
+
 def test_the_walk_finds_a_key_the_schema_does_not_declare():
     components = {"Row": {"properties": {"gear": {}}, "additionalProperties": False}}
     schema = {"properties": {"rows": {"items": {"$ref": "#/components/schemas/Row"}},
