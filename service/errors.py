@@ -14,6 +14,7 @@ when the dump log cannot be served; ``burden serve`` prints it and exits with st
 
 from __future__ import annotations
 
+import email.message
 import re
 import sys
 from types import UnionType
@@ -299,8 +300,10 @@ async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
                   "type": "duplicate_key", "loc": list(loc)} for loc in exc.__cause__.locs]
         return error_answer(request, 422, items, "invalid request")
     if exc.status_code == 400:  # FastAPI's other 400: a body it could not decode (not UTF-8)
-        reason = f"body is not valid JSON: {exc.__cause__ or exc.detail}"
-        return error_answer(request, 422, [{"field": "body", "reason": reason, "type": "json_invalid"}], "json_invalid")
+        cause = exc.__cause__
+        reason = not_utf8_reason(request, cause) if isinstance(cause, UnicodeDecodeError) else cause or exc.detail
+        return error_answer(request, 422, [{"field": "body", "reason": f"body is not valid JSON: {reason}",
+                                            "type": "json_invalid"}], "json_invalid")
     headers = exc.headers
     if exc.status_code == 405:
         allowed = allowed_methods(request, (headers or {}).get("Allow", ""))
@@ -314,6 +317,18 @@ async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
     kind = kinds.get(exc.status_code, "http_error")
     field = "body" if exc.status_code == 413 else "path"
     return error_answer(request, exc.status_code, [{"field": field, "reason": reason, "type": kind}], kind, headers)
+
+
+def not_utf8_reason(request: Request, error: UnicodeDecodeError) -> str:
+    """Which byte could not be read, and the fix: JSON is UTF-8 (RFC 8259), whatever charset the
+    Content-Type names (``application/json; charset=latin-1`` is read as UTF-8 all the same)."""
+    message = email.message.Message()
+    message["content-type"] = request.headers.get("content-type", "")
+    charset = message.get_content_charset()
+    named = f" (its Content-Type names charset={_cut(charset)}, which is not read)" \
+        if charset and charset.replace("-", "") != "utf8" else ""
+    return (f"byte 0x{error.object[error.start]:02x} at position {error.start} cannot be read as {error.encoding}: "
+            f"send the body as UTF-8{named}")
 
 
 def allowed_methods(request: Request, named: str) -> list[str]:

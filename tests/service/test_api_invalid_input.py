@@ -248,6 +248,16 @@ def test_bodies_that_are_not_objects_are_refused(shared_client, content):
     assert strict_json(answer.text)["detail"][0]["field"] == "body"
 
 
+@pytest.mark.parametrize("content_type, named", [("application/json; charset=latin-1", True),
+                                                 ("application/json; charset=UTF-8", False)])
+def test_a_body_in_another_charset_is_told_to_come_as_utf8(shared_client, content_type, named):
+    content = json.dumps({**TRAJECTORY, "material": "sint\u00e9r"}, ensure_ascii=False).encode("latin-1")
+    answer = shared_client.post("/v1/trajectories", content=content, headers={"content-type": content_type})
+    item = assert_refused(answer, "body")
+    assert item["type"] == "json_invalid" and "byte 0xe9 at position" in item["reason"]
+    assert "send the body as UTF-8" in item["reason"] and ("charset=latin-1" in item["reason"]) == named
+
+
 def test_a_stock_line_out_of_the_furnace_keeps_the_models_message(shared_client):
     answer = shared_client.post("/v1/trajectories", json={**TRAJECTORY, "stock_line_m": 99})
     item = assert_refused(answer, "stock_line_m")
