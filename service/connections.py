@@ -211,6 +211,20 @@ class GuardedProtocol(HttpToolsProtocol):
         CONNECT): llhttp ends it at its head and takes what follows for the other protocol."""
         return self.parser.should_upgrade() and not self._should_upgrade()
 
+    def send_400_response(self, msg: str):
+        """A request httptools cannot parse, in the service's error shape instead of uvicorn's plain text:
+        after the answers to the requests before it when its head is what fails (a made-up method, a raw
+        space or non-ASCII byte in the path, a bad header); at once when its head was read and its body's
+        framing fails (``Transfer-Encoding: gzip``), the app seeing the client gone, as uvicorn does."""
+        answer = raw_answer(400, "Bad Request", f"{msg} It is not HTTP/1.1 as the service reads it: check the "
+                            "request line (a method such as GET or POST, the path percent-encoded, HTTP/1.1) and "
+                            "the headers (name: value, CRLF line ends)", "bad_request", {})
+        if self.head_bytes is not None:  # within a head: the cycle, if any, is a request's before it
+            self._refuse(answer)
+            return
+        self._end_cycle()
+        self._answer_and_close(answer)
+
     def _unsupported_upgrade_warning(self):
         """Nothing: uvicorn warns here of each upgrade it does not make, which this protocol ignores and
         serves as HTTP/1.1."""
@@ -257,14 +271,20 @@ class GuardedProtocol(HttpToolsProtocol):
         if held or self.body_held:  # or let go since the timer last ran out, just now maybe: a whole timeout more
             self._await_body(held)
             return
-        cycle = self.cycle
-        answer = b"" if cycle.response_started else raw_answer(
+        answer = b"" if self.cycle.response_started else raw_answer(
             408, "Request Timeout", f"the request body stopped arriving: no byte of it for "
             f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "body_timeout", {})
-        cycle.disconnected = True  # as uvicorn's connection_lost: the app reads a disconnect, its answer is dropped
-        cycle.message_event.set()
-        self.refused = True
+        self._end_cycle()
         self._answer_and_close(answer)
+
+    def _end_cycle(self):
+        """Read no more, and end the request being read as uvicorn's ``connection_lost`` would: its app
+        reads a disconnect, and its answer is dropped."""
+        self._stop_waiting()
+        self.refused = True
+        if self.cycle is not None:
+            self.cycle.disconnected = True
+            self.cycle.message_event.set()
 
     def _body_held_back(self) -> bool:
         """Whether the due body is held back by the service rather than by the client: a pipelined request

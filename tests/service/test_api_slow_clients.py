@@ -280,7 +280,24 @@ def test_a_request_offering_an_upgrade_is_refused_a_transfer_encoding_as_without
         with connect(patient) as sock:
             sock.sendall(data)
             answers.append(answers_in(read_until_closed(sock)))
-    assert answers[0] == answers[1] == [(400, b"Invalid HTTP request received.")]
+    assert answers[0] == answers[1]
+    [(status, body)] = answers[0]
+    [item] = json.loads(body)["detail"]
+    assert status == 400 and item["type"] == "bad_request" and item["reason"].startswith("Invalid HTTP request")
+    assert served(patient, LAST_GET) == [(200, {"status": "ok"})]  # the refused requests' lines are logged by now
+    assert not [line for line in patient.log_lines() if line.get("level") in ("error", "critical")]
+    assert "Traceback" not in patient.log_path.read_text()
+
+
+@pytest.mark.parametrize("request_line", [b"FOO / HTTP/1.1", b"GET /v1/d\xc3\xa9 HTTP/1.1", b"GET /a b HTTP/1.1"],
+                         ids=["made-up method", "raw non-ASCII path", "space in the path"])
+def test_a_request_that_is_not_http_is_answered_400_in_the_error_shape_after_the_one_before_it(server, request_line):
+    with connect(server) as sock:
+        sock.sendall(LAST_GET.replace(b"Connection: close\r\n", b"") + request_line + b"\r\nHost: x\r\n\r\n")
+        answers = answers_in(read_until_closed(sock))
+    assert [status for status, _ in answers] == [200, 400]
+    [item] = json.loads(answers[1][1])["detail"]
+    assert item["field"] == "connection" and item["type"] == "bad_request" and "request line" in item["reason"]
 
 
 @pytest.mark.parametrize("framing, body", [
