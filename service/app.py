@@ -10,6 +10,7 @@ pool and are serialised by the state's lock.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import asynccontextmanager
 from importlib import metadata
 
@@ -73,4 +74,18 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(RequestLog, metrics=metrics)  # added last: outermost, so it sees every answer
     for router in ROUTERS:
         app.include_router(router)
+    app.openapi = with_page_limit(app.openapi, settings.max_page)
     return app
+
+
+def with_page_limit(openapi: Callable[[], dict], max_page: int) -> Callable[[], dict]:
+    """``app.openapi`` with the ``maximum`` of ``GET /v1/dumps``'s ``limit``, which only the settings
+    know (``BURDEN_MAX_PAGE``), declared."""
+    def declared() -> dict:
+        schema = openapi()  # built once and cached by FastAPI
+        for parameter in schema["paths"]["/v1/dumps"]["get"]["parameters"]:
+            if parameter["name"] == "limit":
+                parameter["schema"]["maximum"] = max_page
+        return schema
+
+    return declared

@@ -10,7 +10,9 @@ import json
 
 import pytest
 
+from burden.service.config import Settings
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, dump_body
+from tests.service.conftest import make_client
 
 ALL_OUTPUTS = ["angles", "trajectories", "profile", "ratio_profile", "layers"]
 
@@ -108,3 +110,11 @@ def test_the_walk_finds_a_key_the_schema_does_not_declare():
              "maybe": {"gear": 1, "extra": 2}, "other": None}
     assert undeclared(value, schema, components) == ["$.rows[1].angle", "$.map.ore.rings", "$.maybe.extra",
                                                      "$.other"]
+
+
+def test_the_page_limit_the_settings_give_is_declared(tmp_path):
+    with make_client(Settings(db=str(tmp_path / "burden.db"), max_page=37)) as client:
+        [limit] = [p for p in client.get("/openapi.json").json()["paths"]["/v1/dumps"]["get"]["parameters"]
+                   if p["name"] == "limit"]
+        assert limit["schema"]["minimum"] == 1 and limit["schema"]["maximum"] == 37
+        assert client.get("/v1/dumps", params={"limit": 38}).status_code == 422
