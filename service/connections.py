@@ -16,7 +16,8 @@ memory. Here:
   until the app takes it, nor while the client waits for the ``100 Continue`` that the app's first
   read sends; it then has a whole timeout again from the first time it is seen let go;
 - a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed, after the
-  answers to the requests before it on the connection (pipelined ones);
+  answers to the requests before it on the connection (pipelined ones), and a request the parser
+  cannot read is answered 400 in the service's error shape (uvicorn's is plain text);
 - a request that offers an ``Upgrade`` other than a WebSocket's is served as HTTP/1.1, body
   included (llhttp, httptools' parser, would skip it, taking what follows the head for the other
   protocol), and without uvicorn's warning of an unsupported upgrade: RFC 9110 (section 7.8) lets
