@@ -10,7 +10,7 @@ import typer
 from burden.model.errors import BurdenError
 
 from .app import app
-from .options import checked, fail, output_option, plot_option, program_command, save_figure, write_text
+from .options import checked, distinct_files, fail, output_option, plot_option, program_command, save_figure, write_text
 
 bench = typer.Typer(help="Benchmarks: what accuracy costs in time, and the speed targets.", no_args_is_help=True,
                     rich_markup_mode=None)
@@ -38,6 +38,10 @@ def accuracy(
     if unknown:
         typer.echo(f"error: --only: unknown knob {unknown[0]!r}; valid knobs are {', '.join(STUDIES)}", err=True)
         raise typer.Exit(2)
+    try:
+        distinct_files({"--csv": csv_path, "--plot": plot})
+    except BurdenError as exc:
+        fail(exc)
     points = []
     for name in tqdm(names, desc="knobs", unit="knob", disable=None):
         points.extend(STUDIES[name](quick))

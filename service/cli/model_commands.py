@@ -23,6 +23,7 @@ from .options import (
     PresetOption,
     ReferenceOption,
     checked,
+    distinct_files,
     gear_note,
     make_chain,
     matrix_option,
@@ -119,6 +120,7 @@ def correct(
             raise BurdenError("--json", "answers one stock line; for several, use --csv")
         if as_json and csv_path == "-":
             raise BurdenError("--json", "prints to standard output, as --csv - does; give --csv a file name")
+        distinct_files({"--plot": plot, "--csv": csv_path})
         chain = make_chain(furnace, preset, effect, ("angles",), correction=correction)
         matrix = matrix_option(chain.config, ore, coke)
         result = chain.run(lines[0], reference, matrix) if len(lines) == 1 else None

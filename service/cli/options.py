@@ -180,6 +180,20 @@ def plot_option(help: str, **kwargs) -> Any:
     return typer.Option("--plot", help=help, callback=checked(plot_file), **kwargs)
 
 
+def distinct_files(outputs: dict[str, Path | str | None], inputs: tuple[Path, ...] = ()):
+    """Refuse an output option that names a file another output or an input names (``--plot a.png
+    --csv a.png``, ``--report`` over a trace read): it would be replaced, after the work, by what the
+    later write holds. ``-`` (standard output) is not a file."""
+    seen = {os.path.realpath(path): "an input of the command" for path in inputs}
+    for option, path in outputs.items():
+        if path is None or str(path) == "-":
+            continue
+        named = seen.setdefault(os.path.realpath(path), option)
+        if named != option:
+            raise BurdenError(option, f"{path} is also {named if named.startswith('an ') else 'given to ' + named}; "
+                                      "give each output a file of its own")
+
+
 @contextmanager
 def writing(path: Path, option: str) -> Iterator[BinaryIO]:
     """A binary file to write the content of ``path`` into, written in full or not at all: a new file

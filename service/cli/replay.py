@@ -13,7 +13,16 @@ from burden.model.errors import BurdenError
 
 from ..furnace_input import read_furnace
 from .app import app
-from .options import checked, fail, output_option, plot_option, positive_seconds, save_figure, write_text
+from .options import (
+    checked,
+    distinct_files,
+    fail,
+    output_option,
+    plot_option,
+    positive_seconds,
+    save_figure,
+    write_text,
+)
 
 if TYPE_CHECKING:
     from ..replay import Report
@@ -56,6 +65,7 @@ def replay(
     from .. import replay as engine
 
     try:
+        distinct_files({"--report": report, "--plot": plot}, tuple(traces))
         config = read_furnace(furnace)  # the default furnace without --furnace
         loaded = [engine.read_trace(path, config.gears) for path in traces]  # a bad file is refused first
         with httpx.Client(base_url=url, timeout=timeout) as client:

@@ -206,6 +206,31 @@ def test_replay_refuses_an_output_before_any_dump_is_posted(served, tmp_path, op
     assert not posted(served, before)
 
 
+def test_replay_refuses_an_output_over_its_trace_or_its_other_output_before_any_dump_is_posted(served, tmp_path):
+    before = len(served.log_lines())
+    read = trace(tmp_path, "same")
+    refused(run("replay", read, "--url", served.url, "--report", read),
+            f"error: --report: {read} is also an input of the command; give each output a file of its own")
+    refused(run("replay", read, "--url", served.url, "--report", tmp_path / "r.png", "--plot", tmp_path / "r.png"),
+            f"error: --plot: {tmp_path / 'r.png'} is also given to --report")
+    assert not posted(served, before)
+
+
+@pytest.mark.parametrize("command, first, second, module", [
+    (["correct", "--stock-line", "3"], "--plot", "--csv", "model_commands"),
+    (["bench", "accuracy", "--quick"], "--csv", "--plot", None),
+])
+def test_two_outputs_naming_one_file_are_refused_before_any_work(monkeypatch, tmp_path, command, first, second,
+                                                                 module):
+    if module:
+        no_work(monkeypatch, module, "make_chain")
+    for name in STUDIES:
+        monkeypatch.setitem(STUDIES, name, lambda quick: pytest.fail("a study ran although the output was refused"))
+    target, same = tmp_path / "out.png", f"{tmp_path}/./out.png"  # the same file, named otherwise
+    refused(run(*command, first, target, second, same), f"error: {second}: ", f"out.png is also given to {first}")
+    assert not target.exists()
+
+
 @pytest.mark.parametrize(("option", "name"), [("--report", "r.json"), ("--plot", "r.png")])
 def test_replay_that_cannot_write_after_posting_exits_2_not_1(monkeypatch, served, tmp_path, option, name):
     monkeypatch.setattr(options, "_unwritable", lambda path: None)  # what no check can foresee (a full disk)
