@@ -120,7 +120,7 @@ def correct(
             raise BurdenError("--json", "answers one stock line; for several, use --csv")
         if as_json and csv_path == "-":
             raise BurdenError("--json", "prints to standard output, as --csv - does; give --csv a file name")
-        distinct_files({"--plot": plot, "--csv": csv_path})
+        distinct_files({"--plot": plot, "--csv": csv_path}, (furnace,))
         chain = make_chain(furnace, preset, effect, ("angles",), correction=correction)
         matrix = matrix_option(chain.config, ore, coke)
         result = chain.run(lines[0], reference, matrix) if len(lines) == 1 else None

@@ -180,11 +180,11 @@ def plot_option(help: str, **kwargs) -> Any:
     return typer.Option("--plot", help=help, callback=checked(plot_file), **kwargs)
 
 
-def distinct_files(outputs: dict[str, Path | str | None], inputs: tuple[Path, ...] = ()):
+def distinct_files(outputs: dict[str, Path | str | None], inputs: tuple[Path | None, ...] = ()):
     """Refuse an output option that names a file another output or an input names (``--plot a.png
-    --csv a.png``, ``--report`` over a trace read): it would be replaced, after the work, by what the
-    later write holds. ``-`` (standard output) is not a file."""
-    seen = {os.path.realpath(path): "an input of the command" for path in inputs}
+    --csv a.png``, ``--report`` over a trace or the ``--furnace`` read): it would be replaced, after
+    the work, by what the later write holds. ``-`` (standard output) is not a file."""
+    seen = {os.path.realpath(path): "an input of the command" for path in inputs if path is not None}
     for option, path in outputs.items():
         if path is None or str(path) == "-":
             continue

@@ -65,7 +65,7 @@ def replay(
     from .. import replay as engine
 
     try:
-        distinct_files({"--report": report, "--plot": plot}, tuple(traces))
+        distinct_files({"--report": report, "--plot": plot}, (*traces, furnace))
         config = read_furnace(furnace)  # the default furnace without --furnace
         loaded = [engine.read_trace(path, config.gears) for path in traces]  # a bad file is refused first
         with httpx.Client(base_url=url, timeout=timeout) as client:

@@ -8,12 +8,14 @@ import importlib
 import os
 import shutil
 import stat
+from importlib import resources
 from pathlib import Path
 
 import pytest
 from matplotlib.figure import Figure
 
 from burden.model.errors import BurdenError
+from burden.model.furnace_file import DEFAULT_FURNACE
 from burden.service import plots
 from burden.service.bench.accuracy import STUDIES
 from burden.service.bench.server import running_server
@@ -229,6 +231,14 @@ def test_two_outputs_naming_one_file_are_refused_before_any_work(monkeypatch, tm
     target, same = tmp_path / "out.png", f"{tmp_path}/./out.png"  # the same file, named otherwise
     refused(run(*command, first, target, second, same), f"error: {second}: ", f"out.png is also given to {first}")
     assert not target.exists()
+
+
+def test_an_output_over_the_furnace_file_read_is_refused(monkeypatch, tmp_path):
+    furnace = tmp_path / "f.toml"
+    furnace.write_text(resources.files("burden.model.data").joinpath(DEFAULT_FURNACE).read_text())
+    no_work(monkeypatch, "model_commands", "make_chain")
+    refused(run("correct", "--stock-line", "3", "--furnace", furnace, "--csv", furnace),
+            f"error: --csv: {furnace} is also an input of the command")
 
 
 @pytest.mark.parametrize(("option", "name"), [("--report", "r.json"), ("--plot", "r.png")])
