@@ -10,6 +10,7 @@ Answers are :mod:`burden.service.answers`.
 
 from __future__ import annotations
 
+import unicodedata
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
@@ -205,6 +206,10 @@ class CorrectionTableRequest(RequestModel):
 def _said(text: str) -> str:
     if not text.strip():
         raise PydanticCustomError("blank", "is blank: say why the dump is void, e.g. 'coke dump logged as ore'")
+    control = next((c for c in text if unicodedata.category(c) == "Cc" and c not in "\t\n"), None)
+    if control is not None:  # a NUL or an escape sequence in the log, for people to read
+        raise PydanticCustomError("control_character", f"holds the control character U+{ord(control):04X}: "
+                                                       "write the reason as plain text (tabs and line ends allowed)")
     return text
 
 

@@ -73,6 +73,10 @@ def test_voiding_is_idempotent_and_a_void_dump_is_not_charged_again(three):
     assert blank.status_code == 422 and blank.json()["detail"][0]["type"] == "blank"
     assert "say why the dump is void" in blank.json()["detail"][0]["reason"]
     assert three.get("/v1/state").json()["dumps_voided"] == 1
+    for control in ("\x00", "\x1b[2J", "\x7f"):
+        refused = void(three, "d-1", reason=f"coke dump{control} logged as ore")
+        assert refused.status_code == 422 and refused.json()["detail"][0]["type"] == "control_character"
+    assert void(three, "d-3", reason="coke dump\tlogged as ore\n(the operator)").status_code == 201
 
 
 def test_a_void_logged_before_its_state_rebuild_failed_is_caught_up_by_the_next_write(three, monkeypatch):
