@@ -184,14 +184,14 @@ def distinct_files(outputs: dict[str, Path | str | None], inputs: tuple[Path | N
     """Refuse an output option that names a file another output or an input names (``--plot a.png
     --csv a.png``, ``--report`` over a trace or the ``--furnace`` read): it would be replaced, after
     the work, by what the later write holds. ``-`` (standard output) is not a file."""
-    seen = {os.path.realpath(path): "an input of the command" for path in inputs if path is not None}
+    taken = {os.path.realpath(path): "an input of the command" for path in inputs if path is not None}
     for option, path in outputs.items():
         if path is None or str(path) == "-":
             continue
-        named = seen.setdefault(os.path.realpath(path), option)
-        if named != option:
-            raise BurdenError(option, f"{path} is also {named if named.startswith('an ') else 'given to ' + named}; "
-                                      "give each output a file of its own")
+        file = os.path.realpath(path)
+        if file in taken:
+            raise BurdenError(option, f"{path} is also {taken[file]}; give each output a file of its own")
+        taken[file] = f"given to {option}"
 
 
 @contextmanager
