@@ -129,11 +129,13 @@ def test_a_closed_standard_output_is_an_error_not_a_result_lost_with_status_0():
 
 
 def test_a_reader_that_went_away_ends_the_command_quietly_with_status_1():
-    process = subprocess.Popen(burden_command() + ["correct", "--stock-line", "3"], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
-    process.stdout.close()  # as `| head -1` does, before the table is printed
-    assert (process.wait(timeout=START_TIMEOUT_S), process.stderr.read()) == (1, "")
-    process.stderr.close()
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # as `| head -1` does, gone before the table is printed, whatever the timing
+    try:
+        done = burden("correct", "--stock-line", "3", stdout=write_end)
+    finally:
+        os.close(write_end)
+    assert (done.returncode, done.stderr) == (1, "")
 
 
 @pytest.mark.parametrize(("option", "value", "words"), [
