@@ -20,7 +20,7 @@ import numpy as np
 
 from .descent import BurdenBed, Descent, boundary_points, descend_for_charge, descend_to_stock_line, flat_bed, trim
 from .effects import Effects
-from .errors import InvalidInput, PhysicallyImpossible, choose
+from .errors import InvalidInput, PhysicallyImpossible, choose, shown
 from .furnace import Furnace, chute_geometry
 from .landing import BurdenSurface
 from .materials import Material
@@ -85,7 +85,7 @@ def check_gears(gears, field: str):
         raise InvalidInput(field, f"repeats a gear number: {numbers}")
     for i, g in enumerate(gears):
         if not (isinstance(g.rings, (int, np.integer)) and 1 <= g.rings <= 100):
-            raise InvalidInput(f"{field}[{i}].rings", f"must be an integer in [1, 100], got {g.rings!r}")
+            raise InvalidInput(f"{field}[{i}].rings", f"must be an integer in [1, 100], got {shown(g.rings)}")
         if not (np.isfinite(g.chute_angle) and 0 <= g.chute_angle <= np.pi / 2):
             raise InvalidInput(f"{field}[{i}].angle", "must lie in [0, 90] deg")
 
@@ -114,7 +114,7 @@ def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
     rings : int
     """
     if not (np.isfinite(mass) and mass > 0):
-        raise InvalidInput("batch_mass", f"must be a positive finite mass, got {mass!r}")
+        raise InvalidInput("batch_mass", f"must be a positive finite mass, got {shown(mass)}")
     return float(mass) / bulk_density / rings
 
 
@@ -339,7 +339,7 @@ def charge_batches(matrix: ChargingMatrix, batch_mass: Mapping[str, float],
     for i, (material, mass) in enumerate(batches):
         choose(dict.fromkeys(matrix.sequence), material, f"batches[{i}].material")
         if not (np.isfinite(mass) and mass > 0):
-            raise InvalidInput(f"batches[{i}].mass", f"must be a positive finite mass, got {mass!r}")
+            raise InvalidInput(f"batches[{i}].mass", f"must be a positive finite mass, got {shown(mass)}")
     return list(batches)
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InvalidInput
+from .errors import InvalidInput, shown
 from .furnace import Furnace
 from .landing import BurdenSurface
 from .materials import LAYER_KINDS
@@ -111,7 +111,7 @@ class BurdenBed:
         if top.shape != self.base.shape or not np.logical_and.reduce(np.isfinite(top)):
             raise InvalidInput("top", f"must be {self.base.size} finite volume coordinates")
         if kind not in LAYER_KINDS:
-            raise InvalidInput("kind", f"unknown layer kind {kind!r}; valid: {', '.join(LAYER_KINDS)}")
+            raise InvalidInput("kind", f"unknown layer kind {shown(kind)}; valid: {', '.join(LAYER_KINDS)}")
         return self._derived(self.base, np.concatenate((self.tops, top[None, :])), self.materials + (material,),
                              self.kinds + (kind,), self.dropped_layers, dict(self.dropped_volume))
 
@@ -176,7 +176,7 @@ def descend(bed: BurdenBed, volume: float) -> BurdenBed:
     """The bed after a uniform descent that makes room for ``volume`` [m^3] at the top (Nishio and Ariyama's
     uniform descent, paper Sect. 2.1.3)."""
     if not (np.isfinite(volume) and volume >= 0):
-        raise InvalidInput("descent_volume", f"must be a finite volume >= 0, got {volume!r}")
+        raise InvalidInput("descent_volume", f"must be a finite volume >= 0, got {shown(volume)}")
     if volume == 0:
         return bed
     return bed._derived(bed.base + volume, bed.tops + volume, bed.materials, bed.kinds, bed.dropped_layers,

@@ -8,7 +8,38 @@ rewording it.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Iterable
+
+ECHO_LIMIT = 40
+"""Characters of a value a message echoes; a longer one is cut there (a 60,000-character value is
+not written back in full)."""
+NAME_ECHO_LIMIT = 200
+"""Characters of a name (a furnace's, a material's, a file's path) a message or a table echoes: a path a
+few folders deep is shown whole."""
+
+
+def printable(text: str) -> str:
+    """``text`` with each character a terminal would act on (ESC, ``\\r``, a backspace, DEL, a tab or a
+    line end) written as ``repr`` writes it (``\\x1b``), so that echoing it cannot clear the screen or
+    overwrite a line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+def shown(value, quoted: bool = True, limit: int = ECHO_LIMIT) -> str:
+    """How a message or a table echoes a value the user gave: its ``repr`` (a text without quotes when
+    ``quoted`` is false, escaped as :func:`printable` escapes it), cut to its first ``limit`` characters,
+    then an ellipsis and its length, when it is longer."""
+    text = value if isinstance(value, str) else repr(value)
+    head = text[:limit]
+    echo = repr(head) if quoted and isinstance(value, str) else printable(head)
+    return echo if len(text) <= limit else f"{echo}... ({len(text):,} characters)"
+
+
+def shown_name(name) -> str:
+    """How a message or a table echoes a name or a file's path (:func:`shown`): as typed, without quotes,
+    up to :data:`NAME_ECHO_LIMIT` characters."""
+    return shown(os.fspath(name), quoted=False, limit=NAME_ECHO_LIMIT)
 
 
 class BurdenError(ValueError):
@@ -29,7 +60,7 @@ class UnknownName(BurdenError):
 
     def __init__(self, field: str, name: object, valid: Iterable[str]):
         self.valid = tuple(sorted(valid))
-        super().__init__(field, f"unknown value {name!r}; valid values are {', '.join(self.valid)}")
+        super().__init__(field, f"unknown value {shown(name)}; valid values are {', '.join(self.valid)}")
 
 
 class PhysicallyImpossible(BurdenError):

@@ -11,7 +11,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .errors import InvalidInput
+from .errors import InvalidInput, shown
 
 
 @dataclass(frozen=True)
@@ -241,9 +241,9 @@ def chute_geometry(chute: Chute, sin_alpha, cos_alpha):
 
 def _require_positive(name: str, value: float):
     if not (np.isfinite(value) and value > 0):
-        raise InvalidInput(name, f"must be a positive finite number, got {value!r}")
+        raise InvalidInput(name, f"must be a positive finite number, got {shown(value)}")
 
 
 def _require_non_negative(name: str, value: float):
     if not (np.isfinite(value) and value >= 0):
-        raise InvalidInput(name, f"must be a finite number >= 0, got {value!r}")
+        raise InvalidInput(name, f"must be a finite number >= 0, got {shown(value)}")

@@ -22,7 +22,7 @@ import numpy as np
 
 from .charging import ChargingMatrix, Gear
 from .correction import CORRECTIONS
-from .errors import BurdenError, InvalidInput, choose
+from .errors import BurdenError, InvalidInput, choose, shown
 from .furnace import Chute, Feeder, Furnace
 from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngles, blend
 from .plausible import plausible_range
@@ -195,7 +195,7 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
     if sequence is not None and (not sequence or not all(isinstance(m, str) for m in sequence)
                                  or len(set(sequence)) != len(sequence)):
         problems.append(("charging.sequence", (f"must name each material charged once, e.g. ['coke', 'ore'], got "
-                                               f"{sequence!r}")))
+                                               f"{shown(sequence)}")))
     sequence = tuple(dict.fromkeys(m for m in sequence or () if isinstance(m, str)))
     rows = {m: _gear_rows(charging.take(m, list) or [], f"charging.{m}", problems) for m in sequence}
     masses = charging.table("batch_mass_kg")
@@ -353,7 +353,7 @@ class _Table:
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, kind) or isinstance(value, bool):
-            self.problems.append((self._key(key), f"must be a {kind.__name__}, got {value!r}"))
+            self.problems.append((self._key(key), f"must be a {kind.__name__}, got {shown(value)}"))
             return None
         return value
 
@@ -361,7 +361,7 @@ class _Table:
         """A name that must be a key of the dispatch ``table``; an unknown one lists the valid names."""
         value = self.take(key, str, default)
         if value is not None and value not in table:
-            self.problems.append((self._key(key), (f"unknown value {value!r}; valid values are "
+            self.problems.append((self._key(key), (f"unknown value {shown(value)}; valid values are "
                                                    f"{', '.join(sorted(table))}")))
         return value
 
@@ -385,12 +385,12 @@ class _Table:
         values = self.take(key, list)
         if values is None or len(values) != length:
             if values is not None:
-                self.problems.append((self._key(key), f"must hold {length} numbers, got {values!r}"))
+                self.problems.append((self._key(key), f"must hold {length} numbers, got {shown(values)}"))
             return [math.nan] * length
         numbers = []
         for value in values:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                self.problems.append((self._key(key), f"must hold numbers, got {value!r}"))
+                self.problems.append((self._key(key), f"must hold numbers, got {shown(value)}"))
                 numbers.append(math.nan)
             else:
                 numbers.append(self._plausible(self._key(key), float(value)))
@@ -408,7 +408,8 @@ class _Table:
         values = self.take(key, list) or []
         if not values or any(isinstance(v, bool) or not isinstance(v, int) for v in values) \
                 or len(set(values)) != len(values):
-            self.problems.append((self._key(key), f"must be a non-empty list of distinct integers, got {values!r}"))
+            self.problems.append((self._key(key),
+                                  f"must be a non-empty list of distinct integers, got {shown(values)}"))
             return []
         return values
 

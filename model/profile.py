@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import InvalidInput, PhysicallyImpossible
+from .errors import InvalidInput, PhysicallyImpossible, shown
 from .furnace import Furnace, column_volume
 
 MAX_HEAP_ITERATIONS = 100
@@ -39,7 +39,7 @@ heap is (docs/speed.md, "Fourth round: the heap solver and the dump's charge")."
 def grid_nodes(cells: int) -> np.ndarray:
     """``cells + 1`` equally spaced nodes of fractional radius ``rho`` [-], from the axis to the wall."""
     if not (isinstance(cells, (int, np.integer)) and 4 <= cells <= 4096):
-        raise InvalidInput("numerics.grid_cells", f"must be an integer in [4, 4096], got {cells!r}")
+        raise InvalidInput("numerics.grid_cells", f"must be an integer in [4, 4096], got {shown(cells)}")
     rho = np.linspace(0.0, 1.0, int(cells) + 1)
     rho.flags.writeable = False
     return rho
@@ -275,9 +275,9 @@ def lay_heaps(furnace: Furnace, volume_coordinate, depth, ring_volumes, falling_
 
 def _check_ring(ring_volume, falling_point):
     if not (0 < ring_volume < math.inf):  # NaN fails too
-        raise InvalidInput("ring_volume", f"must be a positive finite volume, got {ring_volume!r}")
+        raise InvalidInput("ring_volume", f"must be a positive finite volume, got {shown(ring_volume)}")
     if not 0 <= falling_point < math.inf:
-        raise InvalidInput("falling_point", f"must be a finite radius >= 0, got {falling_point!r}")
+        raise InvalidInput("falling_point", f"must be a finite radius >= 0, got {shown(falling_point)}")
 
 
 @dataclass(frozen=True)

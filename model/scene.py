@@ -50,7 +50,7 @@ from .correction import (
 )
 from .descent import BurdenBed, LayerStructure, descend_to_stock_line, layer_structure
 from .effects import Effects
-from .errors import InvalidInput, UnknownName, choose, is_number
+from .errors import InvalidInput, UnknownName, choose, is_number, shown
 from .furnace_file import FurnaceConfig
 from .profile import MAX_HEAP_ITERATIONS, grid_nodes
 from .ratio import RatioProfile, top_charge_ratio
@@ -843,7 +843,7 @@ class BurdenChain:
         """A ``(material, mass [kg])`` pair of :meth:`run`'s batches, the mass a float within the
         furnace file's band."""
         if isinstance(batch, str) or not isinstance(batch, Sequence) or len(batch) != 2:
-            raise InvalidInput(name, f"expected a (material, mass [kg]) pair, got {batch!r}")
+            raise InvalidInput(name, f"expected a (material, mass [kg]) pair, got {shown(batch)}")
         material, mass = batch[0], _number(batch[1], f"{name}.mass", "a mass [kg]")
         self.config.check_batch_mass(material, mass, f"{name}.mass")
         return material, mass

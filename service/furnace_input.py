@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from burden.model.errors import InvalidInput
+from burden.model.errors import InvalidInput, shown_name
 
 from .paths import input_problem
 
@@ -28,7 +28,7 @@ def read_furnace(path: Path | None, setting: str | None = None) -> FurnaceConfig
 
     if path is None:
         return default_furnace()
-    problem = input_problem(path)
+    problem = input_problem(path, shown_name(path))
     if problem is None:
         try:
             return load_furnace(path)

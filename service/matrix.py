@@ -12,7 +12,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 
 from burden.model.charging import Gear
-from burden.model.errors import InvalidInput
+from burden.model.errors import InvalidInput, shown
 
 ECHO_DIGITS = 9
 """Angles [deg] given back are rounded to this many decimals: 30 stays 30, never 29.999999999999996."""
@@ -55,7 +55,7 @@ def parse_angles(text: str, field: str = "--angles") -> list[float]:
     try:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise InvalidInput(field, f"expected comma-separated numbers of degrees, got {text!r}") from None
+        raise InvalidInput(field, f"expected comma-separated numbers of degrees, got {shown(text)}") from None
     if not values or not all(math.isfinite(v) for v in values):
         raise InvalidInput(field, "expected at least one finite angle in degrees")
     check_degrees(values, field)

@@ -23,7 +23,7 @@ import httpx
 import numpy as np
 
 from burden.model import default_furnace
-from burden.model.errors import BurdenError, InvalidInput
+from burden.model.errors import BurdenError, InvalidInput, shown, shown_name
 
 from . import present
 from .matrix import parse_notation, to_rows
@@ -116,60 +116,61 @@ def read_trace(path, gears: Sequence[int] | None = None) -> Trace:
     """
     path = Path(path)
     gears = default_furnace().gears if gears is None else gears
+    named = shown_name(path)  # as each error names the trace
     problem = input_problem(path, "the trace")
     if problem is not None:
-        raise InvalidInput(str(path), problem)
+        raise InvalidInput(named, problem)
     try:
         lines = path.read_text(encoding="utf-8-sig").splitlines()  # a spreadsheet's BOM or not
     except OSError as exc:
-        raise InvalidInput(str(path), f"cannot read the trace: {exc.strerror or exc}") from None
+        raise InvalidInput(named, f"cannot read the trace: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
-        raise InvalidInput(str(path), f"not UTF-8 text ({exc.reason} at byte {exc.start}); save the trace as "
-                                      "UTF-8 CSV") from None
+        raise InvalidInput(named, f"not UTF-8 text ({exc.reason} at byte {exc.start}); save the trace as "
+                                  "UTF-8 CSV") from None
     numbered = [(n, text) for n, text in enumerate(lines, 1) if text.strip() and not text.startswith("#")]
     if not numbered:
-        raise InvalidInput(str(path), "the trace is empty")
+        raise InvalidInput(named, "the trace is empty")
     reader = csv.DictReader(text for _, text in numbered)
     try:
-        _check_columns(path, reader.fieldnames or [])
+        _check_columns(named, reader.fieldnames or [])
         rows = [_row(path.name, numbered[i + 1][0], record, gears) for i, record in enumerate(reader)]
     except csv.Error as exc:  # a field over csv.field_size_limit(), a stray NUL
-        raise InvalidInput(f"{path}:{numbered[min(reader.line_num, len(numbered) - 1)][0]}",
+        raise InvalidInput(f"{named}:{numbered[min(reader.line_num, len(numbered) - 1)][0]}",
                            f"not a CSV row: {exc}") from None
     if not rows:
-        raise InvalidInput(str(path), "the trace has a header but no rows")
+        raise InvalidInput(named, "the trace has a header but no rows")
     start = next((r.time_s for r in rows if r.time_s is not None), 0.0)
     return Trace(path.name, tuple(_since(r, start) for r in rows))
 
 
-def _check_columns(path: Path, columns: Sequence[str]):
+def _check_columns(named: str, columns: Sequence[str]):
     missing = [c for c in REQUEST_COLUMNS if c not in columns]
     times = [c for c in TIME_COLUMNS if c in columns]
     unknown = [c for c in columns if c not in REQUEST_COLUMNS + TIME_COLUMNS + OPTIONAL_COLUMNS]
     repeated = [c for c in dict.fromkeys(columns) if columns.count(c) > 1]  # csv would keep the last one's values
     if missing or len(times) != 1 or unknown or repeated:
-        raise InvalidInput(str(path), f"needs one time column ({' or '.join(TIME_COLUMNS)}), the columns "
-                                      f"{', '.join(REQUEST_COLUMNS)}, and may have {', '.join(OPTIONAL_COLUMNS)}, "
-                                      f"each once; time columns: {', '.join(times) or 'none'}, "
-                                      f"missing: {', '.join(missing) or 'none'}, "
-                                      f"unknown: {', '.join(unknown) or 'none'}, "
-                                      f"repeated: {', '.join(repeated) or 'none'}")
+        raise InvalidInput(named, f"needs one time column ({' or '.join(TIME_COLUMNS)}), the columns "
+                                  f"{', '.join(REQUEST_COLUMNS)}, and may have {', '.join(OPTIONAL_COLUMNS)}, "
+                                  f"each once; time columns: {', '.join(times) or 'none'}, "
+                                  f"missing: {', '.join(missing) or 'none'}, "
+                                  f"unknown: {', '.join(unknown) or 'none'}, "
+                                  f"repeated: {', '.join(repeated) or 'none'}")
 
 
 def _row(trace: str, line: int, record: Mapping[str, str], gears: Sequence[int]) -> TraceRow:
     text = {k: (v or "").strip() for k, v in record.items() if k is not None}
     expect = text.get("expect") or "ok"
     if not (expect in ("ok", "client") or (expect.isdigit() and 400 <= int(expect) < 500)):
-        raise InvalidInput(f"{trace}:{line}.expect", f"must be ok, client or a 4xx status, got {expect!r}")
+        raise InvalidInput(f"{trace}:{line}.expect", f"must be ok, client or a 4xx status, got {shown(expect)}")
     problems = [(MISSING_VALUE, f"{name}: missing") for name in REQUEST_COLUMNS if not text[name]]
     if None in record:
-        problems.insert(0, (UNPARSEABLE, f"more values than the header has columns: {record[None]}"))
+        problems.insert(0, (UNPARSEABLE, f"more values than the header has columns: {shown(record[None])}"))
     values = {}
     for name in ("stock_line_m", "batch_mass_kg", "time_s"):
         values[name] = _number(text.get(name, ""), name, problems)
     if values["time_s"] is not None and not abs(values["time_s"]) <= LARGEST_TIME_S:  # NaN fails too
         raise InvalidInput(f"{trace}:{line}.time_s", f"must be a finite number of seconds within "
-                                                     f"+-{LARGEST_TIME_S:.0e}, got {text['time_s']!r}")
+                                                     f"+-{LARGEST_TIME_S:.0e}, got {shown(text['time_s'])}")
     measured_at, clock = _iso_time(text.get("time", ""), problems)
     matrix = _matrix(text.get("matrix", ""), gears, problems)
     return TraceRow(trace, line, values["time_s"] if "time_s" in text else clock, measured_at or None,
@@ -183,7 +184,7 @@ def _number(value: str, name: str, problems: list) -> float | None:
     try:
         return float(value)
     except ValueError:
-        problems.append((UNPARSEABLE, f"{name}: not a number: {value!r}"))
+        problems.append((UNPARSEABLE, f"{name}: not a number: {shown(value)}"))
         return None
 
 
@@ -193,10 +194,11 @@ def _iso_time(value: str, problems: list) -> tuple[str, float | None]:
     try:
         moment = datetime.fromisoformat(value)
     except ValueError:
-        problems.append((UNPARSEABLE, f"time: not an ISO 8601 time: {value!r}"))
+        problems.append((UNPARSEABLE, f"time: not an ISO 8601 time: {shown(value)}"))
         return "", None
     if moment.tzinfo is None:
-        problems.append((UNPARSEABLE, f"time: needs a UTC offset (Z or +01:00), as the service requires: {value!r}"))
+        problems.append((UNPARSEABLE,
+                         f"time: needs a UTC offset (Z or +01:00), as the service requires: {shown(value)}"))
         return "", None
     return value, moment.timestamp()
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from burden.model.errors import BurdenError
+from burden.model.errors import BurdenError, shown
 
 from .app import app
 from .options import checked, distinct_files, fail, output_option, plot_option, program_command, save_figure, write_text
@@ -35,10 +35,9 @@ def accuracy(
 
     names = list(dict.fromkeys(only or STUDIES))  # a knob named twice runs once
     unknown = [n for n in names if n not in STUDIES]
-    if unknown:
-        typer.echo(f"error: --only: unknown knob {unknown[0]!r}; valid knobs are {', '.join(STUDIES)}", err=True)
-        raise typer.Exit(2)
     try:
+        if unknown:
+            raise BurdenError("--only", f"unknown knob {shown(unknown[0])}; valid knobs are {', '.join(STUDIES)}")
         distinct_files({"--csv": csv_path, "--plot": plot})
     except BurdenError as exc:
         fail(exc)

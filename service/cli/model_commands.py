@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from burden.model.errors import BurdenError
+from burden.model.errors import BurdenError, shown
 
 from .app import app
 from .options import (
@@ -158,7 +158,7 @@ def stock_line_range(text: str) -> list[float]:
         start, stop, step = (float(part) for part in text.split(":"))
     except ValueError:
         raise BurdenError("--stock-lines",
-                          f"expected START:STOP:STEP in metres, e.g. 1.4:4.0:0.2, got {text!r}") from None
+                          f"expected START:STOP:STEP in metres, e.g. 1.4:4.0:0.2, got {shown(text)}") from None
     if not (all(map(math.isfinite, (start, stop, step))) and step > 0 and stop >= start):
         raise BurdenError("--stock-lines", "needs finite numbers, STEP > 0 and STOP >= START")
     count = math.floor((stop - start) / step + 1e-9) + 1

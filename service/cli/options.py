@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Annotated, Any, BinaryIO
 
 import typer
 
-from burden.model.errors import BurdenError
+from burden.model.errors import BurdenError, printable, shown, shown_name
 
 from ..furnace_input import read_furnace
 
@@ -55,7 +55,7 @@ def parse_effects(items: list[str] | None) -> dict:
     for item in items or []:
         key, sep, text = item.partition("=")
         if not sep:
-            raise BurdenError("--effect", f"expected key=value, got {item!r}")
+            raise BurdenError("--effect", f"expected key=value, got {shown(item)}")
         try:
             effects[key.strip()] = json.loads(text)
         except json.JSONDecodeError:
@@ -90,7 +90,7 @@ def output_file(path: Path | None, option: str) -> Path | None:
         raise BurdenError(option, problem)
     reason = _unwritable(path)
     if reason:
-        raise BurdenError(option, f"cannot write {path}: {reason}")
+        raise BurdenError(option, f"cannot write {shown_name(path)}: {reason}")
     return path
 
 
@@ -124,8 +124,8 @@ def plot_file(path: Path | None, option: str) -> Path | None:
 
         formats = file_formats()
         if path.suffix[1:].lower() not in formats:
-            raise BurdenError(option, f"cannot draw a {path.suffix} file; give a file name ending in "
-                                      + ", ".join(f".{f}" for f in formats))
+            raise BurdenError(option, f"cannot draw a {shown(path.suffix, quoted=False)} file; give a file name "
+                                      "ending in " + ", ".join(f".{f}" for f in formats))
     return output_file(path, option)
 
 
@@ -140,9 +140,9 @@ def program_command(value: str | None, option: str) -> list[str] | None:
     try:
         command = shlex.split(value)
     except ValueError as exc:
-        raise BurdenError(option, f"cannot split {value!r} into words: {exc}") from None
+        raise BurdenError(option, f"cannot split {shown(value)} into words: {exc}") from None
     if not command or shutil.which(command[0]) is None:
-        raise BurdenError(option, f"{value!r} is not a program that can be run; give the previous release's "
+        raise BurdenError(option, f"{shown(value)} is not a program that can be run; give the previous release's "
                                   "burden command, e.g. <its virtual environment>/bin/burden")
     return command
 
@@ -190,7 +190,8 @@ def distinct_files(outputs: dict[str, Path | str | None], inputs: tuple[Path | N
             continue
         file = os.path.realpath(path)
         if file in taken:
-            raise BurdenError(option, f"{path} is also {taken[file]}; give each output a file of its own")
+            raise BurdenError(option, f"{shown_name(path)} is also {taken[file]}; give each output a file of "
+                                      "its own")
         taken[file] = f"given to {option}"
 
 
@@ -226,7 +227,7 @@ def writing(path: Path, option: str) -> Iterator[BinaryIO]:
             temporary.unlink(missing_ok=True)
             raise
     except OSError as exc:
-        raise BurdenError(option, f"cannot write {path}: {exc.strerror or exc}") from None
+        raise BurdenError(option, f"cannot write {shown_name(path)}: {exc.strerror or exc}") from None
 
 
 def _standard_stream(found: os.stat_result) -> bool:
@@ -305,8 +306,9 @@ def refuse(problem: BurdenError):
 
 def fail(problem: Exception | str):
     """Print a domain error or a refusal (``<what>: <why>``) the way the service reports it, and exit with
-    status 2."""
-    typer.echo(f"error: {problem}", err=True)
+    status 2. Its characters a terminal would act on are escaped (:func:`printable`): a message may echo
+    a name or a path as typed."""
+    typer.echo(f"error: {printable(str(problem))}", err=True)
     raise typer.Exit(2)
 
 

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from burden.model.errors import BurdenError
+from burden.model.errors import BurdenError, shown
 
 from ..furnace_input import read_furnace
 from .app import app
@@ -96,9 +96,9 @@ def service_url(value: str, option: str) -> str:
     try:
         url = httpx.URL(value)
     except httpx.InvalidURL as exc:
-        raise BurdenError(option, f"{value!r} is not a URL: {exc}") from None
+        raise BurdenError(option, f"{shown(value)} is not a URL: {shown(str(exc), quoted=False)}") from None
     if url.scheme not in ("http", "https") or not url.host:
-        raise BurdenError(option, f"expected the service's base URL, e.g. http://127.0.0.1:8000, got {value!r}")
+        raise BurdenError(option, f"expected the service's base URL, e.g. http://127.0.0.1:8000, got {shown(value)}")
     return value
 
 

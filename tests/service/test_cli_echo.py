@@ -1,0 +1,86 @@
+"""What the CLI echoes of a value the user gave: at most its first characters and its length, with the
+characters a terminal would act on (ESC, a carriage return) escaped, in an error as in a table."""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+
+from burden.model.errors import ECHO_LIMIT, NAME_ECHO_LIMIT
+from burden.service.bench.server import burden_command
+from tests.paper import furnace_file
+from tests.service.raw_http import refusing_port
+from tests.service.test_api_start import START_TIMEOUT_S
+
+LONG = "x" * 60_000
+CUT = f"'{'x' * ECHO_LIMIT}'... (60,000 characters)"
+LONG_PATH = "/tmp/" + LONG
+NAME_CUT = f"{LONG_PATH[:NAME_ECHO_LIMIT]}... (60,005 characters)"
+SHORT_MESSAGE = 600
+"""Characters an error echoing a 60,000-character value stays under."""
+
+
+def burden(*args) -> subprocess.CompletedProcess:
+    return subprocess.run(burden_command() + [str(a) for a in args], capture_output=True, text=True,
+                          timeout=START_TIMEOUT_S, check=False)
+
+
+def assert_refused_in_one_short_line(done: subprocess.CompletedProcess, *words: str):
+    assert (done.returncode, done.stdout) == (2, ""), done.stderr[:SHORT_MESSAGE]
+    assert done.stderr.startswith("error: ") and done.stderr.count("\n") == 1, done.stderr[:SHORT_MESSAGE]
+    assert len(done.stderr) < SHORT_MESSAGE, done.stderr[:SHORT_MESSAGE]
+    for word in words:
+        assert word in done.stderr, done.stderr
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["trajectory", "--material", LONG], ["error: --material: unknown value ", CUT, "valid values are"]),
+    (["trajectory", "--preset", LONG], ["error: --preset: unknown value ", CUT]),
+    (["trajectory", "--angles", LONG], ["error: --angles: expected comma-separated numbers", CUT]),
+    (["trajectory", "--effect", LONG], ["error: --effect: expected key=value, got ", CUT]),
+    (["correct", "--stock-lines", LONG], ["error: --stock-lines: expected START:STOP:STEP", CUT]),
+    (["correct", "--stock-line", "3", "--correction", LONG], ["error: --correction: unknown value ", CUT]),
+    (["correct", "--stock-line", "3", "--plot", f"figure.{LONG}"],
+     ["error: --plot: cannot draw a .xxx", "... (60,001 characters) file"]),
+    (["bench", "accuracy", "--only", LONG], ["error: --only: unknown knob ", CUT]),
+    (["bench", "speed", "--previous", LONG], ["error: --previous: ", CUT, "is not a program"]),
+])
+def test_a_long_value_is_echoed_as_its_first_characters_and_its_length(args, words):
+    """Each was written back in full: a 60,000-character line."""
+    assert_refused_in_one_short_line(burden(*args), *words)
+
+
+def test_a_long_furnace_path_is_echoed_as_its_first_characters_and_its_length():
+    assert_refused_in_one_short_line(burden("correct", "--stock-line", "3", "--furnace", LONG_PATH),
+                                     f"error: --furnace: {NAME_CUT} cannot be reached")
+
+
+def test_a_long_value_in_the_furnace_file_is_echoed_as_its_first_characters_and_its_length(tmp_path):
+    path = furnace_file(tmp_path / "furnace.toml", ('correction = "eq12"', f'correction = "{LONG}"'))
+    assert_refused_in_one_short_line(burden("correct", "--stock-line", "3", "--furnace", path),
+                                     "error: --furnace: 1 problem(s): charging.correction: unknown value ", CUT)
+
+
+def test_a_long_trace_name_and_url_are_echoed_as_their_first_characters_and_their_length(tmp_path):
+    with refusing_port() as port:
+        assert_refused_in_one_short_line(burden("replay", LONG_PATH, "--url", f"http://127.0.0.1:{port}"),
+                                         f"error: {NAME_CUT}: the trace cannot be reached")
+    assert_refused_in_one_short_line(burden("replay", "trace.csv", "--url", LONG),
+                                     "error: --url: expected the service's base URL", CUT)
+    assert_refused_in_one_short_line(burden("replay", "trace.csv", "--url", "http://[::1" + LONG),
+                                     "error: --url: 'http://[::1xxx", "is not a URL: Invalid port: ")
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["trajectory", "--material", "\x1b[2J\rsinter"], ["error: --material: unknown value '\\x1b[2J\\rsinter'"]),
+    (["correct", "--stock-line", "3", "--csv", "\x1b[2J\r/table.csv"],
+     ["error: --csv: the folder \\x1b[2J\\r does not exist"]),
+    (["correct", "--stock-line", "3", "--furnace", "\x1b]0;title\x07.toml"],
+     ["error: --furnace: \\x1b]0;title\\x07.toml does not exist"]),
+])
+def test_a_control_character_in_an_error_is_escaped(args, words):
+    """An escape sequence reached the terminal: it could clear the screen or retitle the window."""
+    done = burden(*args)
+    assert_refused_in_one_short_line(done, *words)
+    assert not any(c in done.stderr for c in "\x1b\r\x07"), repr(done.stderr)
