@@ -13,6 +13,7 @@ import difflib
 import math
 import re
 import tomllib
+import unicodedata
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -210,6 +211,7 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
     memory_depth = layers.number("memory_depth_m")
     layers.done()
     name = top.take("name", str)
+    _check_plain_text("name", name, problems)
     top.done()
     if problems:
         raise FurnaceFileInvalid(problems)
@@ -258,6 +260,7 @@ def _materials(table: _Table, problems: list) -> dict[str, Material]:
     materials, refused = {}, set()
     for name, spec in sorted(specs.items(), key=lambda item: "blend" in item[1].data):
         found = len(problems)
+        _check_plain_text(spec.path, name, problems)
         make = _blend(name, spec, materials) if "blend" in spec.data else _material(name, spec)
         spec.done()
         # A material with problems of its own, or a blend of one, would only repeat them when built.
@@ -270,6 +273,15 @@ def _materials(table: _Table, problems: list) -> dict[str, Material]:
             problems.append((exc.field, exc.reason))
             refused.add(name)
     return materials
+
+
+def _check_plain_text(key: str, name: str | None, problems: list):
+    """Refuse a name holding a control character, which a terminal would act on as the name is printed (an
+    ESC that clears the screen, a carriage return that overwrites the line): tables, messages and figures
+    show the name."""
+    control = next((c for c in name or "" if unicodedata.category(c) == "Cc"), None)
+    if control is not None:
+        problems.append((key, f"holds the control character U+{ord(control):04X}: give the name as plain text"))
 
 
 def _material(name: str, spec: _Table) -> Callable[[], Material]:

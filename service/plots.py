@@ -23,7 +23,7 @@ from matplotlib.lines import Line2D
 
 from burden.model import BurdenChain, FurnaceConfig, Scene
 from burden.model.descent import layer_structure
-from burden.model.errors import InvalidInput
+from burden.model.errors import InvalidInput, shown_name
 
 from .present import degrees
 
@@ -186,9 +186,10 @@ def png_bytes(figure: Figure, dpi: int = 100) -> bytes:
 
 
 def literal(text: str) -> str:
-    """A name from a furnace file or a trace, drawn as typed: matplotlib reads ``$...$`` as mathtext,
-    which garbles ``BF $5 and $6`` and fails the whole figure on ``$\\frac{1}$``."""
-    return text.replace("$", r"\$")
+    """A name from a furnace file or a trace, drawn as typed (as :func:`~burden.model.errors.shown_name`
+    echoes it: an ESC as ``\\x1b``, which no font has a glyph for): matplotlib reads ``$...$`` as
+    mathtext, which garbles ``BF $5 and $6`` and fails the whole figure on ``$\\frac{1}$``."""
+    return shown_name(text).replace("$", r"\$")
 
 
 def scene_caption(preset: str, effects) -> str:

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from burden.model.errors import BurdenError
+from burden.model.errors import BurdenError, shown_name
 
 from .app import app
 from .options import (
@@ -82,7 +82,7 @@ def charge(
         return
     _print_tables(chain, result, answer, preset)
     if plot is not None:
-        typer.echo(f"plot written to {plot}")
+        typer.echo(f"plot written to {shown_name(plot)}")
 
 
 def _batches(config, matrix, given: dict) -> list[tuple[str, float]]:

@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from burden.model.errors import BurdenError, shown
+from burden.model.errors import BurdenError, shown, shown_name
 
 from .app import app
 from .options import (
@@ -145,9 +145,9 @@ def correct(
     else:
         _print_table(table, preset, chain.config.name)
     if plot is not None:
-        typer.echo(f"plot written to {plot}")
+        typer.echo(f"plot written to {shown_name(plot)}")
     if csv_path is not None:
-        typer.echo(f"table written to {csv_path}")
+        typer.echo(f"table written to {shown_name(csv_path)}")
 
 
 def stock_line_range(text: str) -> list[float]:

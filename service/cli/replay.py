@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from burden.model.errors import BurdenError, shown
+from burden.model.errors import BurdenError, printable, shown, shown_name
 
 from ..furnace_input import read_furnace
 from .app import app
@@ -141,8 +141,9 @@ def summary(report: Report) -> str:
     errors = [o for o in report.outcomes if o.kind != engine.ACCEPTED or not o.expected]
     if errors:
         lines.append("rows with errors:")
-        lines += [f"  {'expected  ' if o.expected else 'UNEXPECTED'} {o.trace}:{o.line} {o.dump_id or '-'} "
-                  f"(expect {o.expect}) {o.kind}: {o.reason}" for o in errors[:LISTED_ERRORS]]
+        lines += [f"  {'expected  ' if o.expected else 'UNEXPECTED'} {shown_name(o.trace)}:{o.line} "
+                  f"{shown_name(o.dump_id or '-')} (expect {o.expect}) {o.kind}: {printable(o.reason)}"
+                  for o in errors[:LISTED_ERRORS]]
         if len(errors) > LISTED_ERRORS:
             lines.append(f"  ... and {len(errors) - LISTED_ERRORS} more (--report lists every row)")
     return "\n".join(lines)
@@ -151,7 +152,7 @@ def summary(report: Report) -> str:
 def _angle_table(table: dict) -> list[str]:
     gears = list(table["nominal_angle_deg"])
     nominal = ",".join(f"{a:g}" for a in table["nominal_angle_deg"].values())
-    lines = [f"corrected angle [deg] of {table['material']} against the stock line, nominal {nominal}:",
+    lines = [f"corrected angle [deg] of {shown_name(table['material'])} against the stock line, nominal {nominal}:",
              f"  {'stock line [m]':>14} {'dumps':>5} " + " ".join(f"{'gear ' + g:>7}" for g in gears)]
     for row in table["bins"]:
         lines.append(f"  {row['stock_line_m']:14.1f} {row['dumps']:5d} "

@@ -8,6 +8,7 @@ import subprocess
 import pytest
 
 from burden.model.errors import ECHO_LIMIT, NAME_ECHO_LIMIT
+from burden.service import plots
 from burden.service.bench.server import burden_command
 from tests.paper import furnace_file
 from tests.service.raw_http import refusing_port
@@ -84,3 +85,42 @@ def test_a_control_character_in_an_error_is_escaped(args, words):
     done = burden(*args)
     assert_refused_in_one_short_line(done, *words)
     assert not any(c in done.stderr for c in "\x1b\r\x07"), repr(done.stderr)
+
+
+@pytest.mark.parametrize(("old", "new", "key"), [
+    ('name = "1080 m3 blast furnace (Chen et al.)"', 'name = "BF\\u001b[2J 3"', "name"),
+    ("[materials.coke]", '[materials."co\\u001bke"]', "materials.co\\x1bke"),
+])
+def test_a_furnace_file_naming_something_with_a_control_character_is_refused(tmp_path, old, new, key):
+    """The furnace's name reached the terminal in every table's heading, a material's in its rows."""
+    path = furnace_file(tmp_path / "furnace.toml", (old, new))
+    done = burden("trajectory", "--furnace", path)
+    assert_refused_in_one_short_line(done, f"error: --furnace: 1 problem(s): {key}: holds the control character "
+                                           "U+001B: give the name as plain text")
+    assert "\x1b" not in done.stderr
+
+
+def test_a_file_name_written_to_is_printed_escaped(tmp_path):
+    plot = tmp_path / "a\x1b[2Jb.png"
+    done = burden("correct", "--stock-line", "3", "--plot", plot)
+    assert (done.returncode, done.stderr) == (0, ""), done.stderr
+    assert done.stdout.splitlines()[-1] == f"plot written to {tmp_path}/a\\x1b[2Jb.png"
+    assert "\x1b" not in done.stdout and plot.exists()
+
+
+def test_a_replay_summary_prints_a_trace_name_and_a_dump_id_escaped(tmp_path):
+    """A dump id or a trace name with an escape sequence reached the terminal in the rows with errors."""
+    trace = tmp_path / "t\x1b[2J.csv"
+    trace.write_text("time_s,dump_id,material,stock_line_m,batch_mass_kg,expect\n"
+                     "0,\x1b]0;x\x07d-1,coke,,8800,client\n")
+    with refusing_port() as port:
+        done = burden("replay", trace, "--url", f"http://127.0.0.1:{port}", "--furnace",
+                      furnace_file(tmp_path / "furnace.toml"))
+    assert (done.returncode, done.stderr) == (0, ""), done.stderr
+    assert "  expected   t\\x1b[2J.csv:2 \\x1b]0;x\\x07d-1 (expect client) client:missing_value: " in done.stdout
+    assert not any(c in done.stdout for c in "\x1b\x07"), repr(done.stdout)
+
+
+def test_a_name_in_a_figure_is_drawn_escaped():
+    """matplotlib has no glyph for an ESC: the name would be drawn with a gap, or a box."""
+    assert plots.literal("t\x1b[2J $5") == "t\\x1b[2J \\$5"
