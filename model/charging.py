@@ -113,9 +113,14 @@ def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
     bulk_density : float [kg/m^3]
     rings : int
     """
-    if not (np.isfinite(mass) and mass > 0):
-        raise InvalidInput("batch_mass", f"must be a positive finite mass, got {shown(mass)}")
+    check_mass(mass, "batch_mass")
     return float(mass) / bulk_density / rings
+
+
+def check_mass(mass, field: str):
+    """Refuse a batch mass [kg] that is not positive and finite."""
+    if not (np.isfinite(mass) and mass > 0):
+        raise InvalidInput(field, f"must be a positive finite mass, got {shown(mass)}")
 
 
 @dataclass(frozen=True)
@@ -338,8 +343,7 @@ def charge_batches(matrix: ChargingMatrix, batch_mass: Mapping[str, float],
         raise InvalidInput("batches", "must hold at least one batch")
     for i, (material, mass) in enumerate(batches):
         choose(dict.fromkeys(matrix.sequence), material, f"batches[{i}].material")
-        if not (np.isfinite(mass) and mass > 0):
-            raise InvalidInput(f"batches[{i}].mass", f"must be a positive finite mass, got {shown(mass)}")
+        check_mass(mass, f"batches[{i}].mass")
     return list(batches)
 
 

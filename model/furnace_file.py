@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .charging import ChargingMatrix, Gear
+from .charging import ChargingMatrix, Gear, check_mass
 from .correction import CORRECTIONS
 from .errors import BurdenError, InvalidInput, choose, shown
 from .furnace import Chute, Feeder, Furnace
@@ -132,7 +132,9 @@ class FurnaceConfig:
         return "" if slip is None else f"; did you mean {slip:g} m?"
 
     def check_batch_mass(self, material: str, mass: float, name: str):
-        """Refuse a batch [kg] outside :attr:`batch_mass_band` times the nominal batch of ``material``."""
+        """Refuse a batch [kg] that is not a positive finite mass or, for a material with a nominal batch,
+        lies outside :attr:`batch_mass_band` times it."""
+        check_mass(mass, name)
         nominal = self.batch_mass.get(material)
         if nominal is None:
             return

@@ -73,7 +73,8 @@ def test_charge_errors_exit_with_status_2_and_name_the_field():
 
 
 @pytest.mark.parametrize(("args", "words"), [
-    (["--ore-mass", "nan"], "error: --ore-mass: nan kg of ore lies outside"),  # was batches[1].mass
+    (["--ore-mass", "nan"], "error: --ore-mass: must be a positive finite mass, got nan"),  # was batches[1].mass
+    (["--coke-mass", "-8800"], "error: --coke-mass: must be a positive finite mass, got -8800.0"),
     (["--coke-mass", "8.8"], "error: --coke-mass: 8.8 kg of coke lies outside"),
 ])
 def test_a_batch_mass_option_is_named_by_the_option(args, words):
@@ -91,6 +92,18 @@ def test_a_batch_mass_of_a_material_the_matrix_does_not_charge_is_refused(tmp_pa
     assert out.exit_code == 2 and "error: --ore-mass: give the mass [kg] of the ore batch" in out.output
     out = run("charge", "--stock-line", "3", "--furnace", str(furnace), "--ore", "40/3", "--ore-mass", "20000")
     assert out.exit_code == 0 and "ore: 20,000 kg" in out.output
+
+
+@pytest.mark.parametrize("mass", ["nan", "inf", "-20000", "0"])
+def test_a_mass_for_a_material_of_no_nominal_batch_is_refused_naming_the_option(tmp_path, mass):
+    """Was 'error: batches[2].mass: ...': the model's name of the batch, which no option has."""
+    furnace = furnace_file(tmp_path / "sinter.toml", ('sequence = ["coke", "ore"]', 'sequence = ["coke", "sinter"]'),
+                           ("{ ore = 36000.0,", "{ sinter = 36000.0,"), ("\nore = [", "\nsinter = ["))
+    done = subprocess.run([str(Path(sys.executable).with_name("burden")), "charge", "--stock-line", "3", "--furnace",
+                           str(furnace), "--ore", "40/3", "--ore-mass", mass],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert (done.returncode, done.stdout) == (2, ""), done.stderr
+    assert done.stderr == f"error: --ore-mass: must be a positive finite mass, got {float(mass)!r}\n"
 
 
 def test_the_console_script_charges():
