@@ -316,11 +316,12 @@ class StandardOutput:
     """``sys.stdout`` for a ``burden`` process: a write that fails (a full disk; any write when the process
     was started with standard output closed, which click would drop silently) raises the error of
     ``standard output``, not a traceback, and so does every write after it (click's probes of the stream
-    swallow the first). A broken pipe is left to typer, which ends the command quietly with status 1, as
-    ``| head`` expects."""
+    swallow the first). A broken pipe (the reader went away: ``| head -1``) sets ``reader_gone`` and is
+    left to typer, which ends the command; what is still buffered goes nowhere."""
 
     def __init__(self, stream):
         self.stream = stream
+        self.reader_gone = False
         self.failed = None if stream is not None else BurdenError(
             "standard output", "it is closed; redirect it (> file, or > /dev/null) instead")
 
@@ -337,9 +338,10 @@ class StandardOutput:
         try:
             return call(*args)
         except OSError as exc:
-            if exc.errno == errno.EPIPE:
-                raise
             os.dup2(os.open(os.devnull, os.O_WRONLY), self.stream.fileno())  # drops what is still buffered
+            if exc.errno == errno.EPIPE:
+                self.reader_gone = True
+                raise
             self.failed = BurdenError("standard output", f"cannot write: {exc.strerror or exc}")
             raise self.failed from None
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 
 import pytest
@@ -128,14 +129,17 @@ def test_a_closed_standard_output_is_an_error_not_a_result_lost_with_status_0():
         2, "error: standard output: it is closed; redirect it (> file, or > /dev/null) instead\n")
 
 
-def test_a_reader_that_went_away_ends_the_command_quietly_with_status_1():
+@pytest.mark.parametrize("command", [["correct", "--stock-line", "3"], ["correct", "--stock-line", "3", "--csv", "-"],
+                                     ["trajectory", "--json"], ["--help"]])
+def test_a_reader_that_went_away_ends_the_command_quietly_as_sigpipe_does(command):
+    """Was status 1, which burden replay gives to rows not as expected; now as `cat` or `grep` end."""
     read_end, write_end = os.pipe()
     os.close(read_end)  # as `| head -1` does, gone before the table is printed, whatever the timing
     try:
-        done = burden("correct", "--stock-line", "3", stdout=write_end)
+        done = burden(*command, stdout=write_end)
     finally:
         os.close(write_end)
-    assert (done.returncode, done.stderr) == (1, "")
+    assert (done.returncode, done.stderr) == (-signal.SIGPIPE, "")
 
 
 @pytest.mark.parametrize(("option", "value", "words"), [
