@@ -254,8 +254,8 @@ def _check_heaps_in_throat(furnace: Furnace, material: Material, rings: Sequence
     if highest.apex_depth <= top:
         raise PhysicallyImpossible(
             f"matrix.{material.name}.gear_{highest.gear}",
-            f"the heap of this gear would reach z = {highest.apex_depth:.2f} m, above the chute's suspension point "
-            f"(z = {top:.2f} m): {mass:,.0f} kg of {material.name} does not fit in the furnace at a {stock_line:g} m "
+            f"the heap of this gear would reach z = {highest.apex_depth:,.5g} m, above the chute's suspension point "
+            f"(z = {top:.5g} m): {mass:,.6g} kg of {material.name} does not fit in the furnace at a {stock_line:g} m "
             f"stock line; a deeper stock line or a smaller batch does")
 
 

@@ -82,10 +82,20 @@ def test_a_batch_mass_option_is_named_by_the_option(args, words):
     assert out.exit_code == 2 and words in out.output, out.output
 
 
+def sinter_furnace(tmp_path) -> Path:
+    """The default furnace charging sinter where it charges ore: ore has no nominal batch there."""
+    return furnace_file(tmp_path / "sinter.toml", ('sequence = ["coke", "ore"]', 'sequence = ["coke", "sinter"]'),
+                        ("{ ore = 36000.0,", "{ sinter = 36000.0,"), ("\nore = [", "\nsinter = ["))
+
+
+def burden_charge(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([str(Path(sys.executable).with_name("burden")), "charge", *map(str, args)],
+                          capture_output=True, text=True, timeout=120, check=False)
+
+
 def test_a_batch_mass_of_a_material_the_matrix_does_not_charge_is_refused(tmp_path):
     """Was ignored: --ore-mass on a furnace charging sinter changed nothing."""
-    furnace = furnace_file(tmp_path / "sinter.toml", ('sequence = ["coke", "ore"]', 'sequence = ["coke", "sinter"]'),
-                           ("{ ore = 36000.0,", "{ sinter = 36000.0,"), ("\nore = [", "\nsinter = ["))
+    furnace = sinter_furnace(tmp_path)
     out = run("charge", "--stock-line", "3", "--furnace", str(furnace), "--ore-mass", "20000")
     assert out.exit_code == 2 and "error: --ore-mass: this matrix charges no ore, only coke, sinter" in out.output
     out = run("charge", "--stock-line", "3", "--furnace", str(furnace), "--ore", "40/3")
@@ -97,13 +107,19 @@ def test_a_batch_mass_of_a_material_the_matrix_does_not_charge_is_refused(tmp_pa
 @pytest.mark.parametrize("mass", ["nan", "inf", "-20000", "0"])
 def test_a_mass_for_a_material_of_no_nominal_batch_is_refused_naming_the_option(tmp_path, mass):
     """Was 'error: batches[2].mass: ...': the model's name of the batch, which no option has."""
-    furnace = furnace_file(tmp_path / "sinter.toml", ('sequence = ["coke", "ore"]', 'sequence = ["coke", "sinter"]'),
-                           ("{ ore = 36000.0,", "{ sinter = 36000.0,"), ("\nore = [", "\nsinter = ["))
-    done = subprocess.run([str(Path(sys.executable).with_name("burden")), "charge", "--stock-line", "3", "--furnace",
-                           str(furnace), "--ore", "40/3", "--ore-mass", mass],
-                          capture_output=True, text=True, timeout=120, check=False)
+    furnace = sinter_furnace(tmp_path)
+    done = burden_charge("--stock-line", "3", "--furnace", furnace, "--ore", "40/3", "--ore-mass", mass)
     assert (done.returncode, done.stdout) == (2, ""), done.stderr
     assert done.stderr == f"error: --ore-mass: must be a positive finite mass, got {float(mass)!r}\n"
+
+
+def test_a_mass_that_does_not_fit_is_said_in_a_line_not_in_hundreds_of_digits(tmp_path):
+    """The heap's height and the mass were printed in full: 300 digits each for 1e300 kg."""
+    done = burden_charge("--stock-line", "3", "--furnace", sinter_furnace(tmp_path), "--ore", "40/3",
+                         "--ore-mass", "1e300")
+    assert (done.returncode, done.stdout) == (2, ""), done.stderr
+    assert done.stderr.count("\n") == 1 and len(done.stderr) < 300, done.stderr
+    assert "would reach z = -1.9649e+295 m" in done.stderr and "1e+300 kg of ore does not fit" in done.stderr
 
 
 def test_the_console_script_charges():
