@@ -56,8 +56,11 @@ def parse_angles(text: str, field: str = "--angles") -> list[float]:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
         raise InvalidInput(field, f"expected comma-separated numbers of degrees, got {shown(text)}") from None
-    if not values or not all(math.isfinite(v) for v in values):
-        raise InvalidInput(field, "expected at least one finite angle in degrees")
+    if not values:
+        raise InvalidInput(field, "expected at least one angle in degrees")
+    infinite = next((i for i, v in enumerate(values) if not math.isfinite(v)), None)
+    if infinite is not None:
+        raise InvalidInput(field, f"angle {infinite + 1} is {values[infinite]:g}; give finite angles in degrees")
     check_degrees(values, field)
     return [math.radians(v) for v in values]
 

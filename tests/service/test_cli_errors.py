@@ -162,3 +162,15 @@ def test_a_pace_that_would_last_more_than_a_year_is_refused_naming_speed(tmp_pat
     with refusing_port() as port:
         refused(run("replay", path, "--url", f"http://127.0.0.1:{port}", "--speed", "0.0001", "--furnace",
                     furnace_file(tmp_path / "furnace.toml")), "error: --speed: ", "more than a year")
+
+
+@pytest.mark.parametrize(("args", "stderr"), [
+    (["trajectory", "--angles", "30,nan"], "error: --angles: angle 2 is nan; give finite angles in degrees\n"),
+    (["correct", "--stock-line", "3", "--ore", "40,-inf/3,3"],
+     "error: --ore: angle 2 is -inf; give finite angles in degrees\n"),
+    (["trajectory", "--angles", ","], "error: --angles: expected at least one angle in degrees\n"),
+])
+def test_an_angle_that_is_no_finite_number_is_named_by_its_place(args, stderr):
+    """Was "expected at least one finite angle in degrees", with a finite angle given."""
+    done = burden(*args)
+    assert (done.returncode, done.stdout, done.stderr) == (2, "", stderr)
