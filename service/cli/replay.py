@@ -90,7 +90,8 @@ def replay(
 
 
 def service_url(value: str, option: str) -> str:
-    """``value`` if it is an http or https URL with a host; else the error."""
+    """``value`` if it is an http or https URL with a host and, where it gives one, a port a socket can
+    take (1-65535); else the error."""
     import httpx
 
     try:
@@ -99,6 +100,8 @@ def service_url(value: str, option: str) -> str:
         raise BurdenError(option, f"{shown(value)} is not a URL: {shown(str(exc), quoted=False)}") from None
     if url.scheme not in ("http", "https") or not url.host:
         raise BurdenError(option, f"expected the service's base URL, e.g. http://127.0.0.1:8000, got {shown(value)}")
+    if url.port is not None and not 0 < url.port < 65536:
+        raise BurdenError(option, f"port {url.port} is not one of 1-65535; give the port burden serve listens on")
     return value
 
 

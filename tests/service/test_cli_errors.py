@@ -174,3 +174,11 @@ def test_an_angle_that_is_no_finite_number_is_named_by_its_place(args, stderr):
     """Was "expected at least one finite angle in degrees", with a finite angle given."""
     done = burden(*args)
     assert (done.returncode, done.stdout, done.stderr) == (2, "", stderr)
+
+
+@pytest.mark.parametrize("port", [0, 99999])
+def test_a_url_with_a_port_no_socket_takes_is_refused_naming_it(tmp_path, port):
+    """Was "--url: cannot read the furnace's matrices ...: [Errno 111] Connection refused"."""
+    done = burden("replay", trace(tmp_path, HEADER + "0,p-1,coke,1.4,8800\n"), "--url", f"http://127.0.0.1:{port}")
+    assert (done.returncode, done.stdout, done.stderr) == (
+        2, "", f"error: --url: port {port} is not one of 1-65535; give the port burden serve listens on\n")
