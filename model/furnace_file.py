@@ -167,6 +167,9 @@ def load_furnace(path) -> FurnaceConfig:
     except tomllib.TOMLDecodeError as exc:
         hint = "; a furnace file is TOML (key = value, [tables]), not JSON" if text.lstrip().startswith("{") else ""
         raise InvalidInput("furnace_file", f"cannot read {path}: {exc}{hint}") from None
+    except RecursionError:  # tomllib reads a nested array or inline table by recursion
+        raise InvalidInput("furnace_file", f"cannot read {path}: its arrays or tables nest too deep to read; a "
+                                           "furnace file nests a few levels") from None
     return parse_furnace(data)
 
 

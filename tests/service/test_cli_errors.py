@@ -182,3 +182,13 @@ def test_a_url_with_a_port_no_socket_takes_is_refused_naming_it(tmp_path, port):
     done = burden("replay", trace(tmp_path, HEADER + "0,p-1,coke,1.4,8800\n"), "--url", f"http://127.0.0.1:{port}")
     assert (done.returncode, done.stdout, done.stderr) == (
         2, "", f"error: --url: port {port} is not one of 1-65535; give the port burden serve listens on\n")
+
+
+@pytest.mark.parametrize("nested", ["[" * 100_000 + "]" * 100_000, "{b = " * 5000 + "1" + "}" * 5000])
+def test_a_furnace_file_nested_too_deep_to_read_is_refused_naming_the_option(tmp_path, nested):
+    """Was a traceback (RecursionError) and status 1."""
+    path = tmp_path / "deep.toml"
+    path.write_text(f"a = {nested}\n")
+    done = burden("correct", "--stock-line", "3", "--furnace", path)
+    reason = "its arrays or tables nest too deep to read; a furnace file nests a few levels"
+    assert (done.returncode, done.stdout, done.stderr) == (2, "", f"error: --furnace: cannot read {path}: {reason}\n")
