@@ -274,7 +274,7 @@ def print_json(answer: BaseModel):
 
 OPTION_OF_FIELD = [
     (re.compile(r"^stock_line$"), lambda m: "--stock-line"),
-    (re.compile(r"^stock_lines\[\d+\]$"), lambda m: "--stock-line or --stock-lines"),  # burden correct takes both
+    (re.compile(r"^stock_lines(\[\d+\])?$"), lambda m: "--stock-line or --stock-lines"),  # burden correct takes both
     (re.compile(r"^reference_stock_line$"), lambda m: "--reference"),
     (re.compile(r"^(chute_angle|angles)(\[\d+\])?$"), lambda m: "--angles"),
     (re.compile(r"^material$"), lambda m: "--material"),

@@ -192,3 +192,10 @@ def test_a_furnace_file_nested_too_deep_to_read_is_refused_naming_the_option(tmp
     done = burden("correct", "--stock-line", "3", "--furnace", path)
     reason = "its arrays or tables nest too deep to read; a furnace file nests a few levels"
     assert (done.returncode, done.stdout, done.stderr) == (2, "", f"error: --furnace: cannot read {path}: {reason}\n")
+
+
+def test_more_stock_lines_than_a_table_holds_are_refused_naming_the_options():
+    """Was "error: stock_lines: ...", the model's name, when --stock-line was repeated past the limit."""
+    done = burden("correct", *["--stock-line", "3"] * 1001)
+    assert (done.returncode, done.stdout, done.stderr) == (
+        2, "", "error: --stock-line or --stock-lines: must hold 1 to 1000 stock lines\n")
