@@ -82,7 +82,7 @@ def check_gears(gears, field: str):
         raise InvalidInput(field, "must hold at least one gear")
     numbers = [g.number for g in gears]
     if len(set(numbers)) != len(numbers):
-        raise InvalidInput(field, f"repeats a gear number: {numbers}")
+        raise InvalidInput(field, f"repeats a gear number: {shown(numbers)}")
     for i, g in enumerate(gears):
         if not (isinstance(g.rings, (int, np.integer)) and 1 <= g.rings <= 100):
             raise InvalidInput(f"{field}[{i}].rings", f"must be an integer in [1, 100], got {shown(g.rings)}")

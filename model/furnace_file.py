@@ -106,7 +106,7 @@ class FurnaceConfig:
             self.material(material)
             for i, gear in enumerate(gears):
                 if gear.number not in self.gears:
-                    raise InvalidInput(f"matrix.{material}[{i}].gear", f"gear {gear.number} is not one of this "
+                    raise InvalidInput(f"matrix.{material}[{i}].gear", f"gear {shown(gear.number)} is not one of this "
                                                                        f"furnace's gears {list(self.gears)}")
                 if not low <= gear.chute_angle <= high:
                     raise InvalidInput(f"matrix.{material}[{i}].angle",
