@@ -39,7 +39,7 @@ def shown(value, quoted: bool = True, limit: int = ECHO_LIMIT) -> str:
 def shown_name(name) -> str:
     """How a message or a table echoes a name or a file's path (:func:`shown`): as typed, without quotes,
     up to :data:`NAME_ECHO_LIMIT` characters."""
-    return shown(os.fspath(name), quoted=False, limit=NAME_ECHO_LIMIT)
+    return shown(os.fspath(name) if isinstance(name, os.PathLike) else name, quoted=False, limit=NAME_ECHO_LIMIT)
 
 
 class BurdenError(ValueError):
@@ -60,7 +60,8 @@ class UnknownName(BurdenError):
 
     def __init__(self, field: str, name: object, valid: Iterable[str]):
         self.valid = tuple(sorted(valid))
-        super().__init__(field, f"unknown value {shown(name)}; valid values are {', '.join(self.valid)}")
+        listed = ", ".join(map(shown_name, self.valid))  # a furnace file's name of a material may be long
+        super().__init__(field, f"unknown value {shown(name)}; valid values are {listed}")
 
 
 class PhysicallyImpossible(BurdenError):

@@ -23,7 +23,7 @@ import numpy as np
 
 from .charging import ChargingMatrix, Gear, check_mass
 from .correction import CORRECTIONS
-from .errors import BurdenError, InvalidInput, choose, shown
+from .errors import BurdenError, InvalidInput, choose, shown, shown_name
 from .furnace import Chute, Feeder, Furnace
 from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngles, blend
 from .plausible import plausible_range
@@ -49,7 +49,7 @@ class FurnaceFileInvalid(InvalidInput):
 
     def __init__(self, problems: Sequence[tuple[str, str]]):
         self.problems = tuple(problems)
-        listed = "; ".join(f"{key}: {reason}" for key, reason in self.problems)
+        listed = "; ".join(f"{shown_name(key)}: {reason}" for key, reason in self.problems)
         super().__init__("furnace_file", f"{len(self.problems)} problem(s): {listed}")
 
 

@@ -67,6 +67,19 @@ def test_a_long_value_in_the_furnace_file_is_echoed_as_its_first_characters_and_
                                      "error: --furnace: 1 problem(s): charging.correction: unknown value ", CUT)
 
 
+@pytest.mark.parametrize(("old", "new", "words"), [
+    ("[charging]", f"[charging]\n{LONG} = 1",
+     [f"charging.{LONG[:NAME_ECHO_LIMIT - 9]}... (60,009 characters): is not a known key; known keys: "]),
+    ("[materials.coke]", f"[materials.{LONG}]",
+     ["charging.sequence: unknown value 'coke'; valid values are ore, pellet, sinter, xxx",
+      "... (60,000 characters)\n"]),
+])
+def test_a_long_key_of_the_furnace_file_is_echoed_as_its_first_characters_and_its_length(tmp_path, old, new, words):
+    path = furnace_file(tmp_path / "furnace.toml", (old, new))
+    assert_refused_in_one_short_line(burden("correct", "--stock-line", "3", "--furnace", path),
+                                     "error: --furnace: 1 problem(s): ", *words)
+
+
 def test_a_long_trace_name_and_url_are_echoed_as_their_first_characters_and_their_length(tmp_path):
     with refusing_port() as port:
         assert_refused_in_one_short_line(burden("replay", LONG_PATH, "--url", f"http://127.0.0.1:{port}"),
