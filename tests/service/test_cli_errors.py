@@ -199,3 +199,14 @@ def test_more_stock_lines_than_a_table_holds_are_refused_naming_the_options():
     done = burden("correct", *["--stock-line", "3"] * 1001)
     assert (done.returncode, done.stdout, done.stderr) == (
         2, "", "error: --stock-line or --stock-lines: must hold 1 to 1000 stock lines\n")
+
+
+@pytest.mark.parametrize("expect", ["\u00b2", "\u0664\u0660\u0660"])  # a superscript 2; 400 in Arabic-Indic digits
+def test_an_expected_status_in_digits_other_than_ascii_is_refused_naming_its_line(tmp_path, expect):
+    """A superscript was a traceback (ValueError from int(), which str.isdigit had let through)."""
+    path = trace(tmp_path, f"{HEADER.rstrip()},expect\n0,e-1,coke,1.4,8800,{expect}\n")
+    furnace = furnace_file(tmp_path / "furnace.toml")
+    with refusing_port() as port:
+        done = burden("replay", path, "--url", f"http://127.0.0.1:{port}", "--furnace", furnace)
+    assert (done.returncode, done.stdout, done.stderr) == (
+        2, "", f"error: trace.csv:2.expect: must be ok, client or a 4xx status, got '{expect}'\n")
