@@ -50,17 +50,23 @@ CorrectionOption = Annotated[str | None, typer.Option(
 
 
 def parse_effects(items: list[str] | None) -> dict:
-    """``key=value`` pairs; values are read as JSON where they can be (true, 0.8), else as text."""
+    """``key=value`` pairs; a value is what JSON reads it as where that is a flag, a number or a text (true,
+    0.8, "surface"), else its text (``null`` too, which a refusal then echoes as typed, not as None)."""
     effects = {}
     for item in items or []:
         key, sep, text = item.partition("=")
         if not sep:
             raise BurdenError("--effect", f"expected key=value, got {shown(item)}")
-        try:
-            effects[key.strip()] = json.loads(text)
-        except json.JSONDecodeError:
-            effects[key.strip()] = text.strip()
+        effects[key.strip()] = _flag_number_or_text(text)
     return effects
+
+
+def _flag_number_or_text(text: str):
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        return text.strip()
+    return value if isinstance(value, (bool, int, float, str)) else text.strip()
 
 
 def make_chain(furnace: Path | None, preset: str, effects: list[str] | None, outputs=("angles",),

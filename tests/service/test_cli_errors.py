@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -210,3 +211,16 @@ def test_an_expected_status_in_digits_other_than_ascii_is_refused_naming_its_lin
         done = burden("replay", path, "--url", f"http://127.0.0.1:{port}", "--furnace", furnace)
     assert (done.returncode, done.stdout, done.stderr) == (
         2, "", f"error: trace.csv:2.expect: must be ok, client or a 4xx status, got '{expect}'\n")
+
+
+def test_an_effect_of_null_is_echoed_as_typed():
+    """Was "unknown value None": JSON's null, which no one typed."""
+    done = burden("trajectory", "--effect", "chute_rotation=null")
+    assert (done.returncode, done.stdout, done.stderr) == (
+        2, "", "error: --effect chute_rotation: unknown value 'null'; valid values are off, paper, physical\n")
+
+
+def test_an_effect_in_json_quotes_is_still_read():
+    done = burden("trajectory", "--angles", "30", "--effect", 'landing="surface"', "--json")
+    assert (done.returncode, done.stderr) == (0, ""), done.stderr
+    assert json.loads(done.stdout)["diagnostics"]["models"]["landing"] == "surface"
