@@ -86,10 +86,11 @@ class Settings(BaseSettings):
         try:
             path = Path(self.db).expanduser()
         except RuntimeError:  # "Could not determine home directory."
-            home = Path(self.db).parts[0]
-            whose = f"there is no user {home[1:]} here" if home != "~" else "this user has no home folder here"
-            raise BurdenError("--db", f"{self.db} starts with {home}, but {whose} to expand it to; give the full "
-                                      f"path ({DB_SETTING})") from None
+            user = Path(self.db).parts[0][1:]
+            whose = f"a user {user}, and there is no such user here" if user else \
+                "the user this runs as, which has none here (no HOME, nor an entry in the user database)"
+            raise BurdenError("--db", f"{self.db} names the home folder of {whose}; give the full path "
+                                      f"({DB_SETTING})") from None
         return f"sqlite:///{os.path.realpath(path)}"
 
 

@@ -253,7 +253,7 @@ LOG_PATHS = {  # how the log's path is made, and what the refusal says besides i
     "a file further up": (lambda tmp: touched(tmp / "plant") / "logs" / "burden.db",
                           ("plant is a file, not a folder",)),
     "a user unknown here": (lambda tmp: "~no-such-user-of-burden/burden.db",
-                            ("~no-such-user-of-burden", "no user", "give the full path")),
+                            ("home folder of a user no-such-user-of-burden", "no such user", "give the full path")),
 }
 
 
