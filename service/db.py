@@ -55,7 +55,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sess
 
 from .config import DB_SETTING
 from .errors import LogBusy, LogCorrupt, LogRefused, ServiceFault, StorageFault
-from .paths import FIXES, denied, file_problem, no_file, unreachable
+from .paths import FIXES, denied, file_problem, no_file, not_writable, read_only, unreachable
 
 BEGIN_OPTION = "burden_begin"
 REPLAY_BATCH = 500
@@ -374,6 +374,8 @@ class LogLock:
             return (f"{named} cannot be opened ({error.strerror}): its name is the database's and {LOCK_SUFFIX}, so "
                     f"the database's name must be {len(LOCK_SUFFIX)} bytes shorter than the file system allows (250 "
                     "bytes on most); give a shorter one")
+        if error.errno == errno.EROFS:
+            return read_only(named, "opened" if os.path.lexists(self.path) else "made")
         if error.errno == errno.EACCES and os.path.lexists(self.path):
             return denied(named, "opened", "write it", "folder")
         if error.errno == errno.EACCES:
@@ -471,9 +473,10 @@ def opening_problem(database: Path) -> str | None:
     """What refuses a SQLite file before it is read: it, its write-ahead log or its wal-index cannot
     be looked up (a loop of symbolic links: SQLite could not open it, said as a failing disk), is no
     file (a folder, a named pipe: SQLite would wait on a pipe, or say a disk fails; a folder's links
-    were taken for a second name), has a second name, or may not be read and written by this user,
-    its folder may not be written where one of them is still to be made (SQLite said "unable to open
-    database file" for both), or the write-ahead log's header is damaged."""
+    were taken for a second name), has a second name, or may not be read and written by this user
+    or on a read-only file system, its folder may not be written where one of them is still to be
+    made (SQLite said "unable to open database file" for both), or the write-ahead log's header is
+    damaged."""
     to_make = False
     for path, means in zip(log_paths(database), SECOND_NAME_MEANS, strict=True):
         found = file_status(path)
@@ -489,10 +492,10 @@ def opening_problem(database: Path) -> str | None:
         if problem is not None:
             return problem
         if not os.access(path, os.R_OK | os.W_OK):
-            return denied(str(path), "opened", "read and write it")
+            return not_writable(path, str(path), "opened", "read and write it")
     if to_make and not os.access(database.parent, os.W_OK):
-        return denied(f"the folder {database.parent}", "written", "make files in it, where SQLite keeps the log's "
-                      "files", "folder")
+        return not_writable(database.parent, f"the folder {database.parent}", "written", "make files in it, where "
+                            "SQLite keeps the log's files", "folder")
     problem = wal_problem(wal_path(database))
     if problem is not None:
         return f"{problem}: restore the log from a backup, or move it away to serve what the database file alone holds"

@@ -6,7 +6,8 @@ A lookup that fails on the way (a loop of symbolic links, a name too long, a fol
 be searched, a file where a folder should be) is said with the operating system's reason and,
 where a slip is likely, the fix; it is never a traceback, nor "the folder ... does not exist".
 What the user this runs as may not do (read a file, write in a folder) is said with the permission
-to give (:func:`denied`).
+to give (:func:`denied`); a write that no user may do, on a file system mounted read-only, is said
+as such (:func:`read_only`).
 Only the standard library is imported: ``burden --help`` must stay cheap.
 """
 
@@ -41,6 +42,29 @@ NO_FILE_KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"
 def denied(named: str, done: str, may_not: str, instead: str | None = None) -> str:
     """``"<named> cannot be <done> (Permission denied): "`` and :func:`permission_fix`."""
     return f"{named} cannot be {done} ({os.strerror(errno.EACCES)}): {permission_fix(may_not, instead)}"
+
+
+def read_only(named: str, done: str, instead: str = "folder") -> str:
+    """``"<named> cannot be <done> (Read-only file system): "`` and the fix: mount it read-write, or
+    choose another ``instead``."""
+    return (f"{named} cannot be {done} ({os.strerror(errno.EROFS)}): the file system that holds it is mounted "
+            f"read-only; mount it read-write, or choose another {instead}")
+
+
+def on_read_only_mount(path: Path) -> bool:
+    """Whether ``path`` is on a file system mounted read-only, where no one, root included, may write."""
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
+def not_writable(path: Path, named: str, done: str, may_not: str, instead: str | None = None) -> str:
+    """Why ``path`` (``named``) may not be written: its file system is read-only (:func:`read_only`), or
+    this user may not (:func:`denied`)."""
+    if on_read_only_mount(path):
+        return read_only(named, done, instead or "folder")
+    return denied(named, done, may_not, instead)
 
 
 def unreachable(named: str, error: OSError) -> str:

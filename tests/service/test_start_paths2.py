@@ -6,12 +6,14 @@ from __future__ import annotations
 
 import os
 import shutil
+import sqlite3
 import subprocess
+from pathlib import Path
 
 import pytest
 
 from burden.service.bench.server import burden_command, environment
-from tests.service.test_api_start import START_TIMEOUT_S, assert_refused, serve
+from tests.service.test_api_start import START_TIMEOUT_S, assert_path_refused, assert_refused, serve
 
 SETPRIV = shutil.which("setpriv")
 UID_WITHOUT_ENTRY = 4242
@@ -42,3 +44,57 @@ def test_a_tilde_for_a_user_without_a_home_is_refused(tmp_path):
         pytest.skip(f"uid {UID_WITHOUT_ENTRY} cannot run this burden: {done.stderr.strip()[-300:]}")
     assert_refused(done, "error: --db: ~/burden.db names the home folder of the user this runs as, which has none "
                          "here (no HOME, nor an entry in the user database); give the full path (--db or BURDEN_DB)")
+
+
+@pytest.fixture
+def mount(tmp_path):
+    """``mount(*arguments, target)``: a mount, or a skip naming why there can be none here; each one
+    unmounted after the test."""
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("needs root and mount(8), to mount a file system for the test")
+    targets = []
+
+    def mount_one(*arguments: str, target: Path) -> Path:
+        done = subprocess.run(["mount", *arguments, str(target)], capture_output=True, text=True, check=False)
+        if done.returncode != 0:
+            pytest.skip(f"mounting is not permitted here (mount {' '.join(arguments)}: {done.stderr.strip()})")
+        if target not in targets:  # a remount is unmounted with the mount
+            targets.append(target)
+        return target
+
+    yield mount_one
+    for target in reversed(targets):
+        subprocess.run(["umount", str(target)], check=True)
+
+
+def read_only_tmpfs(mount, folder: Path, *files: str) -> Path:
+    """``folder``, a tmpfs holding empty ``files``, then mounted read-only."""
+    folder.mkdir()
+    mount("-t", "tmpfs", "-o", "size=1m", "tmpfs", target=folder)
+    for name in files:
+        (folder / name).write_text("")
+    mount("-o", "remount,ro", target=folder)
+    return folder
+
+
+READ_ONLY = ("(Read-only file system): the file system that holds it is mounted read-only; mount it read-write, or "
+             "choose another folder")
+
+
+@pytest.mark.parametrize("files, done", [((), "made"), (("burden.db.lock",), "opened")])
+def test_a_log_on_a_read_only_file_system_is_refused_as_such(tmp_path, mount, files, done):
+    """Its lock file cannot be made, or opened to be written: the system's reason was said, without the fix."""
+    folder = read_only_tmpfs(mount, tmp_path / "plant", *files)
+    lock = folder / "burden.db.lock"
+    assert_path_refused(serve(folder / "burden.db"), lock, f"the lock file {lock} cannot be {done} {READ_ONLY}")
+
+
+def test_a_log_file_mounted_read_only_is_refused_as_such_not_as_permission_denied(tmp_path, mount):
+    """A read-only bind mount of the file (a container's ``-v burden.db:/data/burden.db:ro``) in a
+    folder that may be written: "Permission denied ...: give it that permission", which root has."""
+    with sqlite3.connect(tmp_path / "burden.db"):
+        pass
+    mount("--bind", "-o", "ro", str(tmp_path / "burden.db"), target=tmp_path / "burden.db")
+    done = serve(tmp_path / "burden.db")
+    assert_path_refused(done, tmp_path / "burden.db", f"{tmp_path / 'burden.db'} cannot be opened {READ_ONLY}")
+    assert "Permission denied" not in done.stderr
