@@ -55,7 +55,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sess
 
 from .config import DB_SETTING
 from .errors import LogBusy, LogCorrupt, LogRefused, ServiceFault, StorageFault
-from .paths import FIXES, denied, file_problem, no_file, not_writable, read_only, unreachable
+from .paths import FIXES, denied, file_problem, no_file, no_room, not_writable, read_only, unreachable
 
 BEGIN_OPTION = "burden_begin"
 REPLAY_BATCH = 500
@@ -77,6 +77,8 @@ FAULT_OF_MESSAGE = (
 )
 """The same by message, for the errors Python's sqlite3 module raises without a result code."""
 QUICK_CHECK_LISTED = 3
+LITTLE_ROOM_BYTES = 1 << 20
+"""Less room than this left where the log is, when its storage fails at start, is named as the likely reason."""
 WAL_HEADER = struct.Struct(">8I")
 """A write-ahead log's header: magic, version, page size, checkpoint, two salts, two checksums."""
 WAL_MAGIC = {0x377F0682: "<", 0x377F0683: ">"}
@@ -359,14 +361,20 @@ class LogLock:
             raise path_refused(f"{named} cannot be locked ({exc.strerror}): keep the log on a file system with "
                                "flock, such as a local disk") from None
         try:
-            file.seek(0)
-            file.truncate()
-            file.write(f"pid {os.getpid()} on {socket.gethostname()} since {utc_now()}\n")
-            file.flush()
+            file.truncate(0)
+            # unbuffered: a buffered line that did not fit would raise again when the file is closed
+            os.write(file.fileno(), f"pid {os.getpid()} on {socket.gethostname()} since {utc_now()}\n".encode())
         except OSError as exc:
             file.close()
-            raise path_refused(f"{named} cannot be written ({exc.strerror}); check the disk that holds it") from None
+            raise path_refused(self.write_problem(named, exc)) from None
         self._file = file
+
+    @staticmethod
+    def write_problem(named: str, error: OSError) -> str:
+        """Why the lock file (``named``) could not be written, and what to do."""
+        if error.errno == errno.ENOSPC:
+            return no_room(named, "written")
+        return f"{named} cannot be written ({error.strerror}); check the disk that holds it"
 
     def open_problem(self, named: str, error: OSError) -> str:
         """Why the lock file (``named``) could not be opened, and what to do."""
@@ -374,12 +382,13 @@ class LogLock:
             return (f"{named} cannot be opened ({error.strerror}): its name is the database's and {LOCK_SUFFIX}, so "
                     f"the database's name must be {len(LOCK_SUFFIX)} bytes shorter than the file system allows (250 "
                     "bytes on most); give a shorter one")
+        done = "opened" if os.path.lexists(self.path) else "made"
         if error.errno == errno.EROFS:
-            return read_only(named, "opened" if os.path.lexists(self.path) else "made")
-        if error.errno == errno.EACCES and os.path.lexists(self.path):
-            return denied(named, "opened", "write it", "folder")
+            return read_only(named, done)
+        if error.errno == errno.ENOSPC:  # no inode left
+            return no_room(named, done)
         if error.errno == errno.EACCES:
-            return denied(named, "made", "make files in its folder", "folder")
+            return denied(named, done, "write it" if done == "opened" else "make files in its folder", "folder")
         if error.errno in FIXES:  # a lookup that failed: a loop of links
             return unreachable(named, error)
         return f"{named} cannot be opened ({error.strerror or error})"
@@ -597,11 +606,32 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
             db.files = LogFiles(path)
     except ServiceFault as exc:
         db.dispose()
-        raise LogRefused(name, exc.reason) from None
+        raise LogRefused(name, exc.reason + little_room(path)) from None
     except LogRefused:
         db.dispose()
         raise
     return db
+
+
+def little_room(database: Path | None) -> str:
+    """``"; the file system that holds it has only <n> bytes left ..."`` where the SQLite file's has
+    less than :data:`LITTLE_ROOM_BYTES` or no inode left (SQLite says "disk I/O error" of a wal-index
+    it cannot grow, and "database or disk is full" without naming the disk); else nothing."""
+    try:
+        found = os.statvfs(database.parent) if database is not None else None
+    except OSError:
+        found = None
+    if found is None:
+        return ""
+    room = found.f_bavail * found.f_frsize
+    if room < LITTLE_ROOM_BYTES:
+        left = f"only {room} bytes"
+    elif found.f_files and not found.f_favail:  # f_files 0: a file system that counts no inodes
+        left = "no inode"
+    else:
+        return ""
+    return (f"; the file system that holds it has {left} left, which is likely why: make room on it, or choose "
+            f"another folder ({DB_SETTING})")
 
 
 def path_refused(problem: str) -> LogRefused:

@@ -51,6 +51,12 @@ def read_only(named: str, done: str, instead: str = "folder") -> str:
             f"read-only; mount it read-write, or choose another {instead}")
 
 
+def no_room(named: str, done: str) -> str:
+    """``"<named> cannot be <done> (No space left on device): "`` and the fix."""
+    return (f"{named} cannot be {done} ({os.strerror(errno.ENOSPC)}): the file system that holds it is full; make "
+            "room on it, or choose another folder")
+
+
 def on_read_only_mount(path: Path) -> bool:
     """Whether ``path`` is on a file system mounted read-only, where no one, root included, may write."""
     try:

@@ -4,6 +4,7 @@ log's files."""
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import sqlite3
@@ -98,3 +99,33 @@ def test_a_log_file_mounted_read_only_is_refused_as_such_not_as_permission_denie
     done = serve(tmp_path / "burden.db")
     assert_path_refused(done, tmp_path / "burden.db", f"{tmp_path / 'burden.db'} cannot be opened {READ_ONLY}")
     assert "Permission denied" not in done.stderr
+
+
+def full_tmpfs(mount, folder: Path, **files: str) -> Path:
+    """``folder``, a small tmpfs holding ``files`` (name: text), then filled up."""
+    folder.mkdir()
+    mount("-t", "tmpfs", "-o", "size=64k", "tmpfs", target=folder)
+    for name, content in files.items():
+        (folder / name).write_text(content)
+    with open(folder / "filler", "wb", buffering=0) as filler, pytest.raises(OSError) as full:
+        while True:
+            filler.write(bytes(4096))
+    assert full.value.errno == errno.ENOSPC
+    return folder
+
+
+def test_a_log_on_a_full_file_system_whose_lock_file_cannot_be_written_is_refused(tmp_path, mount):
+    """The holder's line, buffered, was written again as the lock file was closed: a traceback."""
+    folder = full_tmpfs(mount, tmp_path / "plant")
+    lock = folder / "burden.db.lock"
+    assert_path_refused(serve(folder / "burden.db"), lock, f"the lock file {lock} cannot be written (No space left "
+                        "on device): the file system that holds it is full; make room on it, or choose another folder")
+
+
+def test_a_log_on_a_full_file_system_says_so_where_sqlite_says_the_storage_failed(tmp_path, mount):
+    """A lock file left by an earlier start is written again in the room it had; SQLite then has none
+    for the log, and said only "check the disk"."""
+    folder = full_tmpfs(mount, tmp_path / "plant", **{"burden.db.lock": "pid 1 on plant since 2026-01-01\n"})
+    assert_refused(serve(folder / "burden.db"), f"error: {folder / 'burden.db'}: the storage of the dump log failed",
+                   "the file system that holds it has only 0 bytes left, which is likely why: make room on it, or "
+                   "choose another folder (--db or BURDEN_DB)")
