@@ -479,19 +479,23 @@ def links_problem(path: Path, found: os.stat_result | OSError, means: str) -> st
 
 
 def opening_problem(database: Path) -> str | None:
-    """What refuses a SQLite file before it is read: it, its write-ahead log or its wal-index cannot
-    be looked up (a loop of symbolic links: SQLite could not open it, said as a failing disk), is no
-    file (a folder, a named pipe: SQLite would wait on a pipe, or say a disk fails; a folder's links
-    were taken for a second name), has a second name, or may not be read and written by this user
-    or on a read-only file system, its folder may not be written where one of them is still to be
-    made (SQLite said "unable to open database file" for both), or the write-ahead log's header is
-    damaged."""
+    """What refuses a SQLite file before it is read: it, its write-ahead log or its wal-index is a
+    symbolic link (SQLite follows none to those two), cannot be looked up (a loop of symbolic
+    links: SQLite could not open it, said as a failing disk), is no file (a folder, a named pipe:
+    SQLite would wait on a pipe, or say a disk fails; a folder's links were taken for a second
+    name), has a second name, or may not be read and written by this user or on a read-only file
+    system, its folder may not be written where one of them is still to be made (SQLite said
+    "unable to open database file" for both), or the write-ahead log's header is damaged."""
     to_make = False
     for path, means in zip(log_paths(database), SECOND_NAME_MEANS, strict=True):
         found = file_status(path)
+        if isinstance(found, OSError) and found.errno != errno.ENOENT:
+            return unreachable(str(path), found)
+        if os.path.islink(path):  # SQLite said "unable to open database file"
+            return (f"{path} is a symbolic link (to {os.readlink(path)}), which SQLite does not follow where it "
+                    "keeps a file of the log; move the file it leads to in its place, or remove the link if it "
+                    "leads to none")
         if isinstance(found, OSError):
-            if found.errno != errno.ENOENT:
-                return unreachable(str(path), found)
             to_make = True
             continue
         problem = no_file(str(path), found)

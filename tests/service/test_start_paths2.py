@@ -129,3 +129,19 @@ def test_a_log_on_a_full_file_system_says_so_where_sqlite_says_the_storage_faile
     assert_refused(serve(folder / "burden.db"), f"error: {folder / 'burden.db'}: the storage of the dump log failed",
                    "the file system that holds it has only 0 bytes left, which is likely why: make room on it, or "
                    "choose another folder (--db or BURDEN_DB)")
+
+
+@pytest.mark.parametrize("name, target", [("burden.db-wal", "nowhere"), ("burden.db-wal", "saved-wal"),
+                                          ("burden.db-shm", "saved-shm")])
+def test_a_write_ahead_log_or_wal_index_that_is_a_symbolic_link_is_refused_naming_it(tmp_path, name, target):
+    """SQLite does not follow one: "the storage of the dump log failed: unable to open database file;
+    check the disk", and the database file was made before."""
+    if target != "nowhere":
+        (tmp_path / target).write_bytes(b"")
+    link = tmp_path / name
+    link.symlink_to(target)
+    done = serve(tmp_path / "burden.db")
+    assert_path_refused(done, link, f"{link} is a symbolic link (to {target}), which SQLite does not follow where "
+                        "it keeps a file of the log; move the file it leads to in its place, or remove the link if "
+                        "it leads to none")
+    assert not (tmp_path / "burden.db").exists()
