@@ -8,7 +8,9 @@ import errno
 import os
 import shutil
 import socket
+import stat
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -37,8 +39,36 @@ def unprivileged():
     probe = subprocess.run(as_nobody() + burden_command() + ["--help"], capture_output=True, text=True,
                            timeout=START_TIMEOUT_S, check=False)
     if probe.returncode != 0:
-        pytest.skip(f"uid {NOBODY} cannot run this burden (its interpreter or packages are not readable by other "
-                    f"users): {probe.stderr.strip()[-300:]}")
+        pytest.skip(why_others_cannot_run(Path(os.path.realpath(sys.executable)), probe.stderr))
+
+
+def why_others_cannot_run(interpreter: Path, stderr: str) -> str:
+    """Why uid ``NOBODY`` could not run this ``burden`` (``stderr`` its probe's): the first folder on the
+    way to the ``interpreter`` that other users may not search (a pyenv under a 0700 home), else the probe's
+    own words (a package they may not read, say)."""
+    closed = next((folder for folder in reversed(interpreter.parents) if not folder.stat().st_mode & stat.S_IXOTH),
+                  None)
+    if closed is None:
+        return f"uid {NOBODY} cannot run this burden: {stderr.strip()[-300:]}"
+    return (f"uid {NOBODY} cannot execute the interpreter {interpreter}: the folder {closed} (mode "
+            f"{stat.S_IMODE(closed.stat().st_mode):o}) may not be searched by other users; run the tests with a "
+            "Python that other users may run, in a venv whose folders they may read (.ci/run makes its venv's "
+            "folder 755)")
+
+
+def test_the_skip_reason_names_the_folder_other_users_may_not_search():
+    """Under a temporary folder of the system's, which every user may search: pytest's ``tmp_path`` is
+    under one only root may."""
+    with tempfile.TemporaryDirectory() as top:
+        home = Path(top) / "home"
+        interpreter = home / "pyenv" / "bin" / "python3"
+        interpreter.parent.mkdir(parents=True)
+        interpreter.write_text("")
+        Path(top).chmod(0o755)
+        home.chmod(0o700)
+        reason = why_others_cannot_run(interpreter, "setpriv: failed to execute: Permission denied")
+    assert reason.startswith(f"uid {NOBODY} cannot execute the interpreter {interpreter}: the folder {home} (mode "
+                             "700) may not be searched by other users"), reason
 
 
 @pytest.fixture
