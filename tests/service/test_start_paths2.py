@@ -1,6 +1,6 @@
 """Start-up refusals of ``--db`` paths, against real ``burden serve`` processes: the ``~user`` of a path
 said once, a read-only file system, a full one, and links SQLite will not follow where it keeps the
-log's files."""
+log's files; and a log's folder removed while it is served."""
 
 from __future__ import annotations
 
@@ -11,9 +11,11 @@ import sqlite3
 import subprocess
 from pathlib import Path
 
+import httpx
 import pytest
 
-from burden.service.bench.server import burden_command, environment
+from burden.service.bench.server import burden_command, environment, running_server
+from tests.service.api_bodies import charge_bodies
 from tests.service.test_api_start import START_TIMEOUT_S, assert_path_refused, assert_refused, serve
 
 SETPRIV = shutil.which("setpriv")
@@ -145,3 +147,22 @@ def test_a_write_ahead_log_or_wal_index_that_is_a_symbolic_link_is_refused_namin
                         "it keeps a file of the log; move the file it leads to in its place, or remove the link if "
                         "it leads to none")
     assert not (tmp_path / "burden.db").exists()
+
+
+def test_a_log_whose_folder_is_removed_while_serving_takes_no_dump_and_is_not_ready(tmp_path):
+    """SQLite would go on writing to the removed files, and every dump taken then would be lost; nor
+    is a new log begun where a folder of that name is made again."""
+    folder = tmp_path / "plant"
+    with running_server(folder) as server, httpx.Client(base_url=server.url, timeout=30) as http:
+        first, second = charge_bodies("rm", 1)
+        assert http.post("/v1/dumps", json=first).status_code == 201
+        shutil.rmtree(folder)
+        for _ in range(2):  # the folder gone, then made again, empty
+            refused = http.post("/v1/dumps", json=second)
+            assert refused.status_code == 503, refused.text
+            assert f"{server.db_path} was removed or replaced" in refused.json()["detail"][0]["reason"]
+            ready = http.get("/readyz")
+            assert ready.status_code == 503 and ready.json()["fault"]["kind"] == "storage_fault", ready.text
+            folder.mkdir(exist_ok=True)
+        assert http.get("/v1/state").json()["dumps_logged"] == 1
+        assert list(folder.iterdir()) == []
