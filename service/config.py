@@ -11,7 +11,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, SecretStr, field_validator
+from pydantic import Field, SecretStr, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from burden.model.errors import BurdenError
@@ -23,6 +23,11 @@ DEPLOYMENT_VARIABLES = frozenset({"BURDEN_HEALTH_URL"})
 environment, so that :func:`unknown_variables` does not take them for misspelt settings:
 ``BURDEN_HEALTH_URL``, the URL the container's health check asks (deploy/healthcheck.py; by default
 ``/readyz`` where ``BURDEN_HOST`` and ``BURDEN_PORT`` say the service listens)."""
+
+
+EMPTY_PATH_MEANS = {"db": "a SQLite file path or a SQLAlchemy URL, or leave it unset for burden.db",
+                    "furnace_file": "a furnace TOML file, or leave it unset for the paper's furnace"}
+"""What to give instead of an empty path, by setting."""
 
 
 class Settings(BaseSettings):
@@ -57,6 +62,13 @@ class Settings(BaseSettings):
                                                 "and a request body must not pause for longer.")
     max_connections: int = Field(512, ge=1, le=100_000, description="Open connections; more are answered 503 "
                                                                     "and closed at once.")
+
+    @field_validator("db", "furnace_file", mode="before")
+    @classmethod
+    def _path_given(cls, value: Any, info: ValidationInfo) -> Any:
+        if isinstance(value, str) and not value.strip():  # the path "" is the current folder
+            raise ValueError(f"is empty: give {EMPTY_PATH_MEANS[info.field_name]}")
+        return value
 
     @field_validator("host")
     @classmethod

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import re
-from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -27,7 +26,8 @@ def serve(
         "--port", help="Port [BURDEN_PORT, 8000]; 0: one the system picks, logged in the \"listening\" line.")] = None,
     db: Annotated[str | None, typer.Option(
         "--db", help="SQLite file or SQLAlchemy URL [BURDEN_DB, burden.db].")] = None,
-    furnace: Annotated[Path | None, typer.Option("--furnace", help="Furnace TOML file [BURDEN_FURNACE_FILE].")] = None,
+    furnace: Annotated[str | None, typer.Option(  # not a Path: the path "" would be the current folder
+        "--furnace", help="Furnace TOML file [BURDEN_FURNACE_FILE].")] = None,
 ):
     """Serve the REST API; every setting can also come from a BURDEN_* variable (see docs/service.md).
 

@@ -166,3 +166,20 @@ def test_a_log_whose_folder_is_removed_while_serving_takes_no_dump_and_is_not_re
             folder.mkdir(exist_ok=True)
         assert http.get("/v1/state").json()["dumps_logged"] == 1
         assert list(folder.iterdir()) == []
+
+
+@pytest.mark.parametrize("option, variable, words", [
+    ("--db", "db", "give a SQLite file path or a SQLAlchemy URL, or leave it unset for burden.db"),
+    ("--furnace", "furnace_file", "give a furnace TOML file, or leave it unset for the paper's furnace"),
+])
+def test_an_empty_path_is_refused_naming_the_setting_not_taken_for_the_current_folder(tmp_path, option, variable,
+                                                                                      words):
+    """It was "<the current folder> is a folder, not a file"."""
+    db = [] if option == "--db" else ["--db", str(tmp_path / "burden.db")]
+    given = subprocess.run(burden_command() + ["serve", "--port", "1", *db, option, ""], env=environment({}),
+                           capture_output=True, text=True, timeout=START_TIMEOUT_S, check=False, cwd=tmp_path)
+    assert_refused(given, f"error: bad setting: {option}: is empty: {words}")
+    from_environment = subprocess.run(burden_command() + ["serve", "--port", "1", *db],
+                                      env=environment({variable: " "}), capture_output=True, text=True,
+                                      timeout=START_TIMEOUT_S, check=False, cwd=tmp_path)
+    assert_refused(from_environment, f"error: bad setting: BURDEN_{variable.upper()}: is empty: {words}")
