@@ -19,6 +19,7 @@ from fastapi import FastAPI
 from fastapi_offline import FastAPIOffline
 
 from burden.model import Scene
+from burden.model.errors import BurdenError
 
 from . import config as settings_module
 from . import errors, startup
@@ -37,6 +38,26 @@ DESCRIPTION = """Corrected chute angles and the ore/coke profile per dump for th
 every dump is logged (SQLite by default) before it is answered. Units are in the field names."""
 
 
+DUMP_SCENE_SETTINGS = {"scene.preset": "BURDEN_DUMP_PRESET", "scene.effects": "BURDEN_DUMP_EFFECTS",
+                       "scene.numerics": "BURDEN_DUMP_NUMERICS", "numerics": "BURDEN_DUMP_NUMERICS"}
+"""The setting of each part of the dump scene, by the model's name of the part."""
+
+
+def dump_scene(settings: Settings) -> Scene:
+    """The scene every dump runs; a part the model refuses is named by its ``BURDEN_DUMP_*`` setting,
+    and a key of it after the setting (``bad setting: BURDEN_DUMP_EFFECTS: landing: ...``)."""
+    try:
+        return Scene.build(settings.dump_preset, settings.dump_effects, DUMP_OUTPUTS, settings.dump_numerics)
+    except BurdenError as exc:
+        part, key = exc.field, ""
+        if part not in DUMP_SCENE_SETTINGS:
+            part, _, key = part.rpartition(".")
+        if part not in DUMP_SCENE_SETTINGS:
+            raise
+        raise BurdenError(f"bad setting: {DUMP_SCENE_SETTINGS[part]}", f"{key}: {exc.reason}" if key else exc.reason) \
+            from None
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The app for ``settings`` (the ``BURDEN_*`` environment when omitted).
 
@@ -46,7 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     """
     settings = settings or settings_module.settings()
     config = read_furnace(settings.furnace_file, FURNACE_SETTING)
-    scene = Scene.build(settings.dump_preset, settings.dump_effects, DUMP_OUTPUTS, settings.dump_numerics)
+    scene = dump_scene(settings)
     metrics = Metrics()
 
     @asynccontextmanager

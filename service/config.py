@@ -25,6 +25,9 @@ environment, so that :func:`unknown_variables` does not take them for misspelt s
 ``/readyz`` where ``BURDEN_HOST`` and ``BURDEN_PORT`` say the service listens)."""
 
 
+SQLITE_MAX_BUSY_TIMEOUT_MS = 2**31 - 1
+"""SQLite reads ``PRAGMA busy_timeout`` as a C int: a larger value is taken as 0, no waiting at all."""
+
 EMPTY_PATH_MEANS = {"db": "a SQLite file path or a SQLAlchemy URL, or leave it unset for burden.db",
                     "furnace_file": "a furnace TOML file, or leave it unset for the paper's furnace"}
 """What to give instead of an empty path, by setting."""
@@ -45,7 +48,8 @@ class Settings(BaseSettings):
                                                         "named in the `listening` log line.")
     max_body_bytes: int = Field(1_048_576, ge=1024, description="Larger request bodies get 413.")
     max_page: int = Field(1000, ge=1, description="Largest `limit` of GET /v1/dumps.")
-    busy_timeout_ms: int = Field(30_000, ge=0, description="SQLite busy timeout.")
+    busy_timeout_ms: int = Field(30_000, ge=0, le=SQLITE_MAX_BUSY_TIMEOUT_MS,
+                                 description="SQLite busy timeout [ms]; at most 2147483647, the largest SQLite takes.")
     snapshot_every: int = Field(100, ge=0, description="Snapshot the burden state every N dumps; 0: never.")
     dump_preset: str = Field("improved", description="Scene preset used for dumps.")
     dump_effects: dict[str, Any] = Field(default_factory=dict, description="Effects overridden for dumps (JSON).")

@@ -8,7 +8,7 @@ from importlib import resources
 import pytest
 from typer.testing import CliRunner
 
-from burden.model.errors import InvalidInput, UnknownName
+from burden.model.errors import BurdenError, InvalidInput
 from burden.service.app import create_app
 from burden.service.bench.server import burden_command, environment
 from burden.service.cli import app as cli
@@ -53,8 +53,18 @@ def test_limits_are_checked():
         Settings(max_body_bytes=0)
 
 
-def test_a_bad_dump_scene_fails_at_start_with_the_models_message(tmp_path):
-    with pytest.raises(UnknownName, match="valid values are"):
+def test_a_busy_timeout_sqlite_would_take_as_none_is_refused():
+    """SQLite reads a busy timeout over 2**31 - 1 ms as 0: a dump would fail at once on a held lock."""
+    assert Settings(busy_timeout_ms=2**31 - 1).busy_timeout_ms == 2**31 - 1
+    refused = CliRunner().invoke(cli, ["serve"], env={"BURDEN_BUSY_TIMEOUT_MS": "99999999999999999999"})
+    assert refused.exit_code == 2
+    assert "error: bad setting: BURDEN_BUSY_TIMEOUT_MS: Input should be less than or equal to 2147483647" \
+        in refused.output
+
+
+def test_a_bad_dump_scene_fails_at_start_with_the_models_message_and_the_setting(tmp_path):
+    with pytest.raises(BurdenError, match="^bad setting: BURDEN_DUMP_EFFECTS: landing: unknown value 'sideways'; "
+                                          "valid values are"):
         create_app(Settings(db=str(tmp_path / "a.db"), dump_effects={"landing": "sideways"}))
 
 
@@ -84,7 +94,7 @@ def test_burden_serve_refuses_a_bad_setting_with_status_2(tmp_path):
     env = environment({"db": str(tmp_path / "x.db"), "dump_effects": {"landing": "sideways"}})
     done = subprocess.run(burden_command() + ["serve", "--port", "1"], env=env, capture_output=True, text=True,
                           timeout=60, check=False)
-    assert done.returncode == 2 and "scene.effects.landing" in done.stderr and "stock_line" in done.stderr
+    assert done.returncode == 2 and "BURDEN_DUMP_EFFECTS: landing" in done.stderr and "stock_line" in done.stderr
     port = CliRunner().invoke(cli, ["serve", "--port", "70000"])  # was named BURDEN_PORT
     assert port.exit_code == 2 and "error: bad setting: --port: Input should be less than" in port.output
     port = CliRunner().invoke(cli, ["serve"], env={"BURDEN_PORT": "70000"})

@@ -396,10 +396,20 @@ def test_a_furnace_file_that_is_not_utf8_is_refused_by_burden_serve(tmp_path):
 @pytest.mark.parametrize("effects, words", [
     ("{landing: surface", ("BURDEN_DUMP_EFFECTS", "not valid JSON")),
     ('["landing"]', ("BURDEN_DUMP_EFFECTS", "dictionary")),
-    ('{"coriolis": "maybe"}', ("scene.effects.coriolis",)),
+    ('{"coriolis": "maybe"}', ("bad setting: BURDEN_DUMP_EFFECTS: coriolis: must be true or false",)),
+    ('{"sideways": true}', ("bad setting: BURDEN_DUMP_EFFECTS: unknown value 'sideways'", "landing")),
 ])
 def test_bad_dump_effects_are_refused_naming_the_setting(tmp_path, effects, words):
     assert_refused(serve(tmp_path / "e.db", dump_effects=effects), *words)
+
+
+@pytest.mark.parametrize("setting, value, words", [
+    ("dump_preset", "nosuch", "bad setting: BURDEN_DUMP_PRESET: unknown value 'nosuch'; valid values are improved"),
+    ("dump_numerics", '{"ode_rtol": -1}', "bad setting: BURDEN_DUMP_NUMERICS: ode_rtol: must lie in"),
+    ("dump_numerics", '{"rtol": 1e-8}', "bad setting: BURDEN_DUMP_NUMERICS: unknown value 'rtol'"),
+])
+def test_a_bad_dump_scene_is_refused_naming_its_setting(tmp_path, setting, value, words):
+    assert_refused(serve(tmp_path / "s.db", **{setting: value}), words)
 
 
 def test_a_clean_stop_leaves_the_log_and_its_lock_file_which_the_repository_ignores(tmp_path):
