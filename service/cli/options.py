@@ -30,8 +30,18 @@ if TYPE_CHECKING:
     from burden.model import BurdenChain, FurnaceConfig
     from burden.model.charging import ChargingMatrix
 
+
+def given_path(text: str) -> Path:
+    """A file option's or argument's text as a path, the parser of each: an empty one is refused, which
+    ``Path`` would take for the current folder (``"$PLOT"`` unset was ". is a folder, not a file")."""
+    if not text.strip():
+        raise typer.BadParameter("is empty or blank; give a file's name")
+    return Path(text)
+
+
 FurnaceOption = Annotated[Path | None, typer.Option(
-    "--furnace", help="Furnace TOML file; the paper's 1080 m^3 furnace by default.")]
+    "--furnace", help="Furnace TOML file; the paper's 1080 m^3 furnace by default.", parser=given_path,
+    metavar="<path>")]
 PresetOption = Annotated[str, typer.Option("--preset", help="Trajectory model: improved (default) or original.")]
 EffectOption = Annotated[list[str] | None, typer.Option(
     "--effect", help="Override an effect, e.g. coriolis=true, landing=surface, chute_rotation=physical. Repeatable.")]
@@ -118,7 +128,7 @@ def _unwritable(path: Path) -> str | None:
 def output_or_stdout(value: str | None, option: str) -> str | None:
     """``value`` as given: ``-`` for standard output, else a file name checked by ``output_file``."""
     if value not in (None, "-"):
-        output_file(Path(value), option)
+        output_file(given_path(value), option)
     return value
 
 
@@ -177,13 +187,15 @@ def checked(check: Callable[[Any, str], Any]) -> Callable:
 
 def output_option(name: str, help: str, **kwargs) -> Any:
     """A ``typer.Option`` for a file the command writes, refused at parse time if it cannot be written."""
-    return typer.Option(name, help=help, callback=checked(output_file), **kwargs)
+    return typer.Option(name, help=help, callback=checked(output_file), parser=given_path, metavar="<path>",
+                        **kwargs)
 
 
 def plot_option(help: str, **kwargs) -> Any:
     """A ``--plot`` option: a figure file, refused at parse time if it cannot be written or its extension
     names no format matplotlib draws."""
-    return typer.Option("--plot", help=help, callback=checked(plot_file), **kwargs)
+    return typer.Option("--plot", help=help, callback=checked(plot_file), parser=given_path, metavar="<path>",
+                        **kwargs)
 
 
 def distinct_files(outputs: dict[str, Path | str | None], inputs: tuple[Path | None, ...] = ()):

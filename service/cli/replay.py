@@ -17,6 +17,7 @@ from .options import (
     checked,
     distinct_files,
     fail,
+    given_path,
     output_option,
     plot_option,
     positive_seconds,
@@ -35,7 +36,7 @@ LISTED_ERRORS = 40
 @app.command()
 def replay(
     traces: Annotated[list[Path], typer.Argument(
-        help="Trace CSV files, played in the order given.", show_default=False)],
+        help="Trace CSV files, played in the order given.", show_default=False, parser=given_path)],
     url: Annotated[str, typer.Option("--url", envvar="BURDEN_URL", help="Base URL of the running service.",
                                      callback=checked(service_url))],
     speed: Annotated[float, typer.Option(
@@ -50,7 +51,8 @@ def replay(
         "--api-key", envvar="BURDEN_API_KEY", help="Sent as X-API-Key.", show_default=False,
         callback=checked(header_value))] = None,
     furnace: Annotated[Path | None, typer.Option(
-        "--furnace", help="Take the default matrices from this furnace file instead of GET /v1/furnace.")] = None,
+        "--furnace", help="Take the default matrices from this furnace file instead of GET /v1/furnace.",
+        parser=given_path, metavar="<path>")] = None,
     timeout: Annotated[float, typer.Option(
         "--timeout", help="Time to wait for each answer [s] (above 0, at most a day).",
         callback=checked(positive_seconds))] = 30.0,

@@ -254,3 +254,23 @@ def test_replay_draws_its_plot_in_the_format_of_the_extension(served, tmp_path):
     out = run("replay", trace(tmp_path, "svg"), "--url", served.url, "--plot", tmp_path / "r.svg")
     assert out.exit_code == 0, out.output
     assert (tmp_path / "r.svg").read_bytes().startswith(SVG)
+
+
+@pytest.mark.parametrize("value", ["", "  "])
+@pytest.mark.parametrize("args, option", [
+    *[(command, option) for command, option, _, _ in FILE_OPTIONS],
+    (["correct", "--stock-line", "3"], "--furnace"),
+    (["charge", "--stock-line", "3"], "--furnace"),
+    (["trajectory", "--angles", "30"], "--furnace"),
+    (["bench", "accuracy", "--only", "grid"], "--csv"),
+    (["bench", "accuracy", "--only", "grid"], "--plot"),
+    (["replay", "trace.csv", "--url", "http://127.0.0.1:1"], "--furnace"),
+    (["replay", "trace.csv", "--url", "http://127.0.0.1:1"], "--report"),
+    (["replay", "--url", "http://127.0.0.1:1"], "traces"),
+])
+def test_an_empty_file_name_is_refused_not_taken_for_the_current_folder(args, option, value):
+    """``Path("")`` is the current folder: an unset ``"$PLOT"`` was ". is a folder, not a file"."""
+    given = [*args, value] if option == "traces" else [*args, option, value]
+    result = run(*given)
+    assert result.exit_code == 2 and "Traceback" not in result.output, result.output
+    assert f"Invalid value for '{option}': is empty or blank; give a file's name" in result.output
