@@ -10,11 +10,15 @@ memory. Here:
   opened, or after its last answer and the end of that request's body, is answered 408 and closed
   (a connection waiting for its answer is left alone);
 - a request whose body is due, answered already or not, and of which no byte arrives for
-  ``header_timeout`` seconds is ended: answered 408 and closed if its answer has not begun, else
-  closed, the app seeing the client gone. A body is timed only while it is read: not while a
+  ``header_timeout`` seconds, or which arrives slower than :data:`MIN_BODY_BYTES_PER_S` (it may
+  take ``header_timeout`` seconds and one more for each :data:`MIN_BODY_BYTES_PER_S` bytes that
+  arrived), is ended: answered 408 and closed if its answer has not begun, else closed, the app
+  seeing the client gone. So a client that sends a byte just before each timeout holds its
+  connection for one timeout, not for ever. A body is timed only while it is read: not while a
   pipelined request waits for the answers before its own, nor while uvicorn holds what it read
   until the app takes it, nor while the client waits for the ``100 Continue`` that the app's first
-  read sends; it then has a whole timeout again from the first time it is seen let go;
+  read sends; it then has a whole timeout again, and its bytes are counted afresh, from the first
+  time it is seen let go;
 - a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed, after the
   answers to the requests before it on the connection (pipelined ones), and a request the parser
   cannot read is answered 400 in the service's error shape (uvicorn's is plain text);
@@ -54,6 +58,10 @@ BLANK_LINE = b"\r\n\r\n"
 """What ends a request head (llhttp, httptools' parser, wants CRLF line ends) and a chunked body."""
 FRAMING = (b"content-length", b"transfer-encoding")
 """The headers that say where a request's body ends."""
+MIN_BODY_BYTES_PER_S = 4096
+"""The slowest a request body may arrive on average, past its first ``header_timeout`` seconds
+[bytes/s]: a 1 MiB body (the default ``BURDEN_MAX_BODY_BYTES``) may take 256 s more than the
+timeout, a dump's few kB about a second more."""
 
 
 def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[str, str]) -> bytes:
@@ -101,7 +109,8 @@ class GuardedProtocol(HttpToolsProtocol):
     The head timer runs from the connection's opening, and from each answer that leaves no
     pipelined request waiting (or from its request's end, for an answer sent before its body
     ended), until a request head is complete. The body timer runs from the end of a head whose
-    request does not end with it, and again from each read, until the request's end. A head's
+    request does not end with it, and again from each read, until the request's end, and runs out
+    at the latest when the body's bytes fall behind :data:`MIN_BODY_BYTES_PER_S`. A head's
     bytes are counted by feeding the parser in pieces that end wherever a head or a body may end
     (after each blank line, at the end of a body of known length): so the body that shares a read
     with its head is not counted, a pipelined request's head is counted on its own, and the parser
@@ -120,6 +129,10 @@ class GuardedProtocol(HttpToolsProtocol):
         """The head timer or the body timer: never both, a body being due only once its head is read."""
         self.body_held = False
         """Whether the due body was held back when its timer last ran out."""
+        self.body_since, self.body_received = 0.0, 0
+        """When the due body's bytes began to be counted (loop time), and how many have arrived since."""
+        self.body_too_slow = False
+        """Whether the body timer runs out for a body's rate, not for a pause."""
         self.head_bytes: int | None = 0
         """Bytes of the request head being read; ``None`` from its end to the end of its body."""
         self.body_left: int | None = None
@@ -147,8 +160,10 @@ class GuardedProtocol(HttpToolsProtocol):
             piece, data = data[:cut], data[cut:]
             if self.head_bytes is not None:
                 self.head_bytes += len(piece)
-            elif self.body_left is not None:
-                self.body_left -= len(piece)
+            else:
+                self.body_received += len(piece)
+                if self.body_left is not None:
+                    self.body_left -= len(piece)
             self.fed_tail = (self.fed_tail + piece[-3:])[-3:]
             super().data_received(piece)
             if self.head_bytes is not None and self.head_bytes >= MAX_HEAD_BYTES:  # and the head goes on
@@ -173,6 +188,7 @@ class GuardedProtocol(HttpToolsProtocol):
     def on_headers_complete(self):
         self._stop_waiting()
         self.head_bytes, self.body_left = None, declared_length(self.headers)
+        self._count_body_afresh()
         upgrade_body_parser = self._upgrade_body_parser()  # before the request is run: it may refuse the framing
         super().on_headers_complete()
         if upgrade_body_parser is not None:
@@ -251,7 +267,13 @@ class GuardedProtocol(HttpToolsProtocol):
     def _await_body(self, held: bool = False):
         self._stop_waiting()
         self.body_held = held
-        self.timer = self.loop.call_later(self.header_timeout, self._body_timed_out)
+        pause_end = self.loop.time() + self.header_timeout
+        rate_end = self.body_since + self.header_timeout + self.body_received / MIN_BODY_BYTES_PER_S
+        self.body_too_slow = rate_end < pause_end
+        self.timer = self.loop.call_at(min(pause_end, rate_end), self._body_timed_out)
+
+    def _count_body_afresh(self):
+        self.body_since, self.body_received = self.loop.time(), 0
 
     def _stop_waiting(self):
         if self.timer is not None:
@@ -270,13 +292,21 @@ class GuardedProtocol(HttpToolsProtocol):
             return
         held = self._body_held_back()
         if held or self.body_held:  # or let go since the timer last ran out, just now maybe: a whole timeout more
+            self._count_body_afresh()
             self._await_body(held)
             return
         answer = b"" if self.cycle.response_started else raw_answer(
-            408, "Request Timeout", f"the request body stopped arriving: no byte of it for "
-            f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "body_timeout", {})
+            408, "Request Timeout", self._body_timeout_reason(), "body_timeout", {})
         self._end_cycle()
         self._answer_and_close(answer)
+
+    def _body_timeout_reason(self) -> str:
+        if self.body_too_slow:
+            return (f"the request body arrives too slowly: {self.body_received:,} bytes in "
+                    f"{self.loop.time() - self.body_since:.1f} s, where a body may take {self.header_timeout:g} s "
+                    f"(BURDEN_HEADER_TIMEOUT_S) and 1 s more for each {MIN_BODY_BYTES_PER_S} bytes")
+        return (f"the request body stopped arriving: no byte of it for {self.header_timeout:g} s "
+                "(BURDEN_HEADER_TIMEOUT_S)")
 
     def _end_cycle(self):
         """Read no more, and end the request being read as uvicorn's ``connection_lost`` would: its app

@@ -1,6 +1,7 @@
 """Slow and surplus clients against a real ``burden serve``, over raw sockets: half-sent heads and
 bodies are ended after the timeout (a body still arriving after its answer is not a slow head, and
-one that keeps arriving, each piece within the timeout, is not cut), connections over the cap are
+one that keeps arriving, each piece within the timeout and fast enough on average, is not cut, but
+one that arrives a byte before each timeout is), connections over the cap are
 answered 503 at once, a head over the limit is answered 431 whatever the reads it comes in (and
 only heads are counted), a request offering an upgrade other than a WebSocket's is served as
 HTTP/1.1 without a warning, its body and the requests after it included, and a normal client is
@@ -18,7 +19,12 @@ from contextlib import closing
 import pytest
 
 from burden.service.bench.server import running_server
-from burden.service.connections import BLANK_LINE, MAX_HEAD_BYTES, blank_line_end
+from burden.service.connections import (
+    BLANK_LINE,
+    MAX_HEAD_BYTES,
+    MIN_BODY_BYTES_PER_S,
+    blank_line_end,
+)
 from tests.service.api_bodies import CORRECTION, dump_body
 from tests.service.raw_http import answers_in, read_answer, read_head, read_until_closed
 
@@ -365,16 +371,18 @@ def test_a_body_that_stops_arriving_after_its_answer_is_closed(server, framing, 
 TRICKLE_S = 0.1
 """The pause after each piece of a slow body: a twentieth of the server's timeout."""
 PIECES = 200
-"""The spaces that pad a slow body, one a piece: far more than are sent within the server's timeout."""
+"""The pieces of spaces that pad a slow body: far more than are sent within the server's timeout."""
+PIECE = b" " * (MIN_BODY_BYTES_PER_S // 2)
+"""A piece of a slow body: sent every :data:`TRICKLE_S`, five times the slowest rate a body may arrive at."""
 
 
 def slowly_posted(body: bytes, chunked: bool, path: bytes = b"/v1/corrections") -> tuple[bytes, Iterator[bytes]]:
-    """The head of a ``POST`` of ``body`` padded with :data:`PIECES` spaces, and its body's pieces:
-    ``body``, then a space each (a chunk each, then the last chunk)."""
-    spaces = [b" "] * PIECES
+    """The head of a ``POST`` of ``body`` padded with :data:`PIECES` pieces of spaces, and its body's pieces:
+    ``body``, then a :data:`PIECE` each (a chunk each, then the last chunk)."""
+    spaces = [PIECE] * PIECES
     if chunked:
         return post_head(path, b"Transfer-Encoding: chunked"), iter([*map(chunk, [body, *spaces]), LAST_CHUNK])
-    return post_head(path, b"Content-Length: %d" % (len(body) + PIECES)), iter([body, *spaces])
+    return post_head(path, b"Content-Length: %d" % (len(body) + len(PIECE) * PIECES)), iter([body, *spaces])
 
 
 def trickle(server, sock: socket.socket, pieces: Iterator[bytes]):
@@ -390,7 +398,7 @@ def trickle(server, sock: socket.socket, pieces: Iterator[bytes]):
 
 
 @pytest.mark.parametrize("chunked", [False, True], ids=["length", "chunked"])
-def test_a_body_that_keeps_arriving_is_read_however_long_it_takes(server, chunked):
+def test_a_body_that_keeps_arriving_fast_enough_is_read_however_long_it_takes(server, chunked):
     body = json.dumps(CORRECTION).encode()
     head, pieces = slowly_posted(body, chunked)
     with connect(server) as sock:
@@ -428,3 +436,41 @@ def test_a_pipelined_body_is_not_timed_while_the_answers_before_it_are_awaited(s
         assert answered(sock) == 201
         sock.sendall(b"".join(pieces) + LAST_GET)
         assert [status for status, _ in answers_in(read_until_closed(sock))] == [200, 200]
+
+
+SLOW_BYTE_S = HEAD_TIMEOUT_S / 2
+"""The pause after each byte of a body sent a byte before each timeout: half the server's timeout."""
+SLOW_BYTES = 10
+"""The bytes of such a body sent at most: they take five times as long as it may (the timeout, and
+a fraction of a second for the few bytes)."""
+
+
+def send_a_byte_before_each_timeout(sock: socket.socket, data: bytes) -> int:
+    """Send ``data`` a byte at a time, :data:`SLOW_BYTE_S` apart, until the server answers or closes
+    (or :data:`SLOW_BYTES` are sent); how many were sent."""
+    for sent in range(1, SLOW_BYTES + 1):
+        sock.sendall(data[sent - 1:sent])
+        if select.select([sock], [], [], SLOW_BYTE_S)[0]:
+            return sent
+    return SLOW_BYTES
+
+
+@pytest.mark.parametrize("chunked", [False, True], ids=["length", "chunked"])
+def test_a_body_sent_a_byte_before_each_timeout_is_answered_408_for_its_rate(server, chunked):
+    framing, body = (b"Transfer-Encoding: chunked", chunk(b" " * 100)) if chunked else (b"Content-Length: 100", b" ")
+    with connect(server) as sock:
+        sock.sendall(post_head(b"/v1/corrections", framing))
+        sent = send_a_byte_before_each_timeout(sock, body * 100)
+        status, answer = status_and_body(read_until_closed(sock))
+    [item] = answer["detail"]
+    assert sent < SLOW_BYTES and status == 408 and item["type"] == "body_timeout"
+    assert "arrives too slowly" in item["reason"] and "BURDEN_HEADER_TIMEOUT_S" in item["reason"]
+    assert f"1 s more for each {MIN_BODY_BYTES_PER_S} bytes" in item["reason"]
+
+
+def test_a_body_sent_a_byte_before_each_timeout_after_its_answer_is_closed(server):
+    with connect(server) as sock:
+        sock.sendall(post_head(b"/nowhere", b"Content-Length: 100"))
+        assert answered(sock) == 404  # answered before the body is read
+        sent = send_a_byte_before_each_timeout(sock, b" " * 100)
+        assert sent < SLOW_BYTES and read_until_closed(sock) == b""
