@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import re
 import socket
+import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+
+import uvicorn
+
+START_TIMEOUT_S = 30
 
 
 def read_head(sock: socket.socket) -> tuple[str, dict[str, str], bytes]:
@@ -57,3 +63,26 @@ def refusing_port() -> Iterator[int]:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         yield sock.getsockname()[1]
+
+
+@contextmanager
+def uvicorn_in_a_thread(app, **config) -> Iterator[int]:
+    """``app`` served by uvicorn over real HTTP inside this process, so that the test can break it or hold
+    it (``config``: more of ``uvicorn.Config``'s arguments); its port.
+
+    The socket is bound here and handed to uvicorn: a port found free and bound later can be taken meanwhile."""
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    server = uvicorn.Server(uvicorn.Config(app, log_config=None, **config))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [listener]})
+    thread.start()
+    try:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not server.started:
+            assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
+            time.sleep(0.02)
+        yield listener.getsockname()[1]
+    finally:
+        server.should_exit = True
+        thread.join(START_TIMEOUT_S)
+        listener.close()

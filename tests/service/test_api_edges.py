@@ -6,19 +6,15 @@ from __future__ import annotations
 
 import json
 import socket
-import threading
-import time
-from contextlib import contextmanager
 
 import pytest
-import uvicorn
 
 from burden.service.app import create_app
 from burden.service.bench.server import running_server
 from burden.service.config import Settings
 from tests.service.api_bodies import dump_body
 from tests.service.conftest import make_client
-from tests.service.raw_http import read_answer, read_head
+from tests.service.raw_http import read_answer, read_head, uvicorn_in_a_thread
 
 OVER_ANY_SOCKET_BUFFER = 32 * 1024 * 1024
 """A body larger than the kernel's socket buffers on both ends: a server that stops reading
@@ -102,28 +98,6 @@ def test_a_write_without_the_key_is_refused_before_its_body_is_read(tmp_path):
         keyed = client.post("/v1/dumps", content=b"{not json",
                             headers={"content-type": "application/json", "X-API-Key": "plant-key"})
         assert keyed.status_code == 422
-
-
-@contextmanager
-def uvicorn_in_a_thread(app):
-    """The app served by uvicorn over real HTTP inside this process (so that the test can break it).
-
-    The socket is bound here and handed to uvicorn: a port found free and bound later can be taken meanwhile."""
-    listener = socket.socket()
-    listener.bind(("127.0.0.1", 0))
-    server = uvicorn.Server(uvicorn.Config(app, log_config=None))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [listener]})
-    thread.start()
-    try:
-        deadline = time.monotonic() + SOCKET_TIMEOUT_S
-        while not server.started:
-            assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
-            time.sleep(0.02)
-        yield listener.getsockname()[1]
-    finally:
-        server.should_exit = True
-        thread.join(SOCKET_TIMEOUT_S)
-        listener.close()
 
 
 def test_a_500_carries_the_request_id_and_keeps_the_connection(tmp_path):

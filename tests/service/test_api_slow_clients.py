@@ -9,10 +9,13 @@ served or told 503, never left hanging or refused by a descriptor shortage."""
 
 from __future__ import annotations
 
+import asyncio
 import json
 import select
 import socket
 import sqlite3
+import threading
+import time
 from collections.abc import Iterator
 from contextlib import closing
 
@@ -24,9 +27,10 @@ from burden.service.connections import (
     MAX_HEAD_BYTES,
     MIN_BODY_BYTES_PER_S,
     blank_line_end,
+    guarded_protocol,
 )
 from tests.service.api_bodies import CORRECTION, dump_body
-from tests.service.raw_http import answers_in, read_answer, read_head, read_until_closed
+from tests.service.raw_http import answers_in, read_answer, read_head, read_until_closed, uvicorn_in_a_thread
 
 CAP = 20
 HALF_SENT = CAP + 10
@@ -474,3 +478,55 @@ def test_a_body_sent_a_byte_before_each_timeout_after_its_answer_is_closed(serve
         assert answered(sock) == 404  # answered before the body is read
         sent = send_a_byte_before_each_timeout(sock, b" " * 100)
         assert sent < SLOW_BYTES and read_until_closed(sock) == b""
+
+
+def test_a_body_let_go_just_before_its_timer_runs_out_has_a_whole_timeout_more(server):
+    """The body's timer runs out twice while a dump before it waits for the log's write lock, the lock
+    is let go between the two, and the rest of the body comes after the second: within a timeout of
+    the second, not of the let-go (which would have seen the body ended at the second)."""
+    body = json.dumps(CORRECTION).encode()
+    with closing(sqlite3.connect(server.db_path, isolation_level=None)) as log, connect(server) as sock:
+        log.execute("BEGIN IMMEDIATE")
+        sock.sendall(posted(json.dumps(dump_body("let-go-1")).encode(), path=b"/v1/dumps") + posted(body)[:-10])
+        time.sleep(HEAD_TIMEOUT_S / 2)
+        with connect(server) as halfway:  # answered between the body timer's first and second run-outs
+            assert status_and_body(read_until_closed(halfway))[0] == 408
+            with connect(server) as past_the_second:  # answered between the second and the third
+                log.execute("ROLLBACK")
+                assert answered(sock) == 201  # and the body is let go
+                assert status_and_body(read_until_closed(past_the_second))[0] == 408
+        sock.sendall(body[-10:] + LAST_GET)
+        assert [status for status, _ in answers_in(read_until_closed(sock))] == [200, 200]
+
+
+READ_ALLOWED = threading.Event()
+
+
+async def reads_when_allowed(scope, receive, send):
+    """An app that reads its request's body only once :data:`READ_ALLOWED` is set (an app that
+    checks something slow first, say), and answers how many bytes it read."""
+    while not READ_ALLOWED.is_set():
+        await asyncio.sleep(0.01)
+    body, more = b"", True
+    while more:
+        message = await receive()
+        body, more = body + message.get("body", b""), message.get("more_body", False)
+    answer = b"%d" % len(body)
+    await send({"type": "http.response.start", "status": 200, "headers": [(b"content-length", b"%d" % len(answer))]})
+    await send({"type": "http.response.body", "body": answer})
+
+
+def test_a_body_is_not_timed_while_its_client_waits_for_the_100_continue_the_app_has_yet_to_ask_for():
+    timeout_s = 0.5
+    READ_ALLOWED.clear()
+    with uvicorn_in_a_thread(reads_when_allowed, http=guarded_protocol(timeout_s, 10), lifespan="off") as port, \
+            socket.create_connection(("127.0.0.1", port), timeout=SOCKET_TIMEOUT_S) as sock:
+        sock.sendall(b"POST / HTTP/1.1\r\nHost: x\r\nExpect: 100-continue\r\nContent-Length: 5\r\n\r\n")
+        try:
+            assert not select.select([sock], [], [], 4 * timeout_s)[0]  # four timeouts: no 408
+        finally:
+            READ_ALLOWED.set()  # else the app waits for ever, and uvicorn's shutdown for the app
+        assert read_head(sock)[0] == "HTTP/1.1 100 Continue"
+        sock.sendall(b"12345")
+        status, _, answer = read_answer(sock)
+    assert status.startswith("HTTP/1.1 200") and answer == b"5"
