@@ -13,6 +13,7 @@ from collections.abc import Callable, Coroutine
 from typing import Annotated, Any
 
 from fastapi import Depends, Request, Response
+from fastapi.dependencies.models import Dependant
 from fastapi.routing import APIRoute
 from fastapi.security import APIKeyHeader
 from sqlalchemy.orm import Session
@@ -116,6 +117,33 @@ def repeated_at(value: Any, loc: tuple, repeats: dict[int, list[str]]):
         return
     for key, item in items:
         yield from repeated_at(item, loc + (key,), repeats)
+
+
+class SingleQueryValues(APIRoute):
+    """A route that refuses a query parameter it declares given more than once (``limit=5&limit=7``):
+    FastAPI would read the last value silently, and which one the sender meant is ambiguous."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+        declared = set(query_names(self.dependant))
+
+        async def checked(request: Request) -> Response:
+            counts = Counter(name for name, _ in request.query_params.multi_items() if name in declared)
+            repeated = next((name for name, n in counts.items() if n > 1), None)
+            if repeated is not None:
+                raise ApiError(422, repeated, f"is given {counts[repeated]} times in the query: the service would "
+                               "read one of them silently, and which one was meant is ambiguous; give it once",
+                               "repeated_parameter", loc=["query", repeated])
+            return await handler(request)
+
+        return checked
+
+
+def query_names(dependant: Dependant):
+    """The names of the query parameters of a route's dependant, its dependencies' included."""
+    yield from (param.alias for param in dependant.query_params)
+    for dependency in dependant.dependencies:
+        yield from query_names(dependency)
 
 
 class JsonRequest(Request):

@@ -13,10 +13,10 @@ from ..answers import DumpAnswer, DumpDetail, DumpList, VoidAnswer
 from ..errors import ApiError
 from ..schemas import DUMP_ID_PATTERN, DumpRequest, VoidRequest
 from ..state import FurnaceState, not_in_log
-from .deps import Db, KeyedWrite, ReadSession, State, api_key_header, refusals
+from .deps import Db, KeyedWrite, ReadSession, SingleQueryValues, State, api_key_header, refusals
 
 writes = APIRouter(tags=["dumps"], route_class=KeyedWrite)
-router = APIRouter(tags=["dumps"])
+router = APIRouter(tags=["dumps"], route_class=SingleQueryValues)
 DumpId = Annotated[str, Path(pattern=DUMP_ID_PATTERN, description="The dump_id the dump was logged with.")]
 RETRY_HEADER = "X-Idempotent-Replay"
 REPLAY = {RETRY_HEADER: {"description": "true for a retry answered from the log, false otherwise.",
