@@ -73,6 +73,15 @@ class RepeatedKeys(ValueError):
         self.locs = locs
 
 
+class NotUtf8(ValueError):
+    """A JSON body whose first bytes are those of ``encoding``, UTF-16 or UTF-32, with or without a byte
+    order mark (RFC 8259, section 8.1: JSON exchanged between systems is UTF-8)."""
+
+    def __init__(self, encoding: str):
+        super().__init__(f"a body in {encoding}")
+        self.encoding = encoding
+
+
 STATUS_OF = {LogConflict: (409, "conflict"), NotInLog: (404, "not_found")}
 """HTTP status and error type of the domain errors that are not a 422."""
 
@@ -301,7 +310,8 @@ async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
         return error_answer(request, 422, items, "invalid request")
     if exc.status_code == 400:  # FastAPI's other 400: a body it could not decode (not UTF-8)
         cause = exc.__cause__
-        reason = not_utf8_reason(request, cause) if isinstance(cause, UnicodeDecodeError) else cause or exc.detail
+        reason = not_utf8_reason(request, cause) if isinstance(cause, UnicodeDecodeError | NotUtf8) \
+            else cause or exc.detail
         return error_answer(request, 422, [{"field": "body", "reason": f"body is not valid JSON: {reason}",
                                             "type": "json_invalid"}], "json_invalid")
     headers = exc.headers
@@ -319,16 +329,18 @@ async def http_refused(request: Request, exc: HTTPException) -> JSONResponse:
     return error_answer(request, exc.status_code, [{"field": field, "reason": reason, "type": kind}], kind, headers)
 
 
-def not_utf8_reason(request: Request, error: UnicodeDecodeError) -> str:
-    """Which byte could not be read, and the fix: JSON is UTF-8 (RFC 8259), whatever charset the
-    Content-Type names (``application/json; charset=latin-1`` is read as UTF-8 all the same)."""
+def not_utf8_reason(request: Request, error: UnicodeDecodeError | NotUtf8) -> str:
+    """Which byte could not be read, or which encoding the body is in, and the fix: JSON is UTF-8
+    (RFC 8259), whatever charset the Content-Type names (``application/json; charset=latin-1`` is
+    read as UTF-8 all the same)."""
     message = email.message.Message()
     message["content-type"] = request.headers.get("content-type", "")
     charset = message.get_content_charset()
     named = f" (its Content-Type names charset={_cut(charset)}, which is not read)" \
         if charset and charset.replace("-", "") != "utf8" else ""
-    return (f"byte 0x{error.object[error.start]:02x} at position {error.start} cannot be read as {error.encoding}: "
-            f"send the body as UTF-8{named}")
+    found = f"its first bytes are those of {error.encoding.upper()}, not UTF-8" if isinstance(error, NotUtf8) \
+        else f"byte 0x{error.object[error.start]:02x} at position {error.start} cannot be read as {error.encoding}"
+    return f"{found}: send the body as UTF-8{named}"
 
 
 def allowed_methods(request: Request, named: str) -> list[str]:

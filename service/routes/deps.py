@@ -22,7 +22,7 @@ from burden.model import BurdenChain, Scene
 
 from ..answers import ErrorAnswer
 from ..db import Database, read_session
-from ..errors import ApiError, RepeatedKeys
+from ..errors import ApiError, NotUtf8, RepeatedKeys
 from ..schemas import TrajectoryScene
 from ..state import FurnaceState
 
@@ -76,13 +76,22 @@ def check_api_key(request: Request):
         raise ApiError(401, "X-API-Key", "missing or wrong API key", "unauthorized")
 
 
+BYTE_ORDER_MARK = "\ufeff"
+
+
 def parse_json(body: bytes) -> Any:
-    """A request body as JSON, as FastAPI reads it, but for two things. An object that gives a key
-    twice raises :class:`RepeatedKeys`, naming where (``json`` keeps the last value silently: a
+    """A request body as JSON, as FastAPI reads it, but for three things. It must be UTF-8 (RFC 8259,
+    section 8.1), a byte order mark ignored: one in UTF-16 or UTF-32 raises :class:`NotUtf8` (``json``
+    reads those too), and one with a byte UTF-8 cannot have (an encoded surrogate half among them)
+    raises :class:`UnicodeDecodeError`. An object that gives a key twice raises
+    :class:`RepeatedKeys`, naming where (``json`` keeps the last value silently: a
     ``batch_mass_kg`` sent twice, in t and then in kg, would be logged with one of them). An integer
     with more digits than Python reads (``sys.get_int_max_str_digits()``) is read as the largest it
     reads, of its sign, so that its field refuses it as out of range, as it does 10**30, instead of
     the whole body failing with advice for the server's code."""
+    encoding = json.detect_encoding(body)
+    if not encoding.startswith("utf-8"):
+        raise NotUtf8(encoding)
     repeats = []  # keeps each object alive, so that no other takes its id
 
     def object_of(pairs: list[tuple[str, Any]]) -> dict:
@@ -92,7 +101,7 @@ def parse_json(body: bytes) -> Any:
             repeats.append((value, [key for key, n in counts.items() if n > 1]))
         return value
 
-    data = json.loads(body, object_pairs_hook=object_of, parse_int=integer)
+    data = json.loads(body.decode().removeprefix(BYTE_ORDER_MARK), object_pairs_hook=object_of, parse_int=integer)
     if repeats:
         raise RepeatedKeys(list(repeated_at(data, ("body",), {id(value): keys for value, keys in repeats})))
     return data
