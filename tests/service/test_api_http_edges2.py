@@ -1,15 +1,26 @@
-"""More edges of HTTP against a real ``burden serve``: a query parameter given twice, a body not in UTF-8."""
+"""More edges of HTTP against a real ``burden serve``: a query parameter given twice, a body not in UTF-8;
+and the uvicorn protocol that the service's own overrides, checked against the uvicorn installed."""
 
 from __future__ import annotations
 
+import ast
+import asyncio
 import codecs
+import inspect
 import json
 import re
+import textwrap
 
 import httpx
 import pytest
+import uvicorn
+from uvicorn.config import Config
+from uvicorn.protocols.http.flow_control import FlowControl
+from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol, RequestResponseCycle
+from uvicorn.server import ServerState
 
 from burden.service.bench.server import running_server
+from burden.service.connections import GuardedProtocol
 from burden.service.routes import ROUTERS
 from burden.service.routes.deps import query_names
 from tests.service.api_bodies import TRAJECTORY
@@ -86,3 +97,46 @@ def test_an_encoded_surrogate_half_is_not_utf8(http):
     [item] = answer.json()["detail"]
     assert answer.status_code == 422 and item["type"] == "json_invalid"
     assert "byte 0xed at position" in item["reason"] and "send the body as UTF-8" in item["reason"]
+
+
+UVICORN_HOOKS = {"connection_made", "data_received", "connection_lost", "on_headers_complete", "on_message_complete",
+                 "on_response_complete", "send_400_response", "_unsupported_upgrade_warning"}
+"""The methods of uvicorn's httptools protocol that :class:`GuardedProtocol` overrides: asyncio's, the
+parser's callbacks, and uvicorn's own, private ones among them."""
+UVICORN_STATE = {"connections", "cycle", "flow", "headers", "loop", "parser", "pipeline", "transport"}
+"""What of uvicorn's protocol's state :class:`GuardedProtocol` reads."""
+
+
+def attributes_set_in_init(cls) -> set[str]:
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls.__init__)))
+    return {node.attr for node in ast.walk(tree) if isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store)
+            and isinstance(node.value, ast.Name) and node.value.id == "self"}
+
+
+def test_the_uvicorn_methods_the_protocol_overrides_are_uvicorns_and_none_other():
+    """A uvicorn that renames or drops one of them (the private ones most likely) would leave an override
+    that nothing calls; one that adds a method of the name of one of the protocol's own, an override
+    that nothing meant. Either fails here, naming the method: check the protocol against that uvicorn
+    before widening pyproject.toml's bound on it (docs/service.md, "Why each dependency")."""
+    methods = {name for name, value in vars(GuardedProtocol).items() if callable(value) and not name.startswith("__")}
+    assert UVICORN_HOOKS <= methods  # this list is of overrides
+    uvicorns = set(dir(HttpToolsProtocol))
+    assert not UVICORN_HOOKS - uvicorns, f"uvicorn {uvicorn.__version__} has none of {UVICORN_HOOKS - uvicorns}"
+    clashing = methods & uvicorns - UVICORN_HOOKS
+    assert not clashing, f"uvicorn {uvicorn.__version__} has methods named as the protocol's own: {clashing}"
+
+
+async def no_app(scope, receive, send):
+    """An ASGI app for a protocol that serves nothing."""
+
+
+def test_the_uvicorn_state_the_protocol_reads_is_uvicorns_and_its_own_is_not():
+    plain = HttpToolsProtocol(Config(no_app), ServerState(), {}, _loop=asyncio.new_event_loop())
+    plain.loop.close()
+    assert UVICORN_STATE <= set(vars(plain))
+    own = attributes_set_in_init(GuardedProtocol)
+    assert own and not own & (set(vars(plain)) | set(dir(HttpToolsProtocol)))
+    cycle_state = attributes_set_in_init(RequestResponseCycle)
+    assert {"waiting_for_100_continue", "response_started", "response_complete", "disconnected",
+            "message_event"} <= cycle_state
+    assert "read_paused" in attributes_set_in_init(FlowControl)
