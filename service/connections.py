@@ -43,6 +43,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import json
+import sys
 from types import SimpleNamespace
 
 import httptools
@@ -91,6 +92,15 @@ def declared_length(headers: list[tuple[bytes, bytes]]) -> int | None:
 def framing_of(headers: list[tuple[bytes, bytes]]) -> bytes:
     """A request's ``Content-Length`` and ``Transfer-Encoding`` header lines."""
     return b"".join(name + b": " + value + b"\r\n" for name, value in headers if name in FRAMING)
+
+
+def innermost_parser_error(error: BaseException | None) -> httptools.HttpParserError | None:
+    """The parser's error that ``error`` is, or that it comes of: an error of the parser that reads an
+    ignored upgrade's body, raised in a callback of the head's parser, comes out of that one as a
+    "User callback error"."""
+    if not isinstance(error, httptools.HttpParserError):
+        return None
+    return innermost_parser_error(error.__context__) or error
 
 
 def body_parser(framing: bytes, on_body, on_message_complete) -> httptools.HttpRequestParser:
@@ -232,10 +242,15 @@ class GuardedProtocol(HttpToolsProtocol):
         """A request httptools cannot parse, in the service's error shape instead of uvicorn's plain text:
         after the answers to the requests before it when its head is what fails (a made-up method, a raw
         space or non-ASCII byte in the path, a bad header); at once when its head was read and its body's
-        framing fails (``Transfer-Encoding: gzip``), the app seeing the client gone, as uvicorn does."""
-        answer = raw_answer(400, "Bad Request", f"{msg} It is not HTTP/1.1 as the service reads it: check the "
-                            "request line (a method such as GET or POST, the path percent-encoded, HTTP/1.1) and "
-                            "the headers (name: value, CRLF line ends)", "bad_request", {})
+        framing fails (``Transfer-Encoding: gzip``), the app seeing the client gone, as uvicorn does. The
+        reason has what llhttp found (``Duplicate Content-Length``), which uvicorn calls this without:
+        it calls this while it handles the parser's error."""
+        parser_error = innermost_parser_error(sys.exception())
+        found = f"{msg.removesuffix('.')}: {parser_error}." if parser_error is not None else msg
+        answer = raw_answer(400, "Bad Request", f"{found} It is not HTTP/1.1 as the service reads it: check the "
+                            "request line (a method such as GET or POST, the path percent-encoded, HTTP/1.1), "
+                            "the headers (name: value, CRLF line ends, one Content-Length or Transfer-Encoding: "
+                            "chunked) and a chunked body's chunk sizes (hexadecimal)", "bad_request", {})
         if self.head_bytes is not None:  # within a head: the cycle, if any, is a request's before it
             self._refuse(answer)
             return

@@ -530,3 +530,22 @@ def test_a_body_is_not_timed_while_its_client_waits_for_the_100_continue_the_app
         sock.sendall(b"12345")
         status, _, answer = read_answer(sock)
     assert status.startswith("HTTP/1.1 200") and answer == b"5"
+
+
+@pytest.mark.parametrize("framing, found", [
+    (b"Content-Length: 2\r\nContent-Length: 3", "Duplicate Content-Length"),
+    (b"Content-Length: 2\r\nTransfer-Encoding: chunked", "Transfer-Encoding can't be present with Content-Length"),
+    (b"Content-Length: -1", "Invalid character in Content-Length"),
+    (b"Content-Length: 99999999999999999999999", "Content-Length overflow"),
+    (b"Transfer-Encoding: chunked\r\n\r\nzz", "Invalid character in chunk size"),
+    (b"Transfer-Encoding: chunked\r\n\r\nffffffffffffffffff", "Chunk size overflow"),
+], ids=["two-lengths", "length-and-chunked", "negative-length", "huge-length", "bad-chunk-size", "huge-chunk-size"])
+def test_a_body_framing_the_parser_refuses_is_answered_400_saying_what_it_found(server, framing, found):
+    with connect(server) as sock:
+        sock.sendall(post_head(b"/v1/corrections", framing) + b"\r\n{}\r\n")
+        [(status, body)] = answers_in(read_until_closed(sock))
+    [item] = json.loads(body)["detail"]
+    assert status == 400 and item["type"] == "bad_request"
+    assert item["reason"].startswith(f"Invalid HTTP request received: {found}. It is not HTTP/1.1")
+    assert served(server, LAST_GET) == [(200, {"status": "ok"})]
+    assert "Traceback" not in server.log_path.read_text()
