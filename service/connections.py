@@ -26,6 +26,8 @@ memory. Here:
   included (llhttp, httptools' parser, would skip it, taking what follows the head for the other
   protocol), and without uvicorn's warning of an unsupported upgrade: RFC 9110 (section 7.8) lets
   a server ignore an upgrade;
+- a client that closes its sending side has the requests it sent whole answered before the
+  connection is closed, and one it left half-sent answered 400;
 - a connection beyond ``max_connections`` open ones is answered 503 with ``Retry-After`` as
   soon as it is accepted and closed, so that descriptors stay below the cap (keep the cap under
   the process's descriptor limit, systemd's ``LimitNOFILE``, with room for the database's).
@@ -73,6 +75,10 @@ def raw_answer(status: int, phrase: str, reason: str, type_: str, headers: dict[
     lines = [f"HTTP/1.1 {status} {phrase}", "Content-Type: application/json", f"Content-Length: {len(body)}",
              "Connection: close", *(f"{k}: {v}" for k, v in headers.items())]
     return ("\r\n".join(lines) + "\r\n\r\n").encode() + body
+
+
+def incomplete_request(where: str) -> bytes:
+    return raw_answer(400, "Bad Request", f"the client closed its sending side {where}", "incomplete_request", {})
 
 
 def blank_line_end(before: bytes, data: bytes) -> int:
@@ -154,6 +160,8 @@ class GuardedProtocol(HttpToolsProtocol):
         self.refused = False
         self.due: bytes | None = None
         """A refusal to send once the requests before it are answered."""
+        self.client_done = False
+        """Whether the client has closed its sending side: the connection closes after the answers due."""
 
     def connection_made(self, transport):
         super().connection_made(transport)
@@ -268,8 +276,28 @@ class GuardedProtocol(HttpToolsProtocol):
             return
         if self.due is not None:
             self._answer_and_close(self.due)
+        elif self.client_done:
+            self.transport.close()
         elif self.head_bytes is not None:  # else the body is still arriving: the head is awaited from its end
             self._await_head()
+
+    def eof_received(self) -> bool | None:
+        """The client has closed its sending side (``shutdown(SHUT_WR)``, ``nc -N``): what it sent whole is
+        still answered, then the connection closed (asyncio would close it at once, dropping the answers,
+        a dump's 201 among them), and a request it left half-sent is answered 400. Whether to keep the
+        connection open meanwhile."""
+        if self.refused:
+            return self.due is not None and not self.cycle.response_complete
+        if self.head_bytes is None and not self.cycle.response_started:
+            self._end_cycle()
+            self._answer_and_close(incomplete_request("before the request body ended: it sent fewer bytes than "
+                                                      "its Content-Length, or no last chunk (0 and a blank line)"))
+        elif self.head_bytes:
+            self._refuse(incomplete_request("within a request head (a blank line ends a head)"))
+        elif self.cycle is None or (self.cycle.response_complete and not self.pipeline):
+            return None
+        self.client_done = True
+        return True
 
     def connection_lost(self, exc):
         self._stop_waiting()

@@ -99,8 +99,8 @@ def test_an_encoded_surrogate_half_is_not_utf8(http):
     assert "byte 0xed at position" in item["reason"] and "send the body as UTF-8" in item["reason"]
 
 
-UVICORN_HOOKS = {"connection_made", "data_received", "connection_lost", "on_headers_complete", "on_message_complete",
-                 "on_response_complete", "send_400_response", "_unsupported_upgrade_warning"}
+UVICORN_HOOKS = {"connection_made", "data_received", "eof_received", "connection_lost", "on_headers_complete",
+                 "on_message_complete", "on_response_complete", "send_400_response", "_unsupported_upgrade_warning"}
 """The methods of uvicorn's httptools protocol that :class:`GuardedProtocol` overrides: asyncio's, the
 parser's callbacks, and uvicorn's own, private ones among them."""
 UVICORN_STATE = {"connections", "cycle", "flow", "headers", "loop", "parser", "pipeline", "transport"}

@@ -549,3 +549,33 @@ def test_a_body_framing_the_parser_refuses_is_answered_400_saying_what_it_found(
     assert item["reason"].startswith(f"Invalid HTTP request received: {found}. It is not HTTP/1.1")
     assert served(server, LAST_GET) == [(200, {"status": "ok"})]
     assert "Traceback" not in server.log_path.read_text()
+
+
+def sent_then_half_closed(server, data: bytes) -> list[tuple[int, bytes]]:
+    """The answers to ``data`` from a client that closes its sending side after it (``nc -N``), until
+    the server closes."""
+    with connect(server) as sock:
+        sock.sendall(data)
+        sock.shutdown(socket.SHUT_WR)
+        return answers_in(read_until_closed(sock))
+
+
+def test_what_a_client_sent_whole_before_closing_its_sending_side_is_answered(server):
+    dump = posted(json.dumps(dump_body("half-closed-1")).encode(), path=b"/v1/dumps")
+    answers = sent_then_half_closed(server, dump + GET_HEALTHZ)
+    assert [status for status, _ in answers] == [201, 200]  # the dump is logged, and the client told so
+    assert json.loads(answers[0][1])["dump_id"] == "half-closed-1"
+    assert sent_then_half_closed(server, b"") == []  # nothing sent: closed, nothing said
+
+
+@pytest.mark.parametrize("data, where", [
+    (post_head(b"/v1/corrections", b"Content-Length: 100") + b'{"a"', "before the request body ended"),
+    (post_head(b"/v1/corrections", b"Transfer-Encoding: chunked") + chunk(b'{"a"'), "before the request body ended"),
+    (b"GET /healthz HTTP/1.1\r\nHost: x\r\n", "within a request head"),
+], ids=["length", "chunked", "head"])
+def test_a_request_left_half_sent_by_a_client_closing_its_sending_side_is_answered_400(server, data, where):
+    [(status, body)] = sent_then_half_closed(server, data)
+    [item] = json.loads(body)["detail"]
+    assert status == 400 and item["type"] == "incomplete_request" and where in item["reason"]
+    assert served(server, LAST_GET) == [(200, {"status": "ok"})]
+    assert "Traceback" not in server.log_path.read_text()
