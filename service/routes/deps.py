@@ -35,6 +35,7 @@ REFUSALS = {
     404: "No such dump.",
     409: "This dump_id was logged with another body; the reason names the differing fields.",
     413: "The body exceeds the configured size (BURDEN_MAX_BODY_BYTES).",
+    415: "The body is sent with a Content-Encoding (gzip, say): bodies are read uncompressed.",
     422: "Invalid input, or refused by the model: the field and the reason.",
     503: "A fault of the service, not of the request (the dump log's storage, a damaged log, the what-if "
          "executor full); Retry-After where a retry can help.",
@@ -162,12 +163,23 @@ class JsonRequest(Request):
 
 class JsonRoute(APIRoute):
     """A route whose JSON body is read by :func:`parse_json`; FastAPI answers what it raises as a
-    400 whose cause it is, which :func:`burden.service.errors.http_refused` turns into the 422."""
+    400 whose cause it is, which :func:`burden.service.errors.http_refused` turns into the 422. A body
+    sent with a ``Content-Encoding`` is refused 415 before it is read: it would be read as it came, so
+    that a gzipped one would be told to come as UTF-8, and one whose coding is unknown here read as if
+    it had none."""
+
+    def __init__(self, path: str, endpoint: Callable[..., Any], *, responses: dict | None = None, **kwargs):
+        super().__init__(path, endpoint, responses={**refusals(415), **(responses or {})}, **kwargs)
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
 
         async def parsed(request: Request) -> Response:
+            coding = request.headers.get("content-encoding", "identity")
+            if coding.strip().lower() != "identity":
+                raise ApiError(415, "Content-Encoding", f"the body is read uncompressed: send it without "
+                               f"Content-Encoding (got {coding[:200]})", "content_encoding",
+                               loc=["header", "content-encoding"])
             return await handler(JsonRequest(request.scope, request.receive))
 
         return parsed

@@ -1,4 +1,5 @@
-"""More edges of HTTP against a real ``burden serve``: a query parameter given twice, a body not in UTF-8;
+"""More edges of HTTP against a real ``burden serve``: a query parameter given twice, a body not in UTF-8
+or compressed;
 and the uvicorn protocol that the service's own overrides, checked against the uvicorn installed."""
 
 from __future__ import annotations
@@ -6,6 +7,7 @@ from __future__ import annotations
 import ast
 import asyncio
 import codecs
+import gzip
 import inspect
 import json
 import re
@@ -140,3 +142,19 @@ def test_the_uvicorn_state_the_protocol_reads_is_uvicorns_and_its_own_is_not():
     assert {"waiting_for_100_continue", "response_started", "response_complete", "disconnected",
             "message_event"} <= cycle_state
     assert "read_paused" in attributes_set_in_init(FlowControl)
+
+
+@pytest.mark.parametrize("coding", ["gzip", "br", "deflate, gzip"])
+def test_a_body_with_a_content_encoding_is_a_415_saying_to_send_it_uncompressed(http, coding):
+    content = gzip.compress(json.dumps(TRAJECTORY).encode()) if coding == "gzip" else json.dumps(TRAJECTORY).encode()
+    answer = http.post("/v1/trajectories", content=content,
+                       headers={"content-type": "application/json", "content-encoding": coding})
+    [item] = answer.json()["detail"]
+    assert answer.status_code == 415 and (item["field"], item["type"]) == ("Content-Encoding", "content_encoding")
+    assert f"send it without Content-Encoding (got {coding})" in item["reason"]
+
+
+def test_a_body_with_the_identity_coding_is_read(http):
+    headers = {"content-type": "application/json", "content-encoding": "identity"}
+    answer = http.post("/v1/trajectories", content=json.dumps(TRAJECTORY).encode(), headers=headers)
+    assert answer.status_code == 200 and len(answer.json()["results"]) == len(TRAJECTORY["angles_deg"])
