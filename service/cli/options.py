@@ -324,9 +324,10 @@ def refuse(problem: BurdenError):
 
 def fail(problem: Exception | str):
     """Print a domain error or a refusal (``<what>: <why>``) the way the service reports it, and exit with
-    status 2. Its characters a terminal would act on are escaped (:func:`printable`): a message may echo
-    a name or a path as typed."""
-    typer.echo(f"error: {printable(str(problem))}", err=True)
+    status 2. Its characters a terminal would act on are escaped (:func:`printable`), its line ends
+    kept: a message may echo a name or a path as typed, and quote a program's log line by line."""
+    lines = str(problem).split("\n")
+    typer.echo("error: " + "\n".join(map(printable, lines)), err=True)
     raise typer.Exit(2)
 
 

@@ -6,10 +6,12 @@ from __future__ import annotations
 import subprocess
 
 import pytest
+import typer
 
 from burden.model.errors import ECHO_LIMIT, NAME_ECHO_LIMIT
 from burden.service import plots
 from burden.service.bench.server import burden_command
+from burden.service.cli import options
 from tests.paper import furnace_file
 from tests.service.raw_http import refusing_port
 from tests.service.test_api_start import START_TIMEOUT_S
@@ -141,3 +143,12 @@ def test_a_replay_summary_prints_a_trace_name_and_a_dump_id_escaped(tmp_path):
 def test_a_name_in_a_figure_is_drawn_escaped():
     """matplotlib has no glyph for an ESC: the name would be drawn with a gap, or a box."""
     assert plots.literal("t\x1b[2J $5") == "t\\x1b[2J \\$5"
+
+
+def test_an_error_that_quotes_a_log_keeps_its_line_ends_and_escapes_the_rest(capsys):
+    """``bench speed --previous``'s "did not become ready; its log:" quotes the program's lines: each on
+    its own line, an ESC in one escaped."""
+    with pytest.raises(typer.Exit) as ended:
+        options.fail("x serve: did not become ready; its log:\nerror: no serve\n\x1b[2Jgone")
+    assert ended.value.exit_code == 2
+    assert capsys.readouterr().err == "error: x serve: did not become ready; its log:\nerror: no serve\n\\x1b[2Jgone\n"
