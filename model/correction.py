@@ -918,13 +918,19 @@ BOTTOM_ROUNDING_M = 1e-9
 """A stock line [m] this far below the stack's bottom is at the bottom (the sum's rounding)."""
 
 
+def inside_furnace(furnace: Furnace, depth):
+    """Whether a stock line [m] (or each of an array of them) lies in (suspension point, bottom of the
+    stack]; a NaN does not."""
+    # The bottom as typed: H_h + H_s rounds below it (1.7 + 12.6 is 14.299999999999999).
+    return (furnace.chute.suspension_depth < depth) & (depth <= furnace.bottom_depth + BOTTOM_ROUNDING_M)
+
+
 def check_stock_line(furnace: Furnace, depth, name: str = "stock_line", hint: str = ""):
     """Refuse a stock line [m] (or any of an array of them) outside (suspension point, bottom of the
     stack], the reason followed by ``hint`` (the likely slip of a unit)."""
-    top, bottom = furnace.chute.suspension_depth, furnace.bottom_depth
-    # The bottom as typed: H_h + H_s rounds below it (1.7 + 12.6 is 14.299999999999999).
-    inside = (top < depth) & (depth <= bottom + BOTTOM_ROUNDING_M)  # NaN fails both
+    inside = inside_furnace(furnace, depth)
     if not (inside.all() if isinstance(inside, np.ndarray) else inside):
+        top, bottom = furnace.chute.suspension_depth, furnace.bottom_depth
         raise InvalidInput(name, f"must lie in ({top:g}, {bottom:g}] m: between the chute's "
                                  f"suspension point and the bottom of the stack{hint}")
 

@@ -113,11 +113,17 @@ class FurnaceConfig:
                                        f"{math.degrees(gear.chute_angle):g} deg lies outside the chute's tilt range "
                                        f"{math.degrees(low):g}-{math.degrees(high):g} deg")
 
+    def in_operating_range(self, depth):
+        """Whether a stock line [m] (or each of an array of them) lies in the furnace's plausible operating
+        range; a NaN does not."""
+        low, high = self.stock_line_range
+        return (low <= depth) & (depth <= high)
+
     def check_operating_stock_line(self, depth: float, name: str = "stock_line"):
         """Refuse a stock line [m] outside the furnace's plausible operating range, with the likely slip."""
-        low, high = self.stock_line_range
-        if low <= depth <= high:
+        if self.in_operating_range(depth):
             return
+        low, high = self.stock_line_range
         raise InvalidInput(name, f"{depth:.10g} m lies outside this furnace's operating stock lines {low:g}-{high:g} m "
                                  f"(furnace file: charging.stock_line_range_m){self.stock_line_slip(depth)}")
 

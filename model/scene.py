@@ -46,6 +46,7 @@ from .correction import (
     correct_angles,
     correct_angles_table,
     corrections_at,
+    inside_furnace,
     rising_branch_range,
 )
 from .descent import BurdenBed, LayerStructure, descend_to_stock_line, layer_structure
@@ -571,10 +572,15 @@ class Scene:
         return tuple(stage.name for stage in stages_for(self.outputs))
 
 
+def _has_number_type(value) -> bool:
+    """Whether ``value`` is an int or a float (numpy's too), not a bool; finite or not."""
+    return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+
+
 def _number(value, name: str, quantity: str) -> float:
     """``value`` as a Python float (a numpy float32 would carry its precision through the model), if
     it is an int or a float (numpy's too) and not a bool."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+    if not _has_number_type(value):
         raise InvalidInput(name, f"expected {quantity} as a number, got {type(value).__name__}")
     return float(value)
 
@@ -582,9 +588,12 @@ def _number(value, name: str, quantity: str) -> float:
 def _table_lines(stock_lines) -> list:
     """A correction table's ``stock_lines``, a sequence or a 1-d array of 1 to :data:`MAX_TABLE_LINES`
     entries, as a list; each entry is checked as a stock line after this."""
-    if isinstance(stock_lines, np.ndarray) and stock_lines.ndim == 1:
-        return stock_lines.tolist()
-    if isinstance(stock_lines, (str, bytes)) or not isinstance(stock_lines, Sequence):
+    if isinstance(stock_lines, np.ndarray):
+        if stock_lines.ndim != 1:
+            raise InvalidInput("stock_lines", f"expected a sequence or a 1-d array of stock lines [m], got an array "
+                                              f"of {stock_lines.ndim} dimensions")
+        stock_lines = stock_lines.tolist()
+    elif isinstance(stock_lines, (str, bytes)) or not isinstance(stock_lines, Sequence):
         raise InvalidInput("stock_lines", f"expected a sequence of stock lines [m], got {type(stock_lines).__name__}")
     if not 1 <= len(stock_lines) <= MAX_TABLE_LINES:
         raise InvalidInput("stock_lines", f"must hold 1 to {MAX_TABLE_LINES} stock lines")
@@ -789,10 +798,9 @@ class BurdenChain:
         vectorised over the stock lines (:func:`burden.model.correction.correct_angles_table`)."""
         started = time.perf_counter()
         furnace = self.config.furnace
-        first, *rest = _table_lines(stock_lines)
-        first, reference, matrix = self._checked(first, reference_stock_line, matrix, "stock_lines[0]")
-        rest = [self._check_stock_line(line, f"stock_lines[{i}]") for i, line in enumerate(rest, 1)]
-        lines = np.array([first, *rest])
+        lines = _table_lines(stock_lines)
+        _, reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
+        lines = self._checked_stock_lines(lines)
         if self.correction not in TARGETS:
             raise InvalidInput("scene.correction", f"a correction table needs a closed-form target "
                                                    f"({', '.join(TARGETS)}): {self.correction} matches the charged "
@@ -838,6 +846,16 @@ class BurdenChain:
         depth = self.check_stock_line_in_furnace(depth, name)
         self.config.check_operating_stock_line(depth, name)
         return depth
+
+    def _checked_stock_lines(self, lines: list) -> np.ndarray:
+        """A table's stock lines [m] as floats, each refused as :meth:`_check_stock_line` refuses one (the
+        first refused named by its place), checked as one array where every one is a number in range."""
+        if all(map(_has_number_type, lines)):
+            depths = np.array(lines, dtype=float)
+            config = self.config
+            if np.logical_and.reduce(inside_furnace(config.furnace, depths) & config.in_operating_range(depths)):
+                return depths
+        return np.array([self._check_stock_line(line, f"stock_lines[{i}]") for i, line in enumerate(lines)])
 
     def _checked_batch(self, batch, name: str) -> tuple[str, float]:
         """A ``(material, mass [kg])`` pair of :meth:`run`'s batches, the mass a float within the

@@ -195,11 +195,30 @@ def test_a_correction_table_row_equals_the_single_correction_at_its_stock_line()
                                           (["3"], "stock_lines[0]"), ([3.0, True], "stock_lines[1]"),
                                           ([3.0, None], "stock_lines[1]"), ([[3.0], [3.0, 4.0]], "stock_lines[0]"),
                                           (3.0, "stock_lines"),
-                                          (np.array([3.0, 4.0], dtype=np.float32).reshape(2, 1), "stock_lines")])
+                                          (np.array([3.0, 4.0], dtype=np.float32).reshape(2, 1), "stock_lines"),
+                                          (np.array([]), "stock_lines"), (np.full(1001, 3.0), "stock_lines"),
+                                          (np.array([3.0, 3.5, np.nan, 99.0]), "stock_lines[2]"),
+                                          (np.array([3.0, 7.0]), "stock_lines[1]"),
+                                          (np.array([3.0, 3.5, 3000.0]), "stock_lines[2]"),
+                                          (np.array([3.0, 3.5, 4.0, 3.0]) < 3.5, "stock_lines[0]")])
 def test_a_correction_table_refuses_bad_stock_lines(lines, field):
+    """An array as a list: 1 to 1,000 lines, the first one refused named by its place (a 1-d array
+    skipped the count; an empty one was 'not enough values to unpack')."""
     with pytest.raises(InvalidInput) as caught:
         chain("angles").correction_table(lines)
     assert caught.value.field == field
+
+
+def test_a_correction_tables_stock_line_is_refused_as_a_single_correction_refuses_it():
+    """The table checks its lines as one array and names the first refused by the same check as
+    ``run``: 3000 m (mm typed for m) gets the same reason and hint."""
+    c = chain("angles")
+    with pytest.raises(InvalidInput) as single:
+        c.run(3000.0)
+    with pytest.raises(InvalidInput) as table:
+        c.correction_table([3.0, 3.5, 3000.0])
+    assert (table.value.field, table.value.reason) == ("stock_lines[2]", single.value.reason)
+    assert "did you mean 3 m?" in table.value.reason
 
 
 def test_warnings_name_the_gear_and_say_what_to_look_at(tmp_path):
