@@ -116,6 +116,7 @@ async def plot_dump(dump_id: DumpId, request: Request, state: State, db: Db):
 
 def draw(state: FurnaceState, db, dump_id: str) -> bytes:
     """The PNG of a dump, replayed from the log."""
-    from ..plots import charge_figure, png_bytes  # matplotlib is loaded only when a plot is asked for
+    result = state.replay_for_plot(db, dump_id)  # a dump not in the log is a 404 before matplotlib loads
+    from ..plots import charge_figure, png_bytes  # matplotlib is loaded only when a plot is drawn
 
-    return png_bytes(charge_figure(state.replay_for_plot(db, dump_id), state.config))
+    return png_bytes(charge_figure(result, state.config))

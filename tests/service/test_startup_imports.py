@@ -56,3 +56,16 @@ BurdenChain(default_furnace(), Scene.build(effects={effects}, outputs=("angles",
 """
     assert "scipy" not in loaded_after(run.format(effects={}))
     assert "scipy" in loaded_after(run.format(effects={"coriolis": True}))
+
+
+def test_the_plot_of_a_dump_not_in_the_log_is_a_404_before_matplotlib_loads(tmp_path):
+    """A plot is drawn only for a dump the log holds: a wrong dump_id does not pay matplotlib's import
+    (about half a second the first time)."""
+    loaded = loaded_after(f"""
+from fastapi.testclient import TestClient
+from burden.service.app import create_app
+from burden.service.config import Settings
+with TestClient(create_app(Settings(db={str(tmp_path / "p.db")!r}))) as client:
+    assert client.get("/v1/dumps/nope/plot.png").status_code == 404
+""")
+    assert "fastapi" in loaded and "matplotlib" not in loaded
