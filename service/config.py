@@ -62,8 +62,9 @@ class Settings(BaseSettings):
                                                "422.")
     plots_kept: int = Field(16, ge=0, le=1000, description="Dump plots kept in memory (about 100 kB each).")
     header_timeout_s: float = Field(10.0, gt=0, le=600, allow_inf_nan=False,
-                                    description="A connection must send a whole request head within this time, "
-                                                "and a request body must not pause for longer.")
+                                    description="A connection must send a whole request head within this time [s], "
+                                                "and a request body must not pause for longer, nor take longer "
+                                                "than this and 1 s for each 4,096 bytes it has sent.")
     max_connections: int = Field(512, ge=1, le=100_000, description="Open connections; more are answered 503 "
                                                                     "and closed at once.")
 

@@ -19,6 +19,7 @@ from fastapi.security import APIKeyHeader
 from sqlalchemy.orm import Session
 
 from burden.model import BurdenChain, Scene
+from burden.model.errors import shown
 
 from ..answers import ErrorAnswer
 from ..db import Database, read_session
@@ -178,7 +179,7 @@ class JsonRoute(APIRoute):
             coding = request.headers.get("content-encoding", "identity")
             if coding.strip().lower() != "identity":
                 raise ApiError(415, "Content-Encoding", f"the body is read uncompressed: send it without "
-                               f"Content-Encoding (got {coding[:200]})", "content_encoding",
+                               f"Content-Encoding (got {shown(coding, quoted=False)})", "content_encoding",
                                loc=["header", "content-encoding"])
             return await handler(JsonRequest(request.scope, request.receive))
 
