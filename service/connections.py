@@ -188,6 +188,8 @@ class GuardedProtocol(HttpToolsProtocol):
                 self._refuse(raw_answer(431, "Request Header Fields Too Large", f"the request head is longer than "
                                         f"{MAX_HEAD_BYTES} bytes", "header_too_large", {}))
         if self.head_bytes is None and self._reading():
+            if self.body_held:  # let go since its timer ran out: a whole timeout, and its bytes counted, from now
+                self._count_body_afresh()
             self._await_body()
 
     def _reading(self) -> bool:
@@ -262,8 +264,7 @@ class GuardedProtocol(HttpToolsProtocol):
         if self.head_bytes is not None:  # within a head: the cycle, if any, is a request's before it
             self._refuse(answer)
             return
-        self._end_cycle()
-        self._answer_and_close(answer)
+        self._refuse_body(answer)
 
     def _unsupported_upgrade_warning(self):
         """Nothing: uvicorn warns here of each upgrade it does not make, which this protocol ignores and
@@ -289,9 +290,8 @@ class GuardedProtocol(HttpToolsProtocol):
         if self.refused:
             return self.due is not None and not self.cycle.response_complete
         if self.head_bytes is None and not self.cycle.response_started:
-            self._end_cycle()
-            self._answer_and_close(incomplete_request("before the request body ended: it sent fewer bytes than "
-                                                      "its Content-Length, or no last chunk (0 and a blank line)"))
+            self._refuse_body(incomplete_request("before the request body ended: it sent fewer bytes than its "
+                                                 "Content-Length, or no last chunk (0 and a blank line)"))
         elif self.head_bytes:
             self._refuse(incomplete_request("within a request head (a blank line ends a head)"))
         elif self.cycle is None or (self.cycle.response_complete and not self.pipeline):
@@ -350,6 +350,17 @@ class GuardedProtocol(HttpToolsProtocol):
                     f"(BURDEN_HEADER_TIMEOUT_S) and 1 s more for each {MIN_BODY_BYTES_PER_S} bytes")
         return (f"the request body stopped arriving: no byte of it for {self.header_timeout:g} s "
                 "(BURDEN_HEADER_TIMEOUT_S)")
+
+    def _refuse_body(self, answer: bytes):
+        """End the request whose body is being read with ``answer``: at once, its app seeing the client
+        gone, or, where it waits for the answers before it (pipelined), after them, its app never run."""
+        waiting = next((entry for entry in self.pipeline if entry[0] is self.cycle), None)
+        if waiting is None:
+            self._end_cycle()
+            self._answer_and_close(answer)
+            return
+        self.pipeline.remove(waiting)
+        self._refuse(answer)
 
     def _end_cycle(self):
         """Read no more, and end the request being read as uvicorn's ``connection_lost`` would: its app

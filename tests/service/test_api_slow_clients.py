@@ -517,7 +517,7 @@ async def reads_when_allowed(scope, receive, send):
 
 
 def test_a_body_is_not_timed_while_its_client_waits_for_the_100_continue_the_app_has_yet_to_ask_for():
-    timeout_s = 0.5
+    timeout_s = 1.0
     READ_ALLOWED.clear()
     with uvicorn_in_a_thread(reads_when_allowed, http=guarded_protocol(timeout_s, 10), lifespan="off") as port, \
             socket.create_connection(("127.0.0.1", port), timeout=SOCKET_TIMEOUT_S) as sock:
@@ -579,3 +579,48 @@ def test_a_request_left_half_sent_by_a_client_closing_its_sending_side_is_answer
     assert status == 400 and item["type"] == "incomplete_request" and where in item["reason"]
     assert served(server, LAST_GET) == [(200, {"status": "ok"})]
     assert "Traceback" not in server.log_path.read_text()
+
+
+@pytest.mark.parametrize("refused, kind", [
+    (posted(json.dumps(CORRECTION).encode())[:-3], "incomplete_request"),
+    (post_head(b"/v1/corrections", b"Transfer-Encoding: chunked") + b"zz\r\n", "bad_request"),
+], ids=["half-sent-then-half-closed", "bad-chunk-size"])
+def test_a_pipelined_request_refused_while_the_one_before_it_runs_is_answered_after_it(server, refused, kind):
+    """The dump before it waits for the log's write lock: its 201 comes first, then the refusal of the
+    request behind it (which was written at once, in the dump's place, with the dump logged)."""
+    dump_id = f"behind-{kind}"
+    with closing(sqlite3.connect(server.db_path, isolation_level=None)) as log, connect(server) as sock:
+        log.execute("BEGIN IMMEDIATE")
+        sock.sendall(posted(json.dumps(dump_body(dump_id)).encode(), path=b"/v1/dumps") + refused)
+        if kind == "incomplete_request":
+            sock.shutdown(socket.SHUT_WR)
+        assert not select.select([sock], [], [], HEAD_TIMEOUT_S / 2)[0]  # nothing while the dump waits
+        log.execute("ROLLBACK")
+        answers = answers_in(read_until_closed(sock))
+    assert [status for status, _ in answers] == [201, 400]
+    assert json.loads(answers[0][1])["dump_id"] == dump_id
+    assert json.loads(answers[1][1])["detail"][0]["type"] == kind
+    with closing(sqlite3.connect(server.db_path)) as log:
+        assert log.execute("SELECT count(*) FROM dumps WHERE dump_id = ?", (dump_id,)).fetchone() == (1,)
+    assert "Traceback" not in server.log_path.read_text()
+
+
+def test_a_body_let_go_after_its_timer_ran_out_is_counted_from_the_let_go():
+    """The timer runs out once while the client waits for its 100 Continue; the app asks for the body
+    near the end of the next timeout, and the body comes in two sends half a timeout apart: its rate is
+    counted from the let-go (it was counted from the first run-out: 408 'arrives too slowly')."""
+    timeout_s = 2.0
+    READ_ALLOWED.clear()
+    with uvicorn_in_a_thread(reads_when_allowed, http=guarded_protocol(timeout_s, 10), lifespan="off") as port, \
+            socket.create_connection(("127.0.0.1", port), timeout=SOCKET_TIMEOUT_S) as sock:
+        sock.sendall(b"POST / HTTP/1.1\r\nHost: x\r\nExpect: 100-continue\r\nContent-Length: 200\r\n\r\n")
+        try:
+            assert not select.select([sock], [], [], 1.9 * timeout_s)[0]  # the timer ran out at 1 timeout
+        finally:
+            READ_ALLOWED.set()
+        assert read_head(sock)[0] == "HTTP/1.1 100 Continue"
+        sock.sendall(b"x" * 100)
+        time.sleep(timeout_s / 2)
+        sock.sendall(b"x" * 100)
+        status, _, answer = read_answer(sock)
+    assert status.startswith("HTTP/1.1 200") and answer == b"200"
