@@ -13,6 +13,7 @@ charges and where its rings aim (:data:`AIMS`, one way per landing of
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -76,13 +77,20 @@ class ChargingMatrix:
         return [(m, g) for m in self.sequence for g in self.gears[m]]
 
 
+def repeated_gears(numbers: Sequence[int]) -> str | None:
+    """``"repeats gear number 9: give each gear once"`` where gear numbers are given more than once
+    (each named once, in the order first given), else None."""
+    repeated = [number for number, count in Counter(numbers).items() if count > 1]
+    return f"repeats gear number {', '.join(map(shown, repeated))}: give each gear once" if repeated else None
+
+
 def check_gears(gears, field: str):
     """Refuse an empty gear list, repeated gear numbers, bad ring counts or angles."""
     if not gears:
         raise InvalidInput(field, "must hold at least one gear")
-    numbers = [g.number for g in gears]
-    if len(set(numbers)) != len(numbers):
-        raise InvalidInput(field, f"repeats a gear number: {shown(numbers)}")
+    repeats = repeated_gears([g.number for g in gears])
+    if repeats:
+        raise InvalidInput(field, repeats)
     for i, g in enumerate(gears):
         if not (isinstance(g.rings, (int, np.integer)) and 1 <= g.rings <= 100):
             raise InvalidInput(f"{field}[{i}].rings", f"must be an integer in [1, 100], got {shown(g.rings)}")
@@ -115,6 +123,11 @@ def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
     """
     check_mass(mass, "batch_mass")
     return float(mass) / bulk_density / rings
+
+
+def kilograms(mass: float) -> str:
+    """A mass [kg] as a message says it: ``144,000 kg``, and ``1e+300 kg`` where digits would fill lines."""
+    return f"{mass:,.0f} kg" if mass < 1e15 else f"{mass:.4g} kg"
 
 
 def check_mass(mass, field: str):
@@ -255,8 +268,8 @@ def _check_heaps_in_throat(furnace: Furnace, material: Material, rings: Sequence
         raise PhysicallyImpossible(
             f"matrix.{material.name}.gear_{highest.gear}",
             f"the heap of this gear would reach z = {highest.apex_depth:,.5g} m, above the chute's suspension point "
-            f"(z = {top:.5g} m): {mass:,.6g} kg of {material.name} does not fit in the furnace at a {stock_line:g} m "
-            f"stock line; a deeper stock line or a smaller batch does")
+            f"(z = {top:.5g} m): {kilograms(mass)} of {material.name} does not fit in the furnace at a "
+            f"{stock_line:g} m stock line; a deeper stock line or a smaller batch does")
 
 
 def stream_start(furnace: Furnace, chute_angle: float) -> tuple[float, str]:

@@ -162,19 +162,20 @@ def default_furnace() -> FurnaceConfig:
 def load_furnace(path) -> FurnaceConfig:
     """Read a furnace file; raise :class:`FurnaceFileInvalid` with every problem, or
     :class:`InvalidInput` when it cannot be read at all."""
+    named = shown_name(path)
     try:
         text = (path if hasattr(path, "read_text") else Path(path)).read_text(encoding="utf-8-sig")  # BOM or not
         data = tomllib.loads(text)
     except UnicodeDecodeError as exc:
-        raise InvalidInput("furnace_file", f"cannot read {path}: not UTF-8 text ({exc.reason} at byte "
+        raise InvalidInput("furnace_file", f"cannot read {named}: not UTF-8 text ({exc.reason} at byte "
                                            f"{exc.start}); a furnace file is TOML, which is UTF-8") from None
     except OSError as exc:
-        raise InvalidInput("furnace_file", f"cannot read {path}: {exc.strerror or exc}") from None
+        raise InvalidInput("furnace_file", f"cannot read {named}: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         hint = "; a furnace file is TOML (key = value, [tables]), not JSON" if text.lstrip().startswith("{") else ""
-        raise InvalidInput("furnace_file", f"cannot read {path}: {exc}{hint}") from None
+        raise InvalidInput("furnace_file", f"cannot read {named}: {exc}{hint}") from None
     except RecursionError:  # tomllib reads a nested array or inline table by recursion
-        raise InvalidInput("furnace_file", f"cannot read {path}: its arrays or tables nest too deep to read; a "
+        raise InvalidInput("furnace_file", f"cannot read {named}: its arrays or tables nest too deep to read; a "
                                            "furnace file nests a few levels") from None
     return parse_furnace(data)
 

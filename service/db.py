@@ -610,7 +610,8 @@ def open_log(url: str, busy_timeout_ms: int = 30_000) -> Database:
             db.files = LogFiles(path)
     except ServiceFault as exc:
         db.dispose()
-        raise LogRefused(name, exc.reason + little_room(path)) from None
+        hint = little_room(path) if isinstance(exc, StorageFault) else ""  # not for a damaged or busy log
+        raise LogRefused(name, exc.reason + hint) from None
     except LogRefused:
         db.dispose()
         raise
@@ -629,7 +630,7 @@ def little_room(database: Path | None) -> str:
         return ""
     room = found.f_bavail * found.f_frsize
     if room < LITTLE_ROOM_BYTES:
-        left = f"only {room} bytes"
+        left = f"only {room:,} bytes" if room else "no room"
     elif found.f_files and not found.f_favail:  # f_files 0: a file system that counts no inodes
         left = "no inode"
     else:

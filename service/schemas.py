@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, ValidationInfo, model_validator
 from pydantic_core import PydanticCustomError
 
+from burden.model.charging import repeated_gears
 from burden.model.correction import CORRECTIONS
 from burden.model.effects import ATTENUATION_MODELS, CONSTANT_K_RANGE, LANDINGS, ROTATION_TERMS
 from burden.model.scene import MAX_TABLE_LINES, OUTPUTS, PRESETS
@@ -75,9 +76,9 @@ class GearRow(RequestModel):
 
 
 def _distinct_gears(rows: list[GearRow]) -> list[GearRow]:
-    numbers = [row.gear for row in rows]
-    if len(set(numbers)) != len(numbers):
-        raise ValueError(f"repeats a gear number: {numbers}")
+    repeats = repeated_gears([row.gear for row in rows])
+    if repeats:
+        raise ValueError(repeats)
     return rows
 
 

@@ -18,7 +18,7 @@ import structlog
 from fastapi import FastAPI
 from sqlalchemy.exc import DBAPIError
 
-from burden.model.errors import BurdenError
+from burden.model.errors import BurdenError, shown
 
 from . import present
 from .config import database_problem, unknown_variables
@@ -87,7 +87,7 @@ def listening_sockets(host: str, port: int, backlog: int = BACKLOG) -> list[sock
         found = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
     except (socket.gaierror, UnicodeError) as exc:  # UnicodeError: a label over 63 characters, or an empty one
         why = exc.strerror if isinstance(exc, socket.gaierror) else f"not a host name: {exc}"
-        raise BurdenError("--host", f"{host!r} is neither an address of this machine nor a name it can resolve "
+        raise BurdenError("--host", f"{shown(host)} is neither an address of this machine nor a name it can resolve "
                                     f"({why}); give one such as 127.0.0.1, or 0.0.0.0 for every "
                                     "interface (--host or BURDEN_HOST)") from None
     sockets: list[socket.socket] = []

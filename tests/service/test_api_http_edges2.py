@@ -105,6 +105,8 @@ UVICORN_HOOKS = {"connection_made", "data_received", "eof_received", "connection
                  "on_message_complete", "on_response_complete", "send_400_response", "_unsupported_upgrade_warning"}
 """The methods of uvicorn's httptools protocol that :class:`GuardedProtocol` overrides: asyncio's, the
 parser's callbacks, and uvicorn's own, private ones among them."""
+UVICORN_CALLED = {"_should_upgrade", "on_body"}
+"""The methods of uvicorn's protocol that :class:`GuardedProtocol` calls without overriding them."""
 UVICORN_STATE = {"connections", "cycle", "flow", "headers", "loop", "parser", "pipeline", "transport"}
 """What of uvicorn's protocol's state :class:`GuardedProtocol` reads."""
 
@@ -124,6 +126,7 @@ def test_the_uvicorn_methods_the_protocol_overrides_are_uvicorns_and_none_other(
     assert UVICORN_HOOKS <= methods  # this list is of overrides
     uvicorns = set(dir(HttpToolsProtocol))
     assert not UVICORN_HOOKS - uvicorns, f"uvicorn {uvicorn.__version__} has none of {UVICORN_HOOKS - uvicorns}"
+    assert not UVICORN_CALLED - uvicorns, f"uvicorn {uvicorn.__version__} has none of {UVICORN_CALLED - uvicorns}"
     clashing = methods & uvicorns - UVICORN_HOOKS
     assert not clashing, f"uvicorn {uvicorn.__version__} has methods named as the protocol's own: {clashing}"
 

@@ -186,6 +186,16 @@ def test_an_unknown_material_lists_the_valid_ones(shared_client):
     assert set(item["valid"]) == {"coke", "ore", "pellet", "sinter"}
 
 
+def test_a_gear_given_twice_is_named(shared_client):
+    """As the model and the command line name it (``burden.model.charging.repeated_gears``): the
+    whole list was written back, whatever its length."""
+    ore = MATRIX_EXAMPLE["ore"] + [{**MATRIX_EXAMPLE["ore"][1], "angle_deg": 39.0}]
+    item = assert_refused(shared_client.post("/v1/corrections", json={**CORRECTION, "matrix": {**MATRIX_EXAMPLE,
+                                                                                                "ore": ore}}),
+                          "matrix.ore")
+    assert item["reason"].endswith("repeats gear number 8: give each gear once")
+
+
 def test_an_unknown_effect_lists_the_valid_ones(shared_client):
     body = {**TRAJECTORY, "scene": {"effects": {"corriolis": True}}}
     item = assert_refused(shared_client.post("/v1/trajectories", json=body), "scene.effects.corriolis")

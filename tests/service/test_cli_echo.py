@@ -49,7 +49,7 @@ def assert_refused_in_one_short_line(done: subprocess.CompletedProcess, *words: 
     (["correct", "--stock-line", "3", "--ore", "42/3/" + "9" * 4000],
      ["error: --ore, entry 1 (gear): gear ", "9" * ECHO_LIMIT + "... (4,000 characters) is not one of"]),
     (["correct", "--stock-line", "3", "--ore", f"{'30,' * 4999}30/{'1,' * 4999}1/{'9,' * 4999}9"],
-     ["error: --ore: repeats a gear number: [9, 9, ", "... (15,000 characters)"]),
+     ["error: --ore: repeats gear number 9: give each gear once"]),
     (["bench", "accuracy", "--only", LONG], ["error: --only: unknown knob ", CUT]),
     (["bench", "speed", "--previous", LONG], ["error: --previous: ", CUT, "is not a program"]),
 ])

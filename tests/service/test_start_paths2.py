@@ -129,7 +129,7 @@ def test_a_log_on_a_full_file_system_says_so_where_sqlite_says_the_storage_faile
     for the log, and said only "check the disk"."""
     folder = full_tmpfs(mount, tmp_path / "plant", **{"burden.db.lock": "pid 1 on plant since 2026-01-01\n"})
     assert_refused(serve(folder / "burden.db"), f"error: {folder / 'burden.db'}: the storage of the dump log failed",
-                   "the file system that holds it has only 0 bytes left, which is likely why: make room on it, or "
+                   "the file system that holds it has no room left, which is likely why: make room on it, or "
                    "choose another folder (--db or BURDEN_DB)")
 
 
