@@ -17,7 +17,7 @@ import sqlite3
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import closing
+from contextlib import closing, contextmanager
 
 import pytest
 
@@ -516,17 +516,25 @@ async def reads_when_allowed(scope, receive, send):
     await send({"type": "http.response.body", "body": answer})
 
 
-def test_a_body_is_not_timed_while_its_client_waits_for_the_100_continue_the_app_has_yet_to_ask_for():
-    timeout_s = 1.0
+@contextmanager
+def continued(timeout_s: float, length: int, wait_s: float) -> Iterator[socket.socket]:
+    """A connection to a server of :func:`reads_when_allowed` (body timeout ``timeout_s``) that has sent
+    the head of a ``length``-byte body with ``Expect: 100-continue``, had no answer for ``wait_s``, and
+    then, the app let read, the ``100 Continue``."""
     READ_ALLOWED.clear()
     with uvicorn_in_a_thread(reads_when_allowed, http=guarded_protocol(timeout_s, 10), lifespan="off") as port, \
             socket.create_connection(("127.0.0.1", port), timeout=SOCKET_TIMEOUT_S) as sock:
-        sock.sendall(b"POST / HTTP/1.1\r\nHost: x\r\nExpect: 100-continue\r\nContent-Length: 5\r\n\r\n")
+        sock.sendall(b"POST / HTTP/1.1\r\nHost: x\r\nExpect: 100-continue\r\nContent-Length: %d\r\n\r\n" % length)
         try:
-            assert not select.select([sock], [], [], 4 * timeout_s)[0]  # four timeouts: no 408
+            assert not select.select([sock], [], [], wait_s)[0]  # no 408
         finally:
             READ_ALLOWED.set()  # else the app waits for ever, and uvicorn's shutdown for the app
         assert read_head(sock)[0] == "HTTP/1.1 100 Continue"
+        yield sock
+
+
+def test_a_body_is_not_timed_while_its_client_waits_for_the_100_continue_the_app_has_yet_to_ask_for():
+    with continued(timeout_s=1.0, length=5, wait_s=4.0) as sock:  # four timeouts
         sock.sendall(b"12345")
         status, _, answer = read_answer(sock)
     assert status.startswith("HTTP/1.1 200") and answer == b"5"
@@ -610,15 +618,7 @@ def test_a_body_let_go_after_its_timer_ran_out_is_counted_from_the_let_go():
     near the end of the next timeout, and the body comes in two sends half a timeout apart: its rate is
     counted from the let-go (it was counted from the first run-out: 408 'arrives too slowly')."""
     timeout_s = 2.0
-    READ_ALLOWED.clear()
-    with uvicorn_in_a_thread(reads_when_allowed, http=guarded_protocol(timeout_s, 10), lifespan="off") as port, \
-            socket.create_connection(("127.0.0.1", port), timeout=SOCKET_TIMEOUT_S) as sock:
-        sock.sendall(b"POST / HTTP/1.1\r\nHost: x\r\nExpect: 100-continue\r\nContent-Length: 200\r\n\r\n")
-        try:
-            assert not select.select([sock], [], [], 1.9 * timeout_s)[0]  # the timer ran out at 1 timeout
-        finally:
-            READ_ALLOWED.set()
-        assert read_head(sock)[0] == "HTTP/1.1 100 Continue"
+    with continued(timeout_s, length=200, wait_s=1.9 * timeout_s) as sock:  # the timer ran out at 1 timeout
         sock.sendall(b"x" * 100)
         time.sleep(timeout_s / 2)
         sock.sendall(b"x" * 100)
