@@ -11,14 +11,14 @@ memory. Here:
   (a connection waiting for its answer is left alone);
 - a request whose body is due, answered already or not, and of which no byte arrives for
   ``header_timeout`` seconds, or which arrives slower than :data:`MIN_BODY_BYTES_PER_S` (it may
-  take ``header_timeout`` seconds and one more for each :data:`MIN_BODY_BYTES_PER_S` bytes that
-  arrived), is ended: answered 408 and closed if its answer has not begun, else closed, the app
-  seeing the client gone. So a client that sends a byte just before each timeout holds its
-  connection for one timeout, not for ever. A body is timed only while it is read: not while a
-  pipelined request waits for the answers before its own, nor while uvicorn holds what it read
-  until the app takes it, nor while the client waits for the ``100 Continue`` that the app's first
-  read sends; it then has a whole timeout again, and its bytes are counted afresh, from the first
-  time it is seen let go;
+  take ``header_timeout`` seconds from its first byte and one more for each
+  :data:`MIN_BODY_BYTES_PER_S` bytes that arrived), is ended: answered 408 and closed if its
+  answer has not begun, else closed, the app seeing the client gone. So a client that sends a
+  byte just before each timeout holds its connection for one timeout, not for ever. A body is
+  timed only while it is read: not while a pipelined request waits for the answers before its
+  own, nor while uvicorn holds what it read until the app takes it, nor while the client waits for
+  the ``100 Continue`` that the app's first read sends; it then has a whole timeout again, and its
+  bytes are counted afresh, from the first time it is seen let go;
 - a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed, after the
   answers to the requests before it on the connection (pipelined ones), and a request the parser
   cannot read is answered 400 in the service's error shape (uvicorn's is plain text);
@@ -45,6 +45,7 @@ from __future__ import annotations
 import asyncio
 import functools
 import json
+import math
 import sys
 from types import SimpleNamespace
 
@@ -145,8 +146,10 @@ class GuardedProtocol(HttpToolsProtocol):
         """The head timer or the body timer: never both, a body being due only once its head is read."""
         self.body_held = False
         """Whether the due body was held back when its timer last ran out."""
-        self.body_since, self.body_received = 0.0, 0
-        """When the due body's bytes began to be counted (loop time), and how many have arrived since."""
+        self.body_since: float | None = None
+        """When the due body's bytes began to be counted (loop time; ``None`` until its first byte)."""
+        self.body_received = 0
+        """How many of the due body's bytes have arrived since ``body_since``."""
         self.body_too_slow = False
         """Whether the body timer runs out for a body's rate, not for a pause."""
         self.head_bytes: int | None = 0
@@ -173,12 +176,15 @@ class GuardedProtocol(HttpToolsProtocol):
         self._await_head()
 
     def data_received(self, data: bytes):
+        read_at = self.loop.time()
         while data and self._reading():
             cut = self._piece_end(data)
             piece, data = data[:cut], data[cut:]
             if self.head_bytes is not None:
                 self.head_bytes += len(piece)
             else:
+                if self.body_since is None:
+                    self.body_since = read_at
                 self.body_received += len(piece)
                 if self.body_left is not None:
                     self.body_left -= len(piece)
@@ -189,8 +195,8 @@ class GuardedProtocol(HttpToolsProtocol):
                                         f"{MAX_HEAD_BYTES} bytes", "header_too_large", {}))
         if self.head_bytes is None and self._reading():
             if self.body_held:  # let go since its timer ran out: a whole timeout, and its bytes counted, from now
-                self._count_body_afresh()
-            self._await_body()
+                self._count_body_afresh(read_at)
+            self._await_body(read_at)
 
     def _reading(self) -> bool:
         """Whether the connection's reads are still parsed here: not after a refusal, a close, or an
@@ -208,7 +214,7 @@ class GuardedProtocol(HttpToolsProtocol):
     def on_headers_complete(self):
         self._stop_waiting()
         self.head_bytes, self.body_left = None, declared_length(self.headers)
-        self._count_body_afresh()
+        self._count_body_afresh(None)
         upgrade_body_parser = self._upgrade_body_parser()  # before the request is run: it may refuse the framing
         super().on_headers_complete()
         if upgrade_body_parser is not None:
@@ -307,16 +313,19 @@ class GuardedProtocol(HttpToolsProtocol):
         self._stop_waiting()
         self.timer = self.loop.call_later(self.header_timeout, self._head_timed_out)
 
-    def _await_body(self, held: bool = False):
+    def _await_body(self, last_read: float, held: bool = False):
+        """Time the due body: a pause of a timeout from ``last_read`` (loop time), or its rate."""
         self._stop_waiting()
         self.body_held = held
-        pause_end = self.loop.time() + self.header_timeout
-        rate_end = self.body_since + self.header_timeout + self.body_received / MIN_BODY_BYTES_PER_S
+        pause_end = last_read + self.header_timeout
+        rate_end = math.inf if self.body_since is None else (
+            self.body_since + self.header_timeout + self.body_received / MIN_BODY_BYTES_PER_S)
         self.body_too_slow = rate_end < pause_end
         self.timer = self.loop.call_at(min(pause_end, rate_end), self._body_timed_out)
 
-    def _count_body_afresh(self):
-        self.body_since, self.body_received = self.loop.time(), 0
+    def _count_body_afresh(self, since: float | None):
+        """Count the due body's bytes from ``since`` (loop time), or from its first byte (``None``)."""
+        self.body_since, self.body_received = since, 0
 
     def _stop_waiting(self):
         if self.timer is not None:
@@ -335,8 +344,9 @@ class GuardedProtocol(HttpToolsProtocol):
             return
         held = self._body_held_back()
         if held or self.body_held:  # or let go since the timer last ran out, just now maybe: a whole timeout more
-            self._count_body_afresh()
-            self._await_body(held)
+            now = self.loop.time()
+            self._count_body_afresh(now)
+            self._await_body(now, held)
             return
         answer = b"" if self.cycle.response_started else raw_answer(
             408, "Request Timeout", self._body_timeout_reason(), "body_timeout", {})

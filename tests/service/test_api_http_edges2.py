@@ -1,6 +1,7 @@
 """More edges of HTTP against a real ``burden serve``: a query parameter given twice, a body not in UTF-8
 or compressed;
-and the uvicorn protocol that the service's own overrides, checked against the uvicorn installed."""
+the uvicorn protocol that the service's own overrides, checked against the uvicorn installed; and the
+body timer's choice between a pause and a rate, on that protocol fed by hand under a crawling clock."""
 
 from __future__ import annotations
 
@@ -161,3 +162,65 @@ def test_a_body_with_the_identity_coding_is_read(http):
     headers = {"content-type": "application/json", "content-encoding": "identity"}
     answer = http.post("/v1/trajectories", content=json.dumps(TRAJECTORY).encode(), headers=headers)
     assert answer.status_code == 200 and len(answer.json()["results"]) == len(TRAJECTORY["angles_deg"])
+
+
+class CrawlingClock(asyncio.SelectorEventLoop):
+    """An event loop whose clock moves on 10 ms each time it is read: a server too busy to parse a
+    request in less time than its body's few bytes may take at the slowest rate."""
+
+    def __init__(self):
+        super().__init__()
+        self.now = 0.0
+
+    def time(self) -> float:
+        self.now += 0.01
+        return self.now
+
+
+class UnhurriedTransport(asyncio.Transport):
+    """A transport that keeps what is written, with no socket to read or close: the protocol's timers are
+    all that moves."""
+
+    def __init__(self):
+        super().__init__()
+        self.protocol, self.written = None, []
+
+    def is_closing(self) -> bool:
+        return False
+
+    def get_protocol(self):
+        return self.protocol
+
+    def write(self, data: bytes):
+        self.written.append(data)
+
+    def pause_reading(self):
+        """Nothing is read here but what the test hands the protocol."""
+
+    def resume_reading(self):
+        """As :meth:`pause_reading`."""
+
+    def close(self):
+        """No socket to close."""
+
+
+def test_a_body_that_shares_its_heads_read_is_timed_for_a_pause_however_slow_the_parse():
+    """Its rate is counted from its first byte, read with its head: it may take a timeout and more
+    from that read, so a body that stops arriving there is always 'stopped arriving', never 'too slow'
+    (its rate was counted from the head's parse, which a slow server may end after 1 ms: CI saw it)."""
+    loop, transport = CrawlingClock(), UnhurriedTransport()
+    protocol = GuardedProtocol(Config(no_app), ServerState(), {}, _loop=loop, header_timeout=2.0, max_connections=1)
+    transport.protocol = protocol
+    try:
+        protocol.connection_made(transport)
+        protocol.data_received(b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n" + b'{"a"')
+        assert (protocol.body_received, protocol.body_too_slow) == (4, False)
+        assert protocol.timer.when() == protocol.body_since + 2.0
+        protocol.connection_lost(None)
+        tasks = asyncio.all_tasks(loop)
+        for task in tasks:
+            task.cancel()
+        loop.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
+    finally:
+        loop.close()
+    assert transport.written == []
