@@ -572,15 +572,15 @@ class Scene:
         return tuple(stage.name for stage in stages_for(self.outputs))
 
 
-def _has_number_type(value) -> bool:
-    """Whether ``value`` is an int or a float (numpy's too), not a bool; finite or not."""
-    return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+def _is_number_type(kind: type) -> bool:
+    """Whether values of type ``kind`` are ints or floats (numpy's too), not bools; finite or not."""
+    return kind is not bool and issubclass(kind, (int, float, np.integer, np.floating))
 
 
 def _number(value, name: str, quantity: str) -> float:
     """``value`` as a Python float (a numpy float32 would carry its precision through the model), if
     it is an int or a float (numpy's too) and not a bool."""
-    if not _has_number_type(value):
+    if not _is_number_type(type(value)):
         raise InvalidInput(name, f"expected {quantity} as a number, got {type(value).__name__}")
     return float(value)
 
@@ -850,7 +850,7 @@ class BurdenChain:
     def _checked_stock_lines(self, lines: list) -> np.ndarray:
         """A table's stock lines [m] as floats, each refused as :meth:`_check_stock_line` refuses one (the
         first refused named by its place), checked as one array where every one is a number in range."""
-        if all(map(_has_number_type, lines)):
+        if all(map(_is_number_type, set(map(type, lines)))):
             depths = np.array(lines, dtype=float)
             config = self.config
             if np.logical_and.reduce(inside_furnace(config.furnace, depths) & config.in_operating_range(depths)):
