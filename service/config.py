@@ -28,6 +28,10 @@ environment, so that :func:`unknown_variables` does not take them for misspelt s
 SQLITE_MAX_BUSY_TIMEOUT_MS = 2**31 - 1
 """SQLite reads ``PRAGMA busy_timeout`` as a C int: a larger value is taken as 0, no waiting at all."""
 
+LARGEST_PAGE = 100_000
+"""The largest ``BURDEN_MAX_PAGE``: a page of the log is read and answered in one piece (100,000
+summaries are some tens of MB of JSON), and near 2**63 the page's query overflowed SQLite's integer."""
+
 EMPTY_PATH_MEANS = {"db": "a SQLite file path or a SQLAlchemy URL, or leave it unset for burden.db",
                     "furnace_file": "a furnace TOML file, or leave it unset for the paper's furnace"}
 """What to give instead of an empty path, by setting."""
@@ -47,7 +51,8 @@ class Settings(BaseSettings):
     port: int = Field(8000, ge=0, le=65535, description="Port `burden serve` listens on; 0: one the system picks, "
                                                         "named in the `listening` log line.")
     max_body_bytes: int = Field(1_048_576, ge=1024, description="Larger request bodies get 413.")
-    max_page: int = Field(1000, ge=1, description="Largest `limit` of GET /v1/dumps.")
+    max_page: int = Field(1000, ge=1, le=LARGEST_PAGE,
+                          description="Largest `limit` of GET /v1/dumps; at most 100000 (a page is answered whole).")
     busy_timeout_ms: int = Field(30_000, ge=0, le=SQLITE_MAX_BUSY_TIMEOUT_MS,
                                  description="SQLite busy timeout [ms]; at most 2147483647, the largest SQLite takes.")
     snapshot_every: int = Field(100, ge=0, description="Snapshot the burden state every N dumps; 0: never.")

@@ -12,7 +12,7 @@ from burden.model.errors import BurdenError, InvalidInput
 from burden.service.app import create_app
 from burden.service.bench.server import burden_command, environment
 from burden.service.cli import app as cli
-from burden.service.config import Settings, unknown_variables
+from burden.service.config import LARGEST_PAGE, Settings, unknown_variables
 from burden.service.logs import MASK, masking
 from tests.service.conftest import make_client
 
@@ -66,6 +66,14 @@ def test_a_bad_dump_scene_fails_at_start_with_the_models_message_and_the_setting
     with pytest.raises(BurdenError, match="^bad setting: BURDEN_DUMP_EFFECTS: landing: unknown value 'sideways'; "
                                           "valid values are"):
         create_app(Settings(db=str(tmp_path / "a.db"), dump_effects={"landing": "sideways"}))
+
+
+def test_a_page_larger_than_one_answer_should_hold_is_refused():
+    """A page is answered whole; at 2**63 - 1 its query (``limit + 1`` rows) overflowed SQLite's integer: a 500."""
+    assert Settings(max_page=LARGEST_PAGE).max_page == LARGEST_PAGE == 100_000
+    refused = CliRunner().invoke(cli, ["serve"], env={"BURDEN_MAX_PAGE": str(2**63 - 1)})
+    assert refused.exit_code == 2
+    assert "error: bad setting: BURDEN_MAX_PAGE: Input should be less than or equal to 100000" in refused.output
 
 
 def test_the_furnace_file_setting_is_used(tmp_path):
