@@ -1,7 +1,8 @@
 """More edges of HTTP against a real ``burden serve``: a query parameter given twice, a body not in UTF-8
 or compressed;
 the uvicorn protocol that the service's own overrides, checked against the uvicorn installed; and the
-body timer's choice between a pause and a rate, on that protocol fed by hand under a crawling clock."""
+body timer's choices, on that protocol fed by hand under a clock that the test moves: between a pause
+and a rate, and what a body let go after the timer found it held back is given."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ import inspect
 import json
 import re
 import textwrap
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import httpx
 import pytest
@@ -204,18 +207,17 @@ class UnhurriedTransport(asyncio.Transport):
         """No socket to close."""
 
 
-def test_a_body_that_shares_its_heads_read_is_timed_for_a_pause_however_slow_the_parse():
-    """Its rate is counted from its first byte, read with its head: it may take a timeout and more
-    from that read, so a body that stops arriving there is always 'stopped arriving', never 'too slow'
-    (its rate was counted from the head's parse, which a slow server may end after 1 ms: CI saw it)."""
-    loop, transport = CrawlingClock(), UnhurriedTransport()
+@contextmanager
+def fed_by_hand(loop: asyncio.AbstractEventLoop) -> Iterator[tuple[GuardedProtocol, UnhurriedTransport]]:
+    """A :class:`GuardedProtocol` with a 2 s timeout on ``loop``, which is never run, connected to an
+    :class:`UnhurriedTransport`: the test feeds it and runs its timers. The apps' tasks it starts are
+    cancelled after the block, and the loop closed."""
+    transport = UnhurriedTransport()
     protocol = GuardedProtocol(Config(no_app), ServerState(), {}, _loop=loop, header_timeout=2.0, max_connections=1)
     transport.protocol = protocol
     try:
         protocol.connection_made(transport)
-        protocol.data_received(b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n" + b'{"a"')
-        assert (protocol.body_received, protocol.body_too_slow) == (4, False)
-        assert protocol.timer.when() == protocol.body_since + 2.0
+        yield protocol, transport
         protocol.connection_lost(None)
         tasks = asyncio.all_tasks(loop)
         for task in tasks:
@@ -223,4 +225,69 @@ def test_a_body_that_shares_its_heads_read_is_timed_for_a_pause_however_slow_the
         loop.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
     finally:
         loop.close()
+
+
+def test_a_body_that_shares_its_heads_read_is_timed_for_a_pause_however_slow_the_parse():
+    """Its rate is counted from its first byte, read with its head: it may take a timeout and more
+    from that read, so a body that stops arriving there is always 'stopped arriving', never 'too slow'
+    (its rate was counted from the head's parse, which a slow server may end after 1 ms: CI saw it)."""
+    with fed_by_hand(CrawlingClock()) as (protocol, transport):
+        protocol.data_received(b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n" + b'{"a"')
+        assert (protocol.body_received, protocol.body_too_slow) == (4, False)
+        assert protocol.timer.when() == protocol.body_since + 2.0
+    assert transport.written == []
+
+
+class HandClock(asyncio.SelectorEventLoop):
+    """An event loop whose clock stands still until the test moves it."""
+
+    def __init__(self):
+        super().__init__()
+        self.now = 0.0
+
+    def time(self) -> float:
+        return self.now
+
+
+def timer_runs_out(protocol: GuardedProtocol):
+    """Move the protocol's :class:`HandClock` on to when its body timer is due, and run the timer there,
+    as the loop would."""
+    timer, protocol.loop.now = protocol.timer, protocol.timer.when()
+    timer.cancel()
+    protocol._body_timed_out()
+
+
+PIPELINED = (b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+             b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: 300\r\n\r\n")
+"""A request, and one pipelined after it whose body is held back until the first one's answer ends
+(which :meth:`GuardedProtocol.on_response_complete`, uvicorn's callback for it, says here)."""
+
+
+def test_a_body_let_go_between_two_run_outs_of_its_timer_has_a_whole_timeout_from_the_second():
+    """When the timer runs out the second time the body has had no byte for two timeouts, but it was
+    held back for the first of them, and let go only since: it is given a whole timeout more, not ended."""
+    with fed_by_hand(HandClock()) as (protocol, transport):
+        protocol.data_received(PIPELINED + b"x" * 100)
+        timer_runs_out(protocol)
+        assert (protocol.loop.now, protocol.timer.when(), protocol.body_held) == (2.0, 4.0, True)
+        protocol.loop.now = 3.0
+        protocol.on_response_complete()
+        timer_runs_out(protocol)
+        assert (protocol.timer.when(), protocol.body_held) == (6.0, False)
+    assert transport.written == []
+
+
+def test_a_body_let_go_after_its_timer_ran_out_has_its_rate_counted_from_its_first_read_since():
+    """Let go near the end of the timeout after the timer found it held back, the body comes in two reads
+    a second apart: it may take a timeout, and a little more for its bytes, from the first of them,
+    which the second keeps within (its rate was counted from the run-out: cut just after 4 s)."""
+    with fed_by_hand(HandClock()) as (protocol, transport):
+        protocol.data_received(PIPELINED)
+        timer_runs_out(protocol)
+        protocol.loop.now = 3.9
+        protocol.on_response_complete()
+        protocol.data_received(b"x" * 100)
+        protocol.loop.now = 4.9
+        protocol.data_received(b"x" * 100)
+        assert protocol.body_too_slow and protocol.timer.when() == pytest.approx(3.9 + 2.0, abs=0.05)
     assert transport.written == []
