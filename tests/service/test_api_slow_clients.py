@@ -442,9 +442,11 @@ def test_a_pipelined_body_is_not_timed_while_the_answers_before_it_are_awaited(s
         assert [status for status, _ in answers_in(read_until_closed(sock))] == [200, 200]
 
 
-SLOW_BYTE_S = HEAD_TIMEOUT_S / 2
-"""The pause after each byte of a body sent a byte before each timeout: half the server's timeout."""
-SLOW_BYTES = 10
+SLOW_BYTE_S = HEAD_TIMEOUT_S / 8
+"""The pause after each byte of a body sent a byte before each timeout: an eighth of the server's timeout,
+so that the second byte comes within a timeout of the first however the machine stalls, short of 7/8 of
+a timeout, and the body is cut for its rate, not for a pause (at half the timeout, a stall of 1 s did it)."""
+SLOW_BYTES = 40
 """The bytes of such a body sent at most: they take five times as long as it may (the timeout, and
 a fraction of a second for the few bytes)."""
 
@@ -481,20 +483,28 @@ def test_a_body_sent_a_byte_before_each_timeout_after_its_answer_is_closed(serve
 
 
 def test_a_body_let_go_just_before_its_timer_runs_out_has_a_whole_timeout_more(server):
-    """The body's timer runs out twice while a dump before it waits for the log's write lock, the lock
-    is let go between the two, and the rest of the body comes after the second: within a timeout of
-    the second, not of the let-go (which would have seen the body ended at the second)."""
+    """The body's timer runs out while a dump before it waits for the log's write lock, the lock is let
+    go half a timeout before the timer runs out again, and the rest of the body comes after that: the
+    body is given a whole timeout more, not ended for having had no byte for two timeouts.
+
+    The server's own timers order the steps, not the test's sleep: the /healthz before the dump is
+    answered once the body's first bytes are read, so a connection opened then is answered its 408
+    just after the body's first run-out, and one opened then just after the second. The rest of the
+    body, sent then, has all of the second's timeout to arrive in (it had half, with a connection
+    opened half a timeout after the body)."""
     body = json.dumps(CORRECTION).encode()
+    dump = posted(json.dumps(dump_body("let-go-1")).encode(), path=b"/v1/dumps")
     with closing(sqlite3.connect(server.db_path, isolation_level=None)) as log, connect(server) as sock:
         log.execute("BEGIN IMMEDIATE")
-        sock.sendall(posted(json.dumps(dump_body("let-go-1")).encode(), path=b"/v1/dumps") + posted(body)[:-10])
-        time.sleep(HEAD_TIMEOUT_S / 2)
-        with connect(server) as halfway:  # answered between the body timer's first and second run-outs
-            assert status_and_body(read_until_closed(halfway))[0] == 408
-            with connect(server) as past_the_second:  # answered between the second and the third
-                log.execute("ROLLBACK")
-                assert answered(sock) == 201  # and the body is let go
-                assert status_and_body(read_until_closed(past_the_second))[0] == 408
+        sock.sendall(GET_HEALTHZ + dump + posted(body)[:-10])
+        assert answered(sock) == 200  # and the body's timer is running
+        with connect(server) as past_the_first:
+            assert status_and_body(read_until_closed(past_the_first))[0] == 408
+        with connect(server) as past_the_second:
+            time.sleep(HEAD_TIMEOUT_S / 2)  # the let-go halfway to the second run-out (later, it would prove less)
+            log.execute("ROLLBACK")
+            assert answered(sock) == 201  # and the body is let go
+            assert status_and_body(read_until_closed(past_the_second))[0] == 408
         sock.sendall(body[-10:] + LAST_GET)
         assert [status for status, _ in answers_in(read_until_closed(sock))] == [200, 200]
 
@@ -534,7 +544,9 @@ def continued(timeout_s: float, length: int, wait_s: float) -> Iterator[socket.s
 
 
 def test_a_body_is_not_timed_while_its_client_waits_for_the_100_continue_the_app_has_yet_to_ask_for():
-    with continued(timeout_s=1.0, length=5, wait_s=4.0) as sock:  # four timeouts
+    """Let go between two of the timer's run-outs, the body has from the let-go to a timeout after the
+    next run-out to arrive in: at least a timeout (2 s; with 1 s, a stall of 1 s could cut it)."""
+    with continued(timeout_s=2.0, length=5, wait_s=5.0) as sock:  # two and a half timeouts
         sock.sendall(b"12345")
         status, _, answer = read_answer(sock)
     assert status.startswith("HTTP/1.1 200") and answer == b"5"
@@ -615,12 +627,17 @@ def test_a_pipelined_request_refused_while_the_one_before_it_runs_is_answered_af
 
 def test_a_body_let_go_after_its_timer_ran_out_is_counted_from_the_let_go():
     """The timer runs out once while the client waits for its 100 Continue; the app asks for the body
-    near the end of the next timeout, and the body comes in two sends half a timeout apart: its rate is
-    counted from the let-go (it was counted from the first run-out: 408 'arrives too slowly')."""
-    timeout_s = 2.0
+    near the end of the next timeout, and the body comes in two sends a third of a timeout apart: its
+    rate is counted from the let-go (it was counted from the first run-out: 408 'arrives too slowly').
+
+    To be served, the second send must come within a timeout of the first; to be cut by a count from
+    the run-out, more than a tenth of a timeout after it (when a timeout from the run-out ends): with a
+    3 s timeout, 2 s and 0.7 s to spare (with 2 s and the sends half a timeout apart, 1 s and 0.8 s).
+    test_api_http_edges2.py has the same under a clock that the test moves."""
+    timeout_s = 3.0
     with continued(timeout_s, length=200, wait_s=1.9 * timeout_s) as sock:  # the timer ran out at 1 timeout
         sock.sendall(b"x" * 100)
-        time.sleep(timeout_s / 2)
+        time.sleep(timeout_s / 3)
         sock.sendall(b"x" * 100)
         status, _, answer = read_answer(sock)
     assert status.startswith("HTTP/1.1 200") and answer == b"200"
