@@ -177,6 +177,9 @@ class GuardedProtocol(HttpToolsProtocol):
 
     def data_received(self, data: bytes):
         read_at = self.loop.time()
+        if self.body_held and self.head_bytes is None:
+            # Let go since its timer ran out: a whole timeout, and its bytes counted, from this read (its own too).
+            self._count_body_afresh(read_at)
         while data and self._reading():
             cut = self._piece_end(data)
             piece, data = data[:cut], data[cut:]
@@ -194,8 +197,6 @@ class GuardedProtocol(HttpToolsProtocol):
                 self._refuse(raw_answer(431, "Request Header Fields Too Large", f"the request head is longer than "
                                         f"{MAX_HEAD_BYTES} bytes", "header_too_large", {}))
         if self.head_bytes is None and self._reading():
-            if self.body_held:  # let go since its timer ran out: a whole timeout, and its bytes counted, from now
-                self._count_body_afresh(read_at)
             self._await_body(read_at)
 
     def _reading(self) -> bool:
@@ -213,7 +214,7 @@ class GuardedProtocol(HttpToolsProtocol):
 
     def on_headers_complete(self):
         self._stop_waiting()
-        self.head_bytes, self.body_left = None, declared_length(self.headers)
+        self.head_bytes, self.body_left, self.body_held = None, declared_length(self.headers), False
         self._count_body_afresh(None)
         upgrade_body_parser = self._upgrade_body_parser()  # before the request is run: it may refuse the framing
         super().on_headers_complete()

@@ -291,3 +291,32 @@ def test_a_body_let_go_after_its_timer_ran_out_has_its_rate_counted_from_its_fir
         protocol.data_received(b"x" * 100)
         assert protocol.body_too_slow and protocol.timer.when() == pytest.approx(3.9 + 2.0, abs=0.05)
     assert transport.written == []
+
+
+def test_the_read_that_finds_a_body_let_go_counts_toward_its_rate():
+    """Its bytes were counted, then the count begun afresh from that read: a read after a pause in the
+    flow (up to uvicorn's 256 KiB high-water mark) earned the body no time."""
+    with fed_by_hand(HandClock()) as (protocol, transport):
+        protocol.data_received(PIPELINED)
+        timer_runs_out(protocol)
+        protocol.loop.now = 3.0
+        protocol.on_response_complete()
+        protocol.data_received(b"x" * 100)
+        assert (protocol.body_since, protocol.body_received, protocol.body_held) == (3.0, 100, False)
+    assert transport.written == []
+
+
+def test_a_body_held_when_its_request_ended_leaves_the_next_bodys_count_alone():
+    """A body held back at its timer's run-out and then read whole in one read with the next request's head
+    left ``body_held`` set: the next body was taken for one let go, its rate counted from its head's read,
+    not from its first byte."""
+    with fed_by_hand(HandClock()) as (protocol, transport):
+        protocol.data_received(PIPELINED)
+        timer_runs_out(protocol)
+        protocol.loop.now = 3.0
+        protocol.on_response_complete()
+        protocol.data_received(b"x" * 300 + b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: 300\r\n\r\n")
+        protocol.loop.now = 3.5
+        protocol.data_received(b"x" * 100)
+        assert (protocol.body_since, protocol.body_received) == (3.5, 100)
+    assert transport.written == []
