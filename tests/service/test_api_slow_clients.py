@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import select
+import signal
 import socket
 import sqlite3
 import threading
@@ -20,6 +22,7 @@ from collections.abc import Iterator
 from contextlib import closing, contextmanager
 
 import pytest
+import uvloop
 
 from burden.service.bench.server import running_server
 from burden.service.connections import (
@@ -641,3 +644,80 @@ def test_a_body_let_go_after_its_timer_ran_out_is_counted_from_the_let_go():
         sock.sendall(b"x" * 100)
         status, _, answer = read_answer(sock)
     assert status.startswith("HTTP/1.1 200") and answer == b"200"
+
+
+@contextmanager
+def stalled(server, seconds: float):
+    """The server's process stopped (SIGSTOP) for ``seconds``, the block run meanwhile, then let go on."""
+    os.kill(server.process.pid, signal.SIGSTOP)
+    try:
+        time.sleep(seconds)
+        yield
+    finally:
+        os.kill(server.process.pid, signal.SIGCONT)
+
+
+STALL_S = 1.5 * HEAD_TIMEOUT_S
+"""A stall of the server's process longer than its timeout."""
+
+
+def test_a_head_completed_while_the_server_stalled_is_read_before_its_timer_acts(server):
+    """The event loop reads what arrived while it stood still before it runs the timers that came due
+    meanwhile (:func:`test_the_event_loop_reads_before_it_runs_timers_that_came_due_while_it_was_busy`):
+    a stall longer than the timeout does not refuse a head whose end arrived in time."""
+    with connect(server) as sock:
+        sock.sendall(b"GET /healthz HTTP/1.1\r\n")
+        with stalled(server, STALL_S):
+            sock.sendall(b"Host: x\r\nConnection: close\r\n\r\n")
+        assert untimed(answers_in(read_until_closed(sock))) == [(200, {"status": "ok"})]
+
+
+def test_a_body_sent_while_the_server_stalled_is_read_before_its_timer_acts(server):
+    """As for a head: a stall longer than the timeout does not end a body that arrived in time."""
+    body = json.dumps(CORRECTION).encode()
+    with connect(server) as sock:
+        sock.sendall(GET_HEALTHZ + post_head(b"/v1/corrections", b"Content-Length: %d" % len(body)))
+        assert answered(sock) == 200  # and the POST's head is read: its body's timer runs
+        with stalled(server, STALL_S):
+            sock.sendall(body + LAST_GET)
+        answers = untimed(answers_in(read_until_closed(sock)))
+    assert answers == served(server, posted(body) + LAST_GET)
+
+
+def reads_and_timers(loop: asyncio.AbstractEventLoop) -> list[str]:
+    """What ``loop`` runs first after a callback that holds it for 1 s, bytes sent to it at the hold's start:
+    the read of them, or a timer that came due half a second into the hold."""
+    ours, theirs = socket.socketpair()
+    ran: list[str] = []
+
+    class Noting(asyncio.Protocol):
+        def data_received(self, data: bytes):
+            ran.append("read")
+
+    def hold():
+        theirs.sendall(b"x")
+        time.sleep(1.0)
+
+    async def main():
+        transport, _ = await loop.connect_accepted_socket(Noting, ours)
+        loop.call_later(0.5, ran.append, "timer")
+        loop.call_soon(hold)
+        while len(ran) < 2:
+            await asyncio.sleep(0.05)
+        transport.close()
+
+    try:
+        loop.run_until_complete(asyncio.wait_for(main(), SOCKET_TIMEOUT_S))
+    finally:
+        loop.close()
+        theirs.close()
+    return ran
+
+
+@pytest.mark.parametrize("new_loop", [uvloop.new_event_loop, asyncio.new_event_loop], ids=["uvloop", "asyncio"])
+def test_the_event_loop_reads_before_it_runs_timers_that_came_due_while_it_was_busy(new_loop):
+    """What the timers of :class:`GuardedProtocol` rely on to refuse no client for the server's own stall
+    (uvicorn runs on uvloop where it is installed, as here, else on asyncio's loop): were it the other way
+    round, a head or a body that arrived in time would be refused 408 after any stall longer than the
+    timeout (a what-if's burst of work, a machine that did not schedule the process)."""
+    assert reads_and_timers(new_loop()) == ["read", "timer"]
