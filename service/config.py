@@ -30,7 +30,8 @@ SQLITE_MAX_BUSY_TIMEOUT_MS = 2**31 - 1
 
 LARGEST_PAGE = 100_000
 """The largest ``BURDEN_MAX_PAGE``: a page of the log is read and answered in one piece (100,000
-summaries are some tens of MB of JSON), and near 2**63 the page's query overflowed SQLite's integer."""
+summaries are some tens of MB of JSON), and its query asks SQLite for one row more, which must stay
+within SQLite's 64-bit integer."""
 
 EMPTY_PATH_MEANS = {"db": "a SQLite file path or a SQLAlchemy URL, or leave it unset for burden.db",
                     "furnace_file": "a furnace TOML file, or leave it unset for the paper's furnace"}
@@ -52,7 +53,8 @@ class Settings(BaseSettings):
                                                         "named in the `listening` log line.")
     max_body_bytes: int = Field(1_048_576, ge=1024, description="Larger request bodies get 413.")
     max_page: int = Field(1000, ge=1, le=LARGEST_PAGE,
-                          description="Largest `limit` of GET /v1/dumps; at most 100000 (a page is answered whole).")
+                          description=f"Largest `limit` of GET /v1/dumps; at most {LARGEST_PAGE} (a page is "
+                                      "answered whole).")
     busy_timeout_ms: int = Field(30_000, ge=0, le=SQLITE_MAX_BUSY_TIMEOUT_MS,
                                  description="SQLite busy timeout [ms]; at most 2147483647, the largest SQLite takes.")
     snapshot_every: int = Field(100, ge=0, description="Snapshot the burden state every N dumps; 0: never.")

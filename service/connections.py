@@ -11,14 +11,15 @@ memory. Here:
   (a connection waiting for its answer is left alone);
 - a request whose body is due, answered already or not, and of which no byte arrives for
   ``header_timeout`` seconds, or which arrives slower than :data:`MIN_BODY_BYTES_PER_S` (it may
-  take ``header_timeout`` seconds from its first byte and one more for each
+  take ``header_timeout`` seconds from the read that ended its head and one more for each
   :data:`MIN_BODY_BYTES_PER_S` bytes that arrived), is ended: answered 408 and closed if its
   answer has not begun, else closed, the app seeing the client gone. So a client that sends a
   byte just before each timeout holds its connection for one timeout, not for ever. A body is
   timed only while it is read: not while a pipelined request waits for the answers before its
   own, nor while uvicorn holds what it read until the app takes it, nor while the client waits for
   the ``100 Continue`` that the app's first read sends; it then has a whole timeout again, and its
-  bytes are counted afresh, from the first time it is seen let go;
+  bytes are counted afresh, from the first time it is seen let go (its first read since the timer
+  found it held back, that read's bytes included, or the timer's next run-out if that comes first);
 - a request head longer than :data:`MAX_HEAD_BYTES` is answered 431 and closed, after the
   answers to the requests before it on the connection (pipelined ones), and a request the parser
   cannot read is answered 400 in the service's error shape (uvicorn's is plain text);
@@ -45,7 +46,6 @@ from __future__ import annotations
 import asyncio
 import functools
 import json
-import math
 import sys
 from types import SimpleNamespace
 
@@ -125,9 +125,10 @@ class GuardedProtocol(HttpToolsProtocol):
 
     The head timer runs from the connection's opening, and from each answer that leaves no
     pipelined request waiting (or from its request's end, for an answer sent before its body
-    ended), until a request head is complete. The body timer runs from the end of a head whose
-    request does not end with it, and again from each read, until the request's end, and runs out
-    at the latest when the body's bytes fall behind :data:`MIN_BODY_BYTES_PER_S`. A head's
+    ended), until a request head is complete. The body timer runs from the start of the read that
+    ends a head whose request does not end with it, and again from the start of each read, until
+    the request's end, and runs out at the latest when the body's bytes, counted from that first
+    read, fall behind :data:`MIN_BODY_BYTES_PER_S`. A head's
     bytes are counted by feeding the parser in pieces that end wherever a head or a body may end
     (after each blank line, at the end of a body of known length): so the body that shares a read
     with its head is not counted, a pipelined request's head is counted on its own, and the parser
@@ -146,10 +147,13 @@ class GuardedProtocol(HttpToolsProtocol):
         """The head timer or the body timer: never both, a body being due only once its head is read."""
         self.body_held = False
         """Whether the due body was held back when its timer last ran out."""
-        self.body_since: float | None = None
-        """When the due body's bytes began to be counted (loop time; ``None`` until its first byte)."""
-        self.body_received = 0
-        """How many of the due body's bytes have arrived since ``body_since``."""
+        self.read_at = 0.0
+        """When the last read began (loop time): the one being parsed, while it is. A body's pause and
+        rate are counted from its reads' starts, so that the time a read takes to parse counts for
+        neither (a body read with its head could run out for its rate before its pause)."""
+        self.body_since, self.body_received = 0.0, 0
+        """When the due body's bytes began to be counted (loop time: the read that ended its head, or
+        that found it let go), and how many have arrived since."""
         self.body_too_slow = False
         """Whether the body timer runs out for a body's rate, not for a pause."""
         self.head_bytes: int | None = 0
@@ -176,18 +180,16 @@ class GuardedProtocol(HttpToolsProtocol):
         self._await_head()
 
     def data_received(self, data: bytes):
-        read_at = self.loop.time()
+        self.read_at = self.loop.time()
         if self.body_held and self.head_bytes is None:
             # Let go since its timer ran out: a whole timeout, and its bytes counted, from this read (its own too).
-            self._count_body_afresh(read_at)
+            self._count_body_afresh(self.read_at)
         while data and self._reading():
             cut = self._piece_end(data)
             piece, data = data[:cut], data[cut:]
             if self.head_bytes is not None:
                 self.head_bytes += len(piece)
             else:
-                if self.body_since is None:
-                    self.body_since = read_at
                 self.body_received += len(piece)
                 if self.body_left is not None:
                     self.body_left -= len(piece)
@@ -197,7 +199,7 @@ class GuardedProtocol(HttpToolsProtocol):
                 self._refuse(raw_answer(431, "Request Header Fields Too Large", f"the request head is longer than "
                                         f"{MAX_HEAD_BYTES} bytes", "header_too_large", {}))
         if self.head_bytes is None and self._reading():
-            self._await_body(read_at)
+            self._await_body(self.read_at)
 
     def _reading(self) -> bool:
         """Whether the connection's reads are still parsed here: not after a refusal, a close, or an
@@ -214,8 +216,8 @@ class GuardedProtocol(HttpToolsProtocol):
 
     def on_headers_complete(self):
         self._stop_waiting()
-        self.head_bytes, self.body_left, self.body_held = None, declared_length(self.headers), False
-        self._count_body_afresh(None)
+        self.head_bytes, self.body_left = None, declared_length(self.headers)
+        self._count_body_afresh(self.read_at)
         upgrade_body_parser = self._upgrade_body_parser()  # before the request is run: it may refuse the framing
         super().on_headers_complete()
         if upgrade_body_parser is not None:
@@ -314,18 +316,16 @@ class GuardedProtocol(HttpToolsProtocol):
         self._stop_waiting()
         self.timer = self.loop.call_later(self.header_timeout, self._head_timed_out)
 
-    def _await_body(self, last_read: float, held: bool = False):
-        """Time the due body: a pause of a timeout from ``last_read`` (loop time), or its rate."""
+    def _await_body(self, since: float, held: bool = False):
+        """Time the due body: a pause of a timeout from ``since`` (loop time), or its rate."""
         self._stop_waiting()
         self.body_held = held
-        pause_end = last_read + self.header_timeout
-        rate_end = math.inf if self.body_since is None else (
-            self.body_since + self.header_timeout + self.body_received / MIN_BODY_BYTES_PER_S)
+        pause_end = since + self.header_timeout
+        rate_end = self.body_since + self.header_timeout + self.body_received / MIN_BODY_BYTES_PER_S
         self.body_too_slow = rate_end < pause_end
         self.timer = self.loop.call_at(min(pause_end, rate_end), self._body_timed_out)
 
-    def _count_body_afresh(self, since: float | None):
-        """Count the due body's bytes from ``since`` (loop time), or from its first byte (``None``)."""
+    def _count_body_afresh(self, since: float):
         self.body_since, self.body_received = since, 0
 
     def _stop_waiting(self):

@@ -14,6 +14,10 @@ import uvicorn
 START_TIMEOUT_S = 30
 
 
+async def no_app(scope, receive, send):
+    """An ASGI app for a protocol that serves nothing."""
+
+
 def read_head(sock: socket.socket) -> tuple[str, dict[str, str], bytes]:
     """An answer's status line and headers, and what has arrived of its body."""
     data = b""

@@ -1,8 +1,6 @@
 """More edges of HTTP against a real ``burden serve``: a query parameter given twice, a body not in UTF-8
-or compressed;
-the uvicorn protocol that the service's own overrides, checked against the uvicorn installed; and the
-body timer's choices, on that protocol fed by hand under a clock that the test moves: between a pause
-and a rate, and what a body let go after the timer found it held back is given."""
+or compressed; and the uvicorn protocol that the service's own overrides, checked against the uvicorn
+installed."""
 
 from __future__ import annotations
 
@@ -14,8 +12,6 @@ import inspect
 import json
 import re
 import textwrap
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import httpx
 import pytest
@@ -30,6 +26,7 @@ from burden.service.connections import GuardedProtocol
 from burden.service.routes import ROUTERS
 from burden.service.routes.deps import query_names
 from tests.service.api_bodies import TRAJECTORY
+from tests.service.raw_http import no_app
 
 
 @pytest.fixture(scope="module")
@@ -135,10 +132,6 @@ def test_the_uvicorn_methods_the_protocol_overrides_are_uvicorns_and_none_other(
     assert not clashing, f"uvicorn {uvicorn.__version__} has methods named as the protocol's own: {clashing}"
 
 
-async def no_app(scope, receive, send):
-    """An ASGI app for a protocol that serves nothing."""
-
-
 def test_the_uvicorn_state_the_protocol_reads_is_uvicorns_and_its_own_is_not():
     plain = HttpToolsProtocol(Config(no_app), ServerState(), {}, _loop=asyncio.new_event_loop())
     plain.loop.close()
@@ -166,157 +159,3 @@ def test_a_body_with_the_identity_coding_is_read(http):
     answer = http.post("/v1/trajectories", content=json.dumps(TRAJECTORY).encode(), headers=headers)
     assert answer.status_code == 200 and len(answer.json()["results"]) == len(TRAJECTORY["angles_deg"])
 
-
-class CrawlingClock(asyncio.SelectorEventLoop):
-    """An event loop whose clock moves on 10 ms each time it is read: a server too busy to parse a
-    request in less time than its body's few bytes may take at the slowest rate."""
-
-    def __init__(self):
-        super().__init__()
-        self.now = 0.0
-
-    def time(self) -> float:
-        self.now += 0.01
-        return self.now
-
-
-class UnhurriedTransport(asyncio.Transport):
-    """A transport that keeps what is written, with no socket to read or close: the protocol's timers are
-    all that moves."""
-
-    def __init__(self):
-        super().__init__()
-        self.protocol, self.written = None, []
-
-    def is_closing(self) -> bool:
-        return False
-
-    def get_protocol(self):
-        return self.protocol
-
-    def write(self, data: bytes):
-        self.written.append(data)
-
-    def pause_reading(self):
-        """Nothing is read here but what the test hands the protocol."""
-
-    def resume_reading(self):
-        """As :meth:`pause_reading`."""
-
-    def close(self):
-        """No socket to close."""
-
-
-@contextmanager
-def fed_by_hand(loop: asyncio.AbstractEventLoop) -> Iterator[tuple[GuardedProtocol, UnhurriedTransport]]:
-    """A :class:`GuardedProtocol` with a 2 s timeout on ``loop``, which is never run, connected to an
-    :class:`UnhurriedTransport`: the test feeds it and runs its timers. The apps' tasks it starts are
-    cancelled after the block, and the loop closed."""
-    transport = UnhurriedTransport()
-    protocol = GuardedProtocol(Config(no_app), ServerState(), {}, _loop=loop, header_timeout=2.0, max_connections=1)
-    transport.protocol = protocol
-    try:
-        protocol.connection_made(transport)
-        yield protocol, transport
-        protocol.connection_lost(None)
-        tasks = asyncio.all_tasks(loop)
-        for task in tasks:
-            task.cancel()
-        loop.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
-    finally:
-        loop.close()
-
-
-def test_a_body_that_shares_its_heads_read_is_timed_for_a_pause_however_slow_the_parse():
-    """Its rate is counted from its first byte, read with its head: it may take a timeout and more
-    from that read, so a body that stops arriving there is always 'stopped arriving', never 'too slow'
-    (its rate was counted from the head's parse, which a slow server may end after 1 ms: CI saw it)."""
-    with fed_by_hand(CrawlingClock()) as (protocol, transport):
-        protocol.data_received(b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\n" + b'{"a"')
-        assert (protocol.body_received, protocol.body_too_slow) == (4, False)
-        assert protocol.timer.when() == protocol.body_since + 2.0
-    assert transport.written == []
-
-
-class HandClock(asyncio.SelectorEventLoop):
-    """An event loop whose clock stands still until the test moves it."""
-
-    def __init__(self):
-        super().__init__()
-        self.now = 0.0
-
-    def time(self) -> float:
-        return self.now
-
-
-def timer_runs_out(protocol: GuardedProtocol):
-    """Move the protocol's :class:`HandClock` on to when its body timer is due, and run the timer there,
-    as the loop would."""
-    timer, protocol.loop.now = protocol.timer, protocol.timer.when()
-    timer.cancel()
-    protocol._body_timed_out()
-
-
-PIPELINED = (b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
-             b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: 300\r\n\r\n")
-"""A request, and one pipelined after it whose body is held back until the first one's answer ends
-(which :meth:`GuardedProtocol.on_response_complete`, uvicorn's callback for it, says here)."""
-
-
-def test_a_body_let_go_between_two_run_outs_of_its_timer_has_a_whole_timeout_from_the_second():
-    """When the timer runs out the second time the body has had no byte for two timeouts, but it was
-    held back for the first of them, and let go only since: it is given a whole timeout more, not ended."""
-    with fed_by_hand(HandClock()) as (protocol, transport):
-        protocol.data_received(PIPELINED + b"x" * 100)
-        timer_runs_out(protocol)
-        assert (protocol.loop.now, protocol.timer.when(), protocol.body_held) == (2.0, 4.0, True)
-        protocol.loop.now = 3.0
-        protocol.on_response_complete()
-        timer_runs_out(protocol)
-        assert (protocol.timer.when(), protocol.body_held) == (6.0, False)
-    assert transport.written == []
-
-
-def test_a_body_let_go_after_its_timer_ran_out_has_its_rate_counted_from_its_first_read_since():
-    """Let go near the end of the timeout after the timer found it held back, the body comes in two reads
-    a second apart: it may take a timeout, and a little more for its bytes, from the first of them,
-    which the second keeps within (its rate was counted from the run-out: cut just after 4 s)."""
-    with fed_by_hand(HandClock()) as (protocol, transport):
-        protocol.data_received(PIPELINED)
-        timer_runs_out(protocol)
-        protocol.loop.now = 3.9
-        protocol.on_response_complete()
-        protocol.data_received(b"x" * 100)
-        protocol.loop.now = 4.9
-        protocol.data_received(b"x" * 100)
-        assert protocol.body_too_slow and protocol.timer.when() == pytest.approx(3.9 + 2.0, abs=0.05)
-    assert transport.written == []
-
-
-def test_the_read_that_finds_a_body_let_go_counts_toward_its_rate():
-    """Its bytes were counted, then the count begun afresh from that read: a read after a pause in the
-    flow (up to uvicorn's 256 KiB high-water mark) earned the body no time."""
-    with fed_by_hand(HandClock()) as (protocol, transport):
-        protocol.data_received(PIPELINED)
-        timer_runs_out(protocol)
-        protocol.loop.now = 3.0
-        protocol.on_response_complete()
-        protocol.data_received(b"x" * 100)
-        assert (protocol.body_since, protocol.body_received, protocol.body_held) == (3.0, 100, False)
-    assert transport.written == []
-
-
-def test_a_body_held_when_its_request_ended_leaves_the_next_bodys_count_alone():
-    """A body held back at its timer's run-out and then read whole in one read with the next request's head
-    left ``body_held`` set: the next body was taken for one let go, its rate counted from its head's read,
-    not from its first byte."""
-    with fed_by_hand(HandClock()) as (protocol, transport):
-        protocol.data_received(PIPELINED)
-        timer_runs_out(protocol)
-        protocol.loop.now = 3.0
-        protocol.on_response_complete()
-        protocol.data_received(b"x" * 300 + b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: 300\r\n\r\n")
-        protocol.loop.now = 3.5
-        protocol.data_received(b"x" * 100)
-        assert (protocol.body_since, protocol.body_received) == (3.5, 100)
-    assert transport.written == []

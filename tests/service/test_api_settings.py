@@ -56,6 +56,8 @@ def test_limits_are_checked():
 def test_a_busy_timeout_sqlite_would_take_as_none_is_refused():
     """SQLite reads a busy timeout over 2**31 - 1 ms as 0: a dump would fail at once on a held lock."""
     assert Settings(busy_timeout_ms=2**31 - 1).busy_timeout_ms == 2**31 - 1
+    with pytest.raises(ValueError, match="less than or equal to 2147483647"):  # before a serve that would not end
+        Settings(busy_timeout_ms=2**31)
     refused = CliRunner().invoke(cli, ["serve"], env={"BURDEN_BUSY_TIMEOUT_MS": "99999999999999999999"})
     assert refused.exit_code == 2
     assert "error: bad setting: BURDEN_BUSY_TIMEOUT_MS: Input should be less than or equal to 2147483647" \
@@ -71,6 +73,8 @@ def test_a_bad_dump_scene_fails_at_start_with_the_models_message_and_the_setting
 def test_a_page_larger_than_one_answer_should_hold_is_refused():
     """A page is answered whole; at 2**63 - 1 its query (``limit + 1`` rows) overflowed SQLite's integer: a 500."""
     assert Settings(max_page=LARGEST_PAGE).max_page == LARGEST_PAGE == 100_000
+    with pytest.raises(ValueError, match="less than or equal to 100000"):  # before a serve that would not end
+        Settings(max_page=LARGEST_PAGE + 1)
     refused = CliRunner().invoke(cli, ["serve"], env={"BURDEN_MAX_PAGE": str(2**63 - 1)})
     assert refused.exit_code == 2
     assert "error: bad setting: BURDEN_MAX_PAGE: Input should be less than or equal to 100000" in refused.output

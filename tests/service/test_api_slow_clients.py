@@ -1,7 +1,8 @@
 """Slow and surplus clients against a real ``burden serve``, over raw sockets: half-sent heads and
 bodies are ended after the timeout (a body still arriving after its answer is not a slow head, and
 one that keeps arriving, each piece within the timeout and fast enough on average, is not cut, but
-one that arrives a byte before each timeout is), connections over the cap are
+one that arrives a byte at a time is; test_body_timer.py has one whose every byte comes just before
+the timeout), connections over the cap are
 answered 503 at once, a head over the limit is answered 431 whatever the reads it comes in (and
 only heads are counted), a request offering an upgrade other than a WebSocket's is served as
 HTTP/1.1 without a warning, its body and the requests after it included, and a normal client is
@@ -446,7 +447,7 @@ def test_a_pipelined_body_is_not_timed_while_the_answers_before_it_are_awaited(s
 
 
 SLOW_BYTE_S = HEAD_TIMEOUT_S / 8
-"""The pause after each byte of a body sent a byte before each timeout: an eighth of the server's timeout,
+"""The pause after each byte of a body sent a byte at a time: an eighth of the server's timeout,
 so that the second byte comes within a timeout of the first however the machine stalls, short of 7/8 of
 a timeout, and the body is cut for its rate, not for a pause (at half the timeout, a stall of 1 s did it)."""
 SLOW_BYTES = 40
@@ -454,7 +455,7 @@ SLOW_BYTES = 40
 a fraction of a second for the few bytes)."""
 
 
-def send_a_byte_before_each_timeout(sock: socket.socket, data: bytes) -> int:
+def send_a_byte_at_a_time(sock: socket.socket, data: bytes) -> int:
     """Send ``data`` a byte at a time, :data:`SLOW_BYTE_S` apart, until the server answers or closes
     (or :data:`SLOW_BYTES` are sent); how many were sent."""
     for sent in range(1, SLOW_BYTES + 1):
@@ -465,11 +466,11 @@ def send_a_byte_before_each_timeout(sock: socket.socket, data: bytes) -> int:
 
 
 @pytest.mark.parametrize("chunked", [False, True], ids=["length", "chunked"])
-def test_a_body_sent_a_byte_before_each_timeout_is_answered_408_for_its_rate(server, chunked):
+def test_a_body_sent_a_byte_at_a_time_is_answered_408_for_its_rate(server, chunked):
     framing, body = (b"Transfer-Encoding: chunked", chunk(b" " * 100)) if chunked else (b"Content-Length: 100", b" ")
     with connect(server) as sock:
         sock.sendall(post_head(b"/v1/corrections", framing))
-        sent = send_a_byte_before_each_timeout(sock, body * 100)
+        sent = send_a_byte_at_a_time(sock, body * 100)
         status, answer = status_and_body(read_until_closed(sock))
     [item] = answer["detail"]
     assert sent < SLOW_BYTES and status == 408 and item["type"] == "body_timeout"
@@ -477,15 +478,15 @@ def test_a_body_sent_a_byte_before_each_timeout_is_answered_408_for_its_rate(ser
     assert f"1 s more for each {MIN_BODY_BYTES_PER_S} bytes" in item["reason"]
 
 
-def test_a_body_sent_a_byte_before_each_timeout_after_its_answer_is_closed(server):
+def test_a_body_sent_a_byte_at_a_time_after_its_answer_is_closed(server):
     with connect(server) as sock:
         sock.sendall(post_head(b"/nowhere", b"Content-Length: 100"))
         assert answered(sock) == 404  # answered before the body is read
-        sent = send_a_byte_before_each_timeout(sock, b" " * 100)
+        sent = send_a_byte_at_a_time(sock, b" " * 100)
         assert sent < SLOW_BYTES and read_until_closed(sock) == b""
 
 
-def test_a_body_let_go_just_before_its_timer_runs_out_has_a_whole_timeout_more(server):
+def test_a_body_let_go_before_its_timer_runs_out_again_has_a_whole_timeout_more(server):
     """The body's timer runs out while a dump before it waits for the log's write lock, the lock is let
     go half a timeout before the timer runs out again, and the rest of the body comes after that: the
     body is given a whole timeout more, not ended for having had no byte for two timeouts.
@@ -636,7 +637,7 @@ def test_a_body_let_go_after_its_timer_ran_out_is_counted_from_the_let_go():
     To be served, the second send must come within a timeout of the first; to be cut by a count from
     the run-out, more than a tenth of a timeout after it (when a timeout from the run-out ends): with a
     3 s timeout, 2 s and 0.7 s to spare (with 2 s and the sends half a timeout apart, 1 s and 0.8 s).
-    test_api_http_edges2.py has the same under a clock that the test moves."""
+    test_body_timer.py has the same under a clock that the test moves."""
     timeout_s = 3.0
     with continued(timeout_s, length=200, wait_s=1.9 * timeout_s) as sock:  # the timer ran out at 1 timeout
         sock.sendall(b"x" * 100)
