@@ -69,8 +69,13 @@ class PhysicallyImpossible(BurdenError):
 
 
 def is_number(value) -> bool:
-    """A finite int or float, not a bool (which Python counts as an int)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    """A finite int or float, not a bool (which Python counts as an int), nor an int too large for a float."""
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def choose(table: dict, name: str, field: str):

@@ -10,6 +10,7 @@ an output or a material.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -582,7 +583,11 @@ def _number(value, name: str, quantity: str) -> float:
     it is an int or a float (numpy's too) and not a bool."""
     if not _is_number_type(type(value)):
         raise InvalidInput(name, f"expected {quantity} as a number, got {type(value).__name__}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:
+        raise InvalidInput(name, f"expected {quantity} as a number, got an int too large for a float "
+                                 "(at most about 1.8e+308 in magnitude)") from None
 
 
 def _table_lines(stock_lines) -> list:
@@ -851,10 +856,11 @@ class BurdenChain:
         """A table's stock lines [m] as floats, each refused as :meth:`_check_stock_line` refuses one (the
         first refused named by its place), checked as one array where every one is a number in range."""
         if all(map(_is_number_type, set(map(type, lines)))):
-            depths = np.array(lines, dtype=float)
-            config = self.config
-            if np.logical_and.reduce(inside_furnace(config.furnace, depths) & config.in_operating_range(depths)):
-                return depths
+            with contextlib.suppress(OverflowError):  # an int too large for a float, named below
+                depths = np.array(lines, dtype=float)
+                config = self.config
+                if np.logical_and.reduce(inside_furnace(config.furnace, depths) & config.in_operating_range(depths)):
+                    return depths
         return np.array([self._check_stock_line(line, f"stock_lines[{i}]") for i, line in enumerate(lines)])
 
     def _checked_batch(self, batch, name: str) -> tuple[str, float]:

@@ -209,6 +209,20 @@ def test_a_correction_table_refuses_bad_stock_lines(lines, field):
     assert caught.value.field == field
 
 
+@pytest.mark.parametrize("call, field", [
+    (lambda c: c.run(10**400), "stock_line"),
+    (lambda c: c.correction_table([3.0, 10**400]), "stock_lines[1]"),
+    (lambda c: c.run(3.0, batches=[("ore", 10**400)]), "batches[0].mass"),
+    (lambda c: BurdenChain(CONFIG, Scene.build(outputs=("angles",), numerics={"angle_tolerance": 10**400})),
+     "numerics.angle_tolerance"),
+], ids=["stock line", "table", "batch mass", "numerics"])
+def test_an_int_too_large_for_a_float_is_refused_naming_its_field(call, field):
+    """float() and math.isfinite() raise OverflowError for it: it came out of the Python API as that."""
+    with pytest.raises(InvalidInput) as caught:
+        call(chain("angles"))
+    assert caught.value.field == field
+
+
 def test_a_correction_tables_stock_line_is_refused_as_a_single_correction_refuses_it():
     """The table checks its lines as one array and names the first refused by the same check as
     ``run``: 3000 m (mm typed for m) gets the same reason and hint."""
