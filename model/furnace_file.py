@@ -26,7 +26,7 @@ from .correction import CORRECTIONS
 from .errors import BurdenError, InvalidInput, choose, shown, shown_name
 from .furnace import Chute, Feeder, Furnace
 from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngles, blend
-from .plausible import plausible_range
+from .plausible import GEAR_LABELS, plausible_range
 
 DEFAULT_FURNACE = "furnace_1080.toml"
 SLIP_MARGIN = 1.5
@@ -198,7 +198,7 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
         "feeder": {"throttle_opening": np.radians(feeder.number("throttle_opening_deg")),
                    "pipe_diameter": feeder.number("pipe_diameter_mm") / 1000.0},
     }
-    gears = tuple(chute.integers("gears"))
+    gears = tuple(chute.labels("gears", GEAR_LABELS))
     tilt = tuple(np.radians(chute.interval("tilt_range_deg")))
     for table in (geometry, chute, feeder):
         table.done()
@@ -375,11 +375,21 @@ class _Table:
             return default
         value = self.data[key]
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
+            value = self._float(key, value)
+            if value is None:
+                return None
         if not isinstance(value, kind) or isinstance(value, bool):
             self.problems.append((self._key(key), f"must be a {kind.__name__}, got {shown(value)}"))
             return None
         return value
+
+    def _float(self, key, value: int) -> float | None:
+        """An int of the file as a float; ``None``, a problem noted, for one too large for a float."""
+        try:
+            return float(value)
+        except OverflowError:
+            self.problems.append((self._key(key), "is too large for a float (at most about 1.8e+308 in magnitude)"))
+            return None
 
     def name(self, key, table: Mapping, default=_MISSING) -> str | None:
         """A name that must be a key of the dispatch ``table``; an unknown one lists the valid names."""
@@ -417,7 +427,8 @@ class _Table:
                 self.problems.append((self._key(key), f"must hold numbers, got {shown(value)}"))
                 numbers.append(math.nan)
             else:
-                numbers.append(self._plausible(self._key(key), float(value)))
+                number = self._float(key, value)
+                numbers.append(math.nan if number is None else self._plausible(self._key(key), number))
         return numbers
 
     def interval(self, key) -> list[float]:
@@ -427,13 +438,13 @@ class _Table:
             self.problems.append((self._key(key), "must be [low, high] with low < high"))
         return [low, high]
 
-    def integers(self, key) -> list[int]:
-        """A non-empty list of distinct integers."""
+    def labels(self, key, allowed: range) -> list[int]:
+        """A non-empty list of distinct integers, each in ``allowed``."""
         values = self.take(key, list) or []
-        if not values or any(isinstance(v, bool) or not isinstance(v, int) for v in values) \
+        if not values or any(isinstance(v, bool) or not isinstance(v, int) or v not in allowed for v in values) \
                 or len(set(values)) != len(values):
-            self.problems.append((self._key(key),
-                                  f"must be a non-empty list of distinct integers, got {shown(values)}"))
+            self.problems.append((self._key(key), (f"must be a non-empty list of distinct integers from "
+                                                   f"{allowed.start} to {allowed.stop - 1}, got {shown(values)}")))
             return []
         return values
 

@@ -93,6 +93,10 @@ RANGES = {
 """Plausible range of every number of a furnace file, by its dotted path: ``*`` stands for any name,
 ``[]`` for any list index."""
 
+GEAR_LABELS = range(0, 100)
+"""The labels a chute's gears may have (``chute.gears`` of a furnace file, a matrix row's ``gear`` in the
+REST API): two digits, where a chute has a dozen positions or so (9 is the outermost in the paper)."""
+
 
 def _pattern(path: str) -> re.Pattern:
     return re.compile(re.escape(path).replace(r"\*", r"[^.\[\]]+").replace(r"\[\]", r"\[\d+\]") + "$")

@@ -20,6 +20,7 @@ from pydantic_core import PydanticCustomError
 from burden.model.charging import repeated_gears
 from burden.model.correction import CORRECTIONS
 from burden.model.effects import ATTENUATION_MODELS, CONSTANT_K_RANGE, LANDINGS, ROTATION_TERMS
+from burden.model.plausible import GEAR_LABELS
 from burden.model.scene import MAX_TABLE_LINES, OUTPUTS, PRESETS
 
 
@@ -69,7 +70,8 @@ class RequestModel(BaseModel):
 class GearRow(RequestModel):
     """One gear of a charging matrix."""
 
-    gear: Annotated[int, Field(ge=0, le=99, description="The gear's label (9 is the outermost in the paper)."),
+    gear: Annotated[int, Field(ge=GEAR_LABELS.start, le=GEAR_LABELS.stop - 1,
+                               description="The gear's label (9 is the outermost in the paper)."),
                     NOT_BOOLEAN_INT]
     angle_deg: ChuteAngle
     rings: Annotated[int, Field(ge=1, le=100, description="Chute revolutions at this gear."), NOT_BOOLEAN_INT]

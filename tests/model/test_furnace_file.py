@@ -69,6 +69,10 @@ def test_a_furnace_file_may_add_a_material(tmp_path):
     ("{ gear = 8, angle_deg = 40.0, rings = 3 }", "{ gear = 9, angle_deg = 40.0, rings = 3 }", "charging.ore"),
     ('sequence = ["coke", "ore"]', 'sequence = ["coke", "ore", "ore"]', "charging.sequence"),
     ('sequence = ["coke", "ore"]', 'sequence = [["coke"], "ore"]', "charging.sequence"),  # was a TypeError
+    ("speed_rpm = 8.0", "speed_rpm = 1" + "0" * 400, "chute.speed_rpm"),  # was an OverflowError
+    ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 1" + "0" * 400 + "]", "chute.tilt_range_deg"),
+    ("gears = [9, 8,", "gears = [100, 9, 8,", "chute.gears"),  # a gear the REST API could not name
+    ("gears = [9, 8,", "gears = [-1, 9, 8,", "chute.gears"),
 ])
 def test_a_wrong_key_is_named(tmp_path, old, new, field):
     """Misspelt, extra, mistyped, non-finite, missing and dangling entries name their key."""
