@@ -12,6 +12,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
+import sys
 import tomllib
 import unicodedata
 from collections.abc import Callable, Mapping, Sequence
@@ -174,6 +175,9 @@ def load_furnace(path) -> FurnaceConfig:
     except tomllib.TOMLDecodeError as exc:
         hint = "; a furnace file is TOML (key = value, [tables]), not JSON" if text.lstrip().startswith("{") else ""
         raise InvalidInput("furnace_file", f"cannot read {named}: {exc}{hint}") from None
+    except ValueError:  # not a TOMLDecodeError: Python's limit on the digits of a decimal int
+        raise InvalidInput("furnace_file", f"cannot read {named}: it holds an integer of more than "
+                                           f"{sys.get_int_max_str_digits():,} digits") from None
     except RecursionError:  # tomllib reads a nested array or inline table by recursion
         raise InvalidInput("furnace_file", f"cannot read {named}: its arrays or tables nest too deep to read; a "
                                            "furnace file nests a few levels") from None

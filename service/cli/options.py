@@ -74,7 +74,7 @@ def parse_effects(items: list[str] | None) -> dict:
 def _flag_number_or_text(text: str):
     try:
         value = json.loads(text)
-    except json.JSONDecodeError:
+    except ValueError:  # not JSON, or an int of more digits than Python converts
         return text.strip()
     return value if isinstance(value, (bool, int, float, str)) else text.strip()
 

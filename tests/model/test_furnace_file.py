@@ -180,6 +180,13 @@ def test_the_throat_height_and_the_specified_stock_line_are_separate_keys(tmp_pa
     assert (config.furnace.throat_height, config.reference_stock_line) == (2.2, 1.2)
 
 
+def test_an_integer_of_more_digits_than_python_converts_is_refused_as_unreadable(tmp_path):
+    """tomllib raises a ValueError for it that is no TOMLDecodeError: the CLI printed its traceback."""
+    with pytest.raises(InvalidInput) as caught:
+        load_furnace(edited(tmp_path, ("speed_rpm = 8.0", "speed_rpm = 1" + "0" * 5000)))
+    assert caught.value.reason.endswith("furnace.toml: it holds an integer of more than 4,300 digits")
+
+
 def test_a_furnace_file_that_cannot_be_read_is_refused_with_the_reason_once(tmp_path):
     """Was "cannot read X: [Errno 2] No such file or directory: 'X'": the path twice."""
     with pytest.raises(InvalidInput) as caught:

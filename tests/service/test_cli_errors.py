@@ -40,7 +40,8 @@ def refused(result, *words):
     return result.output
 
 
-@pytest.mark.parametrize("value", ["nan", "abc", "inf"])
+@pytest.mark.parametrize("value", ["nan", "abc", "inf", "1" + "0" * 400, "1" + "0" * 5000],
+                         ids=["nan", "abc", "inf", "401 digits", "5001 digits"])  # 5001: a traceback of json's
 @pytest.mark.parametrize("command", [["correct", "--stock-line", "3"], ["trajectory"], ["charge", "--stock-line", "3"]])
 def test_a_constant_k_that_is_no_number_in_range_is_refused(command, value):
     refused(run(*command, "--effect", "attenuation=constant", "--effect", f"constant_k={value}"),
