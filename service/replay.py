@@ -12,6 +12,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import time
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
@@ -160,7 +161,7 @@ def _check_columns(named: str, columns: Sequence[str]):
 def _row(trace: str, line: int, record: Mapping[str, str], gears: Sequence[int]) -> TraceRow:
     text = {k: (v or "").strip() for k, v in record.items() if k is not None}
     expect = text.get("expect") or "ok"
-    if not (expect in ("ok", "client") or (expect.isascii() and expect.isdigit() and 400 <= int(expect) < 500)):
+    if not (expect in ("ok", "client") or re.fullmatch("4[0-9][0-9]", expect)):
         raise InvalidInput(f"{trace}:{line}.expect", f"must be ok, client or a 4xx status, got {shown(expect)}")
     problems = [(MISSING_VALUE, f"{name}: missing") for name in REQUEST_COLUMNS if not text[name]]
     if None in record:

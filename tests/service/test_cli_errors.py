@@ -214,6 +214,15 @@ def test_an_expected_status_in_digits_other_than_ascii_is_refused_naming_its_lin
         2, "", f"error: trace.csv:2.expect: must be ok, client or a 4xx status, got '{expect}'\n")
 
 
+def test_an_expected_status_of_more_digits_than_python_converts_is_refused_naming_its_line(tmp_path):
+    """Was a ValueError traceback: int() of its 5,001 digits, which a 4xx status (three) never has."""
+    path = trace(tmp_path, f"{HEADER.rstrip()},expect\n0,e-1,coke,1.4,8800,4{'0' * 5000}\n")
+    done = burden("replay", path, "--url", "http://127.0.0.1:9")
+    assert (done.returncode, done.stdout) == (2, "")
+    shown = f"'4{'0' * 39}'... (5,001 characters)"
+    assert done.stderr == f"error: trace.csv:2.expect: must be ok, client or a 4xx status, got {shown}\n"
+
+
 def test_an_effect_of_null_is_echoed_as_typed():
     """Was "unknown value None": JSON's null, which no one typed."""
     done = burden("trajectory", "--effect", "chute_rotation=null")
