@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections.abc import Iterable
 
 ECHO_LIMIT = 40
@@ -66,6 +67,10 @@ class UnknownName(BurdenError):
 
 class PhysicallyImpossible(BurdenError):
     """The request is well formed but the physics forbids it (a buried tip, a stalled stream)."""
+
+
+TOO_LARGE_FOR_A_FLOAT = f"too large for a float (at most about {sys.float_info.max:.1e} in magnitude)"
+"""Why an int cannot be taken as a number [any unit]: ``float()`` overflows."""
 
 
 def is_number(value) -> bool:

@@ -24,7 +24,7 @@ import numpy as np
 
 from .charging import ChargingMatrix, Gear, check_mass
 from .correction import CORRECTIONS
-from .errors import BurdenError, InvalidInput, choose, shown, shown_name
+from .errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, InvalidInput, choose, shown, shown_name
 from .furnace import Chute, Feeder, Furnace
 from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngles, blend
 from .plausible import GEAR_LABELS, plausible_range
@@ -392,7 +392,7 @@ class _Table:
         try:
             return float(value)
         except OverflowError:
-            self.problems.append((self._key(key), "is too large for a float (at most about 1.8e+308 in magnitude)"))
+            self.problems.append((self._key(key), f"is {TOO_LARGE_FOR_A_FLOAT}"))
             return None
 
     def name(self, key, table: Mapping, default=_MISSING) -> str | None:

@@ -52,7 +52,7 @@ from .correction import (
 )
 from .descent import BurdenBed, LayerStructure, descend_to_stock_line, layer_structure
 from .effects import Effects
-from .errors import InvalidInput, UnknownName, choose, is_number, shown
+from .errors import TOO_LARGE_FOR_A_FLOAT, InvalidInput, UnknownName, choose, is_number, shown
 from .furnace_file import FurnaceConfig
 from .profile import MAX_HEAP_ITERATIONS, grid_nodes
 from .ratio import RatioProfile, top_charge_ratio
@@ -586,8 +586,7 @@ def _number(value, name: str, quantity: str) -> float:
     try:
         return float(value)
     except OverflowError:
-        raise InvalidInput(name, f"expected {quantity} as a number, got an int too large for a float "
-                                 "(at most about 1.8e+308 in magnitude)") from None
+        raise InvalidInput(name, f"expected {quantity} as a number, got an int {TOO_LARGE_FOR_A_FLOAT}") from None
 
 
 def _table_lines(stock_lines) -> list:

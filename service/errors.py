@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import email.message
 import re
-import sys
 from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
 
@@ -30,7 +29,7 @@ from starlette.exceptions import HTTPException
 from starlette.requests import ClientDisconnect
 from starlette.routing import Match
 
-from burden.model.errors import BurdenError, UnknownName
+from burden.model.errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, UnknownName
 
 log = structlog.get_logger("burden.service")
 
@@ -244,7 +243,7 @@ def type_reason(error: dict) -> str:
     :func:`pydantic_reason`."""
     value = error.get("input")
     if error["type"] == "float_type" and isinstance(value, int) and not isinstance(value, bool):
-        return f"is out of range: too large for a float (at most about {sys.float_info.max:.1e} in magnitude)"
+        return f"is out of range: {TOO_LARGE_FOR_A_FLOAT}"
     return TYPE_REASONS.get(error["type"]) or pydantic_reason(error)
 
 
