@@ -577,17 +577,20 @@ class _Reference(NamedTuple):
 
 @lru_cache(maxsize=CACHE_SIZE)
 def _reference(furnace, rows, nominal, reference_stock_line, effects, ode_rtol) -> _Reference:
-    """The falling points at the nominal angles and the reference stock line, whether a step of
-    0.01 deg past each nominal angle lowers it (past the peak), and the trajectory status there.
+    """The falling points at the nominal angles and the reference stock line, whether each nominal
+    angle lies past the peak, and the trajectory status there.
 
-    Keyed on hashable arguments: ``rows`` of :meth:`Stream.rows` and ``nominal`` as tuples.
+    Past the peak, a step of 0.01 deg up lowers the falling point; where that step stalls (no
+    falling point), a step of 0.01 deg down raises it instead. Keyed on hashable arguments:
+    ``rows`` of :meth:`Stream.rows` and ``nominal`` as tuples.
     """
     stream, angles = Stream.of_rows(rows), np.array(nominal)
-    n = angles.size
-    values = free_falling_point(furnace, stream.tile(2), np.concatenate([angles, np.minimum(angles + np.radians(0.01),
-                                                                                            np.pi / 2)]),
+    n, step = angles.size, np.radians(0.01)
+    values = free_falling_point(furnace, stream.tile(3), np.concatenate([angles, np.minimum(angles + step, np.pi / 2),
+                                                                         np.maximum(angles - step, 0.0)]),
                                 reference_stock_line, effects, ode_rtol)
-    falling_point, past_peak = values[:n], values[n:] < values[:n]
+    falling_point, ahead, behind = values[:n], values[n:2 * n], values[2 * n:]
+    past_peak = np.where(np.isnan(ahead), behind > falling_point, ahead < falling_point)
     status = np.where(effective_length(furnace.chute, angles) > 0, OK, AXIS_FALL)  # as the trajectories say
     missing = np.isnan(falling_point)
     if missing.any():

@@ -12,6 +12,7 @@ from burden.model.correction import (
     TARGETS,
     RootSearch,
     correct_angles,
+    correct_angles_table,
     eq12_target,
     path_line_target,
     target_falling_point,
@@ -180,6 +181,21 @@ def test_a_nominal_angle_past_the_peak_is_flagged(config):
     assert c.status == ["nominal_past_peak"]
     assert c.corrected_angle[0] < math.radians(57.0)
     assert c.corrected.free_falling_point[0] == pytest.approx(c.reference_falling_point[0], abs=1e-5)
+
+
+def test_a_nominal_angle_just_below_the_stall_edge_is_past_the_peak(config):
+    """Within 0.01 deg of the stall the step past the nominal angle stalls: the step back decides."""
+    ore = Stream.of(config.material("ore"), config.furnace, Effects())
+    lo, hi = math.radians(60.0), math.radians(70.0)  # falling point at lo, a stall at hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if np.isfinite(free_falling_point(config.furnace, ore, mid, 1.4)) else (lo, mid)
+    nominal = np.array([lo - math.radians(0.002), lo - math.radians(0.05)])
+    c = correct_angles(config.furnace, ore, nominal, 1.4, 1.4)
+    table = correct_angles_table(config.furnace, ore, nominal, [1.4], 1.4)
+    assert c.status == ["nominal_past_peak"] * 2 == table.status[0]
+    assert np.all(c.corrected_angle < math.radians(57.0))
+    assert c.corrected.free_falling_point == pytest.approx(c.reference_falling_point, abs=1e-5)
 
 
 def test_a_stalling_nominal_angle_has_no_correction(config):
