@@ -13,6 +13,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from .errors import InvalidInput
 from .furnace import Furnace
 
 FLIGHT_SAMPLES = 48
@@ -111,6 +112,11 @@ class FlatStockLine:
 
     depth: float
 
+    def __post_init__(self):
+        # A NaN depth would give a flight of no time: a falling point at the chute tip, status ok.
+        if not (math.isfinite(self.depth) if isinstance(self.depth, float) else np.isfinite(self.depth).all()):
+            raise InvalidInput("depth", "must be a finite number [m]")
+
     def depth_at(self, radius):
         return np.zeros(np.shape(radius)) + self.depth
 
@@ -121,6 +127,10 @@ class BurdenSurface:
 
     radius: np.ndarray
     depth: np.ndarray
+
+    def __post_init__(self):
+        if not (np.isfinite(self.radius).all() and np.isfinite(self.depth).all()):
+            raise InvalidInput("surface", "radius and depth must be finite numbers [m]")
 
     def depth_at(self, radius):
         return np.interp(radius, self.radius, self.depth)

@@ -11,8 +11,9 @@ import pytest
 
 from burden.model import default_furnace
 from burden.model.effects import Effects
+from burden.model.errors import InvalidInput
 from burden.model.furnace import Chute
-from burden.model.landing import FlatStockLine, Launch
+from burden.model.landing import BurdenSurface, FlatStockLine, Launch
 from burden.model.trajectory import (
     Stream,
     free_falling_point,
@@ -165,3 +166,15 @@ def test_wall_collision_lands_the_burden_at_the_wall(config, sinter):
     assert 1.4 < t.collision_depth < 8.0
     assert t.falling_point == pytest.approx(config.furnace.wall_radius(8.0))
     assert t.free_falling_point > t.falling_point
+
+
+@pytest.mark.parametrize("landing", [
+    lambda: FlatStockLine(math.nan),
+    lambda: FlatStockLine(np.array([2.0, math.inf])),
+    lambda: BurdenSurface(np.array([0.0, 3.0]), np.array([2.0, math.nan])),
+    lambda: BurdenSurface(np.array([0.0, math.nan]), np.array([2.0, 2.0])),
+], ids=["flat-nan", "flat-inf", "surface-depth-nan", "surface-radius-nan"])
+def test_a_landing_that_is_not_finite_is_refused(landing):
+    """A NaN depth once gave a flight of no time: the tip's radius as the falling point, status ok."""
+    with pytest.raises(InvalidInput, match="finite"):
+        landing()
