@@ -311,6 +311,8 @@ def correct_angles(furnace: Furnace, stream: Stream, nominal_angle, stock_line: 
     the same answers.
     """
     for name, value in (("stock_line", stock_line), ("reference_stock_line", reference_stock_line)):
+        if not isinstance(value, (int, float)) and np.ndim(value) != 0:
+            raise InvalidInput(name, "must be one stock line [m] (correct_angles_table takes many)")
         check_stock_line(furnace, value, name)
     search, nominal, stream, setup = _prepared(furnace, stream, nominal_angle, reference_stock_line, effects, search,
                                                ode_rtol)
@@ -657,8 +659,16 @@ def _per_gear(nominal_angle, stream: Stream) -> tuple[np.ndarray, Stream]:
         nominal = nominal_angle
     else:
         nominal = np.atleast_1d(np.asarray(nominal_angle, dtype=float))
+        if nominal.ndim != 1:
+            raise InvalidInput("nominal_angle",
+                               f"must be a list of angles [rad], one per gear, not of shape {nominal.shape}")
+    if not nominal.size:
+        raise InvalidInput("nominal_angle", "must hold one angle [rad] per gear, at least one")
     if type(stream.friction) is np.ndarray and stream.friction.shape == nominal.shape:
         return nominal, stream
+    if np.size(stream.friction) not in (1, nominal.size):
+        raise InvalidInput("stream", f"has {np.size(stream.friction)} entries for {nominal.size} gears: "
+                                     "one per gear, or one for all")
     return nominal, stream.broadcast(nominal.size)
 
 

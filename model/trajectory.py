@@ -65,6 +65,8 @@ class Stream:
         """The stream of one material, or one entry per material of a sequence."""
         single = isinstance(materials, Material)
         items = [materials] if single else list(materials)
+        if not items:
+            raise InvalidInput("materials", "must hold at least one material")
         law = choose(ATTENUATION_MODELS, effects.attenuation, "effects.attenuation")
         rows = []
         for m in items:
@@ -318,7 +320,7 @@ def chute_slide(furnace: Furnace, stream: Stream, chute_angle, effects: Effects,
     alpha = chute_angle
     if xp is np:
         alpha = np.asarray(chute_angle, dtype=float) + 0.0 * stream.friction
-        if checked and not (alpha.min() >= 0 and alpha.max() <= np.pi / 2):  # NaN fails both
+        if checked and alpha.size and not (alpha.min() >= 0 and alpha.max() <= np.pi / 2):  # NaN fails both
             raise InvalidInput("chute_angle", "must lie in [0, 90] deg")
     omega = 0.0 if effects.chute_rotation == "off" else chute.rotation_speed
     sin_a, cos_a = xp.sin(alpha), xp.cos(alpha)

@@ -221,6 +221,27 @@ def test_stock_lines_outside_the_furnace_are_refused(config, matrix, stock_line)
     assert caught.value.field == "stock_line"
 
 
+@pytest.mark.parametrize(("nominal", "stock_line", "field", "reason"), [
+    ([], 3.0, "nominal_angle", "at least one"),
+    (np.array([], dtype=float), 3.0, "nominal_angle", "at least one"),
+    (np.radians([[42.0, 35.0]]), 3.0, "nominal_angle", "not of shape"),
+    (np.radians([42.0, 35.0, 30.0]), 3.0, "stream", "2 entries for 3 gears"),
+    (np.radians([42.0, 35.0]), np.array([3.0]), "stock_line", "correct_angles_table takes many"),
+], ids=["empty-list", "empty-array", "two-dimensional", "more-gears-than-stream", "array-stock-line"])
+def test_shapes_a_correction_cannot_take_are_refused_naming_the_argument(config, nominal, stock_line, field, reason):
+    two = Stream.of([config.material("ore"), config.material("coke")], config.furnace, Effects())
+    with pytest.raises(InvalidInput, match=reason) as caught:
+        correct_angles(config.furnace, two, nominal, stock_line, 1.4)
+    assert caught.value.field == field
+
+
+def test_a_table_of_no_gears_is_refused(config):
+    sinter = Stream.of(config.material("sinter"), config.furnace, Effects())
+    with pytest.raises(InvalidInput, match="at least one") as caught:
+        correct_angles_table(config.furnace, sinter, [], [2.0, 3.0], 1.4)
+    assert caught.value.field == "nominal_angle"
+
+
 def test_an_unknown_root_method_lists_the_valid_ones():
     with pytest.raises(UnknownName, match="bisection, illinois"):
         RootSearch(method="newton")

@@ -178,3 +178,15 @@ def test_a_landing_that_is_not_finite_is_refused(landing):
     """A NaN depth once gave a flight of no time: the tip's radius as the falling point, status ok."""
     with pytest.raises(InvalidInput, match="finite"):
         landing()
+
+
+@pytest.mark.parametrize("effects", [Effects(), Effects(coriolis=True)], ids=["closed-form", "coriolis"])
+def test_no_angles_give_no_trajectories(config, sinter, effects):
+    landed = solve_trajectories(config.furnace, sinter, np.array([]), FlatStockLine(2.0), effects)
+    assert landed.free_falling_point.shape == (0,) and landed.status == []
+    assert free_falling_point(config.furnace, sinter, np.array([]), 2.0, effects).shape == (0,)
+
+
+def test_a_stream_of_no_materials_is_refused(config):
+    with pytest.raises(InvalidInput, match="at least one material"):
+        Stream.of([], config.furnace, Effects())
