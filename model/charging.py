@@ -21,7 +21,7 @@ import numpy as np
 
 from .descent import BurdenBed, Descent, boundary_points, descend_for_charge, descend_to_stock_line, flat_bed, trim
 from .effects import Effects
-from .errors import InvalidInput, PhysicallyImpossible, choose, shown
+from .errors import InvalidInput, PhysicallyImpossible, choose, is_integer, shown
 from .furnace import Furnace, chute_geometry
 from .landing import BurdenSurface
 from .materials import Material
@@ -92,7 +92,7 @@ def check_gears(gears, field: str):
     if repeats:
         raise InvalidInput(field, repeats)
     for i, g in enumerate(gears):
-        if not (isinstance(g.rings, (int, np.integer)) and 1 <= g.rings <= 100):
+        if not (is_integer(g.rings) and 1 <= g.rings <= 100):
             raise InvalidInput(f"{field}[{i}].rings", f"must be an integer in [1, 100], got {shown(g.rings)}")
         if not (np.isfinite(g.chute_angle) and 0 <= g.chute_angle <= np.pi / 2):
             raise InvalidInput(f"{field}[{i}].angle", "must lie in [0, 90] deg")

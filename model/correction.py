@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .effects import Effects
-from .errors import BurdenError, InvalidInput, choose, is_number
+from .errors import BurdenError, InvalidInput, choose, is_integer, is_number
 from .furnace import Furnace, effective_length
 from .landing import SCALAR_MATH, BurdenSurface, FlatStockLine
 from .materials import outside_fit
@@ -103,7 +103,7 @@ class RootSearch:
         choose(ROOT_METHODS, self.method, "numerics.root_method")
         if not (is_number(self.tolerance) and self.tolerance > 0):
             raise InvalidInput("numerics.angle_tolerance", "must be a positive number [rad]")
-        if not (isinstance(self.max_iterations, int) and 1 <= self.max_iterations <= 1000):
+        if not (is_integer(self.max_iterations) and 1 <= self.max_iterations <= 1000):
             raise InvalidInput("numerics.max_iterations", "must be an integer in [1, 1000]")
         if not (is_number(self.grid_step) and np.radians(0.01) <= self.grid_step <= np.radians(10)):
             raise InvalidInput("numerics.angle_grid_step", "must lie in [0.01, 10] deg")

@@ -8,6 +8,7 @@ rewording it.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import sys
 from collections.abc import Iterable
@@ -74,13 +75,19 @@ TOO_LARGE_FOR_A_FLOAT = f"too large for a float (at most about {sys.float_info.m
 
 
 def is_number(value) -> bool:
-    """A finite int or float, not a bool (which Python counts as an int), nor an int too large for a float."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
+    """A finite real number (numpy's too), not a bool (which Python counts as an int), nor an int
+    too large for a float."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         return False
     try:
         return math.isfinite(value)
     except OverflowError:
         return False
+
+
+def is_integer(value) -> bool:
+    """An int (numpy's too), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def choose(table: dict, name: str, field: str):

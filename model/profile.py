@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import InvalidInput, PhysicallyImpossible, shown
+from .errors import InvalidInput, PhysicallyImpossible, is_integer, shown
 from .furnace import Furnace, column_volume
 
 MAX_HEAP_ITERATIONS = 100
@@ -38,7 +38,7 @@ heap is (docs/speed.md, "Fourth round: the heap solver and the dump's charge")."
 @lru_cache(maxsize=16)
 def grid_nodes(cells: int) -> np.ndarray:
     """``cells + 1`` equally spaced nodes of fractional radius ``rho`` [-], from the axis to the wall."""
-    if not (isinstance(cells, (int, np.integer)) and 4 <= cells <= 4096):
+    if not (is_integer(cells) and 4 <= cells <= 4096):
         raise InvalidInput("numerics.grid_cells", f"must be an integer in [4, 4096], got {shown(cells)}")
     rho = np.linspace(0.0, 1.0, int(cells) + 1)
     rho.flags.writeable = False

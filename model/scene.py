@@ -52,7 +52,7 @@ from .correction import (
 )
 from .descent import BurdenBed, LayerStructure, descend_to_stock_line, layer_structure
 from .effects import Effects
-from .errors import TOO_LARGE_FOR_A_FLOAT, InvalidInput, UnknownName, choose, is_number, shown
+from .errors import TOO_LARGE_FOR_A_FLOAT, InvalidInput, UnknownName, choose, is_integer, is_number, shown
 from .furnace_file import FurnaceConfig
 from .profile import MAX_HEAP_ITERATIONS, grid_nodes
 from .ratio import RatioProfile, top_charge_ratio
@@ -109,7 +109,7 @@ class Numerics:
         grid_nodes(self.grid_cells)
         if not (is_number(self.volume_tolerance) and 0 < self.volume_tolerance <= 0.1):
             raise InvalidInput("numerics.volume_tolerance", "must lie in (0, 0.1]")
-        if not (isinstance(self.warmup_charges, int) and 0 <= self.warmup_charges <= 20):
+        if not (is_integer(self.warmup_charges) and 0 <= self.warmup_charges <= 20):
             raise InvalidInput("numerics.warmup_charges", "must be an integer in [0, 20]")
         if not (is_number(self.min_coke_thickness) and self.min_coke_thickness > 0):
             raise InvalidInput("numerics.min_coke_thickness", "must be a positive thickness [m]")

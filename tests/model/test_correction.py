@@ -242,6 +242,18 @@ def test_a_table_of_no_gears_is_refused(config):
     assert caught.value.field == "nominal_angle"
 
 
+def test_numpy_numbers_are_taken_as_settings_and_bools_are_not(config, matrix):
+    stream, nominal = matrix
+    search = RootSearch(tolerance=np.float32(1e-6), max_iterations=np.int64(50))
+    c = correct_angles(config.furnace, stream, nominal, 3.0, 1.4, search=search)
+    assert c.corrected_angle == pytest.approx(correct_angles(config.furnace, stream, nominal, 3.0, 1.4).corrected_angle,
+                                              abs=1e-5)
+    assert Effects(attenuation="constant", constant_k=np.float32(0.8)).constant_k == pytest.approx(0.8)
+    with pytest.raises(InvalidInput, match="must be an integer") as caught:
+        RootSearch(max_iterations=True)
+    assert caught.value.field == "numerics.max_iterations"
+
+
 def test_an_unknown_root_method_lists_the_valid_ones():
     with pytest.raises(UnknownName, match="bisection, illinois"):
         RootSearch(method="newton")
