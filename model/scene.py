@@ -50,7 +50,7 @@ from .correction import (
     inside_furnace,
     rising_branch_range,
 )
-from .descent import BurdenBed, LayerStructure, descend_to_stock_line, layer_structure
+from .descent import BurdenBed, Descent, LayerStructure, descend_to_stock_line, layer_structure
 from .effects import Effects
 from .errors import TOO_LARGE_FOR_A_FLOAT, InvalidInput, UnknownName, choose, is_integer, is_number, shown
 from .furnace_file import FurnaceConfig
@@ -282,7 +282,7 @@ class ChainResult:
 
 @dataclass(frozen=True)
 class TrajectoryRun:
-    """Trajectories of one material at given angles, with their points and diagnostics."""
+    """Trajectories of one material at given angles, with their points, diagnostics and warnings."""
 
     material: str
     stock_line: float
@@ -290,6 +290,7 @@ class TrajectoryRun:
     radius: np.ndarray
     depth: np.ndarray
     diagnostics: Diagnostics
+    warnings: tuple[RunWarning, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -474,12 +475,18 @@ def _charge_warnings(furnace, records) -> list[RunWarning]:
                 f"{batch.material} gear {ring.gear}: its heap reaches z = {ring.apex_depth:.2f} m, above {where} "
                 f"(z = {start:.2f} m) that feeds it; no stream lands that high, so the model's heap stands taller "
                 f"there than the furnace's"), batch.material, ring.gear))
-        if batch.descent.shortfall > SHORTFALL_NOTED_M:
-            warnings.append(RunWarning("stock_line_shortfall", (
-                f"the {batch.material} batch: the surface at the stock rod lay {batch.descent.shortfall:.2f} m below "
-                f"the {batch.descent.stock_line:g} m stock line, so the bed did not descend and the batch lies that "
-                f"much lower than the stock line says"), batch.material))
+        warnings.extend(_shortfall_warnings(batch.descent, f"the {batch.material} batch", "the batch lies",
+                                            batch.material))
     return warnings
+
+
+def _shortfall_warnings(descent: Descent, whose: str, what: str, material: str) -> list[RunWarning]:
+    """``stock_line_shortfall`` if the surface at the rod lay below the stock line ``descent`` was for."""
+    if descent.shortfall <= SHORTFALL_NOTED_M:
+        return []
+    return [RunWarning("stock_line_shortfall", (
+        f"{whose}: the surface at the stock rod lay {descent.shortfall:.2f} m below the {descent.stock_line:g} m "
+        f"stock line, so the bed did not descend and {what} that much lower than the stock line says"), material)]
 
 
 def _ratio(chain: BurdenChain, state: RunState) -> StageReport:
@@ -741,11 +748,14 @@ class BurdenChain:
             bounds.append((max(low, float(first[0])), min(high, float(peak[0]))))
         return bounds
 
-    def trajectories(self, material: str, chute_angle, stock_line: float, surface=None) -> TrajectoryRun:
+    def trajectories(self, material: str, chute_angle, stock_line: float, bed: BurdenBed | None = None
+                     ) -> TrajectoryRun:
         """Trajectories of ``material`` at ``chute_angle`` [rad] down to ``stock_line`` [m].
 
-        ``surface`` (a :class:`burden.model.landing.BurdenSurface`) is used with
-        ``landing: surface``; without it the surface is the flat stock line.
+        With ``landing: surface`` and a ``bed``, the stream lands on the bed descended to
+        ``stock_line`` as the next dump would find it; a bed already below the stock line stays
+        there (warning ``stock_line_shortfall``, residual ``stock_line_shortfall_m``). Otherwise
+        it lands on the flat stock line.
         """
         started = time.perf_counter()
         furnace = self.config.furnace
@@ -754,13 +764,17 @@ class BurdenChain:
         if angles.size == 0:
             raise InvalidInput("angles", "must hold at least one angle")
         stream = Stream.of(self.config.material(material), furnace, self.scene.effects)
-        landing = surface if self.scene.effects.landing == "surface" and surface is not None else \
-            landing_models.FlatStockLine(stock_line)
+        landing, warnings, residuals = landing_models.FlatStockLine(stock_line), [], {}
+        if self.scene.effects.landing == "surface" and bed is not None:
+            descended, descent = descend_to_stock_line(bed, furnace, stock_line)
+            landing, residuals = descended.surface(furnace), {"stock_line_shortfall_m": descent.shortfall}
+            warnings = _shortfall_warnings(descent, f"the {material} stream", "the stream lands", material)
         result = solve_trajectories(furnace, stream, angles, landing, self.scene.effects,
                                     self.scene.numerics.ode_rtol)
         radius, depth = trajectory_points(result, furnace.chute, furnace.gravity)
-        record = StageRecord("trajectories", time.perf_counter() - started, self.flight_tolerances())
-        return TrajectoryRun(material, stock_line, result, radius, depth, self.diagnostics((record,)))
+        record = StageRecord("trajectories", time.perf_counter() - started, self.flight_tolerances(), residuals)
+        return TrajectoryRun(material, stock_line, result, radius, depth, self.diagnostics((record,)),
+                             tuple(warnings))
 
     def run(self, stock_line: float, reference_stock_line: float | None = None,
             matrix: ChargingMatrix | None = None, batches: Sequence[tuple[str, float]] | None = None,

@@ -37,15 +37,19 @@ class GearAnswer(Answer):
     rings: int
     angle_deg: Number = Field(description="The nominal angle [deg] from the vertical.")
     corrected_angle_deg: Nullable = Field(description="null where the stream cannot reach the burden")
-    falling_point_m: Nullable = Field(description="At the corrected angle and the measured stock line.")
-    reference_falling_point_m: Nullable = Field(description="L: nominal angle, reference stock line.")
-    target_falling_point_m: Nullable = Field(description="L': the target of the scene's correction (Eq. 12 by "
-                                                         "default; for ratio_profile the falling point matched; 0 "
-                                                         "on the axis).")
+    falling_point_m: Nullable = Field(description="At the corrected angle and the measured stock line; with "
+                                                  "wall_collision, the wall's radius where the stream runs down it.")
+    reference_falling_point_m: Nullable = Field(description="L: nominal angle, reference stock line, of the free "
+                                                            "flight (without the wall), which the correction works "
+                                                            "on.")
+    target_falling_point_m: Nullable = Field(description="L': the target of the scene's correction for the free "
+                                                         "flight (Eq. 12 by default; for ratio_profile the falling "
+                                                         "point matched; 0 on the axis). With wall_collision it "
+                                                         "lies beyond the wall, where falling_point_m is not.")
     wall_collision: bool
     collision_depth_m: Nullable
     attenuation_extrapolated: bool = Field(description="k used outside its fitted 20-45 deg (Eqs. 9-11).")
-    residual_m: Nullable = Field(description="|L(alpha') - L'| reached by the root search.")
+    residual_m: Nullable = Field(description="|L(alpha') - L'| of the free flight, reached by the root search.")
     status: names(GEAR_STATUS_NAMES)
     warnings: list[names(WARNINGS)] = Field(description="What an operator should look at for this gear; the "
                                                         "answer's warnings say it in words.")
@@ -252,6 +256,7 @@ class TrajectoryAnswer(Answer):
     material: str
     stock_line_m: Number
     results: list[TrajectoryResult]
+    warnings: list[WarningAnswer]
     diagnostics: DiagnosticsAnswer
 
 

@@ -39,13 +39,13 @@ class Metrics:
         self.faults = Counter("burden_service_faults", "Requests answered 503 for a fault of the service.", ["kind"],
                               registry=r)
         self.dumps_voided = Gauge("burden_dumps_voided", "Dumps declared void in the log.", registry=r)
-        self.latest_stock_line = Gauge("burden_latest_stock_line_m", "Stock line of the latest dump logged.",
-                                       registry=r)
+        self.latest_stock_line = Gauge("burden_latest_stock_line_m",
+                                       "Stock line of the latest dump this process answered.", registry=r)
         self.latest_angle = Gauge("burden_latest_corrected_angle_deg", "Corrected chute angle of each gear of "
-                                  "the latest dump of each material (NaN where the gear has none).",
-                                  ["material", "gear"], registry=r)
-        self.at_tilt_limit = Gauge("burden_latest_gears_at_tilt_limit", "Gears of the latest dump held at the "
-                                   "chute's tilt limit.", registry=r)
+                                  "the latest dump of each material this process answered (NaN where the gear has "
+                                  "none).", ["material", "gear"], registry=r)
+        self.at_tilt_limit = Gauge("burden_latest_gears_at_tilt_limit", "Gears of the latest dump this process "
+                                   "answered held at the chute's tilt limit.", registry=r)
         self.warnings = Counter("burden_dump_warnings", "Warnings given in dump answers.", ["kind"], registry=r)
         self._gears: dict[str, set[str]] = {}
 

@@ -82,7 +82,7 @@ def trajectory_answer(run: TrajectoryRun, with_points: bool = False) -> answers.
             row.points = answers.Points(r_m=finite_list(run.radius[i]), z_m=finite_list(run.depth[i]))
         results.append(row)
     return answers.TrajectoryAnswer(material=run.material, stock_line_m=run.stock_line, results=results,
-                                    diagnostics=diagnostics(run.diagnostics))
+                                    warnings=warnings(run.warnings), diagnostics=diagnostics(run.diagnostics))
 
 
 def _stage(s: StageRecord) -> answers.StageAnswer:

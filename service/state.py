@@ -30,10 +30,9 @@ from pydantic import ValidationError
 from sqlalchemy.exc import IntegrityError
 
 from burden.model.charging import ChargingMatrix
-from burden.model.descent import BurdenBed, descend_to_stock_line, flat_bed
+from burden.model.descent import BurdenBed, flat_bed
 from burden.model.errors import BurdenError, InvalidInput
 from burden.model.furnace_file import FurnaceConfig
-from burden.model.landing import BurdenSurface
 from burden.model.scene import OUTPUTS, BurdenChain, ChainResult, RunWarning, Scene
 
 from . import db as log_db
@@ -342,10 +341,6 @@ class FurnaceState:
             raise InvalidInput("dump_id", f"dump {dump_id!r} cannot be drawn: its logged request is not one this "
                                           "version reads (the replay at start skipped it too)") from None
         return self.run(request, self.bed_before(db, row.seq)[0], self.plot_chain)
-
-    def surface(self, bed: BurdenBed, stock_line: float) -> BurdenSurface:
-        """The current burden surface descended to ``stock_line`` [m], as the next dump would meet it."""
-        return descend_to_stock_line(bed, self.config.furnace, stock_line)[0].surface(self.config.furnace)
 
     def describe(self) -> StateAnswer:
         """The current state for GET /v1/state."""

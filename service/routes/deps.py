@@ -73,9 +73,12 @@ def check_api_key(request: Request):
     expected = request.app.state.settings.api_key
     if expected is None:
         return
-    key = request.headers.get(api_key_header.model.name)
-    if key is None or not hmac.compare_digest(key.encode(), expected.get_secret_value().encode()):
-        raise ApiError(401, "X-API-Key", "missing or wrong API key", "unauthorized")
+    keys = request.headers.getlist(api_key_header.model.name)
+    if len(keys) > 1:
+        raise ApiError(401, "X-API-Key", f"is given {len(keys)} times: give it once", "unauthorized",
+                       loc=["header", "x-api-key"])
+    if not keys or not hmac.compare_digest(keys[0].encode(), expected.get_secret_value().encode()):
+        raise ApiError(401, "X-API-Key", "missing or wrong API key", "unauthorized", loc=["header", "x-api-key"])
 
 
 BYTE_ORDER_MARK = "\ufeff"
@@ -130,9 +133,15 @@ def repeated_at(value: Any, loc: tuple, repeats: dict[int, list[str]]):
         yield from repeated_at(item, loc + (key,), repeats)
 
 
-class SingleQueryValues(APIRoute):
-    """A route that refuses a query parameter it declares given more than once (``limit=5&limit=7``):
-    FastAPI would read the last value silently, and which one the sender meant is ambiguous."""
+class StrictQuery(APIRoute):
+    """A route that refuses a query parameter it declares given more than once (``limit=5&limit=7``),
+    and one it does not declare (``limt=5``, ``POST /v1/dumps?dry_run=1``): FastAPI would read the
+    last value, or none, silently, and what the sender meant is ambiguous. The class of every
+    ``/v1`` route; probes, scrapers and browsers, which add parameters of their own, get the
+    others."""
+
+    def __init__(self, path: str, endpoint: Callable[..., Any], *, responses: dict | None = None, **kwargs):
+        super().__init__(path, endpoint, responses={**refusals(422), **(responses or {})}, **kwargs)
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
@@ -145,6 +154,10 @@ class SingleQueryValues(APIRoute):
                 raise ApiError(422, repeated, f"is given {counts[repeated]} times in the query: the service would "
                                "read one of them silently, and which one was meant is ambiguous; give it once",
                                "repeated_parameter", loc=["query", repeated])
+            unknown = next((name for name, _ in request.query_params.multi_items() if name not in declared), None)
+            if unknown is not None:
+                raise ApiError(422, unknown, "is not a query parameter of this route", "extra_forbidden",
+                               loc=["query", unknown], valid=sorted(declared))
             return await handler(request)
 
         return checked
@@ -162,12 +175,12 @@ class JsonRequest(Request):
         return parse_json(await self.body())
 
 
-class JsonRoute(APIRoute):
+class JsonRoute(StrictQuery):
     """A route whose JSON body is read by :func:`parse_json`; FastAPI answers what it raises as a
     400 whose cause it is, which :func:`burden.service.errors.http_refused` turns into the 422. A body
     sent with a ``Content-Encoding`` is refused 415 before it is read: it would be read as it came, so
     that a gzipped one would be told to come as UTF-8, and one whose coding is unknown here read as if
-    it had none."""
+    it had none. Its query is held as :class:`StrictQuery` holds it."""
 
     def __init__(self, path: str, endpoint: Callable[..., Any], *, responses: dict | None = None, **kwargs):
         super().__init__(path, endpoint, responses={**refusals(415), **(responses or {})}, **kwargs)
@@ -176,10 +189,11 @@ class JsonRoute(APIRoute):
         handler = super().get_route_handler()
 
         async def parsed(request: Request) -> Response:
-            coding = request.headers.get("content-encoding", "identity")
-            if coding.strip().lower() != "identity":
+            given = request.headers.getlist("content-encoding")
+            # every header counts; an empty list of codings is none (RFC 9110 5.6.1)
+            if any(c.strip().lower() not in ("identity", "") for value in given for c in value.split(",")):
                 raise ApiError(415, "Content-Encoding", f"the body is read uncompressed: send it without "
-                               f"Content-Encoding (got {shown(coding, quoted=False)})", "content_encoding",
+                               f"Content-Encoding (got {shown(', '.join(given), quoted=False)})", "content_encoding",
                                loc=["header", "content-encoding"])
             return await handler(JsonRequest(request.scope, request.receive))
 

@@ -13,10 +13,10 @@ from ..answers import DumpAnswer, DumpDetail, DumpList, VoidAnswer
 from ..errors import ApiError
 from ..schemas import DUMP_ID_PATTERN, DumpRequest, VoidRequest
 from ..state import FurnaceState, not_in_log
-from .deps import Db, KeyedWrite, ReadSession, SingleQueryValues, State, api_key_header, refusals
+from .deps import Db, KeyedWrite, ReadSession, State, StrictQuery, api_key_header, refusals
 
 writes = APIRouter(tags=["dumps"], route_class=KeyedWrite)
-router = APIRouter(tags=["dumps"], route_class=SingleQueryValues)
+router = APIRouter(tags=["dumps"], route_class=StrictQuery)
 DumpId = Annotated[str, Path(pattern=DUMP_ID_PATTERN, description="The dump_id the dump was logged with.")]
 RETRY_HEADER = "X-Idempotent-Replay"
 REPLAY = {RETRY_HEADER: {"description": "true for a retry answered from the log, false otherwise.",
@@ -72,7 +72,8 @@ def list_dumps(request: Request, session: ReadSession,
     """The logged dumps, newest first; follow ``next_before`` for older pages."""
     largest = request.app.state.settings.max_page
     if limit > largest:
-        raise ApiError(422, "limit", f"must be at most {largest} (BURDEN_MAX_PAGE)", "less_than_equal")
+        raise ApiError(422, "limit", f"must be at most {largest} (BURDEN_MAX_PAGE)", "less_than_equal",
+                       loc=["query", "limit"])
     dumps, next_before = log_db.dump_page(session, limit, before)
     return {"dumps": dumps, "next_before": next_before}
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter, Request
 
 from ..answers import FurnaceAnswer
+from .deps import StrictQuery
 
-router = APIRouter(tags=["furnace"])
+router = APIRouter(tags=["furnace"], route_class=StrictQuery)
 
 
 @router.get("/v1/furnace", response_model=FurnaceAnswer)

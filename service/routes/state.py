@@ -5,9 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from ..answers import StateAnswer
-from .deps import State
+from .deps import State, StrictQuery
 
-router = APIRouter(tags=["state"])
+router = APIRouter(tags=["state"], route_class=StrictQuery)
 
 
 @router.get("/v1/state", response_model=StateAnswer)

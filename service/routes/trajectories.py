@@ -20,7 +20,8 @@ async def trajectories(body: TrajectoryRequest, request: Request, state: State):
     """Trajectory of ``material`` at each of ``angles_deg`` down to a flat stock line (paper Table 7).
 
     With the effect ``landing: surface`` the stream lands on the furnace's current burden
-    surface, descended to ``stock_line_m`` as the next dump would find it. Computed in the
+    surface, descended to ``stock_line_m`` as the next dump would find it (a surface already below
+    it stays there: warning ``stock_line_shortfall``). Computed in the
     what-if executor (a 503 with ``Retry-After`` when it is full). Angles that are all below
     1.6 deg look like radians and are refused (422), as in a matrix.
     """
@@ -30,10 +31,6 @@ async def trajectories(body: TrajectoryRequest, request: Request, state: State):
 
 
 def trajectory_answer(body: TrajectoryRequest, request: Request, state, chain) -> TrajectoryAnswer:
-    surface = None
-    if chain.scene.effects.landing == "surface":
-        chain.check_stock_line_in_furnace(body.stock_line_m)
-        surface = state.surface(state.view.bed, body.stock_line_m)
-    run = chain.trajectories(body.material, np.radians(body.angles_deg), body.stock_line_m, surface)
+    run = chain.trajectories(body.material, np.radians(body.angles_deg), body.stock_line_m, state.view.bed)
     request.app.state.metrics.observe_stages(run.diagnostics)
     return present.trajectory_answer(run, with_points=body.points)

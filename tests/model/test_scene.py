@@ -119,6 +119,23 @@ def test_trajectory_points_start_on_the_chute_and_end_on_the_stock_line():
     assert np.all(np.diff(run.depth[0]) > 0)
 
 
+def test_trajectories_on_a_surface_below_the_stock_line_land_on_it_and_say_so():
+    from burden.model.descent import flat_bed
+
+    config, angles = default_furnace(), np.radians([30.0, 40.0])
+    chain = BurdenChain(config, Scene.build(effects={"landing": "surface"}))
+    bed = flat_bed(config.furnace, 3.0, 64)  # the bed never rises: a 2 m stock line finds it at 3 m
+    run = chain.trajectories("coke", angles, 2.0, bed)
+    on_3m = chain.trajectories("coke", angles, 3.0, bed)
+    assert run.trajectories.falling_point == pytest.approx(on_3m.trajectories.falling_point, abs=1e-9)
+    assert [(w.kind, w.material) for w in run.warnings] == [("stock_line_shortfall", "coke")]
+    assert "1.00 m below the 2 m stock line" in run.warnings[0].message
+    assert run.diagnostics.stages[0].residuals["stock_line_shortfall_m"] == pytest.approx(1.0, abs=1e-9)
+    assert on_3m.warnings == () and on_3m.diagnostics.stages[0].residuals["stock_line_shortfall_m"] < 1e-9
+    flat = BurdenChain(config).trajectories("coke", angles, 2.0, bed)  # the bed is only for landing: surface
+    assert flat.warnings == () and flat.diagnostics.stages[0].residuals == {}
+
+
 def test_a_matrix_material_missing_from_the_sequence_is_refused():
     from burden.model.charging import ChargingMatrix, Gear
 

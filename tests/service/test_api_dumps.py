@@ -122,6 +122,10 @@ def test_with_an_api_key_a_dump_needs_it(tmp_path):
         for headers in ({}, {"X-API-Key": "wrong"}, {"X-API-Key": "plant-key-1234"}):
             refused = client.post("/v1/dumps", json=body, headers=headers)
             assert refused.status_code == 401 and refused.json()["detail"][0]["field"] == "X-API-Key"
+        for twice in ([("X-API-Key", "plant-key-123"), ("X-API-Key", "wrong")],
+                      [("X-API-Key", "wrong"), ("X-API-Key", "plant-key-123")]):  # not settled by their order
+            refused = client.post("/v1/dumps", json=body, headers=twice)
+            assert refused.status_code == 401 and "given 2 times" in refused.json()["detail"][0]["reason"]
         assert client.post("/v1/dumps", json=body, headers={"X-API-Key": "plant-key-123"}).status_code == 201
         assert client.get("/v1/dumps/k").status_code == 200  # reading needs no key
         assert client.post("/v1/corrections",

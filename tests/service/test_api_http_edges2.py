@@ -25,7 +25,7 @@ from burden.service.bench.server import running_server
 from burden.service.connections import GuardedProtocol
 from burden.service.routes import ROUTERS
 from burden.service.routes.deps import query_names
-from tests.service.api_bodies import TRAJECTORY
+from tests.service.api_bodies import TRAJECTORY, dump_body
 from tests.service.raw_http import no_app
 
 
@@ -63,6 +63,24 @@ def test_a_query_parameter_given_once_is_read_and_one_given_twice_anywhere_is_re
     answer = http.get("/v1/dumps?before=9&limit=5&before=7")
     assert answer.status_code == 422 and answer.json()["detail"][0]["field"] == "before"
     assert http.head("/v1/dumps?limit=5&limit=7").status_code == 422
+
+
+def test_a_query_parameter_a_v1_route_does_not_declare_is_a_422_naming_it(http):
+    for path, valid in (("/v1/dumps?limt=5", ["before", "limit"]), ("/v1/dumps/x?verbose=1", [])):
+        answer = http.get(path)
+        [item] = answer.json()["detail"]
+        assert answer.status_code == 422, answer.text
+        assert (item["type"], item["loc"], item["valid"]) == ("extra_forbidden", ["query", item["field"]], valid)
+    answer = http.post("/v1/dumps?dry_run=1", json=dump_body("not-a-dry-run"))  # not logged as a real dump
+    assert answer.status_code == 422 and answer.json()["detail"][0]["field"] == "dry_run"
+    assert http.get("/v1/dumps/not-a-dry-run").status_code == 404
+    assert http.post("/v1/trajectories?points=1", json=TRAJECTORY).json()["detail"][0]["field"] == "points"
+    assert http.get("/v1/state?x=1").status_code == http.get("/v1/furnace?x=1").status_code == 422
+
+
+def test_probes_and_pages_take_parameters_of_their_own(http):
+    assert {http.get(f"{path}?cache_bust=1").status_code for path in ("/healthz", "/readyz", "/metrics", "/ui")} == {
+        200}
 
 
 UTF_16_AND_32 = ["utf-16", "utf-16-le", "utf-16-be", "utf-32", "utf-32-le", "utf-32-be"]
@@ -154,8 +172,15 @@ def test_a_body_with_a_content_encoding_is_a_415_saying_to_send_it_uncompressed(
     assert f"send it without Content-Encoding (got {coding})" in item["reason"]
 
 
-def test_a_body_with_the_identity_coding_is_read(http):
-    headers = {"content-type": "application/json", "content-encoding": "identity"}
+@pytest.mark.parametrize("coding", ["identity", "", "IDENTITY"])
+def test_a_body_with_the_identity_coding_or_none_listed_is_read(http, coding):
+    headers = {"content-type": "application/json", "content-encoding": coding}
     answer = http.post("/v1/trajectories", content=json.dumps(TRAJECTORY).encode(), headers=headers)
     assert answer.status_code == 200 and len(answer.json()["results"]) == len(TRAJECTORY["angles_deg"])
+
+
+def test_a_coding_in_a_second_content_encoding_header_is_a_415(http):
+    headers = [("content-type", "application/json"), ("content-encoding", "identity"), ("content-encoding", "gzip")]
+    answer = http.post("/v1/trajectories", content=gzip.compress(json.dumps(TRAJECTORY).encode()), headers=headers)
+    assert answer.status_code == 415 and "(got identity, gzip)" in answer.json()["detail"][0]["reason"]
 

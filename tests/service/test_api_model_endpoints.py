@@ -62,6 +62,18 @@ def test_landing_on_the_current_surface_differs_from_the_flat_stock_line(client)
     assert [r["falling_point_m"] for r in heaped] != pytest.approx([r["falling_point_m"] for r in flat], abs=1e-3)
 
 
+def test_landing_on_a_surface_below_the_stock_line_is_a_warning(client):
+    for material in ("coke", "ore"):
+        assert client.post("/v1/dumps", json=dump_body(f"deep-{material}", material, 6.0)).status_code == 201
+    body = {**TRAJECTORY, "material": "coke", "scene": {"effects": {"landing": "surface"}}}
+    answers = [client.post("/v1/trajectories", json={**body, "stock_line_m": line}).json() for line in (1.4, 2.0)]
+    assert answers[0]["results"] == answers[1]["results"]  # the bed lies below both: it does not rise
+    for answer in answers:
+        assert [(w["kind"], w["material"]) for w in answer["warnings"]] == [("stock_line_shortfall", "coke")]
+        assert answer["diagnostics"]["stages"][0]["residuals"]["stock_line_shortfall_m"] > 3.0
+    assert client.post("/v1/trajectories", json=TRAJECTORY).json()["warnings"] == []
+
+
 def test_corrections_equal_the_cli(client):
     """The service and ``burden correct --json`` share the presenters: the same numbers."""
     answer = client.post("/v1/corrections", json=CORRECTION)

@@ -117,4 +117,7 @@ def test_the_page_limit_the_settings_give_is_declared(tmp_path):
         [limit] = [p for p in client.get("/openapi.json").json()["paths"]["/v1/dumps"]["get"]["parameters"]
                    if p["name"] == "limit"]
         assert limit["schema"]["minimum"] == 1 and limit["schema"]["maximum"] == 37
-        assert client.get("/v1/dumps", params={"limit": 38}).status_code == 422
+        refused = client.get("/v1/dumps", params={"limit": 38})
+        assert refused.status_code == 422
+        assert {k: refused.json()["detail"][0][k] for k in ("field", "type", "loc")} == {
+            "field": "limit", "type": "less_than_equal", "loc": ["query", "limit"]}
