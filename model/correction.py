@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .effects import Effects
-from .errors import BurdenError, InvalidInput, choose, is_integer, is_number
+from .errors import BurdenError, InvalidInput, choose, is_integer, is_number, shown
 from .furnace import Furnace, effective_length
 from .landing import SCALAR_MATH, BurdenSurface, FlatStockLine
 from .materials import outside_fit
@@ -944,8 +944,9 @@ def check_stock_line(furnace: Furnace, depth, name: str = "stock_line", hint: st
     inside = inside_furnace(furnace, depth)
     if not (inside.all() if isinstance(inside, np.ndarray) else inside):
         top, bottom = furnace.chute.suspension_depth, furnace.bottom_depth
+        got = "" if isinstance(inside, np.ndarray) else f", got {shown(depth)}"
         raise InvalidInput(name, f"must lie in ({top:g}, {bottom:g}] m: between the chute's "
-                                 f"suspension point and the bottom of the stack{hint}")
+                                 f"suspension point and the bottom of the stack{got}{hint}")
 
 
 @dataclass(frozen=True)

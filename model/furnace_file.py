@@ -128,12 +128,13 @@ class FurnaceConfig:
         raise InvalidInput(name, f"{depth:.10g} m lies outside this furnace's operating stock lines {low:g}-{high:g} m "
                                  f"(furnace file: charging.stock_line_range_m){self.stock_line_slip(depth)}")
 
-    def stock_line_slip(self, depth: float) -> str:
+    def stock_line_slip(self, depth: float, deep_end: float | None = None) -> str:
         """``"; did you mean 1.4 m?"`` for a stock line [m] typed in dm, cm or mm: one well past the
-        operating range (by :data:`SLIP_MARGIN` times its upper end) that fits it divided by 10,
-        100 or 1000; ``""`` otherwise (a stock line just past the range is more likely meant)."""
+        range checked (by :data:`SLIP_MARGIN` times ``deep_end`` [m], the operating range's upper end
+        by default) that fits the operating range divided by 10, 100 or 1000; ``""`` otherwise (a
+        stock line just past the range is more likely meant)."""
         low, high = self.stock_line_range
-        if not depth > SLIP_MARGIN * high:  # NaN too
+        if not depth > SLIP_MARGIN * (high if deep_end is None else deep_end):  # NaN too
             return ""
         slip = next((depth / f for f in (10.0, 100.0, 1000.0) if low <= depth / f <= high), None)
         return "" if slip is None else f"; did you mean {slip:g} m?"

@@ -64,6 +64,15 @@ PRESETS = {
 }
 """The paper's two trajectory models (Table 7): without ``v0`` and with ``k = 0.8``, or Eqs. 5-11."""
 
+
+
+def changed_effects(preset: str, effects: Effects) -> dict[str, object]:
+    """The effects of ``effects`` that differ from those of ``preset``, by name (``{"coriolis": True}``)."""
+    base = choose(PRESETS, preset, "scene.preset")
+    return {f.name: getattr(effects, f.name) for f in fields(Effects)
+            if getattr(effects, f.name) != getattr(base, f.name)}
+
+
 WARM_BEDS_KEPT = 32
 """Warmed-up beds a chain keeps (about 15 kB each at 120 cells), most recently used first."""
 
@@ -851,17 +860,18 @@ class BurdenChain:
         config.check_matrix(matrix)
         return stock_line, reference, matrix
 
-    def check_stock_line_in_furnace(self, depth: float, name: str = "stock_line") -> float:
+    def check_stock_line_in_furnace(self, depth: float, name: str = "stock_line", operating: bool = False) -> float:
         """A stock line [m] as a Python float (a numpy float32 would carry its precision through the
-        model); refused if it is not a number, or lies outside the furnace (with the unit slip it likely
-        is)."""
+        model); refused if it is not a number, or lies outside the furnace, with the unit slip it likely
+        is: well past the stack's bottom, or past the operating range for a caller that keeps to it."""
         depth = _number(depth, name, "a depth [m]")
-        check_stock_line(self.config.furnace, depth, name, self.config.stock_line_slip(depth))
+        deep_end = None if operating else self.config.furnace.bottom_depth
+        check_stock_line(self.config.furnace, depth, name, self.config.stock_line_slip(depth, deep_end))
         return depth
 
     def _check_stock_line(self, depth: float, name: str) -> float:
         """A stock line [m] as a float, refused outside the furnace or its operating range."""
-        depth = self.check_stock_line_in_furnace(depth, name)
+        depth = self.check_stock_line_in_furnace(depth, name, operating=True)
         self.config.check_operating_stock_line(depth, name)
         return depth
 
@@ -947,4 +957,4 @@ def _gear_warnings(extrapolated: bool, status: str, collision: bool) -> tuple[st
 
 __all__ = ["OUTPUTS", "PRESETS", "STAGES", "STATUS_NAMES", "WARNINGS", "BurdenChain", "ChainResult",
            "Diagnostics", "GearAngle", "Numerics", "RunState", "RunWarning", "Scene", "Stage", "StageRecord",
-           "TableRun", "TrajectoryPath", "TrajectoryRun", "stages_for"]
+           "TableRun", "TrajectoryPath", "TrajectoryRun", "changed_effects", "stages_for"]

@@ -38,8 +38,9 @@ INVALID_ANSWER, UNCLEAR_REFUSAL, TRANSPORT = "invalid_answer", "unclear_refusal"
 PERCENTILES = (50, 95, 99)
 STOCK_LINE_BIN_M = 0.1
 LARGEST_TIME_S = 1e10
-"""A ``time_s`` beyond this many seconds (about 317 years) from zero, or not finite, refuses the
-trace: the replay's clock runs on through every later row and trace, and it would be lost."""
+"""A ``time_s`` beyond this many seconds (about 317 years) from zero, or not finite, is a row that
+cannot be sent (``client:unparseable``) and has no time: the replay's clock runs on through every
+later row and trace, and would be lost in it."""
 LONGEST_PACED_S = 366 * 86_400.0
 """The longest a replay paced by ``--speed`` may last [s]: a year. Longer is a slip (0.01 for 100), and
 past about 292 years no clock can even wait for the last row."""
@@ -170,8 +171,10 @@ def _row(trace: str, line: int, record: Mapping[str, str], gears: Sequence[int])
     for name in ("stock_line_m", "batch_mass_kg", "time_s"):
         values[name] = _number(text.get(name, ""), name, problems)
     if values["time_s"] is not None and not abs(values["time_s"]) <= LARGEST_TIME_S:  # NaN fails too
-        raise InvalidInput(f"{trace}:{line}.time_s", f"must be a finite number of seconds within "
-                                                     f"+-{LARGEST_TIME_S:.0e}, got {shown(text['time_s'])}")
+        reason = (f"time_s: must be a finite number of seconds within +-{LARGEST_TIME_S:.0e}, "
+                  f"got {shown(text['time_s'])}")
+        problems.append((UNPARSEABLE, reason))
+        values["time_s"] = None
     measured_at, clock = _iso_time(text.get("time", ""), problems)
     matrix = _matrix(text.get("matrix", ""), gears, problems)
     return TraceRow(trace, line, values["time_s"] if "time_s" in text else clock, measured_at or None,

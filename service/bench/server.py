@@ -96,7 +96,7 @@ def burden_command() -> list[str]:
     script = Path(sys.executable).with_name("burden")
     if script.exists():
         return [str(script)]
-    return [sys.executable, "-c", "from burden.service.cli import main; main()"]
+    return [sys.executable, "-c", "from burden.service.console import main; main()"]
 
 
 def environment(settings: dict) -> dict[str, str]:

@@ -20,9 +20,11 @@ from .options import (
     PresetOption,
     ReferenceOption,
     StockLineOption,
+    distinct_files,
     gear_note,
     make_chain,
     matrix_option,
+    model_words,
     plot_option,
     print_json,
     print_warnings,
@@ -47,9 +49,10 @@ def charge(
         "--ore-mass", help="Ore batch mass [kg]; the furnace file's by default.")] = None,
     coke_mass: Annotated[float | None, typer.Option(
         "--coke-mass", help="Coke batch mass [kg]; the furnace file's by default.")] = None,
-    cells: Annotated[int | None, typer.Option("--cells", help="Radial grid cells of the profile model.")] = None,
+    cells: Annotated[int | None, typer.Option(
+        "--cells", help="Radial grid cells of the profile model, 4 to 4096 [default: 120].")] = None,
     warmup: Annotated[int | None, typer.Option(
-        "--warmup", help="Charges laid on the fresh bed before the one reported.")] = None,
+        "--warmup", help="Charges laid on the fresh bed before the one reported, 0 to 20 [default: 2].")] = None,
     plot: Annotated[Path | None, plot_option(
         "Draw the burden profile, trajectories, layers and ratio to this file; its extension names the format "
         "(.png, .pdf, .svg ...).")] = None,
@@ -66,6 +69,7 @@ def charge(
 
     numerics = {k: v for k, v in (("grid_cells", cells), ("warmup_charges", warmup)) if v is not None}
     try:
+        distinct_files({"--plot": plot}, (furnace,))
         chain = make_chain(furnace, preset, effect, tuple(OUTPUTS), numerics, correction)
         matrix = matrix_option(chain.config, ore, coke)
         batches = _batches(chain.config, matrix, {"ore": ore_mass, "coke": coke_mass})
@@ -80,7 +84,7 @@ def charge(
     if as_json:
         print_json(answer)
         return
-    _print_tables(chain, result, answer, preset)
+    _print_tables(chain, result, answer)
     if plot is not None:
         typer.echo(f"plot written to {shown_name(plot)}")
 
@@ -104,12 +108,13 @@ def _batches(config, matrix, given: dict) -> list[tuple[str, float]]:
     return [(m, masses[m]) for m in matrix.sequence]
 
 
-def _print_tables(chain, result, answer, preset):
+def _print_tables(chain, result, answer):
     import numpy as np
 
     p = result.profile
     typer.echo(f"charge at a {result.stock_line:g} m stock line (reference {result.reference_stock_line:g} m), "
-               f"{preset} model, {chain.config.name}; {p.warmup_charges} warm-up charges before it")
+               f"{model_words(chain.scene.preset, chain.scene.effects)}, {chain.config.name}; {p.warmup_charges} "
+               "warm-up charges before it")
     typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corr.':>7} {'L [m]':>7} {'rings':>5}")
     for g in answer.gears:
         typer.echo(f"{g.material:>8} {g.gear:4d} {g.angle_deg:7.2f} {_cell(g.corrected_angle_deg, 2)} "

@@ -27,6 +27,7 @@ from .options import (
     gear_note,
     make_chain,
     matrix_option,
+    model_words,
     output_or_stdout,
     plot_option,
     print_json,
@@ -49,7 +50,9 @@ CorrectPlotOption = Annotated[Path | None, plot_option(
 
 
 def _number(value, digits=3, width=8) -> str:
-    return f"{value:{width}.{digits}f}" if value is not None else f"{'-':>{width}}"
+    if value is None:
+        return f"{'-':>{width}}"
+    return f"{round(value, digits) + 0.0:{width}.{digits}f}"  # + 0.0: -9.7e-17 is 0.00, not -0.00
 
 
 @app.command()
@@ -79,7 +82,8 @@ def trajectory(
     if as_json:
         print_json(answer)
         return
-    typer.echo(f"{material} at a {stock_line:g} m stock line, {preset} model, {chain.config.name}")
+    typer.echo(f"{material} at a {stock_line:g} m stock line, {model_words(preset, chain.scene.effects)}, "
+               f"{chain.config.name}")
     typer.echo(f"{'angle':>7} {'v_b':>7} {'k':>6} {'v1':>7} {'v2':>7} {'L [m]':>7}  status")
     for r in answer.results:
         note = r.status + (f" wall collision at {r.collision_depth_m:.2f} m" if r.wall_collision else "")
@@ -138,12 +142,13 @@ def correct(
     if csv_path == "-":
         typer.echo(_csv_text(table), nl=False)
         return
-    if as_json:
+    if as_json:  # standard output holds the JSON alone, as with charge --json
         print_json(present.correction_answer(result, chain.scene.outputs))
-    elif result is not None:
-        _print_gears(result, present.correction_answer(result, chain.scene.outputs), preset)
+        return
+    if result is not None:
+        _print_gears(result, present.correction_answer(result, chain.scene.outputs))
     else:
-        _print_table(table, preset, chain.config.name)
+        _print_table(table, chain.config.name)
     if plot is not None:
         typer.echo(f"plot written to {shown_name(plot)}")
     if csv_path is not None:
@@ -167,9 +172,10 @@ def stock_line_range(text: str) -> list[float]:
     return [round(start + i * step, 9) for i in range(count)]
 
 
-def _print_gears(result, answer, preset):
+def _print_gears(result, answer):
+    d = result.diagnostics
     typer.echo(f"stock line {result.stock_line:g} m, reference {result.reference_stock_line:g} m, "
-               f"{result.diagnostics.correction} correction, {preset} model")
+               f"{d.correction} correction, {model_words(d.preset, d.effects)}")
     typer.echo(f"{'material':>8} {'gear':>4} {'angle':>7} {'corrected':>9} {'L_ref':>7} {'target':>7} {'L':>7}  status")
     for g in answer.gears:
         typer.echo(f"{g.material:>8} {g.gear:4d} {g.angle_deg:7.2f} {_number(g.corrected_angle_deg, 2, 9)} "
@@ -192,18 +198,21 @@ def _table_rows(table):
         yield float(line), [present.degrees(a) for a in angles], notes
 
 
-def _print_table(table, preset, furnace_name):
+def _print_table(table, furnace_name):
     from .. import present
 
+    d = table.diagnostics
     typer.echo(f"corrected chute angles [deg], reference stock line {table.reference_stock_line:g} m, "
-               f"{table.diagnostics.correction} correction, {preset} model, {furnace_name}")
+               f"{d.correction} correction, {model_words(d.preset, d.effects)}, {furnace_name}")
     columns = list(zip(table.materials, table.gears))
     typer.echo(f"{'gear':>14} " + " ".join(f"{m + ' ' + str(g.number):>8}" for m, g in columns))
     typer.echo(f"{'nominal [deg]':>14} " + " ".join(f"{present.degrees(g.chute_angle):8.2f}" for _, g in columns))
     typer.echo(f"{'stock line [m]':>14}")
+    lines = [float(line) for line in table.corrections.stock_line]
+    decimals = next((d for d in range(2, 7) if all(abs(round(line, d) - line) < 1e-9 for line in lines)), 6)
     for line, angles, notes in _table_rows(table):
-        typer.echo(f"{line:14.2f} " + " ".join(_number(a, 2, 8) for a in angles) + (f"  {'; '.join(notes)}"
-                                                                                       if notes else ""))
+        typer.echo(f"{line:14.{decimals}f} " + " ".join(_number(a, 2, 8) for a in angles)
+                   + (f"  {'; '.join(notes)}" if notes else ""))
 
 
 def _csv_text(table) -> str:

@@ -44,7 +44,8 @@ FurnaceOption = Annotated[Path | None, typer.Option(
     metavar="<path>")]
 PresetOption = Annotated[str, typer.Option("--preset", help="Trajectory model: improved (default) or original.")]
 EffectOption = Annotated[list[str] | None, typer.Option(
-    "--effect", help="Override an effect, e.g. coriolis=true, landing=surface, chute_rotation=physical. Repeatable.")]
+    "--effect", help="Override an effect, e.g. coriolis=true, landing=surface, chute_rotation=physical. Repeatable, "
+                     "once per effect.")]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")]
 StockLineOption = Annotated[float, typer.Option("--stock-line", help="Measured stock line depth [m].")]
 ReferenceOption = Annotated[float | None, typer.Option(
@@ -67,6 +68,8 @@ def parse_effects(items: list[str] | None) -> dict:
         key, sep, text = item.partition("=")
         if not sep:
             raise BurdenError("--effect", f"expected key=value, got {shown(item)}")
+        if key.strip() in effects:  # which of the two was meant is ambiguous, as with a key twice in JSON
+            raise BurdenError("--effect", f"{shown(key.strip())} is given twice; give each effect once")
         effects[key.strip()] = _flag_number_or_text(text)
     return effects
 
@@ -285,6 +288,17 @@ def print_warnings(answer):
         typer.echo(f"warning: {warning.message}")
 
 
+def model_words(preset: str, effects) -> str:
+    """``improved model``, and the effects changed from the preset as ``--effect`` gives them
+    (``improved model, effects coriolis=true landing=surface``), for a table's heading."""
+    from burden.model.scene import changed_effects
+
+    changed = changed_effects(preset, effects)
+    typed = (f"{k}={str(v).lower() if isinstance(v, bool) else f'{v:g}' if isinstance(v, float) else v}"
+             for k, v in changed.items())
+    return f"{preset} model" + (f", effects {' '.join(typed)}" if changed else "")
+
+
 def print_json(answer: BaseModel):
     """An answer model as the service sends it."""
     typer.echo(answer.model_dump_json(indent=2, exclude_unset=True))
@@ -300,12 +314,13 @@ OPTION_OF_FIELD = [
     (re.compile(r"^scene\.effects(\.(\w+))?$"), lambda m: f"--effect {m[2]}" if m[2] else "--effect"),
     (re.compile(r"^numerics\.grid_cells$"), lambda m: "--cells"),
     (re.compile(r"^numerics\.warmup_charges$"), lambda m: "--warmup"),
+    (re.compile(r"^matrix\.(ore|coke)\.gear_(\d+)$"), lambda m: f"--{m[1]}, gear {m[2]}"),
     (re.compile(r"^matrix\.(ore|coke)(\[(\d+)\])?(\.(\w+))?$"),
      lambda m: f"--{m[1]}" + (f", entry {int(m[3]) + 1}" if m[3] else "") + (f" ({m[5]})" if m[5] else "")),
 ]
 """How a command names what the model calls a field: by the option it comes from (``stock_line`` is
-``--stock-line``, ``matrix.ore[0].rings`` is ``--ore, entry 1 (rings)``); a field no option gives
-(a furnace file's, say) keeps the model's name."""
+``--stock-line``, ``matrix.ore[0].rings`` is ``--ore, entry 1 (rings)``, ``matrix.coke.gear_4`` is
+``--coke, gear 4``); a field no option gives (a furnace file's, say) keeps the model's name."""
 
 
 def option_of(field: str) -> str:

@@ -136,6 +136,15 @@ def test_trajectories_on_a_surface_below_the_stock_line_land_on_it_and_say_so():
     assert flat.warnings == () and flat.diagnostics.stages[0].residuals == {}
 
 
+def test_changed_effects_are_those_that_differ_from_the_preset():
+    from burden.model.scene import changed_effects
+
+    assert changed_effects("improved", Scene.build().effects) == {}
+    assert changed_effects("original", Scene.build("original", {"coriolis": True}).effects) == {"coriolis": True}
+    assert changed_effects("improved", Scene.build("original").effects) == {  # Table 7's two models
+        "initial_velocity": False, "attenuation": "constant"}
+
+
 def test_a_matrix_material_missing_from_the_sequence_is_refused():
     from burden.model.charging import ChargingMatrix, Gear
 

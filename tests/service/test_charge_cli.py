@@ -271,3 +271,13 @@ def test_presenters_are_json_safe_with_nulls_where_undefined():
     assert data["ratio"]["ore_to_coke"][:3] == [None, None, None]
     assert data["layers"]["layers"][-1]["material"] == "ore"
     assert len(data["layers"]["boundaries"]) == 3
+
+
+def test_the_help_gives_the_numerics_defaults_and_ranges():
+    from burden.model.scene import Numerics
+
+    shown = " ".join(run("charge", "--help").output.split())
+    assert f"4 to 4096 [default: {Numerics().grid_cells}]" in shown
+    assert f"0 to 20 [default: {Numerics().warmup_charges}]" in shown
+    for refused in (("--cells", "3"), ("--cells", "4097"), ("--warmup", "21")):
+        assert run("charge", "--stock-line", "3", *refused).exit_code == 2

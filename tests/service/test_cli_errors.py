@@ -48,6 +48,12 @@ def test_a_constant_k_that_is_no_number_in_range_is_refused(command, value):
             "error: --effect constant_k: ")
 
 
+@pytest.mark.parametrize("command", [["correct", "--stock-line", "3"], ["trajectory"], ["charge", "--stock-line", "3"]])
+def test_an_effect_given_twice_is_refused_not_settled_by_order(command):
+    refused(run(*command, "--effect", "coriolis=true", "--effect", " coriolis=false"),
+            "error: --effect: 'coriolis' is given twice; give each effect once")
+
+
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     with running_server(tmp_path_factory.mktemp("cli-errors")) as server:
@@ -73,11 +79,16 @@ def test_a_field_over_the_csv_limit_is_refused_naming_its_line(tmp_path):
 
 
 @pytest.mark.parametrize("time_s", ["1e308", "inf", "-inf", "nan"])
-def test_a_time_off_any_clock_refuses_the_trace_before_anything_is_sent(served, tmp_path, time_s):
+def test_a_time_off_any_clock_is_a_row_that_cannot_be_sent_and_the_replay_goes_on(served, tmp_path, time_s):
+    """Was a refusal of the whole trace before anything was sent, where a time of ``abc`` is one row's."""
     before = len(served.log_lines())
-    path = trace(tmp_path, HEADER + "0,t-1,coke,1.4,8800\n" + f"{time_s},t-2,coke,1.4,8800\n")
-    refused(run("replay", path, "--url", served.url), "trace.csv:3.time_s", "finite")
-    assert not [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
+    path = trace(tmp_path, HEADER.replace("\n", ",expect\n") + f"0,t-1-{time_s},coke,1.4,8800,ok\n"
+                 f"{time_s},t-2,coke,1.4,8800,client\n5,t-3-{time_s},coke,1.4,8800,ok\n")
+    done = run("replay", path, "--url", served.url)
+    assert done.exit_code == 0 and "Traceback" not in done.output, done.output
+    assert "time_s: must be a finite number of seconds within +-1e+10" in done.output
+    sent = [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
+    assert len(sent) == 2
 
 
 @pytest.mark.parametrize("option", ["--report", "--plot"])

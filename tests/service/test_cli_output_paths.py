@@ -233,12 +233,18 @@ def test_two_outputs_naming_one_file_are_refused_before_any_work(monkeypatch, tm
     assert not target.exists()
 
 
-def test_an_output_over_the_furnace_file_read_is_refused(monkeypatch, tmp_path):
-    furnace = tmp_path / "f.toml"
-    furnace.write_text(resources.files("burden.model.data").joinpath(DEFAULT_FURNACE).read_text())
-    no_work(monkeypatch, "model_commands", "make_chain")
-    refused(run("correct", "--stock-line", "3", "--furnace", furnace, "--csv", furnace),
-            f"error: --csv: {furnace} is also an input of the command")
+@pytest.mark.parametrize("command, option, module, name", [
+    (["correct", "--stock-line", "3"], "--csv", "model_commands", "f.toml"),
+    (["charge", "--stock-line", "3"], "--plot", "charge", "f.png"),  # a furnace file of any name is read
+])
+def test_an_output_over_the_furnace_file_read_is_refused(monkeypatch, tmp_path, command, option, module, name):
+    furnace = tmp_path / name
+    text = resources.files("burden.model.data").joinpath(DEFAULT_FURNACE).read_text()
+    furnace.write_text(text)
+    no_work(monkeypatch, module, "make_chain")
+    refused(run(*command, "--furnace", furnace, option, furnace),
+            f"error: {option}: {furnace} is also an input of the command")
+    assert furnace.read_text() == text
 
 
 @pytest.mark.parametrize(("option", "name"), [("--report", "r.json"), ("--plot", "r.png")])

@@ -108,6 +108,17 @@ def test_correct_at_3_m():
     assert all(abs(g["falling_point_m"] - g["target_falling_point_m"]) < 1e-4 for g in gears)
 
 
+@pytest.mark.parametrize("command, option, name", [
+    (("correct", "--stock-line", "3.0"), "--plot", "c.png"),
+    (("correct", "--stock-line", "3.0"), "--csv", "c.csv"),
+    (("charge", "--stock-line", "3.0", "--warmup", "0"), "--plot", "c.png"),
+])
+def test_json_on_standard_output_stays_json_when_a_file_is_written_too(tmp_path, command, option, name):
+    out = run(*command, "--json", option, str(tmp_path / name))
+    assert out.exit_code == 0, out.output
+    assert json.loads(out.output)["gears"] and (tmp_path / name).stat().st_size > 0
+
+
 def test_correct_with_a_matrix_on_the_command_line():
     out = run("correct", "--stock-line", "1.4", "--ore", "42,31/3,2/9,5", "--coke", "41/4", "--json")
     gears = json.loads(out.output)["gears"]
@@ -127,6 +138,8 @@ def test_correct_table_reports_the_solver():
     (("correct", "--stock-line", "3", "--reference", "9"), "error: --reference: 9 m lies outside"),
     (("correct", "--stock-line", "3", "--ore", "42,40/0,3"), "error: --ore, entry 1 (rings): must be an integer"),
     (("correct", "--stock-line", "3", "--correction", "x"), "error: --correction: unknown value 'x'"),
+    (("charge", "--stock-line", "1.66", "--effect", "landing=surface", "--warmup", "1"),
+     "error: --coke, gear 4: ring 16 of the batch: tip_buried"),  # was "--coke (gear_4)"
     (("charge", "--stock-line", "3", "--cells", "2"), "error: --cells: must be an integer in [4, 4096]"),
     (("trajectory", "--angles", "95"), "error: --angles: must lie in [0, 90] deg"),
     (("correct", "--stock-line", "3", "--ore", "42,40/3"), "--ore"),
@@ -207,3 +220,26 @@ def test_warnings_are_shown_in_the_tables_where_operators_look():
     assert "warning: ore gear 9: k is extrapolated at 46.00 deg" in out.output
     charge = run("charge", "--stock-line", "3", "--warmup", "1")
     assert "warning: the surface under the reported charge still moved" in charge.output
+
+
+def test_a_table_of_close_stock_lines_labels_each_with_the_digits_it_needs():
+    out = run("correct", "--stock-lines", "0.001:0.004:0.001")
+    assert out.exit_code == 0, out.output
+    labels = [line.split()[0] for line in out.output.splitlines()[4:]]
+    assert labels == ["0.001", "0.002", "0.003", "0.004"]
+    assert [line.split()[0] for line in run("correct", "--stock-lines", "1.4:1.8:0.2").output.splitlines()[4:]] == [
+        "1.40", "1.60", "1.80"]
+
+
+def test_a_speed_that_rounds_to_zero_prints_as_zero_not_minus_zero():
+    out = run("trajectory", "--angles", "90")  # v1 is -9.7e-17 m/s there
+    assert out.exit_code == 0, out.output
+    assert "-0.00" not in out.output and " 0.00 " in out.output
+
+
+@pytest.mark.parametrize("command", [("correct", "--stock-line", "3"), ("correct", "--stock-lines", "2:3:1"),
+                                     ("trajectory",), ("charge", "--stock-line", "3", "--warmup", "0")])
+def test_a_heading_names_the_effects_changed_from_the_preset(command):
+    heading = run(*command, "--effect", "coriolis=true", "--effect", "chute_rotation=off").output.splitlines()[0]
+    assert "improved model, effects chute_rotation=off coriolis=true" in heading
+    assert "effects" not in run(*command).output.splitlines()[0]

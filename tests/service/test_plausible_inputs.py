@@ -98,6 +98,16 @@ def test_a_stock_line_typed_in_dm_cm_or_mm_gets_the_likely_fix(args, fix):
 def test_a_stock_line_just_past_the_range_gets_no_unit_hint_and_its_digits():
     done = CliRunner().invoke(cli, ["correct", "--stock-line", "6.0000001"])
     assert done.exit_code == 2 and "6.0000001 m lies outside" in done.output and "did you mean" not in done.output
+    # a trajectory keeps to the furnace's geometry: just past the stack's 14.3 m bottom is no slip of a unit
+    done = CliRunner().invoke(cli, ["trajectory", "--stock-line", "14.3000001"])
+    assert done.exit_code == 2 and "got 14.3000001" in done.output and "did you mean" not in done.output
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "1e300", "-3"])
+def test_a_stock_line_outside_the_furnace_is_refused_saying_what_was_given(value):
+    for command in (["trajectory", "--stock-line", value], ["correct", "--stock-line", "3", "--reference", value]):
+        done = CliRunner().invoke(cli, command)
+        assert done.exit_code == 2 and f"got {float(value):g}" in done.output, done.output
 
 
 def test_the_cli_shorthand_numbers_gears_from_the_furnaces_own_table(tmp_path):

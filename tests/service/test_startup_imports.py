@@ -34,7 +34,7 @@ print(json.dumps(sorted({{name.split('.')[0] for name in sys.modules}})))
 @pytest.mark.parametrize("command", COMMANDS)
 def test_help_loads_none_of_the_heavy_modules(command):
     argv = ["burden", *command.split(), "--help"]
-    loaded = loaded_after(f"import sys\nsys.argv = {argv!r}\nfrom burden.service.cli import main\nmain()")
+    loaded = loaded_after(f"import sys\nsys.argv = {argv!r}\nfrom burden.service.console import main\nmain()")
     assert "typer" in loaded  # the probe did run the command line
     assert loaded.isdisjoint(HEAVY), sorted(loaded & set(HEAVY))
 
@@ -69,3 +69,21 @@ with TestClient(create_app(Settings(db={str(tmp_path / "p.db")!r}))) as client:
     assert client.get("/v1/dumps/nope/plot.png").status_code == 404
 """)
     assert "fastapi" in loaded and "matplotlib" not in loaded
+
+
+def test_without_the_service_extra_the_command_says_which_install_brings_it():
+    # pip install burden (no extra) has no typer: the script ends with a sentence, not a traceback
+    probe = ("import sys\nsys.modules['typer'] = None\nsys.argv = ['burden', '--help']\n"
+             "from burden.service.console import main\nmain()")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=False)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr == ("error: the burden command line needs the service extra, which brings typer: "
+                           'pip install "burden[service]"\n')
+
+
+def test_the_console_script_is_the_one_that_names_the_extra():
+    import tomllib
+    from pathlib import Path
+
+    project = tomllib.loads((Path(__file__).resolve().parents[2] / "pyproject.toml").read_text())["project"]
+    assert project["scripts"] == {"burden": "burden.service.console:main"}
