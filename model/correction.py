@@ -64,6 +64,10 @@ keeps its nominal angle and charges the centre), plus
   limit, and the falling point is the one reached there.
 """
 UNREACHABLE, NOMINAL_PAST_PEAK, AT_TILT_LIMIT = range(len(STATUS_NAMES), len(STATUS_NAMES) + 3)
+OFF_TARGET = (UNREACHABLE, AT_TILT_LIMIT)
+"""Statuses whose gear is not at its target by design: their residual is how far the nearest feasible
+angle or the tilt limit leaves it, not how far the root search came, and the search's largest
+residual (``max_falling_point_residual_m``) leaves them out."""
 
 CORRECTIONS = {
     "eq12": "the paper's Eq. 12: the reference falling point moved by the wall's own displacement",

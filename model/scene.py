@@ -39,6 +39,7 @@ from .charging import (
 from .correction import (
     AT_TILT_LIMIT,
     CORRECTIONS,
+    OFF_TARGET,
     TARGETS,
     Corrections,
     CorrectionTable,
@@ -414,7 +415,8 @@ def _matched(chain: BurdenChain, state: RunState) -> StageReport:
 
 
 def _search_residuals(result: Corrections) -> dict[str, float]:
-    residual = max((r for r in result.values("residual") if math.isfinite(r)), default=0.0)
+    residual = max((r for r, status in zip(result.values("residual"), result.values("status_code"))
+                    if math.isfinite(r) and status not in OFF_TARGET), default=0.0)
     return {"max_falling_point_residual_m": residual, "iterations": float(result.iterations),
             "converged": float(result.converged)}
 
@@ -837,7 +839,8 @@ class BurdenChain:
         table = correct_angles_table(furnace, self.stream([m for m, _ in rows]), [g.chute_angle for _, g in rows],
                                      lines, reference, self.scene.effects, search, self.scene.numerics.ode_rtol,
                                      self.correction, self.config.tilt_range)
-        residual = float(np.nanmax(table.residual)) if np.isfinite(table.residual).any() else 0.0
+        searched = np.where(np.isin(table.status_code, OFF_TARGET), np.nan, table.residual)
+        residual = float(np.nanmax(searched)) if np.isfinite(searched).any() else 0.0
         record = StageRecord("correction", time.perf_counter() - started,
                              {"angle_tolerance_rad": search.tolerance, "max_iterations": float(search.max_iterations),
                               "angle_grid_step_rad": search.grid_step, **self.flight_tolerances()},

@@ -179,3 +179,15 @@ def test_a_chain_refuses_what_is_not_a_furnace_a_scene_a_depth_or_a_batch(make, 
 def test_numpy_numbers_are_depths():
     chain = BurdenChain(default_furnace())
     assert chain.run(np.float32(3.0)).angles == chain.run(3.0).angles == chain.run(np.int64(3)).angles
+
+
+def test_the_search_residual_leaves_out_gears_held_at_the_tilt_limit():
+    chain = BurdenChain(default_furnace())
+    result = chain.run(0.0)  # the outer gears would leave the chute's 50 deg tilt range
+    held = [g.residual for g in result.angles if g.status == "at_tilt_limit"]
+    reached = [g.residual for g in result.angles if g.status == "ok"]
+    assert held and max(held) > 0.1
+    stage = result.diagnostics.stages[0].residuals["max_falling_point_residual_m"]
+    assert stage == max(reached) < 1e-4
+    table = chain.correction_table([0.0, 3.0]).diagnostics.stages[0].residuals["max_falling_point_residual_m"]
+    assert table < 1e-4
