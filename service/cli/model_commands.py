@@ -82,7 +82,7 @@ def trajectory(
     if as_json:
         print_json(answer)
         return
-    typer.echo(f"{material} at a {stock_line:g} m stock line, {model_words(preset, chain.scene.effects)}, "
+    typer.echo(f"{material} at a {stock_line:g} m stock line, {model_words(chain.scene.preset, chain.scene.effects)}, "
                f"{chain.config.name}")
     typer.echo(f"{'angle':>7} {'v_b':>7} {'k':>6} {'v1':>7} {'v2':>7} {'L [m]':>7}  status")
     for r in answer.results:
@@ -209,7 +209,7 @@ def _print_table(table, furnace_name):
     typer.echo(f"{'nominal [deg]':>14} " + " ".join(f"{present.degrees(g.chute_angle):8.2f}" for _, g in columns))
     typer.echo(f"{'stock line [m]':>14}")
     lines = [float(line) for line in table.corrections.stock_line]
-    decimals = next((d for d in range(2, 7) if all(abs(round(line, d) - line) < 1e-9 for line in lines)), 6)
+    decimals = next((n for n in range(2, 7) if all(abs(round(line, n) - line) < 1e-9 for line in lines)), 6)
     for line, angles, notes in _table_rows(table):
         typer.echo(f"{line:14.{decimals}f} " + " ".join(_number(a, 2, 8) for a in angles)
                    + (f"  {'; '.join(notes)}" if notes else ""))

@@ -293,10 +293,15 @@ def model_words(preset: str, effects) -> str:
     (``improved model, effects coriolis=true landing=surface``), for a table's heading."""
     from burden.model.scene import changed_effects
 
-    changed = changed_effects(preset, effects)
-    typed = (f"{k}={str(v).lower() if isinstance(v, bool) else f'{v:g}' if isinstance(v, float) else v}"
-             for k, v in changed.items())
-    return f"{preset} model" + (f", effects {' '.join(typed)}" if changed else "")
+    changed = [f"{name}={_as_typed(value)}" for name, value in changed_effects(preset, effects).items()]
+    return f"{preset} model" + (f", effects {' '.join(changed)}" if changed else "")
+
+
+def _as_typed(value) -> str:
+    """An effect's value as ``--effect`` takes it: ``true``, ``0.7``, ``surface``."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def print_json(answer: BaseModel):
