@@ -33,6 +33,12 @@ memory. Here:
   soon as it is accepted and closed, so that descriptors stay below the cap (keep the cap under
   the process's descriptor limit, systemd's ``LimitNOFILE``, with room for the database's).
 
+A timer that runs out while bytes of the client wait unread in the kernel waits
+:data:`LATE_READ_S` more, once, for the loop to read them: the server was late (its process stood
+still longer than the timeout, under a stop or a burst of work), not the client. Which of a read and
+a timer that both came due the loop runs first is the loop's choice, and uvloop's is not always the
+read.
+
 Each answer is followed by a lingering close: the sending side is shut, what the client still
 sends is read and dropped until it closes or :data:`LINGER_S` passes. Closing at once with
 unread data would send a reset, and the client's TCP stack would then drop the answer unread.
@@ -44,9 +50,12 @@ which half-sent requests never are.
 from __future__ import annotations
 
 import asyncio
+import fcntl
 import functools
 import json
+import struct
 import sys
+import termios
 from types import SimpleNamespace
 
 import httptools
@@ -54,6 +63,8 @@ from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 RETRY_AFTER_S = 1
 LINGER_S = 2.0
+LATE_READ_S = 0.05
+"""How long a timer that ran out with the client's bytes waiting unread waits, once, for them to be read [s]."""
 MAX_HEAD_BYTES = 64 * 1024
 """The longest request head read [bytes]: from the end of the previous request on the connection
 (or its opening) to the blank line that ends the head, whatever the reads it came in (h11,
@@ -145,6 +156,8 @@ class GuardedProtocol(HttpToolsProtocol):
         self.header_timeout, self.max_connections = header_timeout, max_connections
         self.timer: asyncio.TimerHandle | None = None
         """The head timer or the body timer: never both, a body being due only once its head is read."""
+        self.late_read_awaited = False
+        """Whether the timer running now was set again for bytes that waited unread (:data:`LATE_READ_S`)."""
         self.body_held = False
         """Whether the due body was held back when its timer last ran out."""
         self.read_at = 0.0
@@ -315,6 +328,7 @@ class GuardedProtocol(HttpToolsProtocol):
     def _await_head(self):
         self._stop_waiting()
         self.timer = self.loop.call_later(self.header_timeout, self._head_timed_out)
+        self.late_read_awaited = False
 
     def _await_body(self, since: float, held: bool = False):
         """Time the due body: a pause of a timeout from ``since`` (loop time), or its rate."""
@@ -324,6 +338,7 @@ class GuardedProtocol(HttpToolsProtocol):
         rate_end = self.body_since + self.header_timeout + self.body_received / MIN_BODY_BYTES_PER_S
         self.body_too_slow = rate_end < pause_end
         self.timer = self.loop.call_at(min(pause_end, rate_end), self._body_timed_out)
+        self.late_read_awaited = False
 
     def _count_body_afresh(self, since: float):
         self.body_since, self.body_received = since, 0
@@ -335,13 +350,32 @@ class GuardedProtocol(HttpToolsProtocol):
 
     def _head_timed_out(self):
         self.timer = None
-        if not self.transport.is_closing():
-            self._refuse(raw_answer(408, "Request Timeout", f"no whole request head within "
-                                    f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "header_timeout", {}))
+        if self.transport.is_closing() or self._awaits_a_late_read(self._head_timed_out):
+            return
+        self._refuse(raw_answer(408, "Request Timeout", f"no whole request head within "
+                                f"{self.header_timeout:g} s (BURDEN_HEADER_TIMEOUT_S)", "header_timeout", {}))
+
+    def _awaits_a_late_read(self, timed_out) -> bool:
+        """Whether the timer that just ran out is set again, :data:`LATE_READ_S` on, to call ``timed_out``
+        once more: the first time it runs out with the client's bytes waiting unread."""
+        if self.late_read_awaited or not self._bytes_waiting():
+            return False
+        self.timer, self.late_read_awaited = self.loop.call_later(LATE_READ_S, timed_out), True
+        return True
+
+    def _bytes_waiting(self) -> bool:
+        """Whether bytes the client sent wait unread in the kernel (``FIONREAD`` on the connection's socket)."""
+        sock = self.transport.get_extra_info("socket")
+        if sock is None:
+            return False
+        try:
+            return struct.unpack("i", fcntl.ioctl(sock.fileno(), termios.FIONREAD, bytes(4)))[0] > 0
+        except (OSError, ValueError):  # closed meanwhile
+            return False
 
     def _body_timed_out(self):
         self.timer = None
-        if self.transport.is_closing():
+        if self.transport.is_closing() or self._awaits_a_late_read(self._body_timed_out):
             return
         held = self._body_held_back()
         if held or self.body_held:  # or let go since the timer last ran out, just now maybe: a whole timeout more

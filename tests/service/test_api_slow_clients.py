@@ -717,8 +717,8 @@ def reads_and_timers(loop: asyncio.AbstractEventLoop) -> list[str]:
 
 @pytest.mark.parametrize("new_loop", [uvloop.new_event_loop, asyncio.new_event_loop], ids=["uvloop", "asyncio"])
 def test_the_event_loop_reads_before_it_runs_timers_that_came_due_while_it_was_busy(new_loop):
-    """What the timers of :class:`GuardedProtocol` rely on to refuse no client for the server's own stall
-    (uvicorn runs on uvloop where it is installed, as here, else on asyncio's loop): were it the other way
-    round, a head or a body that arrived in time would be refused 408 after any stall longer than the
-    timeout (a what-if's burst of work, a machine that did not schedule the process)."""
+    """What the timers of :class:`GuardedProtocol` rely on first to refuse no client for the server's own
+    busy loop (uvicorn runs on uvloop where it is installed, as here, else on asyncio's loop). After a stop
+    of the process uvloop may still run a timer first: the timers then find the client's bytes waiting
+    unread and wait for their read (``LATE_READ_S``; tests/service/test_body_timer.py)."""
     assert reads_and_timers(new_loop()) == ["read", "timer"]

@@ -6,6 +6,7 @@ back is given; tests/service/test_api_slow_clients.py has the same against a rea
 from __future__ import annotations
 
 import asyncio
+import socket
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -13,7 +14,7 @@ import pytest
 from uvicorn.config import Config
 from uvicorn.server import ServerState
 
-from burden.service.connections import MIN_BODY_BYTES_PER_S, GuardedProtocol
+from burden.service.connections import LATE_READ_S, MIN_BODY_BYTES_PER_S, GuardedProtocol
 from tests.service.raw_http import no_app
 
 TIMEOUT_S = 2.0
@@ -71,11 +72,12 @@ class UnhurriedTransport(asyncio.Transport):
 
 
 @contextmanager
-def fed_by_hand(loop: HandClock) -> Iterator[tuple[GuardedProtocol, UnhurriedTransport]]:
+def fed_by_hand(loop: HandClock, transport: UnhurriedTransport | None = None
+                ) -> Iterator[tuple[GuardedProtocol, UnhurriedTransport]]:
     """A :class:`GuardedProtocol` with a :data:`TIMEOUT_S` timeout on ``loop``, which is never run,
-    connected to an :class:`UnhurriedTransport`: the test feeds it and runs its timers. The apps' tasks
-    it starts are cancelled after the block, and the loop closed."""
-    transport = UnhurriedTransport()
+    connected to ``transport`` (a new :class:`UnhurriedTransport` by default): the test feeds it and runs
+    its timers. The apps' tasks it starts are cancelled after the block, and the loop closed."""
+    transport = transport or UnhurriedTransport()
     protocol = GuardedProtocol(Config(no_app), ServerState(), {}, _loop=loop, header_timeout=TIMEOUT_S,
                                max_connections=1)
     transport.protocol = protocol
@@ -87,7 +89,8 @@ def fed_by_hand(loop: HandClock) -> Iterator[tuple[GuardedProtocol, UnhurriedTra
         tasks = asyncio.all_tasks(loop)
         for task in tasks:
             task.cancel()
-        loop.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
+        if tasks:  # gather() of nothing would take another loop's future
+            loop.run_until_complete(asyncio.gather(*tasks, return_exceptions=True))
         loop.close()
 
 
@@ -166,3 +169,47 @@ def test_a_body_let_go_after_its_timer_ran_out_has_its_rate_counted_from_its_fir
         assert protocol.body_too_slow
         assert protocol.timer.when() == pytest.approx(3.9 + TIMEOUT_S + 200 / MIN_BODY_BYTES_PER_S, abs=1e-12)
     assert transport.written == []
+
+
+class TransportWithBytesWaiting(UnhurriedTransport):
+    """An :class:`UnhurriedTransport` whose socket holds bytes the client sent that no read has taken
+    yet: what the protocol finds after its process stood still (a stop, a burst of work)."""
+
+    def __init__(self, waiting: bytes):
+        super().__init__()
+        self.ours, self.theirs = socket.socketpair()
+        self.theirs.sendall(waiting)
+
+    def get_extra_info(self, name, default=None):
+        return self.ours if name == "socket" else default
+
+    def read_them(self) -> bytes:
+        return self.ours.recv(65536)
+
+
+@pytest.mark.parametrize("due", ["head", "body"])
+def test_a_timer_that_runs_out_with_bytes_waiting_unread_waits_once_for_their_read(due):
+    """The server, not the client, was late: the timer waits LATE_READ_S for the loop to read them
+    (uvloop may run a timer that came due during a stop before the read; CI saw a 408 for a body that
+    arrived in time). Once read, the body ends in time; a second run-out with nothing read acts."""
+    transport = TransportWithBytesWaiting(b"x" * 100)
+    with fed_by_hand(HandClock(), transport) as (protocol, _):
+        if due == "body":
+            protocol.data_received(post_head(100))
+        ran_out = protocol._body_timed_out if due == "body" else protocol._head_timed_out
+        protocol.loop.now = protocol.timer.when()
+        protocol.timer.cancel()
+        ran_out()
+        assert transport.written == [] and protocol.timer.when() == protocol.loop.now + LATE_READ_S
+        if due == "body":
+            protocol.data_received(transport.read_them())  # the late read: the body is whole, in time
+            assert protocol.head_bytes == 0 and transport.written == []
+        else:
+            assert transport.read_them()  # read, and no head in them: the second run-out refuses
+            protocol.loop.now = protocol.timer.when()
+            protocol.timer.cancel()
+            ran_out()
+            [answer] = transport.written
+            assert answer.startswith(b"HTTP/1.1 408 ") and b"no whole request head" in answer
+    transport.ours.close()
+    transport.theirs.close()
