@@ -5,6 +5,8 @@ Each app has its own registry, so that tests can build several apps in one proce
 
 from __future__ import annotations
 
+import math
+
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
 
@@ -25,8 +27,8 @@ class Metrics:
                                  ["method", "route"], buckets=LATENCY_BUCKETS, registry=r)
         self.dumps = Counter("burden_dumps_logged", "Dumps committed to the log.", ["material"], registry=r)
         self.retries = Counter("burden_dump_retries", "Dump retries answered from the log.", registry=r)
-        self.rejected = Counter("burden_inputs_rejected", "Requests refused for their input.", ["route", "reason"],
-                                registry=r)
+        self.rejected = Counter("burden_inputs_rejected", "Input errors refused, by route and reason (a request "
+                                "refused for five fields counts five).", ["route", "reason"], registry=r)
         self.solver = Histogram("burden_solver_seconds", "Time in each stage of the model.", ["stage"],
                                 buckets=LATENCY_BUCKETS, registry=r)
         self.replayed = Gauge("burden_state_replayed_dumps", "Dumps replayed to rebuild the state at start.",
@@ -39,13 +41,15 @@ class Metrics:
         self.faults = Counter("burden_service_faults", "Requests answered 503 for a fault of the service.", ["kind"],
                               registry=r)
         self.dumps_voided = Gauge("burden_dumps_voided", "Dumps declared void in the log.", registry=r)
-        self.latest_stock_line = Gauge("burden_latest_stock_line_m",
-                                       "Stock line of the latest dump this process answered.", registry=r)
+        self.latest_stock_line = Gauge("burden_latest_stock_line_m", "Stock line of the latest dump this process "
+                                       "answered (NaN before its first).", registry=r)
         self.latest_angle = Gauge("burden_latest_corrected_angle_deg", "Corrected chute angle of each gear of "
                                   "the latest dump of each material this process answered (NaN where the gear has "
                                   "none).", ["material", "gear"], registry=r)
         self.at_tilt_limit = Gauge("burden_latest_gears_at_tilt_limit", "Gears of the latest dump this process "
-                                   "answered held at the chute's tilt limit.", registry=r)
+                                   "answered held at the chute's tilt limit (NaN before its first).", registry=r)
+        for before_any_dump in (self.latest_stock_line, self.at_tilt_limit):  # 0 would read as a dump at 0 m
+            before_any_dump.set(math.nan)
         self.warnings = Counter("burden_dump_warnings", "Warnings given in dump answers.", ["kind"], registry=r)
         self._gears: dict[str, set[str]] = {}
 

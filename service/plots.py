@@ -354,4 +354,6 @@ def _draw_ratio(ax, ratio):
     twin.set_ylim(bottom=0.0)  # a ratio of thicknesses: an axis below zero would only show a -0.0 tick
     twin.set_ylabel("ore/coke thickness ratio [-]")
     lines = ax.get_lines() + twin.get_lines()
-    ax.legend(lines, [line.get_label() for line in lines], loc="upper left", fontsize=8)
+    # below the panel: inside it, the legend hides the curves where they peak (r/R = 0 on a coke-poor axis)
+    ax.legend(lines, [line.get_label() for line in lines], loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2,
+              fontsize=8, frameon=False)

@@ -110,6 +110,16 @@ def warning_text(warning) -> str:
 TEMPLATES.env.filters["warning_text"] = warning_text
 
 
+def utc_stamp(stamp: str, seconds: bool = True) -> str:
+    """``2026-12-12 08:04:00 UTC`` of an ISO 8601 time with an offset: the page's times are all in UTC,
+    whatever offset a dump's ``measured_at`` was sent with."""
+    return datetime.fromisoformat(stamp).astimezone(UTC).strftime("%Y-%m-%d %H:%M:%S UTC" if seconds else
+                                                                  "%Y-%m-%d %H:%M")
+
+
+TEMPLATES.env.filters["utc_stamp"] = utc_stamp
+
+
 def utc_clock(stamp: str) -> str:
     """``HH:MM`` in UTC of an ISO 8601 time with an offset (``measured_at`` keeps the one it was sent in)."""
     return datetime.fromisoformat(stamp).astimezone(UTC).strftime("%H:%M")

@@ -14,13 +14,28 @@
   }
 
   function showPicture(dumpId) {
-    if (!dumpId || picture.dataset.dumpId === dumpId) {
+    if (picture.dataset.dumpId === dumpId) {
       return;
     }
     picture.dataset.dumpId = dumpId;
+    if (!dumpId) { // every dump is void: no bed to draw
+      picture.hidden = true;
+      picture.removeAttribute("src");
+      picture.alt = "burden profile of the latest dump";
+      return;
+    }
     picture.alt = "burden profile after dump " + dumpId;
     picture.src = "/v1/dumps/" + encodeURIComponent(dumpId) + "/plot.png";
     picture.hidden = false;
+  }
+
+  // Figures that could not be refreshed no longer say whether the service is ready.
+  function readinessUnknown() {
+    const badge = document.getElementById("readiness");
+    if (badge) {
+      badge.textContent = "unknown";
+      badge.className = "badge unknown";
+    }
   }
 
   // Why the service refused (a damaged log, a storage fault): it is up, but its figures are not.
@@ -47,6 +62,7 @@
     } catch (error) {
       connection.textContent = error.message + " at " + clock() + "; the figures below are older";
       connection.classList.add("down");
+      readinessUnknown();
     }
     setTimeout(refresh, period);
   }

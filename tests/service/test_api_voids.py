@@ -137,6 +137,9 @@ def test_a_material_charged_twice_in_a_row_is_a_warning(tmp_path):
 
 def test_the_process_gauges_show_the_latest_dump(tmp_path):
     with make_client(Settings(db=str(tmp_path / "g.db"))) as client:
+        before = client.get("/metrics").text  # NaN, not 0: 0 would read as a dump at the 0 m stock line
+        assert "burden_latest_stock_line_m NaN" in before and "burden_latest_gears_at_tilt_limit NaN" in before
+        assert "burden_latest_corrected_angle_deg{" not in before
         post_all(client, [dump_body("g-1", "coke", 1.6), dump_body("g-2", "coke", 2.1)])
         void(client, "g-1")
         text = client.get("/metrics").text

@@ -194,6 +194,16 @@ def test_the_title_names_the_stock_line_and_the_effects_and_the_layers_have_a_le
     assert sum(older_ore.get_facecolor()[:3]) > sum(newest_ore.get_facecolor()[:3])  # older is paler
 
 
+def test_the_ratio_legend_lies_below_its_panel_where_no_curve_runs():
+    result = one_dump("ore", one_dump("coke", flat_bed(CONFIG.furnace, 3.0, 60), stock_line=3.0).bed, stock_line=3.0)
+    figure = plots.charge_figure(result, CONFIG)
+    figure.draw_without_rendering()  # lays the figure out (constrained layout), as saving it does
+    panel = next(ax for ax in figure.axes if ax.get_legend() is not None and "ore fraction" in ax.get_ylabel())
+    legend = panel.get_legend()
+    assert [t.get_text() for t in legend.get_texts()] == ["ore fraction t_o/(t_o+t_c)", "ore/coke t_o/t_c"]
+    assert legend.get_window_extent().y1 < panel.get_window_extent().y0  # was upper left, over the curves
+
+
 def test_no_tick_reads_minus_zero():
     for line in (1.6, 2.0, 2.6, 3.0):
         result = one_dump("ore", one_dump("coke", flat_bed(CONFIG.furnace, line, 60), stock_line=line).bed,

@@ -186,3 +186,34 @@ def test_the_pages_carry_a_policy_that_lets_them_load_from_this_host_only(logged
     assert headers["x-content-type-options"] == "nosniff"
     if page.startswith("/ui"):
         assert set(directives) == {"default-src", "frame-ancestors", "base-uri", "form-action"}  # nothing inline
+
+
+def test_the_table_gives_every_time_in_utc_and_each_gears_angle_unbroken(client):
+    body = {**charge_bodies("utc", 1)[0], "measured_at": "2026-12-12T09:04:00+01:00"}
+    assert client.post("/v1/dumps", json=body).status_code == 201
+    live = client.get("/ui/live").text
+    assert "+01:00" not in live and "measured 2026-12-12 08:04:00 UTC" in live
+    assert '<td class="time">2026-12-12 08:04</td>' in live and "<th>measured (UTC)</th>" in live
+    assert re.search(r'<span class="gear-angle">9: [0-9.]+</span>', live)
+
+
+def test_with_every_dump_void_the_page_says_so_and_shows_no_picture(client):
+    for body in charge_bodies("all-void", 1):
+        assert client.post("/v1/dumps", json=body).status_code == 201
+    for dump_id in ("all-void-0-ore", "all-void-0-coke"):
+        assert client.post(f"/v1/dumps/{dump_id}/void", json={"reason": "a test"}).status_code == 201
+    page = client.get("/ui").text
+    assert "No dump charged: every dump logged is void." in page and "No dump logged yet." not in page
+    assert 'data-dump-id="" ' in page and "hidden>" in page and "/plot.png" not in page
+
+
+def test_the_status_says_a_fault_with_its_reason_and_an_unread_schema_as_unknown(client, monkeypatch):
+    from burden.service.routes import ui
+
+    fault = {"kind": "storage_fault", "reason": "the disk is full", "since": "2026-12-25T10:51:55+00:00"}
+    ready = {"status": "not_ready", "database": "error: StorageFault", "revision": None, "head": "0002",
+             "dumps_logged": 3, "fault": fault, "replay": None}
+    monkeypatch.setattr(ui, "readiness", lambda request: ready)
+    live = client.get("/ui/live").text
+    assert '<dd id="fault" class="fault">storage fault since 2026-12-25 10:51:55 UTC: the disk is full</dd>' in live
+    assert "<dt>schema</dt><dd>unknown (the database cannot be read)</dd>" in live and "code needs" not in live

@@ -228,8 +228,9 @@ WARNED = [{"gear": 9, "angle_deg": 49.5, "rings": 3}, {"gear": 8, "angle_deg": 4
 """Ore gears that a 0.1 m stock line holds at the tilt limit with k extrapolated, and one that falls on the axis:
 the widest notes the latest dump's table has."""
 OVERFLOW = "document.documentElement.scrollWidth - document.documentElement.clientWidth"
-TABLES_FIT = ("[...document.querySelectorAll('table')]"
-              ".every(t => t.getBoundingClientRect().right <= t.closest('section').getBoundingClientRect().right)")
+TABLES_FIT = ("[...document.querySelectorAll('table')].every(t => t.getBoundingClientRect().right <= "
+              "t.closest('section').getBoundingClientRect().right) && "
+              "[...document.querySelectorAll('.scroll')].every(box => box.scrollWidth <= box.clientWidth)")
 
 
 @pytest.mark.parametrize("width", [390, 1280])
@@ -297,6 +298,22 @@ def test_an_open_page_says_the_log_is_damaged_not_that_the_service_is_unreachabl
         wait_until(lambda: "HTTP 503: the dump log's file is damaged" in page.evaluate(said))
         assert "unreachable" not in page.evaluate(said)
         assert page.evaluate("document.getElementById('connection').classList.contains('down')")
+        assert page.evaluate("document.getElementById('readiness').textContent") == "unknown"  # no longer "ready"
+
+
+def test_an_open_page_drops_the_picture_once_every_dump_is_void(chromium, served, tmp_path):
+    server, answers = served
+    with devtools_page(chromium, tmp_path / "chromium-profile") as page:
+        page.call("Page.navigate", url=f"{server.url}/ui")
+        picture = "document.getElementById('profile')"
+        wait_until(lambda: page.evaluate(f"{picture}.dataset.dumpId") == answers[-1]["dump_id"])
+        for answer in answers:
+            voided = httpx.post(f"{server.url}/v1/dumps/{answer['dump_id']}/void", json={"reason": "a test"},
+                                headers={"X-API-Key": KEY}, timeout=30)
+            assert voided.status_code == 201, voided.text
+        said = "document.querySelector('.latest .empty')?.textContent"
+        wait_until(lambda: page.evaluate(said) == "No dump charged: every dump logged is void.")
+        wait_until(lambda: page.evaluate(f"{picture}.hidden && !{picture}.hasAttribute('src')"))
 
 
 def test_without_javascript_the_page_reloads_itself_and_follows_a_new_dump(chromium, served, tmp_path):
