@@ -15,7 +15,8 @@ from burden.model.charging import Gear
 from burden.model.errors import InvalidInput, shown
 
 ECHO_DIGITS = 9
-"""Angles [deg] given back are rounded to this many decimals: 30 stays 30, never 29.999999999999996."""
+"""Angles [deg] and other values given back after a unit conversion or a sum are rounded to this many
+decimals: 30 stays 30, never 29.999999999999996, and 1.7 + 12.6 m is 14.3, not 14.299999999999999."""
 RADIANS_BELOW = 1.6
 """A matrix whose every angle [deg] is below this (about 91.7 deg in radians), and not every one 0 (a
 vertical chute in either unit), was typed in radians."""

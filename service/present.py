@@ -31,7 +31,7 @@ from burden.model.scene import (
 )
 
 from . import answers
-from .matrix import echo_degrees, to_rows
+from .matrix import ECHO_DIGITS, echo_degrees, to_rows
 
 
 def finite(value) -> float | None:
@@ -237,9 +237,9 @@ def material(m: Material) -> answers.MaterialAnswer:
                                                           per_opening_m_s_deg=v0.per_opening,
                                                           per_diameter_m_s_mm=v0.per_diameter),
         attenuation=answers.AttenuationFitAnswer(intercept=k.intercept, per_deg=k.per_degree,
-                                                 fit_range_deg=[math.degrees(a) for a in k.fit_range]),
-        repose=answers.ReposeAnswer(inner_deg=math.degrees(repose.inner),
-                                    outer_intercept_deg=math.degrees(repose.outer_intercept),
+                                                 fit_range_deg=[echo_degrees(a) for a in k.fit_range]),
+        repose=answers.ReposeAnswer(inner_deg=echo_degrees(repose.inner),
+                                    outer_intercept_deg=echo_degrees(repose.outer_intercept),
                                     outer_per_chute=repose.outer_per_chute))
 
 
@@ -249,14 +249,14 @@ def furnace_answer(config: FurnaceConfig, source: str, state_key: str) -> answer
     return answers.FurnaceAnswer(
         name=config.name, source=source, state_key=state_key, gravity_m_s2=f.gravity,
         geometry=answers.GeometryAnswer(throat_diameter_m=2 * f.throat_radius, throat_height_m=f.throat_height,
-                                        stack_angle_deg=math.degrees(f.stack_angle), stack_height_m=f.stack_height,
+                                        stack_angle_deg=echo_degrees(f.stack_angle), stack_height_m=f.stack_height,
                                         stock_rod_radius_m=f.stock_rod_radius),
         chute=answers.ChuteAnswer(length_m=chute.length, offset_m=chute.offset, tip_clearance_m=chute.tip_clearance,
                                   valve_height_m=chute.valve_height,
-                                  speed_rpm=chute.rotation_speed * 60 / (2 * math.pi),
+                                  speed_rpm=round(chute.rotation_speed * 60 / (2 * math.pi), ECHO_DIGITS),
                                   gears=list(config.gears), tilt_range_deg=[echo_degrees(a) for a in config.tilt_range],
-                                  contact_angle_deg=math.degrees(chute.contact_angle)),
-        feeder=answers.FeederAnswer(throttle_opening_deg=math.degrees(feeder.throttle_opening),
+                                  contact_angle_deg=echo_degrees(chute.contact_angle)),
+        feeder=answers.FeederAnswer(throttle_opening_deg=echo_degrees(feeder.throttle_opening),
                                     pipe_diameter_mm=feeder.pipe_diameter * 1000.0),
         charging=answers.ChargingAnswer(reference_stock_line_m=config.reference_stock_line,
                                         correction=config.correction,
@@ -266,4 +266,4 @@ def furnace_answer(config: FurnaceConfig, source: str, state_key: str) -> answer
                                         gears={m: to_rows(gears) for m, gears in config.matrix.gears.items()}),
         layers=answers.LayerSettings(memory_depth_m=config.memory_depth),
         materials={name: material(m) for name, m in config.materials.items()},
-        geometric_stock_line_range_m=[chute.suspension_depth, f.bottom_depth])
+        geometric_stock_line_range_m=[round(d, ECHO_DIGITS) for d in (chute.suspension_depth, f.bottom_depth)])

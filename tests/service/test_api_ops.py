@@ -84,17 +84,20 @@ def test_the_documented_examples_are_accepted(client, path):
 
 
 def test_the_furnace_in_use_has_the_furnace_files_values(client):
+    """As written, to the last digit: no 24.000000000000004 from a round trip through radians."""
     toml = tomllib.loads(resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text())
     furnace = client.get("/v1/furnace").json()
     assert furnace["name"] == toml["name"] and furnace["source"] == "default"
     for table in ("geometry", "chute", "feeder"):
         for key, value in toml[table].items():
-            assert furnace[table][key] == pytest.approx(value), (table, key)
+            assert furnace[table][key] == value, (table, key)
+    for name, material in toml["materials"].items():
+        assert furnace["materials"][name]["repose"] == material["repose"], name
     assert furnace["charging"]["gears"]["ore"] == toml["charging"]["ore"]
     assert furnace["chute"]["gears"] == toml["chute"]["gears"]
     assert furnace["charging"]["batch_mass_kg"] == toml["charging"]["batch_mass_kg"]
-    assert furnace["materials"]["sinter"]["attenuation"]["fit_range_deg"] == pytest.approx([20.0, 45.0])
-    assert furnace["geometric_stock_line_range_m"] == pytest.approx([-2.85, 14.3])  # H_h + H_s
+    assert furnace["materials"]["sinter"]["attenuation"]["fit_range_deg"] == [20.0, 45.0]
+    assert furnace["geometric_stock_line_range_m"] == [-2.85, 14.3]  # H_h + H_s, 1.7 + 12.6 m
     assert furnace["charging"]["stock_line_range_m"] == toml["charging"]["stock_line_range_m"]
     assert furnace["charging"]["correction"] == toml["charging"]["correction"] == "eq12"
     assert furnace["state_key"] == client.get("/v1/state").json()["state_key"]
