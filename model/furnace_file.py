@@ -27,7 +27,7 @@ from .correction import CORRECTIONS
 from .errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, InvalidInput, choose, shown, shown_name
 from .furnace import Chute, Feeder, Furnace
 from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngles, blend
-from .plausible import GEAR_LABELS, plausible_range
+from .plausible import GEAR_LABELS, plausible_range, radians_slip
 
 DEFAULT_FURNACE = "furnace_1080.toml"
 SLIP_MARGIN = 1.5
@@ -204,7 +204,9 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
                    "pipe_diameter": feeder.number("pipe_diameter_mm") / 1000.0},
     }
     gears = tuple(chute.labels("gears", GEAR_LABELS))
-    tilt = tuple(np.radians(chute.interval("tilt_range_deg")))
+    tilt_deg = chute.interval("tilt_range_deg")
+    _check_degrees("chute.tilt_range_deg", tilt_deg, problems)
+    tilt = tuple(np.radians(tilt_deg))
     for table in (geometry, chute, feeder):
         table.done()
     materials = _materials(top.table("materials"), problems)
@@ -343,12 +345,20 @@ def _repose(spec: _Table) -> ReposeAngles:
 
 
 def _gear_rows(rows: list, path: str, problems: list) -> tuple[Gear, ...]:
-    gears = []
+    values = []
     for i, row in enumerate(rows):
         entry = _Table(row, f"{path}[{i}]", problems)
-        gears.append(Gear(entry.take("gear", int), np.radians(entry.number("angle_deg")), entry.take("rings", int)))
+        values.append((entry.take("gear", int), entry.number("angle_deg"), entry.take("rings", int)))
         entry.done()
-    return tuple(gears)
+    _check_degrees(path, [angle for _, angle, _ in values], problems)
+    return tuple(Gear(number, np.radians(angle), rings) for number, angle, rings in values)
+
+
+def _check_degrees(path: str, angles_deg: list[float], problems: list):
+    """Note angles [deg] that look like radians; a NaN placeholder (a problem already noted) is left out."""
+    reason = radians_slip([a for a in angles_deg if not math.isnan(a)])
+    if reason:
+        problems.append((path, reason))
 
 
 _MISSING = object()

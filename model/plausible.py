@@ -93,6 +93,20 @@ RANGES = {
 """Plausible range of every number of a furnace file, by its dotted path: ``*`` stands for any name,
 ``[]`` for any list index."""
 
+RADIANS_BELOW = 1.6
+"""Chute angles [deg] that are all below this (about 91.7 deg in radians), and not every one 0 (a
+vertical chute in either unit), were typed in radians."""
+
+
+def radians_slip(angles_deg) -> str | None:
+    """Why chute angles [deg] all below :data:`RADIANS_BELOW` look like radians; None when they do not."""
+    if any(angles_deg) and all(abs(a) < RADIANS_BELOW for a in angles_deg):
+        first = next(a for a in angles_deg if a)
+        return (f"every angle is below {RADIANS_BELOW:g} deg: angles are in degrees from the vertical, and these "
+                f"look like radians ({first:g} rad is {math.degrees(first):.1f} deg)")
+    return None
+
+
 GEAR_LABELS = range(0, 100)
 """The labels a chute's gears may have (``chute.gears`` of a furnace file, a matrix row's ``gear`` in the
 REST API): two digits, where a chute has a dozen positions or so (9 is the outermost in the paper)."""

@@ -13,22 +13,18 @@ from collections.abc import Iterable, Mapping, Sequence
 
 from burden.model.charging import Gear
 from burden.model.errors import InvalidInput, shown
+from burden.model.plausible import radians_slip
 
 ECHO_DIGITS = 9
 """Angles [deg] and other values given back after a unit conversion or a sum are rounded to this many
 decimals: 30 stays 30, never 29.999999999999996, and 1.7 + 12.6 m is 14.3, not 14.299999999999999."""
-RADIANS_BELOW = 1.6
-"""A matrix whose every angle [deg] is below this (about 91.7 deg in radians), and not every one 0 (a
-vertical chute in either unit), was typed in radians."""
 
 
 def check_degrees(angles_deg: Sequence[float], field: str):
-    """Refuse chute angles that are all below :data:`RADIANS_BELOW`: degrees are asked, radians likely."""
-    if any(angles_deg) and all(abs(a) < RADIANS_BELOW for a in angles_deg):
-        first = next(a for a in angles_deg if a)
-        raise InvalidInput(field, f"every angle is below {RADIANS_BELOW:g} deg: angles are in degrees from the "
-                                  f"vertical, and these look like radians ({first:g} rad is "
-                                  f"{math.degrees(first):.1f} deg)")
+    """Refuse chute angles that look like radians (:func:`burden.model.plausible.radians_slip`)."""
+    reason = radians_slip(angles_deg)
+    if reason:
+        raise InvalidInput(field, reason)
 
 
 def to_gears(rows: Iterable, field: str = "matrix") -> tuple[Gear, ...]:

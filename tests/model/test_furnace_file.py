@@ -16,6 +16,12 @@ def default_text():
     return resources.files("burden.model.data").joinpath("furnace_1080.toml").read_text()
 
 
+ORE = [(9, 42.0, 0.733, 3), (8, 40.0, 0.698, 3), (7, 38.0, 0.663, 3), (6, 35.0, 0.611, 3), (5, 31.0, 0.541, 2)]
+"""The default furnace's ore matrix: gear, angle [deg] as its file gives it, the same in radians, rings."""
+ORE_DEG = "".join(f"  {{ gear = {g}, angle_deg = {deg}, rings = {r} }},\n" for g, deg, _, r in ORE)
+ORE_RAD = "".join(f"  {{ gear = {g}, angle_deg = {rad}, rings = {r} }},\n" for g, _, rad, r in ORE)
+
+
 def test_the_default_furnace_is_the_papers_with_its_stated_assumptions():
     c = default_furnace()
     f = c.furnace
@@ -101,6 +107,9 @@ def edited(tmp_path, *replacements) -> Path:
     ("speed_rpm = 8.0", "speed_rpm = 0.84", "chute.speed_rpm", "did you mean rad/s?"),
     ("batch_mass_kg = { ore = 36000.0, coke = 8800.0 }", "batch_mass_kg = { ore = 36.0, coke = 8800.0 }",
      "charging.batch_mass_kg.ore", "did you mean t? 36 t is 36000 kg"),
+    ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 0.87]", "chute.tilt_range_deg",
+     "look like radians (0.87 rad is 49.8 deg)"),
+    (ORE_DEG, ORE_RAD, "charging.ore", "look like radians (0.733 rad is 42.0 deg)"),
 ])
 def test_implausible_values_are_refused_with_the_range_and_the_likely_slip(tmp_path, old, new, key, hint):
     with pytest.raises(FurnaceFileInvalid) as caught:
