@@ -204,9 +204,7 @@ def parse_furnace(data: Mapping) -> FurnaceConfig:
                    "pipe_diameter": feeder.number("pipe_diameter_mm") / 1000.0},
     }
     gears = tuple(chute.labels("gears", GEAR_LABELS))
-    tilt_deg = chute.interval("tilt_range_deg")
-    _check_degrees("chute.tilt_range_deg", tilt_deg, problems)
-    tilt = tuple(np.radians(tilt_deg))
+    tilt = tuple(np.radians(chute.angle_interval("tilt_range_deg")))
     for table in (geometry, chute, feeder):
         table.done()
     materials = _materials(top.table("materials"), problems)
@@ -305,7 +303,7 @@ def _check_plain_text(key: str, name: str | None, problems: list):
 
 def _material(name: str, spec: _Table) -> Callable[[], Material]:
     v0, k = spec.table("initial_velocity"), spec.table("attenuation")
-    low, high = k.interval("fit_range_deg")
+    low, high = k.angle_interval("fit_range_deg")
     parts = {
         "name": name, "kind": spec.take("kind", str), "friction": spec.number("friction"),
         "bulk_density": spec.number("bulk_density_kg_m3"),
@@ -452,6 +450,12 @@ class _Table:
         if low >= high:  # False for a NaN, which :meth:`numbers` has already reported
             self.problems.append((self._key(key), "must be [low, high] with low < high"))
         return [low, high]
+
+    def angle_interval(self, key) -> list[float]:
+        """An :meth:`interval` of angles [deg], noted where they look like radians."""
+        values = self.interval(key)
+        _check_degrees(self._key(key), values, self.problems)
+        return values
 
     def labels(self, key, allowed: range) -> list[int]:
         """A non-empty list of distinct integers, each in ``allowed``."""

@@ -110,6 +110,8 @@ def edited(tmp_path, *replacements) -> Path:
     ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 0.87]", "chute.tilt_range_deg",
      "look like radians (0.87 rad is 49.8 deg)"),
     (ORE_DEG, ORE_RAD, "charging.ore", "look like radians (0.733 rad is 42.0 deg)"),
+    ("fit_range_deg = [20.0, 45.0]", "fit_range_deg = [0.35, 0.79]", "materials.sinter.attenuation.fit_range_deg",
+     "look like radians (0.35 rad is 20.1 deg)"),
 ])
 def test_implausible_values_are_refused_with_the_range_and_the_likely_slip(tmp_path, old, new, key, hint):
     with pytest.raises(FurnaceFileInvalid) as caught:
