@@ -295,6 +295,20 @@ def check_answer(row: TraceRow, body: Mapping, status_code: int, answer) -> tupl
                           for n in sent]
 
 
+TEXT_REASON_CHARS = 300
+"""A plain-text answer is kept to this many characters in a row's reason."""
+
+
+def text_answer(response: httpx.Response) -> str:
+    """An answer that is no JSON, as one line: an HTML page (a proxy's or another server's, never the
+    service's) by its title and the likely cause, plain text as it is, cut at :data:`TEXT_REASON_CHARS`."""
+    if "html" in response.headers.get("content-type", ""):
+        title = re.search(r"<title[^>]*>(.*?)</title>", response.text, re.IGNORECASE | re.DOTALL)
+        name = " ".join(title.group(1).split()) if title else "untitled"
+        return f"an HTML page ({name[:80]!r}) instead of the service's JSON: is --url the burden service?"
+    return " ".join(response.text.split())[:TEXT_REASON_CHARS]
+
+
 def refusal_reason(answer) -> str:
     """The reason an error answer gives, as one line (FastAPI's ``detail`` or the whole body)."""
     if isinstance(answer, dict) and "detail" in answer:
@@ -395,7 +409,7 @@ class Replayer:
         try:
             answer = response.json()
         except ValueError:
-            answer = response.text
+            answer = text_answer(response)
         kind, reason, gears = check_answer(row, body, response.status_code, answer)
         return Outcome(**common, kind=kind, expected=is_expected(row.expect, kind), reason=reason,
                        status_code=response.status_code, latency_s=latency, gears=gears)

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import http.server
 import json
 import math
+import threading
 
 import httpx
 import pytest
@@ -287,3 +289,44 @@ def test_a_trace_name_with_dollars_is_drawn_as_typed():
     drawn(figure)
     (name,) = figure.axes[0].texts
     assert not cbook.is_math_text(name.get_text()) and name.get_text().replace(r"\$", "$") == outcome.trace
+
+
+class _NotTheService(http.server.BaseHTTPRequestHandler):
+    """Another web server on the rig's port: an HTML 404 page for a dump, plain text for a stock line of 2 m."""
+
+    def do_POST(self):
+        body = json.loads(self.rfile.read(int(self.headers["Content-Length"])))
+        if body["stock_line_m"] == 2.0:
+            self._answer(502, "text/plain", "Bad   gateway\n" + "upstream " * 100)
+        else:
+            self._answer(404, "text/html", "<!DOCTYPE html>\n<html><head><TITLE>404\n Not Found</TITLE></head>"
+                                           "<body>" + "<p>not here</p>\n" * 200 + "</body></html>")
+
+    def _answer(self, status: int, kind: str, text: str):
+        data = text.encode()
+        self.send_response(status)
+        self.send_header("Content-Type", kind)
+        self.send_header("Content-Length", str(len(data)))
+        self.end_headers()
+        self.wfile.write(data)
+
+    def log_message(self, *args):
+        pass
+
+
+def test_an_answer_from_another_web_server_is_one_line_naming_the_likely_cause(tmp_path):
+    """An HTML page was echoed whole, 3,000 characters over many lines, into the row's reason."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _NotTheService)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    trace = read_trace(write(tmp_path, HEADER + "0,h-1,coke,1.4,8800,,ok\n1,h-2,coke,2.0,8800,,ok\n"))
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{server.server_address[1]}") as client:
+            report = Replayer(client, furnace_matrices(default_furnace())).play([trace])
+    finally:
+        server.shutdown()
+        server.server_close()
+    html, text = report.outcomes
+    assert html.kind == "http_404"
+    assert html.reason == "an HTML page ('404 Not Found') instead of the service's JSON: is --url the burden service?"
+    assert text.kind == "http_502" and text.reason.startswith("Bad gateway upstream upstream")
+    assert 290 < len(text.reason) <= 300 and "\n" not in text.reason
