@@ -57,6 +57,16 @@ class InvalidInput(BurdenError):
     """An input outside the range the model is defined on."""
 
 
+class InvalidInputs(InvalidInput):
+    """Several inputs of one call refused together (a table's stock lines): ``errors``, each an
+    :class:`InvalidInput`. The first gives this error its field and reason, so that a caller that reads
+    one error reads the first."""
+
+    def __init__(self, errors: Iterable[InvalidInput]):
+        self.errors = tuple(errors)
+        super().__init__(self.errors[0].field, self.errors[0].reason)
+
+
 class UnknownName(BurdenError):
     """A keyword (material, preset, effect, sub-model, output) that is not known."""
 

@@ -53,7 +53,16 @@ from .correction import (
 )
 from .descent import BurdenBed, Descent, LayerStructure, descend_to_stock_line, layer_structure
 from .effects import Effects
-from .errors import TOO_LARGE_FOR_A_FLOAT, InvalidInput, UnknownName, choose, is_integer, is_number, shown
+from .errors import (
+    TOO_LARGE_FOR_A_FLOAT,
+    InvalidInput,
+    InvalidInputs,
+    UnknownName,
+    choose,
+    is_integer,
+    is_number,
+    shown,
+)
 from .furnace_file import FurnaceConfig
 from .profile import MAX_HEAP_ITERATIONS, grid_nodes
 from .ratio import RatioProfile, top_charge_ratio
@@ -827,9 +836,8 @@ class BurdenChain:
         vectorised over the stock lines (:func:`burden.model.correction.correct_angles_table`)."""
         started = time.perf_counter()
         furnace = self.config.furnace
-        lines = _table_lines(stock_lines)
+        lines = self._checked_stock_lines(_table_lines(stock_lines))
         _, reference, matrix = self._checked(lines[0], reference_stock_line, matrix, "stock_lines[0]")
-        lines = self._checked_stock_lines(lines)
         if self.correction not in TARGETS:
             raise InvalidInput("scene.correction", f"a correction table needs a closed-form target "
                                                    f"({', '.join(TARGETS)}): {self.correction} matches the charged "
@@ -879,15 +887,24 @@ class BurdenChain:
         return depth
 
     def _checked_stock_lines(self, lines: list) -> np.ndarray:
-        """A table's stock lines [m] as floats, each refused as :meth:`_check_stock_line` refuses one (the
-        first refused named by its place), checked as one array where every one is a number in range."""
+        """A table's stock lines [m] as floats, each refused as :meth:`_check_stock_line` refuses one, named
+        by its place (every one refused: :class:`InvalidInputs` where there are several), checked as one
+        array where every one is a number in range."""
         if all(map(_is_number_type, set(map(type, lines)))):
             with contextlib.suppress(OverflowError):  # an int too large for a float, named below
                 depths = np.array(lines, dtype=float)
                 config = self.config
                 if np.logical_and.reduce(inside_furnace(config.furnace, depths) & config.in_operating_range(depths)):
                     return depths
-        return np.array([self._check_stock_line(line, f"stock_lines[{i}]") for i, line in enumerate(lines)])
+        checked, refused = [], []
+        for i, line in enumerate(lines):
+            try:
+                checked.append(self._check_stock_line(line, f"stock_lines[{i}]"))
+            except InvalidInput as exc:
+                refused.append(exc)
+        if refused:
+            raise refused[0] if len(refused) == 1 else InvalidInputs(refused)
+        return np.array(checked)
 
     def _checked_batch(self, batch, name: str) -> tuple[str, float]:
         """A ``(material, mass [kg])`` pair of :meth:`run`'s batches, the mass a float within the

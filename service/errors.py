@@ -29,7 +29,7 @@ from starlette.exceptions import HTTPException
 from starlette.requests import ClientDisconnect
 from starlette.routing import Match
 
-from burden.model.errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, UnknownName
+from burden.model.errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, InvalidInputs, UnknownName
 
 log = structlog.get_logger("burden.service")
 
@@ -280,15 +280,25 @@ async def validation_failed(request: Request, exc: RequestValidationError) -> JS
     return error_answer(request, 422, items, "invalid request")
 
 
-async def domain_refused(request: Request, exc: BurdenError) -> JSONResponse:
-    status, kind = STATUS_OF.get(type(exc), (422, re.sub(r"(?<!^)(?=[A-Z])", "_", type(exc).__name__).lower()))
-    item = {"field": request_field(exc.field, request.url.path), "reason": exc.reason, "type": kind,
+def _status_of(exc: BurdenError) -> tuple[int, str]:
+    return STATUS_OF.get(type(exc), (422, re.sub(r"(?<!^)(?=[A-Z])", "_", type(exc).__name__).lower()))
+
+
+def _domain_item(request: Request, exc: BurdenError) -> dict:
+    item = {"field": request_field(exc.field, request.url.path), "reason": exc.reason, "type": _status_of(exc)[1],
             "model_field": exc.field}
     if isinstance(exc, UnknownName):
         item["valid"] = list(exc.valid)
     if isinstance(exc, LogConflict):
         item["differing"] = exc.differing
-    return error_answer(request, status, [item], kind if status != 422 else "refused by the model")
+    return item
+
+
+async def domain_refused(request: Request, exc: BurdenError) -> JSONResponse:
+    errors = exc.errors if isinstance(exc, InvalidInputs) else (exc,)
+    status, kind = _status_of(errors[0])
+    items = [_domain_item(request, error) for error in errors]
+    return error_answer(request, status, items, kind if status != 422 else "refused by the model")
 
 
 async def api_refused(request: Request, exc: ApiError) -> JSONResponse:

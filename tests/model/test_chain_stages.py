@@ -7,7 +7,7 @@ import pytest
 from burden.model import BurdenChain, Scene, load_furnace
 from burden.model.charging import ChargingMatrix, Gear
 from burden.model.descent import BurdenBed, flat_bed
-from burden.model.errors import InvalidInput, PhysicallyImpossible, UnknownName
+from burden.model.errors import InvalidInput, InvalidInputs, PhysicallyImpossible, UnknownName
 from tests.paper import CONFIG, FURNACE, furnace_file
 
 
@@ -202,7 +202,7 @@ def test_a_correction_table_row_equals_the_single_correction_at_its_stock_line()
                                           (np.array([3.0, 3.5, 3000.0]), "stock_lines[2]"),
                                           (np.array([3.0, 3.5, 4.0, 3.0]) < 3.5, "stock_lines[0]")])
 def test_a_correction_table_refuses_bad_stock_lines(lines, field):
-    """An array as a list: 1 to 1,000 lines, the first one refused named by its place (a 1-d array
+    """An array as a list: 1 to 1,000 lines, each one refused named by its place (a 1-d array
     skipped the count; an empty one was 'not enough values to unpack')."""
     with pytest.raises(InvalidInput) as caught:
         chain("angles").correction_table(lines)
@@ -233,6 +233,15 @@ def test_a_correction_tables_stock_line_is_refused_as_a_single_correction_refuse
         c.correction_table([3.0, 3.5, 3000.0])
     assert (table.value.field, table.value.reason) == ("stock_lines[2]", single.value.reason)
     assert "did you mean 3 m?" in table.value.reason
+
+
+def test_a_correction_table_names_every_stock_line_it_refuses():
+    """The first refused was the only one named; a bad stock line 0 came before any other."""
+    with pytest.raises(InvalidInputs) as caught:
+        chain("angles").correction_table([9.0, 3.0, np.nan, 2.0, 3000.0])
+    assert [e.field for e in caught.value.errors] == ["stock_lines[0]", "stock_lines[2]", "stock_lines[4]"]
+    assert (caught.value.field, caught.value.reason) == ("stock_lines[0]", caught.value.errors[0].reason)
+    assert "did you mean 3 m?" in caught.value.errors[2].reason
 
 
 def test_warnings_name_the_gear_and_say_what_to_look_at(tmp_path):

@@ -40,3 +40,17 @@ def test_a_stock_line_outside_the_operating_range_names_its_row(shared_client):
     assert answer.status_code == 422
     item = answer.json()["detail"][0]
     assert item["field"] == "stock_lines_m[1]" and "did you mean 1.2 m?" in item["reason"]
+
+
+def test_every_stock_line_refused_is_named_not_only_the_first(shared_client):
+    """Only the first was named: a level-2 system sending 1,000 lines needed a round trip for each one."""
+    answer = shared_client.post("/v1/corrections/table", json={"stock_lines_m": [2.0, 12.0, 3.0, -5.0, 30.0, 7.0, 6.5],
+                                                               "matrix": CORRECTION["matrix"]})
+    assert answer.status_code == 422
+    fields = [item["field"] for item in answer.json()["detail"]]
+    assert fields == [f"stock_lines_m[{i}]" for i in (1, 3, 4, 5, 6)]
+    many = shared_client.post("/v1/corrections/table", json={"stock_lines_m": [9.0] * 30 + [2.0],
+                                                             "matrix": CORRECTION["matrix"]}).json()["detail"]
+    assert [item["field"] for item in many[:2]] == ["stock_lines_m[0]", "stock_lines_m[1]"]
+    assert many[-1] == {"field": "body", "reason": "10 more problems of the same request are not listed",
+                        "type": "more_errors"}
