@@ -36,12 +36,20 @@ def _no_boolean(kind: str) -> BeforeValidator:
 
 
 NOT_BOOLEAN_FLOAT, NOT_BOOLEAN_INT = _no_boolean("float_type"), _no_boolean("int_type")
+
+
+def _plus_zero(value: float) -> float:
+    """-0.0 as 0.0: a depth or an angle of minus zero is zero, and is logged and echoed as ``0.0``."""
+    return value + 0.0
+
+
+PLUS_ZERO = AfterValidator(_plus_zero)
 # each after its Field: constraints after a validator are not in the JSON schema
 ChuteAngle = Annotated[float, Field(ge=0.0, le=90.0, allow_inf_nan=False, description="[deg] from the vertical"),
-                       NOT_BOOLEAN_FLOAT]
+                       NOT_BOOLEAN_FLOAT, PLUS_ZERO]
 StockLine = Annotated[float, Field(allow_inf_nan=False, description="[m] below the zero stock line; "
                                                                      "the furnace's range is checked by the model"),
-                      NOT_BOOLEAN_FLOAT]
+                      NOT_BOOLEAN_FLOAT, PLUS_ZERO]
 MAX_GEARS = 32
 MAX_ANGLES = 1000
 MAX_BATCH_MASS_KG = 1.0e6

@@ -59,6 +59,19 @@ def test_a_retry_gets_the_stored_answer_and_logs_nothing(client, api_settings):
     assert 'burden_dump_retries_total 1.0' in client.get("/metrics").text
 
 
+def test_a_stock_line_or_angle_of_minus_zero_is_logged_and_answered_as_zero(client, api_settings):
+    """-0.0 was logged and echoed as -0.0, and listed as 0.0."""
+    matrix = [{**row, "angle_deg": -0.0} if row["gear"] == 9 else row for row in dump_body("z", "ore")["matrix"]]
+    answer = client.post("/v1/dumps", json=dump_body("zero", "ore", -0.0, matrix=matrix))
+    assert answer.status_code == 201, answer.text
+    assert answer.json()["stock_line_m"] == 0.0 and "-0.0" not in answer.text
+    assert "-0.0" not in client.get("/v1/dumps/zero").text and "-0.0" not in json.dumps(logged_rows(api_settings))
+    retry = client.post("/v1/dumps", json=dump_body("zero", "ore", 0.0, matrix=matrix))
+    assert retry.status_code == 201 and retry.headers["X-Idempotent-Replay"] == "true"
+    correction = client.post("/v1/corrections", json={"stock_line_m": -0.0, "matrix": {"ore": matrix}})
+    assert correction.status_code == 200 and "-0.0" not in correction.text
+
+
 def test_the_same_dump_id_with_another_body_is_a_409_with_the_reason(client, api_settings):
     client.post("/v1/dumps", json=dump_body("x", "coke", 2.0))
     answer = client.post("/v1/dumps", json=dump_body("x", "coke", 2.1, batch_mass_kg=9000.0))
