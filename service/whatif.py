@@ -10,6 +10,7 @@ and reads use), at most ``queue`` more waiting; beyond that the request is refus
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
@@ -124,11 +125,12 @@ def check_cost(cost: Cost, limit: float):
     if cost.units <= limit:
         return
     laid = f", {cost.rings_laid:,} rings laid (warm-up charges included)" if cost.rings_laid else ""
-    raise ApiError(422, "matrix", f"this what-if would cost about {cost.units:,.0f} units (ms of CPU) for "
+    units = math.ceil(cost.units)  # rounded up, so that the cost told is over the cap, as it is
+    raise ApiError(422, "matrix", f"this what-if would cost about {units:,} units (ms of CPU) for "
                                   f"{cost.gears} gears{laid}, from {', '.join(cost.fields)}; the cap is "
-                                  f"{limit:,.0f} (BURDEN_WHATIF_MAX_COST): "
+                                  f"{limit:,.10g} (BURDEN_WHATIF_MAX_COST): "
                                   f"{', or '.join(REMEDIES[field] for field in cost.fields)}", "too_costly",
-                   fields=list(cost.fields), cost=round(cost.units), limit=limit)
+                   fields=list(cost.fields), cost=units, limit=limit)
 
 
 class WhatIfs:

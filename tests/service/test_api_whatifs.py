@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 
 from burden.service.config import Settings
+from burden.service.errors import ApiError
 from burden.service.routes import corrections, dumps
 from burden.service.schemas import MATRIX_EXAMPLE
+from burden.service.whatif import Cost, check_cost
 from tests.service.api_bodies import CORRECTION, TRAJECTORY, charge_bodies, dump_body
 from tests.service.conftest import make_client
 
@@ -107,6 +109,19 @@ def test_a_what_if_over_the_cost_cap_is_a_422_naming_what_makes_it_costly(tmp_pa
         assert "landing=stock_line" in item["reason"] and "coriolis" not in item["reason"]
         cheaper = {**costly, "scene": {"effects": {"coriolis": True}, "outputs": ["angles", "profile"]}}
         assert client.post("/v1/corrections", json=cheaper).status_code == 200  # flat landing: rings are cheap
+
+
+def test_a_cost_just_over_the_cap_is_told_as_over_it():
+    """2,000.3 units against a cap of 2,000 were told as a cost of 2000 and a limit of 2000.0."""
+    check_cost(Cost(2000.0, 1, 0, ("matrix",)), 2000.0)
+    with pytest.raises(ApiError) as caught:
+        check_cost(Cost(2000.3, 1, 0, ("matrix",)), 2000.0)
+    item = caught.value.item
+    assert item["cost"] == 2001 and item["limit"] == 2000.0
+    assert "cost about 2,001 units" in item["reason"] and "the cap is 2,000 (" in item["reason"]
+    with pytest.raises(ApiError) as caught:
+        check_cost(Cost(2000.7, 1, 0, ("matrix",)), 2000.5)
+    assert caught.value.item["cost"] == 2001 and "the cap is 2,000.5 (" in caught.value.item["reason"]
 
 
 def test_the_surface_landing_of_the_profile_matchs_charges_is_named_and_only_what_applies_suggested(shared_client):
