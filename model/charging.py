@@ -381,12 +381,13 @@ def aim_at_surface(furnace: Furnace, material: Material, gears, angles, falling_
 
     def aim(ring: int, surface) -> float:
         landing = BurdenSurface(*boundary_points(furnace, grid_nodes(surface.size - 1), surface))
-        t = trajectories_after(furnace, stream, slides.entry(gear_of_ring[ring]), landing)
-        if not t.moving:
+        slide = slides.entry(gear_of_ring[ring])
+        t = trajectories_after(furnace, stream, slide, landing)
+        if not t.moving:  # the chute tip's own place: a stream that misses the chute is launched at the valve
             raise PhysicallyImpossible(
                 f"matrix.{material.name}.gear_{numbers[ring]}",
                 f"ring {ring + 1} of the batch: {t.status[0]}; the burden surface under the chute tip is at "
-                f"{float(landing.depth_at(t.launch.radius)):.2f} m, the tip at {float(t.launch.depth):.2f} m")
+                f"{float(landing.depth_at(slide.tip_radius)):.2f} m, the tip at {float(slide.tip_depth):.2f} m")
         return float(t.falling_point)
 
     return aim

@@ -1,6 +1,8 @@
 """The chain runs only the stages the outputs need and reports each one (docs/model.md, "Scenes: effects and
 outputs")."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -8,6 +10,7 @@ from burden.model import BurdenChain, Scene, load_furnace
 from burden.model.charging import ChargingMatrix, Gear
 from burden.model.descent import BurdenBed, flat_bed
 from burden.model.errors import InvalidInput, InvalidInputs, PhysicallyImpossible, UnknownName
+from burden.model.furnace import tip_position
 from tests.paper import CONFIG, FURNACE, furnace_file
 
 
@@ -154,6 +157,20 @@ def test_surface_landing_at_the_specified_stock_line_buries_the_chute_tip():
     with pytest.raises(PhysicallyImpossible, match="tip_buried; the burden surface under the chute tip") as caught:
         chain.run(1.4)
     assert caught.value.field.startswith("matrix.")
+
+
+def test_a_buried_tip_of_a_chute_the_stream_misses_names_the_tips_depth_not_the_valves():
+    """At 2 deg the stream misses the chute and falls from the throttle valve; the refusal gave the
+    valve's -7.00 m as the tip's depth, which lies above the burden it said buried the tip."""
+    matrix = CONFIG.matrix.with_gears({"ore": (Gear(9, np.radians(2.0), 5),)})
+    chain = BurdenChain(CONFIG, Scene.build(effects={"landing": "surface"}, outputs=("profile",),
+                                            numerics={"warmup_charges": 0}))
+    with pytest.raises(PhysicallyImpossible) as caught:
+        chain.run(1.4, matrix=matrix)
+    tip_depth = float(tip_position(CONFIG.furnace.chute, np.radians(2.0))[1])
+    surface, tip = (float(x) for x in re.findall(r"at (-?\d+\.\d+) m", caught.value.reason))
+    assert caught.value.field == "matrix.ore.gear_9" and "tip_buried" in caught.value.reason
+    assert tip == round(tip_depth, 2) == -0.22 and surface <= tip
 
 
 def test_a_repeated_what_if_charges_on_the_kept_warm_bed_with_the_same_answer():
