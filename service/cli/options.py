@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Annotated, Any, BinaryIO
 
 import typer
 
-from burden.model.errors import BurdenError, printable, shown, shown_name
+from burden.model.errors import BurdenError, InvalidInputs, printable, shown, shown_name
 
 from ..furnace_input import read_furnace
 
@@ -337,9 +337,18 @@ def option_of(field: str) -> str:
     return field
 
 
+LISTED_PROBLEMS = 5
+"""Problems of one :class:`InvalidInputs` printed a line each; the rest are counted."""
+
+
 def refuse(problem: BurdenError):
-    """:func:`fail` for a model command's error, the field named by its option (:func:`option_of`)."""
-    fail(f"{option_of(problem.field)}: {problem.reason}")
+    """:func:`fail` for a model command's error, the field named by its option (:func:`option_of`); each
+    of several (a table's stock lines) on a line of its own, up to :data:`LISTED_PROBLEMS`."""
+    errors = problem.errors if isinstance(problem, InvalidInputs) else (problem,)
+    lines = [f"{option_of(e.field)}: {e.reason}" for e in errors[:LISTED_PROBLEMS]]
+    if len(errors) > LISTED_PROBLEMS:
+        lines.append(f"... and {len(errors) - LISTED_PROBLEMS:,} more, not listed")
+    fail("\n".join(lines))
 
 
 def fail(problem: Exception | str):

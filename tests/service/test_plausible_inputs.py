@@ -103,6 +103,15 @@ def test_a_stock_line_just_past_the_range_gets_no_unit_hint_and_its_digits():
     assert done.exit_code == 2 and "got 14.3000001" in done.output and "did you mean" not in done.output
 
 
+def test_a_cli_table_names_each_stock_line_it_refuses_up_to_five():
+    done = CliRunner().invoke(cli, ["correct", "--stock-lines", "5:12:1"])
+    assert done.exit_code == 2
+    lines = done.output.splitlines()
+    assert [line.split(" m lies")[0][-2:].strip() for line in lines[:5]] == ["7", "8", "9", "10", "11"]
+    assert lines[0].startswith("error: --stock-line or --stock-lines: 7 m lies outside")
+    assert lines[5:] == ["... and 1 more, not listed"]
+
+
 @pytest.mark.parametrize("value", ["nan", "inf", "1e300", "-3"])
 def test_a_stock_line_outside_the_furnace_is_refused_saying_what_was_given(value):
     for command in (["trajectory", "--stock-line", value], ["correct", "--stock-line", "3", "--reference", value]):
