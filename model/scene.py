@@ -75,7 +75,6 @@ PRESETS = {
 """The paper's two trajectory models (Table 7): without ``v0`` and with ``k = 0.8``, or Eqs. 5-11."""
 
 
-
 def changed_effects(preset: str, effects: Effects) -> dict[str, object]:
     """The effects of ``effects`` that differ from those of ``preset``, by name (``{"coriolis": True}``)."""
     base = choose(PRESETS, preset, "scene.preset")
