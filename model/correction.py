@@ -30,6 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .brackets import bisection_step, illinois_step, narrow_brackets
 from .effects import Effects
 from .errors import BurdenError, InvalidInput, choose, is_integer, is_number, shown
 from .furnace import Furnace, effective_length
@@ -1043,35 +1044,23 @@ def _solve(branch: _Branch, target, reachable, known, search: RootSearch, fallin
             window = np.clip(lo_index[:, None] + np.arange(-1, 3), 0, grid.size - 1)
             first = np.where(windowed, _first_trial(first_rule, grid[window].T, values[rows[:, None], window].T,
                                                     target, lo, hi, f_lo, f_hi, step), first)
-    angle, f_angle = hi, f_hi
     given = np.isfinite(known)
     active = reachable & ~given & (f_lo < 0) & (f_hi > 0)
-    last_side = np.zeros(rows.size)
-    iterations = np.zeros(rows.size, dtype=int)
-    while active.any() and iterations.max() < search.max_iterations:
-        with np.errstate(invalid="ignore", divide="ignore"):
-            trial = np.where(active, first if not iterations.any() else step(lo, hi, f_lo, f_hi), angle)
-        iterations += active
-        f_trial = falling_point(trial) - target
-        left = active & (f_trial < 0)
-        right = active & (f_trial >= 0)
-        # Illinois: when the same end is replaced twice running, halve the value at the other.
-        f_hi = np.where(left & (last_side < 0), 0.5 * f_hi, f_hi)
-        f_lo = np.where(right & (last_side > 0), 0.5 * f_lo, f_lo)
-        lo, f_lo = np.where(left, trial, lo), np.where(left, f_trial, f_lo)
-        hi, f_hi = np.where(right, trial, hi), np.where(right, f_trial, f_hi)
-        last_side = np.where(left, -1.0, np.where(right, 1.0, last_side))
-        angle, f_angle = np.where(active, trial, angle), np.where(active, f_trial, f_angle)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            error = error_estimate(lo, hi, f_lo, f_hi, f_trial)
-        active = active & ~(error < search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
+
+    def going(lo, hi, f_lo, f_hi, f_trial):
+        error = error_estimate(lo, hi, f_lo, f_hi, f_trial)
+        return ~(error < search.tolerance) & (f_trial != 0) & (hi - lo >= search.tolerance)
+
+    narrowed = narrow_brackets(lambda angles: falling_point(angles) - target, lo, hi, f_lo, f_hi, active, step,
+                               going, search.max_iterations, first)
+    angle, f_angle = narrowed.last, narrowed.f_last
 
     below = target < branch.start_value
     nearest = np.where(below, grid[branch.start], branch.peak)
     angle = np.where(given, known, np.where(reachable, angle, nearest))
     missed = np.where(below, branch.start_value, branch.peak_value) - target  # how far the nearest angle lands off
     residual = np.where(given, 0.0, np.abs(np.where(reachable, f_angle, missed)))
-    return angle, residual, iterations, active
+    return angle, residual, narrowed.iterations, narrowed.active
 
 
 def _first_trial(rule, angles, values, goal, lo, hi, f_lo, f_hi, step):
@@ -1094,27 +1083,17 @@ def _inverse_cubic(angles, values, goal):
             + x3 * (d0 * d1 * d2) / ((y3 - y0) * (y3 - y1) * (y3 - y2)))
 
 
-def _illinois(lo, hi, f_lo, f_hi, xp=np):
-    trial = hi - f_hi * (hi - lo) / (f_hi - f_lo)
-    # A NaN or infinite trial fails one of the comparisons too.
-    return xp.where((trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
-
-
 def _secant_distance(lo, hi, f_lo, f_hi, f_trial):
     """Distance to the root [rad] estimated from the last residual and the bracket's slope."""
     return abs(f_trial) * (hi - lo) / abs(f_hi - f_lo)
-
-
-def _bisection(lo, hi, f_lo, f_hi, xp=np):
-    return 0.5 * (lo + hi)
 
 
 def _bracket_width(lo, hi, f_lo, f_hi, f_trial):
     return hi - lo
 
 
-ROOT_METHODS = {"illinois": (_illinois, _secant_distance, _inverse_cubic),
-                "bisection": (_bisection, _bracket_width, None)}
+ROOT_METHODS = {"illinois": (illinois_step, _secant_distance, _inverse_cubic),
+                "bisection": (bisection_step, _bracket_width, None)}
 """Bracketing methods: a step rule mapping a bracket ``[lo, hi]`` and its end values to a trial
 angle (floats with ``xp=SCALAR_MATH``, or arrays), the error estimate [rad] that is compared
 with the tolerance, and the rule of the first trial from four grid points around the bracket

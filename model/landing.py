@@ -13,11 +13,12 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from .brackets import illinois_step, narrow_brackets
 from .errors import InvalidInput
 from .furnace import Furnace
 
 FLIGHT_SAMPLES = 48
-"""Samples along a flight used to bracket a crossing before it is refined by bisection."""
+"""Samples along a flight used to bracket a crossing before regula falsi narrows it."""
 CROSSING_STEPS = 60
 """Iteration cap of the regula falsi that narrows a crossing's bracket; it stops far earlier."""
 TIME_TOLERANCE = 1e-10
@@ -225,23 +226,11 @@ def first_crossing(gap, t_hi, samples=FLIGHT_SAMPLES, steps=CROSSING_STEPS):
     hi = np.take_along_axis(grid, first[..., None], -1)[..., 0]
     g_lo = np.take_along_axis(values, below, -1)[..., 0]
     g_hi = np.take_along_axis(values, first[..., None], -1)[..., 0]
-    active = found & (first > 0)
     tolerance = TIME_TOLERANCE * np.maximum(t_hi, 1e-12)
-    last = np.zeros_like(lo)
-    for _ in range(steps):
-        active = active & (hi - lo > tolerance)
-        if not active.any():
-            break
-        with np.errstate(invalid="ignore", divide="ignore"):
-            trial = hi - g_hi * (hi - lo) / (g_hi - g_lo)
-        trial = np.where(np.isfinite(trial) & (trial > lo) & (trial < hi), trial, 0.5 * (lo + hi))
-        value = gap(trial)
-        ahead = active & (value >= 0)
-        behind = active & (value < 0)
-        # Illinois: when one end is kept twice running, halve its value so the other end moves.
-        g_lo = np.where(ahead & (last > 0), 0.5 * g_lo, g_lo)
-        g_hi = np.where(behind & (last < 0), 0.5 * g_hi, g_hi)
-        hi, g_hi = np.where(ahead, trial, hi), np.where(ahead, value, g_hi)
-        lo, g_lo = np.where(behind, trial, lo), np.where(behind, value, g_lo)
-        last = np.where(ahead, 1.0, np.where(behind, -1.0, last))
-    return np.where(found, hi, t_hi), found
+
+    def going(lo, hi, g_lo, g_hi, g_trial):
+        return hi - lo > tolerance
+
+    narrowed = narrow_brackets(gap, lo, hi, g_lo, g_hi, found & (first > 0) & going(lo, hi, g_lo, g_hi, None),
+                               illinois_step, going, steps)
+    return np.where(found, narrowed.hi, t_hi), found
