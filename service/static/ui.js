@@ -7,6 +7,8 @@
   const period = 1000 * Number(document.body.dataset.refreshS || 5);
   const live = document.getElementById("live");
   const picture = document.getElementById("profile");
+  const pictureLink = document.getElementById("profile-link");
+  const pictureHint = document.getElementById("profile-hint");
   const connection = document.getElementById("connection");
 
   function clock() {
@@ -18,15 +20,15 @@
       return;
     }
     picture.dataset.dumpId = dumpId;
+    picture.hidden = pictureHint.hidden = !dumpId;
     if (!dumpId) { // every dump is void: no bed to draw
-      picture.hidden = true;
       picture.removeAttribute("src");
+      pictureLink.removeAttribute("href");
       picture.alt = "burden profile of the latest dump";
       return;
     }
     picture.alt = "burden profile after dump " + dumpId;
-    picture.src = "/v1/dumps/" + encodeURIComponent(dumpId) + "/plot.png";
-    picture.hidden = false;
+    picture.src = pictureLink.href = "/v1/dumps/" + encodeURIComponent(dumpId) + "/plot.png";
   }
 
   // Figures that could not be refreshed no longer say whether the service is ready.

@@ -73,6 +73,7 @@ def test_the_page_shows_the_latest_dump_and_each_gears_angles_without_a_key(logg
         assert f"<td>{gear['angle_deg']:.2f}</td>" in table
         assert f'<td class="corrected">{gear["corrected_angle_deg"]:.2f}</td>' in table
     assert f'src="/v1/dumps/{latest["dump_id"]}/plot.png"' in page.text
+    assert f'<a id="profile-link" href="/v1/dumps/{latest["dump_id"]}/plot.png"' in page.text  # full size
     for answer in answers:
         assert f"<td>{answer['dump_id']}</td>" in page.text.split('id="recent-dumps"', 1)[1]
 
@@ -97,6 +98,7 @@ def test_the_charts_draw_the_stock_line_and_every_gear_of_the_last_dumps(logged)
 def test_a_page_without_dumps_says_so(client):
     page = client.get("/ui").text
     assert "No dump logged yet." in page and 'data-dump-id="" ' in page and "hidden>" in page
+    assert '<a id="profile-link">' in page  # no picture to open
 
 
 def test_an_unknown_asset_is_a_404(logged):

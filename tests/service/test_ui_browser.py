@@ -214,11 +214,14 @@ def test_an_open_page_follows_a_new_dump_and_loads_its_picture_once(chromium, se
         new = post(server, dump_body("shift-6-coke", "coke", 2.4))
         wait_until(lambda: page.evaluate(f"{picture}.dataset.dumpId") == new["dump_id"])
         wait_until(lambda: page.evaluate(loaded))
+        # The picture opens at full size (a phone shows it a third as wide), the new one too.
+        link = page.evaluate("document.getElementById('profile-link').getAttribute('href')")
         corrected = page.evaluate("[...document.querySelectorAll('#latest-gears td.corrected')]"
                                   ".map(c => c.textContent)")
         assert page.evaluate(shown) == new["dump_id"]
     server.stop()  # a request is logged after its answer is sent: once stopped, the log is complete
     assert corrected == [f"{g['corrected_angle_deg']:.2f}" for g in new["gears"]]
+    assert link == f"/v1/dumps/{new['dump_id']}/plot.png"
     assert requests_to(server, f"/v1/dumps/{first}/plot.png") == 1
     assert requests_to(server, f"/v1/dumps/{new['dump_id']}/plot.png") == 1
 
@@ -314,6 +317,8 @@ def test_an_open_page_drops_the_picture_once_every_dump_is_void(chromium, served
         said = "document.querySelector('.latest .empty')?.textContent"
         wait_until(lambda: page.evaluate(said) == "No dump charged: every dump logged is void.")
         wait_until(lambda: page.evaluate(f"{picture}.hidden && !{picture}.hasAttribute('src')"))
+        assert page.evaluate("!document.getElementById('profile-link').hasAttribute('href')")
+        assert page.evaluate("document.getElementById('profile-hint').hidden")
 
 
 def test_without_javascript_the_page_reloads_itself_and_follows_a_new_dump(chromium, served, tmp_path):
