@@ -136,11 +136,11 @@ def correct(
                       else plots.correction_table_figure(table, chain.config, chain.scene))
             save_figure(figure, plot)
         if csv_path not in (None, "-"):
-            write_text(Path(csv_path), _csv_text(table), "--csv")
+            write_text(Path(csv_path), _csv_text(table, chain.config.name), "--csv")
     except BurdenError as exc:
         refuse(exc)
     if csv_path == "-":
-        typer.echo(_csv_text(table), nl=False)
+        typer.echo(_csv_text(table, chain.config.name), nl=False)
         return
     if as_json:  # standard output holds the JSON alone, as with charge --json
         print_json(present.correction_answer(result, chain.scene.outputs))
@@ -215,12 +215,15 @@ def _print_table(table, furnace_name):
                    + (f"  {'; '.join(notes)}" if notes else ""))
 
 
-def _csv_text(table) -> str:
-    """The table as CSV: a row per stock line, a column per gear (empty where it has no angle), and notes."""
+def _csv_text(table, furnace_name: str) -> str:
+    """The table as CSV: a row per stock line, a column per gear (empty where it has no angle), the
+    notes, and what the angles were computed for, the same on every row (so that the file says it alone)."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     gears = (f"{m}_{g.number}_deg" for m, g in zip(table.materials, table.gears))
-    writer.writerow(["stock_line_m", *gears, "notes"])
+    writer.writerow(["stock_line_m", *gears, "notes", "reference_stock_line_m", "correction", "model", "furnace"])
+    d = table.diagnostics
+    scene = [f"{table.reference_stock_line:g}", d.correction, model_words(d.preset, d.effects), furnace_name]
     for line, angles, notes in _table_rows(table):
-        writer.writerow([f"{line:g}", *("" if a is None else f"{a:.4f}" for a in angles), "; ".join(notes)])
+        writer.writerow([f"{line:g}", *("" if a is None else f"{a:.4f}" for a in angles), "; ".join(notes), *scene])
     return out.getvalue()

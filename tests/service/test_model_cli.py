@@ -92,6 +92,18 @@ def test_a_range_of_stock_lines_goes_to_csv_on_stdout_or_to_a_file(tmp_path):
     assert [r["stock_line_m"] for r in csv.DictReader(target.open())] == ["3", "1.4", "1.7", "2"]
 
 
+def test_a_csv_table_says_what_its_angles_were_computed_for():
+    """A CSV read alone (by a PLC loader, in a spreadsheet) names its reference, correction, model and furnace."""
+    out = run("correct", "--stock-lines", "2.0:2.4:0.2", "--reference", "1.6", "--correction", "path_line",
+              "--effect", "coriolis=true", "--csv", "-")
+    assert out.exit_code == 0, out.output
+    rows = list(csv.DictReader(io.StringIO(out.output)))
+    assert len(rows) == 3
+    for row in rows:
+        assert (row["reference_stock_line_m"], row["correction"], row["model"], row["furnace"]) == (
+            "1.6", "path_line", "improved model, effects coriolis=true", "1080 m3 blast furnace (Chen et al.)")
+
+
 def test_correct_plots_nominal_against_corrected_or_the_table(tmp_path):
     for args, name in ((("--stock-line", "4.0"), "one.png"), (("--stock-lines", "1.4:4.0:0.4"), "many.png")):
         out = run("correct", *args, "--plot", str(tmp_path / name))
