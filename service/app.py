@@ -27,6 +27,7 @@ from .body_limit import BodyLimit
 from .config import Settings
 from .edges import HeadAsGet
 from .furnace_input import FURNACE_SETTING, read_furnace
+from .hosts import AllowedHosts
 from .logs import RequestLog
 from .metrics import Metrics
 from .page_headers import PageHeaders
@@ -92,6 +93,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                        routes=[route for router in ROUTERS for route in router.routes])
     app.add_middleware(HeadAsGet)
     app.add_middleware(PageHeaders)
+    hosts = settings.answered_hosts()
+    if hosts is not None:
+        app.add_middleware(AllowedHosts, hosts=hosts)
     app.add_middleware(RequestLog, metrics=metrics)  # added last: outermost, so it sees every answer
     for router in ROUTERS:
         app.include_router(router)

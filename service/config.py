@@ -6,6 +6,7 @@ hand them to :func:`burden.service.app.create_app`.
 
 from __future__ import annotations
 
+import ipaddress
 import os
 from functools import lru_cache
 from pathlib import Path
@@ -74,6 +75,10 @@ class Settings(BaseSettings):
                                                 "than this and 1 s for each 4,096 bytes it has sent.")
     max_connections: int = Field(512, ge=1, le=100_000, description="Open connections; more are answered 503 "
                                                                     "and closed at once.")
+    allowed_hosts: list[str] | None = Field(
+        None, description='Names the service answers to in the Host header (without the port), a JSON list; ["*"]: '
+                          "any. Unset: localhost, 127.0.0.1, ::1 and `host` when `host` is a loopback address, "
+                          "else any.")
 
     @field_validator("db", "furnace_file", mode="before")
     @classmethod
@@ -89,6 +94,16 @@ class Settings(BaseSettings):
             raise ValueError("is empty: give an address such as 127.0.0.1, or 0.0.0.0 to listen on every interface")
         return host
 
+    @field_validator("allowed_hosts")
+    @classmethod
+    def _host_names(cls, names: list[str] | None) -> list[str] | None:
+        if names is None:
+            return None
+        if not names:
+            raise ValueError('is empty, which would refuse every request: list the server\'s names, or give ["*"] '
+                             "for any")
+        return [_host_name_given(name) for name in names]
+
     @field_validator("api_key")
     @classmethod
     def _not_blank(cls, key: SecretStr | None) -> SecretStr | None:
@@ -96,6 +111,13 @@ class Settings(BaseSettings):
             raise ValueError("is set but empty, which would refuse every dump: give the key, or unset the "
                              "variable to take dumps without one")
         return key
+
+    def answered_hosts(self) -> frozenset[str] | None:
+        """The names a request's Host header may give, or ``None`` for any (:attr:`allowed_hosts`)."""
+        if self.allowed_hosts is not None:
+            return None if "*" in self.allowed_hosts else frozenset(self.allowed_hosts)
+        host = self.host.strip().lower()
+        return LOOPBACK_NAMES | {host.strip("[]")} if _is_loopback(host) else None
 
     def database_url(self) -> str:
         """A SQLAlchemy URL: ``db`` itself when it is one, else a SQLite file URL, ``~`` expanded and
@@ -116,6 +138,37 @@ class Settings(BaseSettings):
             raise BurdenError("--db", f"{self.db} names the home folder of {whose}; give the full path "
                                       f"({DB_SETTING})") from None
         return f"sqlite:///{os.path.realpath(path)}"
+
+
+LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
+"""What a browser on the server itself sends in Host for a service listening on a loopback address."""
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return host == "localhost" or ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def _host_name_given(name: str) -> str:
+    """A name of :attr:`Settings.allowed_hosts` as the Host header gives it: lower case, an IPv6
+    address without its brackets."""
+    if name == "*":
+        return name
+    plain = name.strip().lower().rstrip(".")
+    if plain.startswith("[") and plain.endswith("]"):
+        plain = plain[1:-1]
+    if not plain or any(c.isspace() or c in "/[]@,*" for c in plain):
+        raise ValueError(f"holds {name!r}, which is not a host name or an address (e.g. burden-l2, 10.1.2.3)")
+    if plain.count(":") == 1:
+        raise ValueError(f"holds {name!r}: give the name without the port ({plain.split(':')[0]})")
+    if ":" in plain:
+        try:
+            ipaddress.IPv6Address(plain)
+        except ValueError:
+            raise ValueError(f"holds {name!r}, which is neither a host name nor an IPv6 address") from None
+    return plain
 
 
 DB_SETTING = "--db or BURDEN_DB"

@@ -13,9 +13,13 @@ with warnings.catch_warnings():
 from burden.service.app import create_app
 from burden.service.config import Settings
 
+BASE_URL = "http://localhost"
+"""As a browser on the server names it: the service listens on 127.0.0.1 and answers to its loopback names only
+(Starlette's client says ``testserver`` otherwise)."""
+
 
 def make_client(settings: Settings) -> TestClient:
-    return TestClient(create_app(settings), raise_server_exceptions=False)
+    return TestClient(create_app(settings), base_url=BASE_URL, raise_server_exceptions=False)
 
 
 @pytest.fixture

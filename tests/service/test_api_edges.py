@@ -71,9 +71,11 @@ def test_a_405_names_every_method_its_path_answers(shared_client, method, path, 
     assert answer.json()["detail"][0]["reason"] == f"{method} is not served here: this path answers {allowed}"
 
 
-def test_a_trailing_slash_is_not_redirected(shared_client):
-    answer = shared_client.post("/v1/dumps/", json=dump_body("slash", "coke"), headers={"Host": "evil.example"},
-                                follow_redirects=False)
+def test_a_trailing_slash_is_not_redirected(tmp_path):
+    """A redirect would be built from the Host header, which a service on every interface does not check."""
+    with make_client(Settings(db=str(tmp_path / "b.db"), host="0.0.0.0")) as client:
+        answer = client.post("/v1/dumps/", json=dump_body("slash", "coke"), headers={"Host": "evil.example"},
+                             follow_redirects=False)
     assert answer.status_code == 404 and "location" not in answer.headers
 
 
@@ -104,11 +106,11 @@ def test_a_500_carries_the_request_id_and_keeps_the_connection(tmp_path):
     app = create_app(Settings(db=str(tmp_path / "boom.db")))
     with uvicorn_in_a_thread(app) as port, socket.create_connection(("127.0.0.1", port), SOCKET_TIMEOUT_S) as sock:
         app.state.furnace_state.describe = lambda: 1 / 0  # an error of the code, in a real route
-        sock.sendall(b"GET /v1/state HTTP/1.1\r\nHost: x\r\nX-Request-ID: boom-1\r\n\r\n")
+        sock.sendall(b"GET /v1/state HTTP/1.1\r\nHost: localhost\r\nX-Request-ID: boom-1\r\n\r\n")
         status, headers, body = read_answer(sock)
         assert status.startswith("HTTP/1.1 500") and headers["x-request-id"] == "boom-1"
         assert json.loads(body)["detail"][0]["type"] == "internal_error" and "connection" not in headers
-        sock.sendall(b"HEAD /healthz HTTP/1.1\r\nHost: x\r\n\r\n")  # the same connection is still served
+        sock.sendall(b"HEAD /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n")  # the same connection is still served
         status, headers, rest = read_head(sock)
         assert status.startswith("HTTP/1.1 200") and int(headers["content-length"]) > 0 and rest == b""
 
@@ -125,11 +127,11 @@ def test_a_body_over_the_limit_is_read_to_its_end_so_the_client_always_reads_the
         if chunked:
             chunk = b" " * (1024 * 1024)
             frame = f"{len(chunk):x}\r\n".encode() + chunk + b"\r\n"
-            sock.sendall(b"POST /v1/dumps HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+            sock.sendall(b"POST /v1/dumps HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
                          b"Transfer-Encoding: chunked\r\n\r\n" + frame * (OVER_ANY_SOCKET_BUFFER // len(chunk))
                          + b"0\r\n\r\n")
         else:
-            sock.sendall(b"POST /v1/dumps HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+            sock.sendall(b"POST /v1/dumps HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n"
                          + f"Content-Length: {OVER_ANY_SOCKET_BUFFER}\r\n\r\n".encode() + b" " * OVER_ANY_SOCKET_BUFFER)
         status, headers, body = read_answer(sock)
         assert status.startswith("HTTP/1.1 413") and json.loads(body)["detail"][0]["type"] == "body_too_large"

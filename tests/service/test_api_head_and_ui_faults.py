@@ -22,17 +22,17 @@ def test_head_then_get_on_one_connection_are_both_answered_and_the_server_logs_n
     with running_server(tmp_path) as server, \
             socket.create_connection(("127.0.0.1", server.port), SOCKET_TIMEOUT_S) as sock:
         for _ in range(2):
-            sock.sendall(b"HEAD /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+            sock.sendall(b"HEAD /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n")
             status, headers, rest = read_head(sock)
             assert status.startswith("HTTP/1.1 200") and int(headers["content-length"]) > 0 and rest == b""
-            sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+            sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n")
             status, headers, body = read_answer(sock)
             assert status.startswith("HTTP/1.1 200") and "connection" not in headers
             assert len(body) == int(headers["content-length"]) and json.loads(body) == {"status": "ok"}
-        sock.sendall(b"HEAD /v1/dumps/none-such HTTP/1.1\r\nHost: x\r\n\r\n")  # an error answer has a body too
+        sock.sendall(b"HEAD /v1/dumps/none-such HTTP/1.1\r\nHost: localhost\r\n\r\n")  # an error answer has a body too
         status, headers, rest = read_head(sock)
         assert status.startswith("HTTP/1.1 404") and int(headers["content-length"]) > 0 and rest == b""
-        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n")
         status, _, body = read_answer(sock)
         assert status.startswith("HTTP/1.1 200") and json.loads(body) == {"status": "ok"}
     # The server has stopped: its log is complete.

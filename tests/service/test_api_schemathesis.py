@@ -20,8 +20,9 @@ from burden.service.config import Settings
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
 DATABASE = tempfile.TemporaryDirectory(prefix="burden-fuzz-")  # removed when the test process ends
 
-schema = schemathesis.openapi.from_asgi(
-    "/openapi.json", create_app(Settings(db=str(Path(DATABASE.name) / "burden.db"), snapshot_every=5)))
+# schemathesis calls the app as Starlette's test client does, under the name "testserver".
+schema = schemathesis.openapi.from_asgi("/openapi.json", create_app(
+    Settings(db=str(Path(DATABASE.name) / "burden.db"), snapshot_every=5, allowed_hosts=["testserver"])))
 
 
 @schema.parametrize()

@@ -42,7 +42,7 @@ HEAD_TIMEOUT_S = 2
 """The server's head (and body) timeout: far longer than opening the test's connections takes."""
 SOCKET_TIMEOUT_S = 30
 """Only a hung server makes a read wait this long."""
-GET_HEALTHZ = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n"
+GET_HEALTHZ = b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n"
 
 
 def status_and_body(answer: bytes) -> tuple[int, dict]:
@@ -64,7 +64,8 @@ def test_half_sent_requests_are_closed_and_connections_over_the_cap_get_503(serv
     half_sent = [connect(server) for _ in range(HALF_SENT)]
     try:
         for sock in half_sent:
-            sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\n")  # the blank line that ends the head never comes
+            # the blank line that ends the head never comes
+            sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n")
         with connect(server) as normal:
             normal.sendall(GET_HEALTHZ)
             status, _ = status_and_body(read_until_closed(normal))
@@ -97,11 +98,12 @@ def test_an_idle_connection_is_closed_after_the_timeout(server):
 
 def test_a_head_longer_than_the_limit_is_answered_431_and_a_long_one_is_served(server):
     with connect(server) as sock:
-        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Long: " + b"a" * (MAX_HEAD_BYTES // 2) + b"\r\n\r\n")
+        sock.sendall(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nX-Long: " + b"a" * (MAX_HEAD_BYTES // 2)
+                     + b"\r\n\r\n")
         status, _, body = read_answer(sock)
         assert status.startswith("HTTP/1.1 200") and body == b'{"status":"ok"}'
     with connect(server) as endless:
-        endless.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Endless: ")
+        endless.sendall(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nX-Endless: ")
         for _ in range(2 * MAX_HEAD_BYTES // 1024):  # what follows the answer is read and dropped
             endless.sendall(b"a" * 1024)
         endless.shutdown(socket.SHUT_WR)
@@ -118,7 +120,7 @@ def patient(tmp_path_factory):
 
 def head_of(size: int) -> bytes:
     """A ``GET /healthz`` head of exactly ``size`` bytes, a long header making up the size."""
-    start, end = b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Long: ", b"\r\n\r\n"
+    start, end = b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nX-Long: ", b"\r\n\r\n"
     return start + b"a" * (size - len(start) - len(end)) + end
 
 
@@ -128,7 +130,8 @@ PADDED = json.dumps(CORRECTION).encode() + (BLANK_LINE + b" " * 1020) * (2 * MAX
 
 def post_head(path: bytes, framing: bytes) -> bytes:
     """The head of a ``POST`` of JSON to ``path``, with the ``framing`` header lines."""
-    return b"POST " + path + b" HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n" + framing + BLANK_LINE
+    return (b"POST " + path + b" HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n" + framing
+            + BLANK_LINE)
 
 
 def chunk(data: bytes) -> bytes:
@@ -214,17 +217,17 @@ def test_bodies_sent_with_the_heads_are_not_counted(patient, pieces):
 @SENDS
 def test_the_body_of_a_request_answered_before_it_is_sent_is_not_counted(patient, pieces):
     with connect(patient) as sock:
-        sock.sendall(b"POST /nowhere HTTP/1.1\r\nHost: x\r\nContent-Length: %d\r\n\r\n" % len(PADDED))
+        sock.sendall(b"POST /nowhere HTTP/1.1\r\nHost: localhost\r\nContent-Length: %d\r\n\r\n" % len(PADDED))
         assert answered(sock) == 404  # answered without reading the body
         send(sock, PADDED + GET_HEALTHZ, pieces)
         assert answered(sock) == 200
 
 
 def test_what_follows_a_websocket_upgrade_in_the_same_read_is_not_parsed_as_requests(patient):
-    upgrade = (b"GET /healthz HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+    upgrade = (b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
                b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n")
     with connect(patient) as sock:
-        sock.sendall(upgrade + b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Request-ID: after-the-upgrade\r\n\r\n")
+        sock.sendall(upgrade + b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nX-Request-ID: after-the-upgrade\r\n\r\n")
         assert answers_in(read_until_closed(sock)) == [(403, b"")]  # no WebSocket route
     with connect(patient) as sock:  # a request that the one after the upgrade would have preceded
         sock.sendall(GET_HEALTHZ)
@@ -234,7 +237,7 @@ def test_what_follows_a_websocket_upgrade_in_the_same_read_is_not_parsed_as_requ
 
 H2C_OFFER = b"Connection: Upgrade, HTTP2-Settings\r\nUpgrade: h2c\r\nHTTP2-Settings: AAMAAABkAARAAAAAAAIAAAAA\r\n"
 """The offer of an upgrade to HTTP/2 that ``curl --http2`` and Java's ``HttpClient`` send to ``http://``."""
-LAST_GET = b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+LAST_GET = b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n"
 
 
 def offering_h2c(request: bytes) -> bytes:
@@ -260,7 +263,7 @@ def served(server, data: bytes, pieces=one_send) -> list[tuple[int, dict]]:
 @SENDS
 def test_a_request_pipelined_after_a_non_websocket_upgrade_is_served(patient, pieces):
     with connect(patient) as sock:
-        send(sock, offering_h2c(GET_HEALTHZ) + b"GET /nowhere HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n",
+        send(sock, offering_h2c(GET_HEALTHZ) + b"GET /nowhere HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n",
              pieces)
         assert [status for status, _ in answers_in(read_until_closed(sock))] == [200, 404]
 
@@ -288,7 +291,7 @@ def test_the_body_of_a_request_offering_an_upgrade_may_come_in_later_sends(patie
 
 
 def test_a_request_offering_an_upgrade_is_refused_a_transfer_encoding_as_without_the_offer(patient):
-    request = b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: gzip\r\n\r\n"
+    request = b"POST /v1/corrections HTTP/1.1\r\nHost: localhost\r\nTransfer-Encoding: gzip\r\n\r\n"
     answers = []
     for data in (request, offering_h2c(request)):
         with connect(patient) as sock:
@@ -307,7 +310,7 @@ def test_a_request_offering_an_upgrade_is_refused_a_transfer_encoding_as_without
                          ids=["made-up method", "raw non-ASCII path", "space in the path"])
 def test_a_request_that_is_not_http_is_answered_400_in_the_error_shape_after_the_one_before_it(server, request_line):
     with connect(server) as sock:
-        sock.sendall(LAST_GET.replace(b"Connection: close\r\n", b"") + request_line + b"\r\nHost: x\r\n\r\n")
+        sock.sendall(LAST_GET.replace(b"Connection: close\r\n", b"") + request_line + b"\r\nHost: localhost\r\n\r\n")
         answers = answers_in(read_until_closed(sock))
     assert [status for status, _ in answers] == [200, 400]
     [item] = json.loads(answers[1][1])["detail"]
@@ -320,7 +323,7 @@ def test_a_request_that_is_not_http_is_answered_400_in_the_error_shape_after_the
 ], ids=["length", "chunked"])
 def test_a_body_sent_after_its_answer_to_an_upgrade_offer_restarts_the_head_timer(server, framing, body):
     with connect(server) as sock:
-        sock.sendall(offering_h2c(b"POST /nowhere HTTP/1.1\r\nHost: x\r\n" + framing + b"\r\n\r\n"))
+        sock.sendall(offering_h2c(b"POST /nowhere HTTP/1.1\r\nHost: localhost\r\n" + framing + b"\r\n\r\n"))
         assert read_answer(sock)[0].startswith("HTTP/1.1 404")  # answered before the body is read
         sock.sendall(body)
         status, answer = status_and_body(read_until_closed(sock))
@@ -538,7 +541,8 @@ def continued(timeout_s: float, length: int, wait_s: float) -> Iterator[socket.s
     READ_ALLOWED.clear()
     with uvicorn_in_a_thread(reads_when_allowed, http=guarded_protocol(timeout_s, 10), lifespan="off") as port, \
             socket.create_connection(("127.0.0.1", port), timeout=SOCKET_TIMEOUT_S) as sock:
-        sock.sendall(b"POST / HTTP/1.1\r\nHost: x\r\nExpect: 100-continue\r\nContent-Length: %d\r\n\r\n" % length)
+        sock.sendall(b"POST / HTTP/1.1\r\nHost: localhost\r\nExpect: 100-continue\r\nContent-Length: %d\r\n\r\n"
+                     % length)
         try:
             assert not select.select([sock], [], [], wait_s)[0]  # no 408
         finally:
@@ -595,7 +599,7 @@ def test_what_a_client_sent_whole_before_closing_its_sending_side_is_answered(se
 @pytest.mark.parametrize("data, where", [
     (post_head(b"/v1/corrections", b"Content-Length: 100") + b'{"a"', "before the request body ended"),
     (post_head(b"/v1/corrections", b"Transfer-Encoding: chunked") + chunk(b'{"a"'), "before the request body ended"),
-    (b"GET /healthz HTTP/1.1\r\nHost: x\r\n", "within a request head"),
+    (b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n", "within a request head"),
 ], ids=["length", "chunked", "head"])
 def test_a_request_left_half_sent_by_a_client_closing_its_sending_side_is_answered_400(server, data, where):
     [(status, body)] = sent_then_half_closed(server, data)
@@ -669,7 +673,7 @@ def test_a_head_completed_while_the_server_stalled_is_read_before_its_timer_acts
     with connect(server) as sock:
         sock.sendall(b"GET /healthz HTTP/1.1\r\n")
         with stalled(server, STALL_S):
-            sock.sendall(b"Host: x\r\nConnection: close\r\n\r\n")
+            sock.sendall(b"Host: localhost\r\nConnection: close\r\n\r\n")
         assert untimed(answers_in(read_until_closed(sock))) == [(200, {"status": "ok"})]
 
 

@@ -104,10 +104,10 @@ def timer_runs_out(protocol: GuardedProtocol):
 
 
 def post_head(length: int) -> bytes:
-    return b"POST /v1/corrections HTTP/1.1\r\nHost: x\r\nContent-Length: %d\r\n\r\n" % length
+    return b"POST /v1/corrections HTTP/1.1\r\nHost: localhost\r\nContent-Length: %d\r\n\r\n" % length
 
 
-PIPELINED = b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n" + post_head(300)
+PIPELINED = b"GET /healthz HTTP/1.1\r\nHost: localhost\r\n\r\n" + post_head(300)
 """A request, and one pipelined after it whose body is held back until the first one's answer ends
 (which :meth:`GuardedProtocol.on_response_complete`, uvicorn's callback for it, says here)."""
 

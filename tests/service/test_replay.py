@@ -27,6 +27,7 @@ from burden.service.replay import (
 )
 from burden.service.replay_plot import replay_figure
 from tests.paper import furnace_file
+from tests.service.conftest import BASE_URL
 from tests.service.figure_checks import drawn, overlaps
 from tests.service.raw_http import refusing_port
 
@@ -77,7 +78,7 @@ def test_traces_follow_each_other_on_one_clock(client, tmp_path):
 def test_a_missing_api_key_is_an_unexpected_refusal_and_the_key_is_accepted(tmp_path):
     settings = Settings(db=str(tmp_path / "keyed.db"), api_key="s3cret")
     rows = [read_trace(trace(tmp_path, "key", ["0,{p}-1,coke,1.4,8800"]))]
-    with TestClient(create_app(settings)) as keyed:
+    with TestClient(create_app(settings), base_url=BASE_URL) as keyed:
         refused = Replayer(keyed, service_matrices(keyed)).play(rows)
         accepted = Replayer(keyed, service_matrices(keyed), api_key="s3cret").play(rows)
     assert refused.outcomes[0].kind == "http_401" and not refused.ok

@@ -65,7 +65,7 @@ def test_the_plot_of_a_dump_not_in_the_log_is_a_404_before_matplotlib_loads(tmp_
 from fastapi.testclient import TestClient
 from burden.service.app import create_app
 from burden.service.config import Settings
-with TestClient(create_app(Settings(db={str(tmp_path / "p.db")!r}))) as client:
+with TestClient(create_app(Settings(db={str(tmp_path / "p.db")!r})), base_url="http://localhost") as client:
     assert client.get("/v1/dumps/nope/plot.png").status_code == 404
 """)
     assert "fastapi" in loaded and "matplotlib" not in loaded

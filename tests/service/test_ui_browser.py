@@ -57,8 +57,9 @@ SHIFT = (1.5, 1.7, 2.1, 2.6, 3.0, 2.4, 1.9, 1.6, 2.2, 2.5)
 
 @pytest.fixture
 def served(tmp_path):
-    """A ``burden serve`` with an API key and ten dumps in its log, ten minutes apart."""
-    with running_server(tmp_path / "server", api_key=KEY) as server:
+    """A ``burden serve`` with an API key and ten dumps in its log, ten minutes apart, that answers to
+    the plant's name for it (:data:`HOST`) besides 127.0.0.1."""
+    with running_server(tmp_path / "server", api_key=KEY, allowed_hosts=[HOST, "127.0.0.1"]) as server:
         answers = [post(server, dump_body(f"shift-{i // 2 + 1}-{material}", material, line,
                                           measured_at=f"2026-12-12T{8 + i // 6:02d}:{i * 10 % 60:02d}:00Z"))
                    for i, (material, line) in enumerate(zip(("coke", "ore") * 5, SHIFT))]
@@ -286,6 +287,18 @@ def test_no_page_sends_a_request_to_another_host(chromium, served, tmp_path, pat
     foreign = [(url, why) for url, why in requests_of(page.events).values()
                if urlsplit(url).hostname not in (HOST, None)]
     assert all(why == "csp" for _, why in foreign), foreign  # refused by the page's policy: never sent
+
+
+def test_a_page_under_a_rebound_name_gets_the_refusal_not_the_log(chromium, tmp_path):
+    """DNS rebinding: another site's name made to resolve to the server. A service on 127.0.0.1 answers to
+    its loopback names only, so the browser gets the 400, not the page with the log."""
+    browser = [*chromium, "--host-resolver-rules=MAP rebound.example 127.0.0.1"]
+    with running_server(tmp_path / "server") as server:
+        page = f"http://rebound.example:{urlsplit(server.url).port}/ui"
+        shown = subprocess.run([*browser, "--dump-dom", page], capture_output=True, text=True,
+                               timeout=BROWSER_TIMEOUT_S, check=True).stdout
+    assert "host_not_allowed" in shown and "BURDEN_ALLOWED_HOSTS" in shown
+    assert "latest-dump-id" not in shown
 
 
 def test_an_open_page_says_the_log_is_damaged_not_that_the_service_is_unreachable(chromium, served, tmp_path):
