@@ -76,9 +76,9 @@ class Settings(BaseSettings):
     max_connections: int = Field(512, ge=1, le=100_000, description="Open connections; more are answered 503 "
                                                                     "and closed at once.")
     allowed_hosts: list[str] | None = Field(
-        None, description='Names the service answers to in the Host header (without the port), a JSON list; ["*"]: '
-                          "any. Unset: localhost, 127.0.0.1, ::1 and `host` when `host` is a loopback address, "
-                          "else any.")
+        None, description='Names the service answers to in the Host header (without the port), as a JSON list or '
+                          'between commas; ["*"] or *: any. Unset: localhost, 127.0.0.1, ::1 and `host` when `host` '
+                          "is a loopback address, else any.")
 
     @field_validator("db", "furnace_file", mode="before")
     @classmethod
@@ -93,6 +93,12 @@ class Settings(BaseSettings):
         if not host.strip():  # the system would take it as every interface
             raise ValueError("is empty: give an address such as 127.0.0.1, or 0.0.0.0 to listen on every interface")
         return host
+
+    @field_validator("allowed_hosts", mode="before")
+    @classmethod
+    def _names_listed(cls, value: Any) -> Any:
+        # A variable that is not a JSON list reaches here as its text: read it as names between commas.
+        return value.split(",") if isinstance(value, str) else value
 
     @field_validator("allowed_hosts")
     @classmethod

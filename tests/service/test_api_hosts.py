@@ -80,6 +80,13 @@ def test_a_bad_allowed_hosts_setting_says_what_is_wrong(names, reason):
     assert reason in str(raised.value)
 
 
+@pytest.mark.parametrize("variable, names", [('["burden-l2", "10.1.2.3"]', ["burden-l2", "10.1.2.3"]),
+                                             ("burden-l2, 10.1.2.3", ["burden-l2", "10.1.2.3"]), ("*", ["*"])])
+def test_the_variable_takes_a_json_list_or_names_between_commas(monkeypatch, variable, names):
+    monkeypatch.setenv("BURDEN_ALLOWED_HOSTS", variable)
+    assert Settings().allowed_hosts == names
+
+
 def raw_get(port: int, head: bytes) -> tuple[str, bytes]:
     with socket.create_connection(("127.0.0.1", port), timeout=30) as sock:
         sock.sendall(head)
