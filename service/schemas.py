@@ -178,8 +178,19 @@ class TableScene(TrajectoryScene):
                           "table); the furnace file's when omitted.")
 
 
+class WhatIfNumerics(RequestModel):
+    warmup_charges: Annotated[int, Field(ge=0, le=20), NOT_BOOLEAN_INT] | None = Field(
+        None, description="Charges of the matrix laid on a fresh bed before a what-if's own (2 when omitted); more "
+                          "settle the surface a deep stock line leaves (the warning warmup_not_settled).")
+
+    def overrides(self) -> dict[str, Any]:
+        return self.model_dump(exclude_none=True)
+
+
 class CorrectionScene(TableScene):
     outputs: list[names(OUTPUTS)] = Field(["angles"], min_length=1, max_length=len(OUTPUTS))
+    numerics: WhatIfNumerics = Field(default_factory=WhatIfNumerics,
+                                     description="Read only by outputs that charge (profile, ratio_profile, layers).")
 
 
 class TrajectoryRequest(RequestModel):

@@ -22,6 +22,7 @@ import anyio
 from burden.model import BurdenChain
 from burden.model.charging import ChargingMatrix
 from burden.model.correction import bracketing_grid
+from burden.model.scene import Numerics
 
 from .errors import ApiError, WhatIfsBusy
 from .metrics import Metrics
@@ -40,7 +41,10 @@ times more and each grid point ``f^2`` times more (fitted to 12-1,800 ms measure
 GEAR_COST = 0.05
 """Each gear of the correction without the ODE."""
 CHARGE_COST = 5.0
-"""A charge's fixed part (descent, grid, ratio, layers)."""
+"""A charge's fixed part (descent, grid, ratio, layers), with the default warm-up charges'."""
+WARMUP_CHARGE_COST = 0.5
+"""The fixed part of each warm-up charge past the default (0.8 ms measured for the paper's matrix
+with the original model at 5 m, of which its 30 rings' 0.3)."""
 RING_COST = {"stock_line": 0.01, "surface": 0.5}
 """Each ring laid, by landing: on the flat stock line, or on the burden surface (each ring's
 streams are followed to their crossing with the surface as it grows)."""
@@ -53,6 +57,8 @@ TABLE_LINE_COST = {False: 0.02, True: 0.06}
 1,000 lines, measured)."""
 NAMED_SHARE = 0.1
 """The Coriolis search is named among what makes a correction costly from this share of its cost on."""
+DEFAULT_WARMUP = Numerics().warmup_charges
+"""More warm-up charges than this are named among what makes a what-if costly."""
 REMEDIES = {
     "stock_lines_m": "send fewer stock lines",
     "matrix": "send fewer gears or rings",
@@ -60,6 +66,7 @@ REMEDIES = {
     "scene.effects.landing": "land the rings on the stock line (landing=stock_line)",
     "scene.correction": "choose a correction other than ratio_profile",
     "scene.outputs": "leave out the outputs that charge (profile, ratio_profile, layers)",
+    "scene.numerics.warmup_charges": f"lay fewer warm-up charges ({DEFAULT_WARMUP} when omitted)",
 }
 """What lowers the cost that each field of :attr:`Cost.fields` brings, for the 422's reason."""
 
@@ -84,6 +91,7 @@ def correction_cost(chain: BurdenChain, matrix: ChargingMatrix) -> Cost:
     units = GEAR_COST * len(gears) + search
     fields = ["matrix"]
     rings_per_charge = sum(g.rings for g in gears) * (scene.numerics.warmup_charges + 1)
+    extra_warmups = max(0, scene.numerics.warmup_charges - DEFAULT_WARMUP)
     charges = (1 if "charge" in scene.stages else 0) + (
         MATCH_CHARGES_PER_GEAR * len(gears) if chain.correction == "ratio_profile" else 0)
     if effects.landing == "surface" and charges:
@@ -92,7 +100,10 @@ def correction_cost(chain: BurdenChain, matrix: ChargingMatrix) -> Cost:
         fields.append("scene.correction")
     elif charges:
         fields.append("scene.outputs")
-    units += charges * (CHARGE_COST + RING_COST[effects.landing] * rings_per_charge)
+    if charges and extra_warmups:
+        fields.append("scene.numerics.warmup_charges")
+    units += charges * (CHARGE_COST + WARMUP_CHARGE_COST * extra_warmups
+                        + RING_COST[effects.landing] * rings_per_charge)
     if search >= NAMED_SHARE * units:
         fields.insert(1, "scene.effects.coriolis")
     return Cost(units, len(gears), charges * rings_per_charge, tuple(fields))

@@ -227,11 +227,12 @@ def chain_for(request: Request, scene: TrajectoryScene, outputs=("angles",)) -> 
     """
     overrides = scene.effects.overrides()
     correction = getattr(scene, "correction", None)
-    key = (scene.preset, tuple(sorted(overrides.items())), tuple(outputs), correction)
+    numerics = scene.numerics.overrides() if hasattr(scene, "numerics") else {}
+    key = (scene.preset, tuple(sorted(overrides.items())), tuple(outputs), correction, tuple(sorted(numerics.items())))
     chains = request.app.state.chains
     if key not in chains:
         if len(chains) >= KEPT_CHAINS:
             chains.clear()
         chains[key] = BurdenChain(request.app.state.config,
-                                  Scene.build(scene.preset, overrides, outputs, correction=correction))
+                                  Scene.build(scene.preset, overrides, outputs, numerics, correction=correction))
     return chains[key]

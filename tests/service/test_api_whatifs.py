@@ -189,3 +189,44 @@ def test_the_profile_matching_correction_is_costed_by_the_charges_it_lays():
     assert 300 < matched.units < 1500  # 0.4-0.7 s measured for this matrix
     table = table_cost(BurdenChain(CONFIG, Scene.build()), CONFIG.matrix, 1000)
     assert table.units < 50 and "stock_lines_m" in table.fields  # 20 ms measured
+
+
+DEEP = {"stock_line_m": 6.0, "matrix": MATRIX_EXAMPLE,
+        "scene": {"preset": "original", "outputs": ["angles", "ratio_profile"]}}
+"""A what-if whose two default warm-up charges leave the surface still moving 25 mm (the original model
+at the deepest operating stock line)."""
+
+
+def warmup_charges(body: dict, n: int | None) -> dict:
+    return {**body, "scene": {**body["scene"], "numerics": {} if n is None else {"warmup_charges": n}}}
+
+
+def test_a_what_if_takes_the_warm_up_charges_its_warning_asks_for(shared_client):
+    unsettled = shared_client.post("/v1/corrections", json=warmup_charges(DEEP, None)).json()
+    assert [w["kind"] for w in unsettled["warnings"]] == ["warmup_not_settled"]
+    answer = shared_client.post("/v1/corrections", json=warmup_charges(DEEP, 3))
+    assert answer.status_code == 200, answer.text
+    settled = answer.json()
+    assert settled["warnings"] == []
+    charge = next(s for s in settled["diagnostics"]["stages"] if s["name"] == "charge")
+    assert charge["tolerances"]["warmup_charges"] == 3 and charge["residuals"]["warmup_surface_change_m"] < 0.001
+    assert settled["gears"] == unsettled["gears"]  # the correction itself does not charge
+
+
+@pytest.mark.parametrize("value, kind", [(21, "less_than_equal"), (-1, "greater_than_equal"), (True, "int_type"),
+                                         (2.5, "int_from_float")])
+def test_a_bad_number_of_warm_up_charges_is_a_422_naming_it(shared_client, value, kind):
+    answer = shared_client.post("/v1/corrections", json=warmup_charges(DEEP, value))
+    assert answer.status_code == 422
+    (item,) = answer.json()["detail"]
+    assert item["field"] == "scene.numerics.warmup_charges" and item["type"] == kind
+
+
+def test_warm_up_charges_past_the_default_are_costed_and_named_among_what_makes_a_what_if_costly(tmp_path):
+    """About 6.5 units with the default two warm-up charges, 20.9 with twenty (2.8 and 17.5 ms measured)."""
+    with make_client(Settings(db=str(tmp_path / "burden.db"), whatif_max_cost=15.0)) as client:
+        item = client.post("/v1/corrections", json=warmup_charges(DEEP, 20)).json()["detail"][0]
+        assert item["type"] == "too_costly" and item["cost"] == 21
+        assert item["fields"] == ["matrix", "scene.outputs", "scene.numerics.warmup_charges"]
+        assert "630 rings laid" in item["reason"] and "lay fewer warm-up charges (2 when omitted)" in item["reason"]
+        assert client.post("/v1/corrections", json=warmup_charges(DEEP, None)).status_code == 200
