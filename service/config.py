@@ -76,9 +76,9 @@ class Settings(BaseSettings):
     max_connections: int = Field(512, ge=1, le=100_000, description="Open connections; more are answered 503 "
                                                                     "and closed at once.")
     allowed_hosts: list[str] | None = Field(
-        None, description='Names the service answers to in the Host header (without the port), as a JSON list or '
-                          'between commas; ["*"] or *: any. Unset: localhost, 127.0.0.1, ::1 and `host` when `host` '
-                          "is a loopback address, else any.")
+        None, description="Names the service answers to in the Host header (without the port) besides localhost, "
+                          '127.0.0.1 and ::1, as a JSON list or between commas; ["*"] or *: any. Unset: those three '
+                          "and `host` when `host` is a loopback address, else any.")
 
     @field_validator("db", "furnace_file", mode="before")
     @classmethod
@@ -120,10 +120,11 @@ class Settings(BaseSettings):
 
     def answered_hosts(self) -> frozenset[str] | None:
         """The names a request's Host header may give, or ``None`` for any (:attr:`allowed_hosts`)."""
-        if self.allowed_hosts is not None:
-            return None if "*" in self.allowed_hosts else frozenset(self.allowed_hosts)
         host = self.host.strip().lower()
-        return LOOPBACK_NAMES | {host.strip("[]")} if _is_loopback(host) else None
+        own = LOOPBACK_NAMES | ({host.strip("[]")} if _is_loopback(host) else set())
+        if self.allowed_hosts is not None:
+            return None if "*" in self.allowed_hosts else own | frozenset(self.allowed_hosts)
+        return own if _is_loopback(host) else None
 
     def database_url(self) -> str:
         """A SQLAlchemy URL: ``db`` itself when it is one, else a SQLite file URL, ``~`` expanded and
@@ -147,7 +148,8 @@ class Settings(BaseSettings):
 
 
 LOOPBACK_NAMES = frozenset({"localhost", "127.0.0.1", "::1"})
-"""What a browser on the server itself sends in Host for a service listening on a loopback address."""
+"""What a browser on the server itself sends in Host: always answered, since no other site's page can make
+a browser send them (and the container's health check sends 127.0.0.1)."""
 
 
 def _is_loopback(host: str) -> bool:

@@ -33,9 +33,8 @@ def _refusal(given: list[str], hosts: frozenset[str]) -> errors.ApiError | None:
         return None
     return errors.ApiError(400, "Host", (
         f"names {name!r}, which this service does not answer to (it answers to {', '.join(sorted(hosts))}): a page "
-        "of another site may be reaching it under a name of its own; if this is the server's name, list it in "
-        "BURDEN_ALLOWED_HOSTS with every other name the service should answer to (between commas; * for any)"),
-        "host_not_allowed", loc=["header", "host"])
+        "of another site may be reaching it under a name of its own; if this is the server's name, add it to "
+        "BURDEN_ALLOWED_HOSTS (names between commas; * for any)"), "host_not_allowed", loc=["header", "host"])
 
 
 class AllowedHosts:

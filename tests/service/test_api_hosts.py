@@ -54,8 +54,9 @@ def test_a_host_given_twice_is_refused(tmp_path):
 
 @pytest.mark.parametrize("settings, answered, refused", [
     ({"host": "0.0.0.0"}, ["rebound.example", "burden-l2"], []),
-    ({"allowed_hosts": ["Burden-L2", "10.1.2.3"]}, ["burden-l2:8000", "10.1.2.3"], ["localhost", "rebound.example"]),
-    ({"host": "0.0.0.0", "allowed_hosts": ["burden-l2"]}, ["burden-l2"], ["10.1.2.3"]),
+    ({"allowed_hosts": ["Burden-L2", "10.1.2.3"]}, ["burden-l2:8000", "10.1.2.3", "localhost"], ["rebound.example"]),
+    # the container's health check asks 127.0.0.1 whatever names the plant lists
+    ({"host": "0.0.0.0", "allowed_hosts": ["burden-l2"]}, ["burden-l2", "127.0.0.1:8000"], ["10.1.2.3"]),
     ({"allowed_hosts": ["*"]}, ["rebound.example", "localhost"], []),
     ({"host": "127.0.0.5"}, ["127.0.0.5", "localhost"], ["rebound.example"]),
 ])

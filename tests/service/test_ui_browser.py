@@ -58,8 +58,8 @@ SHIFT = (1.5, 1.7, 2.1, 2.6, 3.0, 2.4, 1.9, 1.6, 2.2, 2.5)
 @pytest.fixture
 def served(tmp_path):
     """A ``burden serve`` with an API key and ten dumps in its log, ten minutes apart, that answers to
-    the plant's name for it (:data:`HOST`) besides 127.0.0.1."""
-    with running_server(tmp_path / "server", api_key=KEY, allowed_hosts=[HOST, "127.0.0.1"]) as server:
+    the plant's name for it (:data:`HOST`) besides its loopback names."""
+    with running_server(tmp_path / "server", api_key=KEY, allowed_hosts=[HOST]) as server:
         answers = [post(server, dump_body(f"shift-{i // 2 + 1}-{material}", material, line,
                                           measured_at=f"2026-12-12T{8 + i // 6:02d}:{i * 10 % 60:02d}:00Z"))
                    for i, (material, line) in enumerate(zip(("coke", "ore") * 5, SHIFT))]
