@@ -107,3 +107,13 @@ def test_burden_serve_refuses_a_rebound_name_and_logs_why(tmp_path):
         assert httpx.get(f"{server.url}/healthz").status_code == 200
     refused = [line for line in server.log_lines() if line.get("status") == 400]
     assert [line["refused"] for line in refused] == [{"reason": "host_not_allowed", "fields": ["Host"]}]
+
+
+def test_a_cross_site_preflight_is_not_granted(shared_client):
+    """A page of another site may post JSON to the service's loopback name only after a CORS preflight,
+    and the service grants none: no Access-Control-Allow-Origin."""
+    answer = shared_client.options("/v1/dumps", headers={"Origin": "http://rebound.example",
+                                                         "Access-Control-Request-Method": "POST",
+                                                         "Access-Control-Request-Headers": "content-type"})
+    assert answer.status_code == 405
+    assert not any(name.lower().startswith("access-control-") for name in answer.headers)
