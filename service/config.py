@@ -162,9 +162,9 @@ def _is_loopback(host: str) -> bool:
 def _host_name_given(name: str) -> str:
     """A name of :attr:`Settings.allowed_hosts` as the Host header gives it: lower case, an IPv6
     address without its brackets."""
-    if name == "*":
-        return name
     plain = name.strip().lower().rstrip(".")
+    if plain == "*":
+        return plain
     if plain.startswith("[") and plain.endswith("]"):
         plain = plain[1:-1]
     if not plain or any(c.isspace() or c in "/[]@,*" for c in plain):

@@ -82,7 +82,8 @@ def test_a_bad_allowed_hosts_setting_says_what_is_wrong(names, reason):
 
 
 @pytest.mark.parametrize("variable, names", [('["burden-l2", "10.1.2.3"]', ["burden-l2", "10.1.2.3"]),
-                                             ("burden-l2, 10.1.2.3", ["burden-l2", "10.1.2.3"]), ("*", ["*"])])
+                                             ("burden-l2, 10.1.2.3", ["burden-l2", "10.1.2.3"]), ("*", ["*"]),
+                                             ("burden-l2, *", ["burden-l2", "*"])])
 def test_the_variable_takes_a_json_list_or_names_between_commas(monkeypatch, variable, names):
     monkeypatch.setenv("BURDEN_ALLOWED_HOSTS", variable)
     assert Settings().allowed_hosts == names
