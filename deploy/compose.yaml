@@ -11,6 +11,9 @@ services:
       dockerfile: deploy/Dockerfile
       target: runtime
     image: burden:latest
+    environment:
+      # the name the rig reaches it by; its own health check's 127.0.0.1 is always answered
+      BURDEN_ALLOWED_HOSTS: burden
     ports:
       - "127.0.0.1:8000:8000"
     volumes:

@@ -75,7 +75,7 @@ podman volume exists "$volume" || podman volume create "$volume" >/dev/null
 start_service() {
   created+=("$service")
   podman run --detach --name "$service" --network "$network" --volume "$volume:/var/lib/burden" \
-    ${api_key[@]+"${api_key[@]}"} localhost/burden:latest >/dev/null
+    --env BURDEN_ALLOWED_HOSTS="$service" ${api_key[@]+"${api_key[@]}"} localhost/burden:latest >/dev/null
 }
 
 # podman schedules health checks with systemd timers; without systemd nothing runs them (podman

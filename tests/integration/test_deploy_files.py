@@ -242,6 +242,16 @@ def test_the_podman_rig_runs_the_integration_stage_against_the_service_by_name_a
     assert f'--volume "$volume:{volume_path}"' in service
     assert re.search(r'podman healthcheck run "\$service"', text)
     assert "status=${PIPESTATUS[0]}" in text and text.rstrip().endswith('exit "$status"')
+    # the service answers to the name the rig reaches it by, and to no other site's
+    assert '--env BURDEN_ALLOWED_HOSTS="$service"' in service
+
+
+def test_compose_and_the_rig_let_the_service_answer_to_the_name_the_rig_reaches_it_by():
+    """The integration tests run with the Host check on, as a plant that lists its server's names runs."""
+    service = compose()["services"]["burden"]
+    rig_host = compose()["services"]["integration"]["environment"]["BURDEN_URL"].split("//")[1].split(":")[0]
+    listed = Settings(allowed_hosts=service["environment"]["BURDEN_ALLOWED_HOSTS"]).allowed_hosts
+    assert listed == [rig_host] == [rig_variables()["service"]]
 
 
 def test_the_podman_rig_stops_the_service_and_restarts_it_on_the_same_volume():

@@ -123,3 +123,11 @@ def test_a_slip_or_a_drift_pulls_every_gear_inwards_until_the_line_recovers(repl
     assert all(g["corrected_angle_deg"] < g["angle_deg"] - 1.0 for g in deepest.gears)
     back = all(abs(g["corrected_angle_deg"] - g["angle_deg"]) < 0.5 for g in accepted[-1].gears)
     assert back is recovers
+
+
+def test_the_deployment_refuses_a_request_that_names_another_site(client):
+    """DNS rebinding: the compose and podman rigs list the name they reach the service by, and a
+    ``burden serve`` on 127.0.0.1 answers to its loopback names only."""
+    answer = client.get("/readyz", headers={"Host": "rebound.example"})
+    assert answer.status_code == 400
+    assert answer.json()["detail"][0]["type"] == "host_not_allowed"
