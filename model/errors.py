@@ -52,6 +52,11 @@ class BurdenError(ValueError):
         self.reason = reason
         super().__init__(f"{field}: {reason}")
 
+    @property
+    def errors(self) -> tuple[BurdenError, ...]:
+        """The errors this one stands for, each with its field: itself, or those of :class:`InvalidInputs`."""
+        return (self,)
+
 
 class InvalidInput(BurdenError):
     """An input outside the range the model is defined on."""
@@ -63,8 +68,12 @@ class InvalidInputs(InvalidInput):
     one error reads the first."""
 
     def __init__(self, errors: Iterable[InvalidInput]):
-        self.errors = tuple(errors)
-        super().__init__(self.errors[0].field, self.errors[0].reason)
+        self._each = tuple(errors)
+        super().__init__(self._each[0].field, self._each[0].reason)
+
+    @property
+    def errors(self) -> tuple[InvalidInput, ...]:
+        return self._each
 
 
 class UnknownName(BurdenError):

@@ -29,7 +29,7 @@ from starlette.exceptions import HTTPException
 from starlette.requests import ClientDisconnect
 from starlette.routing import Match
 
-from burden.model.errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, InvalidInputs, UnknownName
+from burden.model.errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, UnknownName
 
 log = structlog.get_logger("burden.service")
 
@@ -295,9 +295,8 @@ def _domain_item(request: Request, exc: BurdenError) -> dict:
 
 
 async def domain_refused(request: Request, exc: BurdenError) -> JSONResponse:
-    errors = exc.errors if isinstance(exc, InvalidInputs) else (exc,)
-    status, kind = _status_of(errors[0])
-    items = [_domain_item(request, error) for error in errors]
+    status, kind = _status_of(exc.errors[0])
+    items = [_domain_item(request, error) for error in exc.errors]
     return error_answer(request, status, items, kind if status != 422 else "refused by the model")
 
 

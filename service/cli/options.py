@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Annotated, Any, BinaryIO
 
 import typer
 
-from burden.model.errors import BurdenError, InvalidInputs, printable, shown, shown_name
+from burden.model.errors import BurdenError, printable, shown, shown_name
 
 from ..furnace_input import read_furnace
 
@@ -344,10 +344,9 @@ LISTED_PROBLEMS = 5
 def refuse(problem: BurdenError):
     """:func:`fail` for a model command's error, the field named by its option (:func:`option_of`); each
     of several (a table's stock lines) on a line of its own, up to :data:`LISTED_PROBLEMS`."""
-    errors = problem.errors if isinstance(problem, InvalidInputs) else (problem,)
-    lines = [f"{option_of(e.field)}: {e.reason}" for e in errors[:LISTED_PROBLEMS]]
-    if len(errors) > LISTED_PROBLEMS:
-        lines.append(f"... and {len(errors) - LISTED_PROBLEMS:,} more, not listed")
+    lines = [f"{option_of(e.field)}: {e.reason}" for e in problem.errors[:LISTED_PROBLEMS]]
+    if len(problem.errors) > LISTED_PROBLEMS:
+        lines.append(f"... and {len(problem.errors) - LISTED_PROBLEMS:,} more, not listed")
     fail("\n".join(lines))
 
 
