@@ -110,19 +110,17 @@ def warning_text(warning) -> str:
 TEMPLATES.env.filters["warning_text"] = warning_text
 
 
-def utc_stamp(stamp: str, seconds: bool = True) -> str:
-    """``2026-12-12 08:04:00 UTC`` of an ISO 8601 time with an offset: the page's times are all in UTC,
-    whatever offset a dump's ``measured_at`` was sent with."""
-    return datetime.fromisoformat(stamp).astimezone(UTC).strftime("%Y-%m-%d %H:%M:%S UTC" if seconds else
-                                                                  "%Y-%m-%d %H:%M")
+UTC_FORMS = {"stamp": "%Y-%m-%d %H:%M:%S UTC", "minute": "%Y-%m-%d %H:%M", "clock": "%H:%M"}
+"""How the page writes a time: whole, to the minute (a table's column says UTC), or the clock alone."""
+
+
+def utc_stamp(stamp: str, form: str = "stamp") -> str:
+    """An ISO 8601 time with an offset in UTC, as :data:`UTC_FORMS` names (``2026-12-12 08:04:00 UTC``):
+    the page's times are all in UTC, whatever offset a dump's ``measured_at`` was sent with."""
+    return datetime.fromisoformat(stamp).astimezone(UTC).strftime(UTC_FORMS[form])
 
 
 TEMPLATES.env.filters["utc_stamp"] = utc_stamp
-
-
-def utc_clock(stamp: str) -> str:
-    """``HH:MM`` in UTC of an ISO 8601 time with an offset (``measured_at`` keeps the one it was sent in)."""
-    return datetime.fromisoformat(stamp).astimezone(UTC).strftime("%H:%M")
 
 
 def history_charts(logged: list[dict]) -> list[Chart]:
@@ -130,7 +128,7 @@ def history_charts(logged: list[dict]) -> list[Chart]:
     time each was measured (or logged) in UTC."""
     if not logged:
         return []
-    labels = [utc_clock(a["measured_at"] or a["logged_at"]) for a in logged]
+    labels = [utc_stamp(a["measured_at"] or a["logged_at"], "clock") for a in logged]
     stock_line = Series("stock line [m]", "stock-line", list(enumerate(a["stock_line_m"] for a in logged)),
                         markers=True)
     numbers = sorted({g["gear"] for a in logged for g in a["gears"]}, reverse=True)
