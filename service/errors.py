@@ -43,11 +43,14 @@ MODEL_FIELDS = [
 DUMP_FIELDS = [(re.compile(r"^matrix\.(ore|coke)"), "matrix"), (re.compile(r"^batches\[0\]\.mass$"), "batch_mass_kg")]
 """A dump's matrix is one material's gear list, and its one batch has the request's mass."""
 TYPE_REASONS = {
-    "float_type": "must be a JSON number such as 3.0 (not text, not true or false)",
-    "int_type": "must be a JSON integer such as 3 (not text, not true or false)",
+    "float_type": "must be a JSON number such as 3.0",
+    "int_type": "must be a JSON integer such as 3",
     "string_type": "must be a JSON string",
 }
 """Reasons that say what to send instead, for pydantic's type errors (a dump's types are strict)."""
+GIVEN_INSTEAD = {bool: "true or false", str: "text", float: "a number with a decimal point"}
+"""What a type error's value was, by its JSON type, where a reason says what it must not be: the
+what-ifs read text as a number, so only what was sent is named."""
 
 
 class LogConflict(BurdenError):
@@ -238,13 +241,17 @@ def pydantic_reason(error: dict) -> str:
 
 
 def type_reason(error: dict) -> str:
-    """The reason of a pydantic error: for a type error, what to send instead (:data:`TYPE_REASONS`),
-    except for an integer too large for a float, which is a JSON number, just out of range; else
-    :func:`pydantic_reason`."""
+    """The reason of a pydantic error: for a type error, what to send instead (:data:`TYPE_REASONS`)
+    and what was sent (:data:`GIVEN_INSTEAD`), except for an integer too large for a float, which is a
+    JSON number, just out of range; else :func:`pydantic_reason`."""
     value = error.get("input")
     if error["type"] == "float_type" and isinstance(value, int) and not isinstance(value, bool):
         return f"is out of range: {TOO_LARGE_FOR_A_FLOAT}"
-    return TYPE_REASONS.get(error["type"]) or pydantic_reason(error)
+    reason = TYPE_REASONS.get(error["type"])
+    if reason is None:
+        return pydantic_reason(error)
+    given = GIVEN_INSTEAD.get(type(value))
+    return f"{reason}, not {given}" if given else reason
 
 
 def _validation_item(request: Request, error: dict) -> dict:

@@ -93,4 +93,18 @@ def test_an_integer_too_large_for_a_float_is_out_of_range_not_text(shared_client
 
 def test_text_for_a_number_still_says_to_send_a_number(shared_client):
     item = refusal(shared_client.post("/v1/dumps", json=dump_body("text-1", "coke", "1.6")))
-    assert item["field"] == "stock_line_m" and item["reason"].startswith("must be a JSON number such as 3.0")
+    assert item["field"] == "stock_line_m" and item["reason"] == "must be a JSON number such as 3.0, not text"
+
+
+def test_a_type_refusal_names_what_was_sent_not_what_the_route_reads(shared_client):
+    """A what-if reads "3.0" as 3.0, so its refusal of true must not say "not text"."""
+    body = {**CORRECTION, "scene": {"outputs": ["angles", "ratio_profile"], "numerics": {"warmup_charges": True}}}
+    first, *rest = MATRIX_EXAMPLE["coke"]
+    dump_rings = dump_body("rings-1", "coke", matrix=[{**first, "rings": 3.0}, *rest])
+    cases = [("/v1/corrections", body, "scene.numerics.warmup_charges", "integer such as 3, not true or false"),
+             ("/v1/trajectories", {**TRAJECTORY, "stock_line_m": False}, "stock_line_m",
+              "number such as 3.0, not true or false"),
+             ("/v1/dumps", dump_rings, "matrix[0].rings", "integer such as 3, not a number with a decimal point")]
+    for path, sent, field, reason in cases:
+        item = refusal(shared_client.post(path, json=sent))
+        assert (item["field"], item["reason"]) == (field, f"must be a JSON {reason}"), path
