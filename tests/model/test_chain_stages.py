@@ -281,6 +281,13 @@ def test_a_warm_up_that_has_not_settled_is_a_warning():
     assert "more warmup_charges settle it" in unsettled.warnings[0].message
 
 
+def test_no_warm_up_lays_the_charge_on_the_level_bed_without_a_settling_warning():
+    level = chain("profile", warmup_charges=0).run(3.0)
+    [charge] = [s for s in level.diagnostics.stages if s.name == "charge"]
+    assert level.warnings == () and "warmup_surface_change_m" not in charge.residuals
+    assert charge.tolerances["warmup_charges"] == 0
+
+
 def test_a_gear_held_at_the_tilt_limit_says_so(tmp_path):
     narrow = load_furnace(furnace_file(tmp_path / "f.toml",
                                        ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 44.0]")))
