@@ -80,6 +80,19 @@ CORRECTIONS = {
 targets (:data:`TARGETS`), the third an optimisation over charges."""
 
 
+GRID_STEP_RANGE = (np.radians(0.01), np.radians(10.0))
+"""The bracketing grid's step [rad]: 0.01 to 10 deg."""
+
+
+def _grid_step_reason(step) -> str:
+    """Why ``step`` is no grid step [rad], and, where it reads as one in degrees, that it is in radians."""
+    low, high = GRID_STEP_RANGE
+    reason = f"must lie in [{low:.3g}, {high:.3g}] rad (0.01 to 10 deg), got {shown(step)}"
+    if is_number(step) and np.degrees(low) <= step <= np.degrees(high):
+        reason += f": the step is in radians ({step:g} deg is {np.radians(step):.4g} rad)"
+    return reason
+
+
 @dataclass(frozen=True)
 class RootSearch:
     """Settings of the rising-branch root search.
@@ -107,11 +120,13 @@ class RootSearch:
     def __post_init__(self):
         choose(ROOT_METHODS, self.method, "numerics.root_method")
         if not (is_number(self.tolerance) and self.tolerance > 0):
-            raise InvalidInput("numerics.angle_tolerance", "must be a positive number [rad]")
+            raise InvalidInput("numerics.angle_tolerance", "must be a positive number [rad], "
+                               f"got {shown(self.tolerance)}")
         if not (is_integer(self.max_iterations) and 1 <= self.max_iterations <= 1000):
-            raise InvalidInput("numerics.max_iterations", "must be an integer in [1, 1000]")
-        if not (is_number(self.grid_step) and np.radians(0.01) <= self.grid_step <= np.radians(10)):
-            raise InvalidInput("numerics.angle_grid_step", "must lie in [0.01, 10] deg")
+            raise InvalidInput("numerics.max_iterations", "must be an integer in [1, 1000], "
+                               f"got {shown(self.max_iterations)}")
+        if not (is_number(self.grid_step) and GRID_STEP_RANGE[0] <= self.grid_step <= GRID_STEP_RANGE[1]):
+            raise InvalidInput("numerics.angle_grid_step", _grid_step_reason(self.grid_step))
 
 
 @dataclass(frozen=True)

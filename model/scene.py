@@ -126,13 +126,17 @@ class Numerics:
         self.root_search()
         grid_nodes(self.grid_cells)
         if not (is_number(self.volume_tolerance) and 0 < self.volume_tolerance <= 0.1):
-            raise InvalidInput("numerics.volume_tolerance", "must lie in (0, 0.1]")
+            raise InvalidInput("numerics.volume_tolerance", "must lie in (0, 0.1], "
+                               f"got {shown(self.volume_tolerance)}")
         if not (is_integer(self.warmup_charges) and 0 <= self.warmup_charges <= 20):
-            raise InvalidInput("numerics.warmup_charges", "must be an integer in [0, 20]")
+            raise InvalidInput("numerics.warmup_charges", "must be an integer in [0, 20], "
+                               f"got {shown(self.warmup_charges)}")
         if not (is_number(self.min_coke_thickness) and self.min_coke_thickness > 0):
-            raise InvalidInput("numerics.min_coke_thickness", "must be a positive thickness [m]")
+            raise InvalidInput("numerics.min_coke_thickness", "must be a positive thickness [m], "
+                               f"got {shown(self.min_coke_thickness)}")
         if not (is_number(self.ode_rtol) and chute_ode.MIN_RTOL <= self.ode_rtol <= 1e-2):
-            raise InvalidInput("numerics.ode_rtol", f"must lie in [{chute_ode.MIN_RTOL:g}, 1e-2]")
+            raise InvalidInput("numerics.ode_rtol", f"must lie in [{chute_ode.MIN_RTOL:g}, 1e-2], "
+                               f"got {shown(self.ode_rtol)}")
 
     def root_search(self) -> RootSearch:
         return RootSearch(self.root_method, self.angle_tolerance, self.max_iterations, self.angle_grid_step)

@@ -73,6 +73,23 @@ def test_invalid_scene_values_are_refused(kwargs):
         Scene.build(**kwargs)
 
 
+@pytest.mark.parametrize("numerics, says", [
+    ({"warmup_charges": 21}, "numerics.warmup_charges: must be an integer in [0, 20], got 21"),
+    ({"max_iterations": 0}, "numerics.max_iterations: must be an integer in [1, 1000], got 0"),
+    ({"angle_tolerance": -1.0}, "numerics.angle_tolerance: must be a positive number [rad], got -1.0"),
+    ({"volume_tolerance": 0.5}, "numerics.volume_tolerance: must lie in (0, 0.1], got 0.5"),
+    ({"min_coke_thickness": 0.0}, "numerics.min_coke_thickness: must be a positive thickness [m], got 0.0"),
+    ({"ode_rtol": 0.5}, "numerics.ode_rtol: must lie in [1e-13, 1e-2], got 0.5"),
+    ({"angle_grid_step": 20.0}, "angle_grid_step: must lie in [0.000175, 0.175] rad (0.01 to 10 deg), got 20.0"),
+    ({"angle_grid_step": 1.0}, "got 1.0: the step is in radians (1 deg is 0.01745 rad)"),  # degrees typed
+])
+def test_a_refused_numeric_names_the_value_and_a_unit_slip(numerics, says):
+    with pytest.raises(InvalidInput) as caught:
+        Scene.build(numerics=numerics)
+    assert says in str(caught.value)
+    assert ("in radians" in str(caught.value)) == ("in radians" in says)
+
+
 @pytest.mark.parametrize("kwargs, field, says", [
     ({"effects": {"coriolis": True}}, "scene.effects", "expected Effects, got dict"),
     ({"numerics": None}, "scene.numerics", "expected Numerics, got NoneType"),
