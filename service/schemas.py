@@ -152,7 +152,15 @@ class Matrix(RequestModel):
         return {m: rows for m, rows in (("coke", self.coke), ("ore", self.ore)) if rows is not None}
 
 
-class EffectsRequest(RequestModel):
+class OverridesRequest(RequestModel):
+    """Settings of a scene's part given in a request, each left out (``None``) to keep the model's own."""
+
+    def overrides(self) -> dict[str, Any]:
+        """The settings given, by name."""
+        return self.model_dump(exclude_none=True)
+
+
+class EffectsRequest(OverridesRequest):
     """Effects to override (docs/model.md, "Scenes: effects and outputs"); unset ones keep the preset's."""
 
     initial_velocity: bool | None = None
@@ -162,9 +170,6 @@ class EffectsRequest(RequestModel):
     chute_rotation: names(ROTATION_TERMS) | None = None
     coriolis: bool | None = None
     landing: names(LANDINGS) | None = None
-
-    def overrides(self) -> dict[str, Any]:
-        return self.model_dump(exclude_none=True)
 
 
 class TrajectoryScene(RequestModel):
@@ -178,13 +183,10 @@ class TableScene(TrajectoryScene):
                           "table); the furnace file's when omitted.")
 
 
-class WhatIfNumerics(RequestModel):
+class WhatIfNumerics(OverridesRequest):
     warmup_charges: Annotated[int, Field(ge=0, le=20), NOT_BOOLEAN_INT] | None = Field(
         None, description="Charges of the matrix laid on a fresh bed before a what-if's own (2 when omitted); more "
                           "settle the surface a deep stock line leaves (the warning warmup_not_settled).")
-
-    def overrides(self) -> dict[str, Any]:
-        return self.model_dump(exclude_none=True)
 
 
 class CorrectionScene(TableScene):
