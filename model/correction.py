@@ -87,8 +87,9 @@ GRID_STEP_RANGE = (np.radians(0.01), np.radians(10.0))
 def _grid_step_reason(step) -> str:
     """Why ``step`` is no grid step [rad], and, where it reads as one in degrees, that it is in radians."""
     low, high = GRID_STEP_RANGE
-    reason = f"must lie in [{low:.3g}, {high:.3g}] rad (0.01 to 10 deg), got {shown(step)}"
-    if is_number(step) and np.degrees(low) <= step <= np.degrees(high):
+    low_deg, high_deg = np.degrees(GRID_STEP_RANGE)
+    reason = f"must lie in [{low:.3g}, {high:.3g}] rad ({low_deg:g} to {high_deg:g} deg), got {shown(step)}"
+    if is_number(step) and low_deg <= step <= high_deg:
         reason += f": the step is in radians ({step:g} deg is {np.radians(step):.4g} rad)"
     return reason
 
