@@ -6,11 +6,14 @@ hand them to :func:`burden.service.app.create_app`.
 
 from __future__ import annotations
 
+import difflib
 import ipaddress
+import math
 import os
+import re
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field, SecretStr, ValidationInfo, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -33,6 +36,16 @@ LARGEST_PAGE = 100_000
 """The largest ``BURDEN_MAX_PAGE``: a page of the log is read and answered in one piece (100,000
 summaries are some tens of MB of JSON), and its query asks SQLite for one row more, which must stay
 within SQLite's 64-bit integer."""
+
+TIME_UNITS = {"ms": 1e-3, "s": 1.0, "sec": 1.0, "min": 60.0, "h": 3600.0}
+"""Seconds in each unit a duration may be written with [s]."""
+SIZE_UNITS = {"b": 1, "kb": 1000, "mb": 1000**2, "gb": 1000**3, "k": 1024, "kib": 1024, "m": 1024**2,
+              "mib": 1024**2, "g": 1024**3, "gib": 1024**3}
+"""Bytes in each unit a size may be written with [B]: ``k``, ``m`` and ``g`` as nginx reads them (1024)."""
+SETTING_UNITS = {"busy_timeout_ms": ("ms", 1e-3, TIME_UNITS), "header_timeout_s": ("s", 1.0, TIME_UNITS),
+                 "max_body_bytes": ("bytes", 1, SIZE_UNITS)}
+"""The numeric settings with a unit: the unit, its size in the units of its table, and the table."""
+WITH_UNIT = re.compile(r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z]*)\s*")
 
 EMPTY_PATH_MEANS = {"db": "a SQLite file path or a SQLAlchemy URL, or leave it unset for burden.db",
                     "furnace_file": "a furnace TOML file, or leave it unset for the paper's furnace"}
@@ -62,7 +75,7 @@ class Settings(BaseSettings):
     dump_preset: str = Field("improved", description="Scene preset used for dumps.")
     dump_effects: dict[str, Any] = Field(default_factory=dict, description="Effects overridden for dumps (JSON).")
     dump_numerics: dict[str, Any] = Field(default_factory=dict, description="Numerics overridden for dumps (JSON).")
-    log_level: str = Field("info", pattern="^(debug|info|warning|error)$")
+    log_level: Literal["debug", "info", "warning", "error"] = Field("info", description="In any case (INFO).")
     whatif_workers: int = Field(2, ge=1, le=64, description="What-ifs computed at once (their own threads).")
     whatif_queue: int = Field(8, ge=0, le=1000, description="What-ifs waiting for a worker; more get 503.")
     whatif_max_cost: float = Field(5000.0, gt=0, allow_inf_nan=False,
@@ -86,6 +99,11 @@ class Settings(BaseSettings):
         if isinstance(value, str) and not value.strip():  # the path "" is the current folder
             raise ValueError(f"is empty: give {EMPTY_PATH_MEANS[info.field_name]}")
         return value
+
+    @field_validator("log_level", mode="before")
+    @classmethod
+    def _any_case(cls, level: Any) -> Any:
+        return level.strip().lower() if isinstance(level, str) else level
 
     @field_validator("host")
     @classmethod
@@ -214,11 +232,42 @@ def database_problem(url: str) -> str | None:
     return None
 
 
+def unit_slip(field: str, text: str, whole: bool) -> str | None:
+    """How to write the refused value ``text`` of the numeric setting ``field``: with a unit its own
+    (``30s`` for a setting in ms: ``the setting is in ms: 30 s is 30000``), or a whole number written
+    as a float (``1e6``: ``write it as the whole number 1000000``); ``None`` if it is neither."""
+    match = WITH_UNIT.fullmatch(text)
+    if match is None:
+        return None
+    number, unit = float(match[1]), match[2]
+    if not unit:
+        return f"write it as the whole number {int(number)}" if whole and number.is_integer() else None
+    own, size, table = SETTING_UNITS.get(field, (None, None, {}))
+    if unit.lower() not in table:
+        return None
+    value = number * table[unit.lower()] / size
+    if not math.isfinite(value):
+        return None
+    shown = f"{round(value)}" if whole else f"{value:g}"
+    return f"the setting is in {own}: {match[1]} {unit} is {shown}"
+
+
+def nearest_setting(variable: str) -> str | None:
+    """The setting's variable a misspelt ``BURDEN_*`` variable most likely means (``BURDEN_APIKEY``:
+    ``BURDEN_API_KEY``), if one is close."""
+    close = difflib.get_close_matches(variable.upper(), sorted(_known_variables()), n=1, cutoff=0.8)
+    return close[0] if close else None
+
+
+def _known_variables() -> set[str]:
+    return {ENV_PREFIX + name.upper() for name in Settings.model_fields} | DEPLOYMENT_VARIABLES
+
+
 def unknown_variables(environ=None) -> list[str]:
     """``BURDEN_*`` variables that name no setting and no deployment variable (a misspelt one must not go
     unnoticed)."""
     environ = os.environ if environ is None else environ
-    known = {ENV_PREFIX + name.upper() for name in Settings.model_fields} | DEPLOYMENT_VARIABLES
+    known = _known_variables()
     return sorted(k for k in environ if k.upper().startswith(ENV_PREFIX) and k.upper() not in known)
 
 

@@ -21,7 +21,7 @@ from sqlalchemy.exc import DBAPIError
 from burden.model.errors import BurdenError, shown
 
 from . import present
-from .config import database_problem, unknown_variables
+from .config import database_problem, nearest_setting, unknown_variables
 from .db import log_name, open_log
 from .errors import LogRefused, ServiceFault
 from .state import FurnaceState
@@ -40,7 +40,9 @@ def open_service(app: FastAPI):
     """
     settings = app.state.settings
     for name in unknown_variables():
-        log.warning("unknown_setting", variable=name, hint="not a BURDEN_ setting; ignored")
+        nearest = nearest_setting(name)
+        log.warning("unknown_setting", variable=name,
+                    hint="not a BURDEN_ setting; ignored" + (f": did you mean {nearest}?" if nearest else ""))
     url = settings.database_url()
     problem = database_problem(url)
     if problem is not None:

@@ -15,6 +15,8 @@ from .options import fail
 
 STARTUP_FAILURE = 3
 """The status of a start that failed inside uvicorn (its lifespan), as ``uvicorn.run`` ends it."""
+MAX_SHOWN = 80
+"""The longest refused value a bad setting's reason shows, in characters."""
 OPTIONS = {"host": "--host", "port": "--port", "db": "--db", "furnace_file": "--furnace"}
 """The setting each option of ``burden serve`` gives."""
 
@@ -42,7 +44,7 @@ def serve(
     from ..app import create_app
     from ..config import Settings
     from ..connections import guarded_protocol
-    from ..errors import LogRefused, pydantic_reason
+    from ..errors import LogRefused
     from ..logs import configure_logging
     from ..startup import close_service, listening_sockets, open_service
 
@@ -55,7 +57,7 @@ def serve(
         web = create_app(settings)
         open_service(web)
     except ValidationError as exc:
-        problems = "; ".join(f"{_setting_name(e['loc'], overrides)}: {pydantic_reason(e)}" for e in exc.errors())
+        problems = "; ".join(f"{_setting_name(e['loc'], overrides)}: {setting_reason(e)}" for e in exc.errors())
         fail(f"bad setting: {problems}")
     except SettingsError as exc:  # a JSON-valued setting that is not JSON
         named = re.search(r'field "(\w+)"', str(exc))
@@ -80,3 +82,18 @@ def _setting_name(loc: tuple, overrides: dict) -> str:
     """The option a refused setting was given by, else its ``BURDEN_*`` variable."""
     field = ".".join(map(str, loc))
     return OPTIONS[field] if field in overrides else f"BURDEN_{field.upper()}"
+
+
+def setting_reason(error: dict) -> str:
+    """pydantic's reason for a refused setting, then the value it got, and how to write it where the
+    value carries a unit or is a whole number written as a float (:func:`~burden.service.config.unit_slip`).
+    A validator's own reason already says what it got; the API key is never shown."""
+    from ..config import unit_slip
+    from ..errors import pydantic_reason
+
+    reason, value, field = pydantic_reason(error), error.get("input"), str(error["loc"][0])
+    if error["type"] == "value_error" or field == "api_key":
+        return reason
+    slip = unit_slip(field, value, whole=error["type"] == "int_parsing") if isinstance(value, str) else None
+    shown = repr(value) if len(repr(value)) <= MAX_SHOWN else repr(value)[:MAX_SHOWN] + "..."
+    return f"{reason}, got {shown}" + (f": {slip}" if slip else "")

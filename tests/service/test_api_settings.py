@@ -6,14 +6,17 @@ import subprocess
 from importlib import resources
 
 import pytest
+from structlog.testing import capture_logs
 from typer.testing import CliRunner
 
 from burden.model.errors import BurdenError, InvalidInput
 from burden.service.app import create_app
 from burden.service.bench.server import burden_command, environment
 from burden.service.cli import app as cli
-from burden.service.config import LARGEST_PAGE, Settings, unknown_variables
+from burden.service.cli.serve import setting_reason
+from burden.service.config import LARGEST_PAGE, Settings, nearest_setting, unknown_variables
 from burden.service.logs import MASK, masking
+from burden.service.startup import close_service, open_service
 from tests.service.conftest import make_client
 
 
@@ -39,6 +42,21 @@ def test_a_path_becomes_a_sqlite_url_and_a_url_is_kept(tmp_path):
 def test_misspelt_variables_are_named():
     env = {"BURDEN_API_KEYY": "x", "BURDEN_DB": "a.db", "PATH": "/bin"}
     assert unknown_variables(env) == ["BURDEN_API_KEYY"]
+
+
+def test_a_misspelt_variable_is_logged_with_the_setting_it_most_likely_means(monkeypatch, tmp_path):
+    assert nearest_setting("BURDEN_APIKEY") == nearest_setting("burden_api_keyy") == "BURDEN_API_KEY"
+    assert nearest_setting("BURDEN_HEALTHURL") == "BURDEN_HEALTH_URL"
+    assert nearest_setting("BURDEN_COLOUR") is None
+    monkeypatch.setenv("BURDEN_PLOTSKEPT", "3")
+    monkeypatch.setenv("BURDEN_COLOUR", "red")
+    web = create_app(Settings(db=str(tmp_path / "x.db")))
+    with capture_logs() as logs:
+        open_service(web)
+    close_service(web)
+    hints = {e["variable"]: e["hint"] for e in logs if e["event"] == "unknown_setting"}
+    assert hints == {"BURDEN_PLOTSKEPT": "not a BURDEN_ setting; ignored: did you mean BURDEN_PLOTS_KEPT?",
+                     "BURDEN_COLOUR": "not a BURDEN_ setting; ignored"}
 
 
 def test_the_health_checks_url_is_no_unknown_setting_and_a_clients_url_is():
@@ -111,6 +129,37 @@ def test_burden_serve_refuses_a_bad_setting_with_status_2(tmp_path):
     assert port.exit_code == 2 and "error: bad setting: --port: Input should be less than" in port.output
     port = CliRunner().invoke(cli, ["serve"], env={"BURDEN_PORT": "70000"})
     assert port.exit_code == 2 and "error: bad setting: BURDEN_PORT: Input should be less than" in port.output
+
+
+@pytest.mark.parametrize("variable, value, words", [
+    ("BURDEN_BUSY_TIMEOUT_MS", "30s", "as an integer, got '30s': the setting is in ms: 30 s is 30000"),
+    ("BURDEN_BUSY_TIMEOUT_MS", "1.5 min", "got '1.5 min': the setting is in ms: 1.5 min is 90000"),
+    ("BURDEN_HEADER_TIMEOUT_S", "500ms", "as a number, got '500ms': the setting is in s: 500 ms is 0.5"),
+    ("BURDEN_MAX_BODY_BYTES", "2MB", "got '2MB': the setting is in bytes: 2 MB is 2000000"),
+    ("BURDEN_MAX_BODY_BYTES", "1m", "got '1m': the setting is in bytes: 1 m is 1048576"),
+    ("BURDEN_MAX_BODY_BYTES", "1e6", "got '1e6': write it as the whole number 1000000"),
+    ("BURDEN_MAX_BODY_BYTES", "4 parsecs", "as an integer, got '4 parsecs'"),
+    ("BURDEN_BUSY_TIMEOUT_MS", "1e400s", "as an integer, got '1e400s'"),
+    ("BURDEN_SNAPSHOT_EVERY", "-5", "Input should be greater than or equal to 0, got '-5'"),
+    ("BURDEN_WHATIF_MAX_COST", "nan", "Input should be a finite number, got 'nan'"),
+    ("BURDEN_LOG_LEVEL", "warn", "Input should be 'debug', 'info', 'warning' or 'error', got 'warn'"),
+])
+def test_a_refused_setting_names_its_value_and_a_unit_slip(variable, value, words):
+    refused = CliRunner().invoke(cli, ["serve"], env={variable: value})
+    assert refused.exit_code == 2
+    assert f"error: bad setting: {variable}: " in refused.output and refused.output.rstrip().endswith(words)
+
+
+def test_the_log_level_is_read_in_any_case():
+    assert Settings(log_level="INFO").log_level == "info"
+    assert Settings(log_level=" Warning ").log_level == "warning"
+
+
+def test_a_refused_api_key_is_not_shown():
+    """Only a validator refuses the key now, and its reason never holds it; a later limit must not show it."""
+    error = {"type": "string_too_long", "loc": ("api_key",), "msg": "String should have at most 64 characters",
+             "input": "s3cret"}
+    assert setting_reason(error) == "String should have at most 64 characters"
 
 
 def test_a_validators_message_is_printed_without_pydantics_prefix():
