@@ -31,6 +31,8 @@ from starlette.routing import Match
 
 from burden.model.errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, UnknownName
 
+from .schemas import PATTERN_RULES
+
 log = structlog.get_logger("burden.service")
 
 MODEL_FIELDS = [
@@ -243,10 +245,13 @@ def pydantic_reason(error: dict) -> str:
 def type_reason(error: dict) -> str:
     """The reason of a pydantic error: for a type error, what to send instead (:data:`TYPE_REASONS`)
     and what was sent (:data:`GIVEN_INSTEAD`), except for an integer too large for a float, which is a
-    JSON number, just out of range; else :func:`pydantic_reason`."""
+    JSON number, just out of range; for a pattern with a rule in words (:data:`PATTERN_RULES`), the
+    rule and what was sent; else :func:`pydantic_reason`."""
     value = error.get("input")
     if error["type"] == "float_type" and isinstance(value, int) and not isinstance(value, bool):
         return f"is out of range: {TOO_LARGE_FOR_A_FLOAT}"
+    if error["type"] == "string_pattern_mismatch" and error["ctx"]["pattern"] in PATTERN_RULES:
+        return f"{PATTERN_RULES[error['ctx']['pattern']]}, got {_cut(repr(value))}"
     reason = TYPE_REASONS.get(error["type"])
     if reason is None:
         return pydantic_reason(error)

@@ -54,6 +54,9 @@ MAX_GEARS = 32
 MAX_ANGLES = 1000
 MAX_BATCH_MASS_KG = 1.0e6
 DUMP_ID_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._:-]{0,127}$"
+PATTERN_RULES = {DUMP_ID_PATTERN: "must be 1 to 128 letters, digits and . _ : - (it appears in URLs), the first a "
+                                  "letter or a digit"}
+"""The rule of each pattern in words, for a refusal: the pattern itself stays in the OpenAPI schema."""
 FROM_LOG = "from_log"
 """Validation context key: the body is one the log holds (see :meth:`DumpRequest.from_log`)."""
 MATRIX_EXAMPLE = {

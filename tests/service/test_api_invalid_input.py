@@ -146,6 +146,16 @@ def test_out_of_range_and_unknown_values_are_refused(shared_client, path, body, 
     assert item["type"] == kind
 
 
+@pytest.mark.parametrize("dump_id", ["a/b", " ", "-first", "x" * 129])
+def test_a_bad_dump_id_is_told_the_rule_in_words_in_a_body_and_in_a_path(shared_client, dump_id):
+    rule = "must be 1 to 128 letters, digits and . _ : - (it appears in URLs), the first a letter or a digit"
+    item = assert_refused(shared_client.post("/v1/dumps", json=dump_body(dump_id)), "dump_id")
+    assert item["reason"] == f"{rule}, got {dump_id!r}"
+    if "/" not in dump_id:
+        item = assert_refused(shared_client.get(f"/v1/dumps/{dump_id}"), "dump_id")
+        assert item["reason"] == f"{rule}, got {dump_id!r}"
+
+
 def test_a_what_if_still_reads_a_number_written_as_text(shared_client):
     body = with_value(with_value(CORRECTION, "stock_line_m", "3.0"), "matrix.ore[0].rings", 3.0)
     assert shared_client.post("/v1/corrections", json=body).status_code == 200
