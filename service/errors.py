@@ -48,9 +48,13 @@ TYPE_REASONS = {
     "float_type": "must be a JSON number such as 3.0",
     "int_type": "must be a JSON integer such as 3",
     "string_type": "must be a JSON string",
+    "list_type": "must be a JSON array",
+    "model_attributes_type": "must be a JSON object",
+    "dict_type": "must be a JSON object",
 }
 """Reasons that say what to send instead, for pydantic's type errors (a dump's types are strict)."""
-GIVEN_INSTEAD = {bool: "true or false", str: "text", float: "a number with a decimal point"}
+GIVEN_INSTEAD = {bool: "true or false", str: "text", float: "a number with a decimal point", int: "a number",
+                 list: "an array", dict: "an object", type(None): "null"}
 """What a type error's value was, by its JSON type, where a reason says what it must not be: the
 what-ifs read text as a number, so only what was sent is named."""
 

@@ -96,6 +96,25 @@ def test_text_for_a_number_still_says_to_send_a_number(shared_client):
     assert item["field"] == "stock_line_m" and item["reason"] == "must be a JSON number such as 3.0, not text"
 
 
+def test_a_wrong_container_or_a_null_is_named_as_json_names_it(shared_client):
+    """pydantic's "Input should be a valid dictionary or object to extract fields from" said neither
+    what to send nor what was sent."""
+    one_row = {"ore": [MATRIX_EXAMPLE["ore"][0]]}
+    cases = [("/v1/corrections", {"stock_line_m": 3.0, "matrix": [1]}, "matrix", "object, not an array"),
+             ("/v1/corrections", {"stock_line_m": 3.0, "matrix": {"ore": [[9, 42, 3]]}}, "matrix.ore[0]",
+              "object, not an array"),
+             ("/v1/corrections", {"stock_line_m": None, "matrix": one_row}, "stock_line_m",
+              "number such as 3.0, not null"),
+             ("/v1/corrections", {"stock_line_m": 3.0, "matrix": one_row, "scene": {"outputs": "angles"}},
+              "scene.outputs", "array, not text"),
+             ("/v1/trajectories", {**TRAJECTORY, "angles_deg": 30}, "angles_deg", "array, not a number"),
+             ("/v1/dumps", dump_body("container-1", matrix={}), "matrix", "array, not an object"),
+             ("/v1/dumps", [dump_body("container-2")], "body", "object, not an array")]
+    for path, sent, field, reason in cases:
+        item = refusal(shared_client.post(path, json=sent))
+        assert (item["field"], item["reason"]) == (field, f"must be a JSON {reason}"), path
+
+
 def test_a_type_refusal_names_what_was_sent_not_what_the_route_reads(shared_client):
     """A what-if reads "3.0" as 3.0, so its refusal of true must not say "not text"."""
     body = {**CORRECTION, "scene": {"outputs": ["angles", "ratio_profile"], "numerics": {"warmup_charges": True}}}
