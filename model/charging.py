@@ -125,9 +125,21 @@ def ring_volume(mass: float, bulk_density: float, rings: int) -> float:
     return float(mass) / bulk_density / rings
 
 
+def amount(value: float) -> str:
+    """A number as a message says it: ``144,000``, ``68.5``, and ``1e+300`` where digits would fill lines
+    (or ``2e-05`` where a fixed point would show none).
+
+    >>> amount(144000.0), amount(68.5), amount(1e300), amount(2e-5)
+    ('144,000', '68.5', '1e+300', '2e-05')
+    """
+    if 1e-3 <= abs(value) < 1e15:
+        return f"{value:,.3f}".rstrip("0").rstrip(".")
+    return f"{value:.4g}"
+
+
 def kilograms(mass: float) -> str:
-    """A mass [kg] as a message says it: ``144,000 kg``, and ``1e+300 kg`` where digits would fill lines."""
-    return f"{mass:,.0f} kg" if mass < 1e15 else f"{mass:.4g} kg"
+    """A mass [kg] as a message says it (:func:`amount`): ``144,000 kg``."""
+    return f"{amount(mass)} kg"
 
 
 def check_mass(mass, field: str):

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .charging import ChargingMatrix, Gear, check_mass
+from .charging import ChargingMatrix, Gear, amount, check_mass, kilograms
 from .correction import CORRECTIONS
 from .errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, InvalidInput, choose, shown, shown_name
 from .furnace import Chute, Feeder, Furnace
@@ -149,10 +149,19 @@ class FurnaceConfig:
         low, high = (nominal * b for b in self.batch_mass_band)
         if low <= mass <= high:
             return
-        reason = (f"{mass:,.6g} kg of {material} lies outside {self.batch_mass_band[0]:g}-{self.batch_mass_band[1]:g} "
-                  f"times the furnace file's nominal {nominal:,.6g} kg batch ({low:,.6g}-{high:,.6g} kg)")
-        hint = "; did you mean t? The mass is in kg" if low <= mass * 1000 <= high else "; the mass is in kg"
-        raise InvalidInput(name, reason + hint)
+        band = f"{self.batch_mass_band[0]:g}-{self.batch_mass_band[1]:g}"
+        reason = (f"{kilograms(mass)} of {material} lies outside {band} times the furnace file's nominal "
+                  f"{kilograms(nominal)} batch ({amount(low)}-{kilograms(high)})")
+        raise InvalidInput(name, reason + _mass_slip(mass, low, high))
+
+
+def _mass_slip(mass: float, low: float, high: float) -> str:
+    """The end of a refused batch's reason: the mass [kg] read as tonnes or as grams where that fits
+    the band ``low``-``high`` [kg], or that the mass is in kg."""
+    for unit, in_kg in (("t", mass * 1000.0), ("g", mass / 1000.0)):
+        if low <= in_kg <= high:
+            return f"; did you mean {unit}? The mass is in kg: {amount(mass)} {unit} is {kilograms(in_kg)}"
+    return "; the mass is in kg"
 
 
 def default_furnace() -> FurnaceConfig:

@@ -76,6 +76,11 @@ def test_charge_errors_exit_with_status_2_and_name_the_field():
     (["--ore-mass", "nan"], "error: --ore-mass: must be a positive finite mass, got nan"),  # was batches[1].mass
     (["--coke-mass", "-8800"], "error: --coke-mass: must be a positive finite mass, got -8800.0"),
     (["--coke-mass", "8.8"], "error: --coke-mass: 8.8 kg of coke lies outside"),
+    (["--coke-mass", "8.8"], "; did you mean t? The mass is in kg: 8.8 t is 8,800 kg"),
+    (["--ore-mass", "36e6"], ("36,000,000 kg of ore lies outside 0.25-4 times the furnace file's nominal 36,000 kg "
+                             "batch (9,000-144,000 kg); did you mean g? The mass is in kg: 36,000,000 g is 36,000 kg")),
+    (["--ore-mass", "1e20"], ("1e+20 kg of ore lies outside 0.25-4 times the furnace file's nominal 36,000 kg batch "
+                             "(9,000-144,000 kg); the mass is in kg")),
 ])
 def test_a_batch_mass_option_is_named_by_the_option(args, words):
     out = run("charge", "--stock-line", "3", *args)

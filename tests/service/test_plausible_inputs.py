@@ -53,13 +53,19 @@ def client(tmp_path_factory):
 def test_68_kg_of_ore_is_refused_naming_kg_and_the_nominal_batch(client):
     item = refusal(client.post("/v1/dumps", json=dump_body("t-1", "ore", 1.6, batch_mass_kg=68)))
     assert item["field"] == "batch_mass_kg"
-    assert "nominal 36,000 kg batch" in item["reason"] and "did you mean t?" in item["reason"]
+    assert "nominal 36,000 kg batch" in item["reason"]
+    assert item["reason"].endswith("; did you mean t? The mass is in kg: 68 t is 68,000 kg")
     assert client.get("/v1/dumps").json()["dumps"] == []
 
 
 def test_8800_t_of_coke_is_refused(client):
     item = refusal(client.post("/v1/dumps", json=dump_body("t-2", "coke", 1.6, batch_mass_kg=8.8e6)))
     assert item["field"] == "batch_mass_kg"
+
+
+def test_a_mass_neither_in_t_nor_in_g_is_told_only_its_unit(client):
+    item = refusal(client.post("/v1/dumps", json=dump_body("t-4", "coke", 1.6, batch_mass_kg=1.0)))
+    assert item["reason"].endswith("(2,200-35,200 kg); the mass is in kg")
 
 
 def test_a_matrix_in_radians_is_refused_saying_so(client):
