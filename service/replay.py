@@ -33,6 +33,8 @@ from .paths import input_problem
 REQUEST_COLUMNS = ("dump_id", "material", "stock_line_m", "batch_mass_kg")
 TIME_COLUMNS = ("time_s", "time")
 OPTIONAL_COLUMNS = ("matrix", "expect")
+OTHER_SEPARATORS = {";": "semicolons", "\t": "tabs"}
+"""Separators a spreadsheet may save a "CSV" with (by its locale) instead of the comma."""
 ACCEPTED, MISSING_VALUE, UNPARSEABLE = "accepted", "client:missing_value", "client:unparseable"
 INVALID_ANSWER, UNCLEAR_REFUSAL, TRANSPORT = "invalid_answer", "unclear_refusal", "transport"
 PERCENTILES = (50, 95, 99)
@@ -146,6 +148,10 @@ def read_trace(path, gears: Sequence[int] | None = None) -> Trace:
 
 
 def _check_columns(named: str, columns: Sequence[str]):
+    held = next((name for mark, name in OTHER_SEPARATORS.items() if len(columns) == 1 and mark in columns[0]), None)
+    if held:
+        raise InvalidInput(named, f"the header is one column that holds {held}: save the trace as CSV with commas "
+                                  "between the columns (and a point as the decimal mark)")
     missing = [c for c in REQUEST_COLUMNS if c not in columns]
     times = [c for c in TIME_COLUMNS if c in columns]
     unknown = [c for c in columns if c not in REQUEST_COLUMNS + TIME_COLUMNS + OPTIONAL_COLUMNS]

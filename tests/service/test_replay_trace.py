@@ -126,6 +126,16 @@ def test_a_malformed_header_is_refused_naming_the_columns(tmp_path, header, miss
         read_trace(write(tmp_path, header + "0,x,coke,1.4,8800\n"))
 
 
+@pytest.mark.parametrize("separator, named", [(";", "semicolons"), ("\t", "tabs")])
+def test_a_trace_saved_with_another_separator_is_told_to_use_commas(tmp_path, separator, named):
+    """A spreadsheet in a locale with a decimal comma saves "CSV" with semicolons: was refused as one unknown
+    column ``time_s;dump_id;...``."""
+    text = separator.join(("time_s", "dump_id", "material", "stock_line_m", "batch_mass_kg")) + "\n0;x;coke;1,4;8800\n"
+    with pytest.raises(InvalidInput, match=f"trace.csv: the header is one column that holds {named}: save the trace "
+                                           "as CSV with commas between the columns"):
+        read_trace(write(tmp_path, text))
+
+
 def test_an_unknown_expectation_is_refused(tmp_path):
     with pytest.raises(InvalidInput, match=r"trace.csv:2.expect"):
         read_trace(write(tmp_path, HEADER + "0,x,coke,1.4,8800,,500\n"))
