@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 
+import httpx
 import pytest
 from typer.testing import CliRunner
 
@@ -80,24 +81,24 @@ def test_a_field_over_the_csv_limit_is_refused_naming_its_line(tmp_path):
 
 @pytest.mark.parametrize("time_s", ["1e308", "inf", "-inf", "nan"])
 def test_a_time_off_any_clock_is_a_row_that_cannot_be_sent_and_the_replay_goes_on(served, tmp_path, time_s):
-    """Was a refusal of the whole trace before anything was sent, where a time of ``abc`` is one row's."""
-    before = len(served.log_lines())
+    """Was a refusal of the whole trace before anything was sent, where a time of ``abc`` is one row's.
+    The log of dumps says what was sent: a request's log line is written just after its answer, so it
+    may still be on its way when the replay ends."""
     path = trace(tmp_path, HEADER.replace("\n", ",expect\n") + f"0,t-1-{time_s},coke,1.4,8800,ok\n"
                  f"{time_s},t-2,coke,1.4,8800,client\n5,t-3-{time_s},coke,1.4,8800,ok\n")
     done = run("replay", path, "--url", served.url)
     assert done.exit_code == 0 and "Traceback" not in done.output, done.output
     assert "time_s: must be a finite number of seconds within +-1e+10" in done.output
-    sent = [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
-    assert len(sent) == 2
+    for dump_id, status in ((f"t-1-{time_s}", 200), ("t-2", 404), (f"t-3-{time_s}", 200)):
+        assert httpx.get(f"{served.url}/v1/dumps/{dump_id}").status_code == status, dump_id
 
 
 @pytest.mark.parametrize("option", ["--report", "--plot"])
 @pytest.mark.parametrize("where", ["missing/out", "."])
 def test_an_output_that_cannot_be_written_is_refused_before_any_dump_is_sent(served, tmp_path, option, where):
-    before = len(served.log_lines())
     path = trace(tmp_path, HEADER + "0,o-1,coke,1.4,8800\n")
     refused(run("replay", path, "--url", served.url, option, tmp_path / where), option)
-    assert not [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
+    assert httpx.get(f"{served.url}/v1/dumps/o-1").status_code == 404
 
 
 @pytest.mark.parametrize("where", NO_FILES)

@@ -11,6 +11,7 @@ import stat
 from importlib import resources
 from pathlib import Path
 
+import httpx
 import pytest
 from matplotlib.figure import Figure
 
@@ -196,26 +197,26 @@ def trace(tmp_path, prefix: str):
     return path
 
 
-def posted(served, before: int) -> list[dict]:
-    return [line for line in served.log_lines()[before:] if line.get("path") == "/v1/dumps"]
+def logged(served, prefix: str) -> bool:
+    """Whether the trace of ``prefix`` had its dump logged (a request's log line is written just after its
+    answer, so the log of dumps is what says whether one was sent)."""
+    return httpx.get(f"{served.url}/v1/dumps/{prefix}-1").status_code != 404
 
 
 @pytest.mark.parametrize(("option", "target"), [("--report", "/sys/r.json"), ("--plot", "/sys/r.png"),
                                                 ("--report", "/proc/r.json"), ("--plot", "r.xyz")])
 def test_replay_refuses_an_output_before_any_dump_is_posted(served, tmp_path, option, target):
-    before = len(served.log_lines())
     refused(run("replay", trace(tmp_path, "early"), "--url", served.url, option, target), f"error: {option}: ")
-    assert not posted(served, before)
+    assert not logged(served, "early")
 
 
 def test_replay_refuses_an_output_over_its_trace_or_its_other_output_before_any_dump_is_posted(served, tmp_path):
-    before = len(served.log_lines())
     read = trace(tmp_path, "same")
     refused(run("replay", read, "--url", served.url, "--report", read),
             f"error: --report: {read} is also an input of the command; give each output a file of its own")
     refused(run("replay", read, "--url", served.url, "--report", tmp_path / "r.png", "--plot", tmp_path / "r.png"),
             f"error: --plot: {tmp_path / 'r.png'} is also given to --report")
-    assert not posted(served, before)
+    assert not logged(served, "same")
 
 
 @pytest.mark.parametrize("command, first, second, module", [
