@@ -95,7 +95,7 @@ def check_gears(gears, field: str):
         if not (is_integer(g.rings) and 1 <= g.rings <= 100):
             raise InvalidInput(f"{field}[{i}].rings", f"must be an integer in [1, 100], got {shown(g.rings)}")
         if not (np.isfinite(g.chute_angle) and 0 <= g.chute_angle <= np.pi / 2):
-            raise InvalidInput(f"{field}[{i}].angle", "must lie in [0, 90] deg")
+            raise InvalidInput(f"{field}[{i}].angle", f"must lie in [0, 90] deg, got {np.degrees(g.chute_angle):g}")
 
 
 def ring_angles(gears, angles=None):

@@ -49,15 +49,23 @@ def to_rows(gears: Iterable[Gear]) -> list[dict]:
 
 def parse_angles(text: str, field: str = "--angles") -> list[float]:
     """Comma-separated degrees, as radians; refused where they look like radians (:func:`check_degrees`)."""
+    entries = [v.strip() for v in text.split(",")]
+    if not any(entries):
+        raise InvalidInput(field, "expected at least one angle in degrees")
+    if "" in entries:  # a typo, or an angle left out: either way not what was meant
+        raise InvalidInput(field, f"angle {entries.index('') + 1} is empty: give one number of degrees between "
+                                  "each pair of commas")
     try:
-        values = [float(v) for v in text.split(",") if v.strip()]
+        values = [float(v) for v in entries]
     except ValueError:
         raise InvalidInput(field, f"expected comma-separated numbers of degrees, got {shown(text)}") from None
-    if not values:
-        raise InvalidInput(field, "expected at least one angle in degrees")
     infinite = next((i for i, v in enumerate(values) if not math.isfinite(v)), None)
     if infinite is not None:
         raise InvalidInput(field, f"angle {infinite + 1} is {values[infinite]:g}; give finite angles in degrees")
+    outside = next((i for i, v in enumerate(values) if not 0.0 <= v <= 90.0), None)
+    if outside is not None:
+        raise InvalidInput(field, f"angle {outside + 1} is {values[outside]:g} deg; chute angles from the vertical "
+                                  "lie in [0, 90] deg")
     check_degrees(values, field)
     return [math.radians(v) for v in values]
 
@@ -72,13 +80,22 @@ def parse_notation(text: str, field: str, gears: Sequence[int]) -> tuple[Gear, .
     if len(parts) not in (2, 3):
         raise InvalidInput(field, "expected angles/rings[/gears], e.g. 42,40,38/3,3,2")
     angles = parse_angles(parts[0], field)
-    try:
-        rings = [int(v) for v in parts[1].split(",")]
-        numbers = [int(v) for v in parts[2].split(",")] if len(parts) == 3 else list(gears[:len(angles)])
-    except ValueError:
-        raise InvalidInput(field, "rings and gears must be integers") from None
+    rings = _integers(parts[1], field, "rings")
+    numbers = _integers(parts[2], field, "gear") if len(parts) == 3 else list(gears[:len(angles)])
     if len(parts) == 2 and len(angles) > len(gears):
         raise InvalidInput(field, f"{len(angles)} angles, but the furnace has {len(gears)} gears {list(gears)}")
     if not len(angles) == len(rings) == len(numbers):
         raise InvalidInput(field, f"{len(angles)} angles, {len(rings)} ring counts and {len(numbers)} gears")
     return tuple(Gear(n, a, r) for n, a, r in zip(numbers, angles, rings))
+
+
+def _integers(text: str, field: str, what: str) -> list[int]:
+    """Comma-separated integers of the notation's part ``what`` (``rings``, ``gear``), each refused by its entry."""
+    values = []
+    for i, entry in enumerate(text.split(","), 1):
+        try:
+            values.append(int(entry))
+        except ValueError:
+            raise InvalidInput(f"{field}, entry {i} ({what})", f"must be an integer, got {shown(entry.strip())}") \
+                from None
+    return values

@@ -183,8 +183,18 @@ def test_a_pace_that_would_last_more_than_a_year_is_refused_naming_speed(tmp_pat
     (["correct", "--stock-line", "3", "--ore", "40,-inf/3,3"],
      "error: --ore: angle 2 is -inf; give finite angles in degrees\n"),
     (["trajectory", "--angles", ","], "error: --angles: expected at least one angle in degrees\n"),
+    (["trajectory", "--angles", "20,,30"],  # was read as 20,30
+     "error: --angles: angle 2 is empty: give one number of degrees between each pair of commas\n"),
+    (["correct", "--stock-line", "3", "--ore", "42,,40/3,3"],
+     "error: --ore: angle 2 is empty: give one number of degrees between each pair of commas\n"),
+    (["trajectory", "--angles", "20,-5"],
+     "error: --angles: angle 2 is -5 deg; chute angles from the vertical lie in [0, 90] deg\n"),
+    (["correct", "--stock-line", "3", "--ore", "42,40/3,,3"],  # was "rings and gears must be integers"
+     "error: --ore, entry 2 (rings): must be an integer, got ''\n"),
+    (["correct", "--stock-line", "3", "--coke", "42,40/3,3/9,x"], ("error: --coke, entry 2 (gear): must be an "
+                                                                  "integer, got 'x'\n")),
 ])
-def test_an_angle_that_is_no_finite_number_is_named_by_its_place(args, stderr):
+def test_an_angle_or_an_entry_of_a_matrix_that_is_wrong_is_named_by_its_place(args, stderr):
     """Was "expected at least one finite angle in degrees", with a finite angle given."""
     done = burden(*args)
     assert (done.returncode, done.stdout, done.stderr) == (2, "", stderr)

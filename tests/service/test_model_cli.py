@@ -153,7 +153,7 @@ def test_correct_table_reports_the_solver():
     (("charge", "--stock-line", "1.66", "--effect", "landing=surface", "--warmup", "1"),
      "error: --coke, gear 4: ring 16 of the batch: tip_buried"),  # was "--coke (gear_4)"
     (("charge", "--stock-line", "3", "--cells", "2"), "error: --cells: must be an integer in [4, 4096]"),
-    (("trajectory", "--angles", "95"), "error: --angles: must lie in [0, 90] deg"),
+    (("trajectory", "--angles", "95"), "error: --angles: angle 1 is 95 deg; chute angles from the vertical lie in"),
     (("correct", "--stock-line", "3", "--ore", "42,40/3"), "--ore"),
     (("trajectory", "--material", "slag"), "error: --material: unknown value 'slag'"),
     (("trajectory", "--angles", "20,abc"), "--angles"),
