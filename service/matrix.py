@@ -48,7 +48,23 @@ def to_rows(gears: Iterable[Gear]) -> list[dict]:
 
 
 def parse_angles(text: str, field: str = "--angles") -> list[float]:
-    """Comma-separated degrees, as radians; refused where they look like radians (:func:`check_degrees`)."""
+    """Comma-separated degrees from the vertical, in [0, 90] deg, as radians; refused where they look like
+    radians (:func:`check_degrees`)."""
+    values = _degrees(text, field)
+    outside = next((i for i, v in enumerate(values) if not 0.0 <= v <= 90.0), None)
+    if outside is not None:
+        raise InvalidInput(field, f"angle {outside + 1} is {values[outside]:g} deg; chute angles from the vertical "
+                                  "lie in [0, 90] deg")
+    return _radians(values, field)
+
+
+def _radians(degrees: list[float], field: str) -> list[float]:
+    check_degrees(degrees, field)
+    return [math.radians(v) for v in degrees]
+
+
+def _degrees(text: str, field: str) -> list[float]:
+    """Comma-separated finite numbers [deg], each entry given."""
     entries = [v.strip() for v in text.split(",")]
     if not any(entries):
         raise InvalidInput(field, "expected at least one angle in degrees")
@@ -62,12 +78,7 @@ def parse_angles(text: str, field: str = "--angles") -> list[float]:
     infinite = next((i for i, v in enumerate(values) if not math.isfinite(v)), None)
     if infinite is not None:
         raise InvalidInput(field, f"angle {infinite + 1} is {values[infinite]:g}; give finite angles in degrees")
-    outside = next((i for i, v in enumerate(values) if not 0.0 <= v <= 90.0), None)
-    if outside is not None:
-        raise InvalidInput(field, f"angle {outside + 1} is {values[outside]:g} deg; chute angles from the vertical "
-                                  "lie in [0, 90] deg")
-    check_degrees(values, field)
-    return [math.radians(v) for v in values]
+    return values
 
 
 def parse_notation(text: str, field: str, gears: Sequence[int]) -> tuple[Gear, ...]:
@@ -79,7 +90,7 @@ def parse_notation(text: str, field: str, gears: Sequence[int]) -> tuple[Gear, .
     parts = text.split("/")
     if len(parts) not in (2, 3):
         raise InvalidInput(field, "expected angles/rings[/gears], e.g. 42,40,38/3,3,2")
-    angles = parse_angles(parts[0], field)
+    angles = _radians(_degrees(parts[0], field), field)  # the gears' checks name one outside the tilt range
     rings = _integers(parts[1], field, "rings")
     numbers = _integers(parts[2], field, "gear") if len(parts) == 3 else list(gears[:len(angles)])
     if len(parts) == 2 and len(angles) > len(gears):

@@ -189,6 +189,8 @@ def test_a_pace_that_would_last_more_than_a_year_is_refused_naming_speed(tmp_pat
      "error: --ore: angle 2 is empty: give one number of degrees between each pair of commas\n"),
     (["trajectory", "--angles", "20,-5"],
      "error: --angles: angle 2 is -5 deg; chute angles from the vertical lie in [0, 90] deg\n"),
+    (["correct", "--stock-line", "3", "--ore", "-5/3"],
+     "error: --ore, entry 1 (angle): must lie in [0, 90] deg, got -5\n"),
     (["correct", "--stock-line", "3", "--ore", "42,40/3,,3"],  # was "rings and gears must be integers"
      "error: --ore, entry 2 (rings): must be an integer, got ''\n"),
     (["correct", "--stock-line", "3", "--coke", "42,40/3,3/9,x"], ("error: --coke, entry 2 (gear): must be an "
