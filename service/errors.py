@@ -29,7 +29,7 @@ from starlette.exceptions import HTTPException
 from starlette.requests import ClientDisconnect
 from starlette.routing import Match
 
-from burden.model.errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, UnknownName
+from burden.model.errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, UnknownName, shown
 
 from .schemas import PATTERN_RULES
 
@@ -255,7 +255,7 @@ def type_reason(error: dict) -> str:
     if error["type"] == "float_type" and isinstance(value, int) and not isinstance(value, bool):
         return f"is out of range: {TOO_LARGE_FOR_A_FLOAT}"
     if error["type"] == "string_pattern_mismatch" and error["ctx"]["pattern"] in PATTERN_RULES:
-        return f"{PATTERN_RULES[error['ctx']['pattern']]}, got {_cut(repr(value))}"
+        return f"{PATTERN_RULES[error['ctx']['pattern']]}, got {shown(value)}"
     reason = TYPE_REASONS.get(error["type"])
     if reason is None:
         return pydantic_reason(error)

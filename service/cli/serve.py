@@ -15,8 +15,6 @@ from .options import fail
 
 STARTUP_FAILURE = 3
 """The status of a start that failed inside uvicorn (its lifespan), as ``uvicorn.run`` ends it."""
-MAX_SHOWN = 80
-"""The longest refused value a bad setting's reason shows, in characters."""
 OPTIONS = {"host": "--host", "port": "--port", "db": "--db", "furnace_file": "--furnace"}
 """The setting each option of ``burden serve`` gives."""
 
@@ -88,6 +86,8 @@ def setting_reason(error: dict) -> str:
     """pydantic's reason for a refused setting, then the value it got, and how to write it where the
     value carries a unit or is a whole number written as a float (:func:`~burden.service.config.unit_slip`).
     A validator's own reason already says what it got; the API key is never shown."""
+    from burden.model.errors import shown
+
     from ..config import unit_slip
     from ..errors import pydantic_reason
 
@@ -95,5 +95,4 @@ def setting_reason(error: dict) -> str:
     if error["type"] == "value_error" or field == "api_key":
         return reason
     slip = unit_slip(field, value, whole=error["type"] == "int_parsing") if isinstance(value, str) else None
-    shown = repr(value) if len(repr(value)) <= MAX_SHOWN else repr(value)[:MAX_SHOWN] + "..."
-    return f"{reason}, got {shown}" + (f": {slip}" if slip else "")
+    return f"{reason}, got {shown(value)}" + (f": {slip}" if slip else "")

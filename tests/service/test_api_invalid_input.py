@@ -12,6 +12,7 @@ import json
 
 import pytest
 
+from burden.model.errors import shown
 from burden.service.config import Settings
 from burden.service.schemas import MATRIX_EXAMPLE
 from tests.paper import WIDE_STOCK_LINES, furnace_file
@@ -150,10 +151,10 @@ def test_out_of_range_and_unknown_values_are_refused(shared_client, path, body, 
 def test_a_bad_dump_id_is_told_the_rule_in_words_in_a_body_and_in_a_path(shared_client, dump_id):
     rule = "must be 1 to 128 letters, digits and . _ : - (it appears in URLs), the first a letter or a digit"
     item = assert_refused(shared_client.post("/v1/dumps", json=dump_body(dump_id)), "dump_id")
-    assert item["reason"] == f"{rule}, got {dump_id!r}"
+    assert item["reason"] == f"{rule}, got {shown(dump_id)}"
     if "/" not in dump_id:
         item = assert_refused(shared_client.get(f"/v1/dumps/{dump_id}"), "dump_id")
-        assert item["reason"] == f"{rule}, got {dump_id!r}"
+        assert item["reason"] == f"{rule}, got {shown(dump_id)}"
 
 
 def test_a_what_if_still_reads_a_number_written_as_text(shared_client):
