@@ -15,6 +15,7 @@ when the dump log cannot be served; ``burden serve`` prints it and exits with st
 from __future__ import annotations
 
 import email.message
+import json
 import re
 from types import UnionType
 from typing import Annotated, Any, Union, get_args, get_origin
@@ -57,6 +58,10 @@ GIVEN_INSTEAD = {bool: "true or false", str: "text", float: "a number with a dec
                  list: "an array", dict: "an object", type(None): "null"}
 """What a type error's value was, by its JSON type, where a reason says what it must not be: the
 what-ifs read text as a number, so only what was sent is named."""
+ECHOED_TYPES = frozenset({"greater_than", "greater_than_equal", "less_than", "less_than_equal", "finite_number",
+                          "literal_error", "int_parsing", "float_parsing", "int_from_float", "string_too_short",
+                          "string_too_long", "datetime_parsing", "timezone_aware"})
+"""pydantic's errors of one value whose message does not say that value: the reason adds it."""
 
 
 class LogConflict(BurdenError):
@@ -250,17 +255,23 @@ def type_reason(error: dict) -> str:
     """The reason of a pydantic error: for a type error, what to send instead (:data:`TYPE_REASONS`)
     and what was sent (:data:`GIVEN_INSTEAD`), except for an integer too large for a float, which is a
     JSON number, just out of range; for a pattern with a rule in words (:data:`PATTERN_RULES`), the
-    rule and what was sent; else :func:`pydantic_reason`."""
+    rule and what was sent; else :func:`pydantic_reason`, and the value for :data:`ECHOED_TYPES`."""
     value = error.get("input")
     if error["type"] == "float_type" and isinstance(value, int) and not isinstance(value, bool):
         return f"is out of range: {TOO_LARGE_FOR_A_FLOAT}"
     if error["type"] == "string_pattern_mismatch" and error["ctx"]["pattern"] in PATTERN_RULES:
-        return f"{PATTERN_RULES[error['ctx']['pattern']]}, got {shown(value)}"
+        return f"{PATTERN_RULES[error['ctx']['pattern']]}, got {_echo(value)}"
     reason = TYPE_REASONS.get(error["type"])
     if reason is None:
-        return pydantic_reason(error)
+        reason = pydantic_reason(error)
+        return f"{reason}, got {_echo(value)}" if error["type"] in ECHOED_TYPES else reason
     given = GIVEN_INSTEAD.get(type(value))
     return f"{reason}, not {given}" if given else reason
+
+
+def _echo(value) -> str:
+    """A refused value as its reason says it: JSON's words for null, true and false, else :func:`shown`."""
+    return json.dumps(value) if value is None or isinstance(value, bool) else shown(value)
 
 
 def _validation_item(request: Request, error: dict) -> dict:

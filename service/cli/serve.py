@@ -83,16 +83,14 @@ def _setting_name(loc: tuple, overrides: dict) -> str:
 
 
 def setting_reason(error: dict) -> str:
-    """pydantic's reason for a refused setting, then the value it got, and how to write it where the
-    value carries a unit or is a whole number written as a float (:func:`~burden.service.config.unit_slip`).
-    A validator's own reason already says what it got; the API key is never shown."""
-    from burden.model.errors import shown
-
+    """The reason for a refused setting as a request's (:func:`~burden.service.errors.type_reason`: the
+    value it got), and how to write it where the value carries a unit or is a whole number written as a
+    float (:func:`~burden.service.config.unit_slip`). The API key is never shown."""
     from ..config import unit_slip
-    from ..errors import pydantic_reason
+    from ..errors import pydantic_reason, type_reason
 
-    reason, value, field = pydantic_reason(error), error.get("input"), str(error["loc"][0])
-    if error["type"] == "value_error" or field == "api_key":
-        return reason
+    value, field = error.get("input"), str(error["loc"][0])
+    if field == "api_key":
+        return pydantic_reason(error)
     slip = unit_slip(field, value, whole=error["type"] == "int_parsing") if isinstance(value, str) else None
-    return f"{reason}, got {shown(value)}" + (f": {slip}" if slip else "")
+    return type_reason(error) + (f": {slip}" if slip else "")

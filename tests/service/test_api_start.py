@@ -395,7 +395,7 @@ def test_a_furnace_file_that_is_not_utf8_is_refused_by_burden_serve(tmp_path):
 
 @pytest.mark.parametrize("effects, words", [
     ("{landing: surface", ("BURDEN_DUMP_EFFECTS", "not valid JSON")),
-    ('["landing"]', ("BURDEN_DUMP_EFFECTS", "dictionary")),
+    ('["landing"]', ("bad setting: BURDEN_DUMP_EFFECTS: must be a JSON object, not an array",)),
     ('{"coriolis": "maybe"}', ("bad setting: BURDEN_DUMP_EFFECTS: coriolis: must be true or false",)),
     ('{"sideways": true}', ("bad setting: BURDEN_DUMP_EFFECTS: unknown value 'sideways'", "landing")),
 ])

@@ -115,6 +115,20 @@ def test_a_wrong_container_or_a_null_is_named_as_json_names_it(shared_client):
         assert (item["field"], item["reason"]) == (field, f"must be a JSON {reason}"), path
 
 
+def test_a_range_or_choice_refusal_ends_with_the_value_it_got(shared_client):
+    """pydantic's "Input should be less than or equal to 90" did not say what was sent."""
+    first, *rest = MATRIX_EXAMPLE["coke"]
+    dump = {**dump_body("echo-1", "coke", batch_mass_kg=-1, matrix=[{**first, "angle_deg": 95}, *rest]),
+            "material": None}
+    answer = shared_client.post("/v1/dumps", json=dump)
+    assert {item["field"]: item["reason"] for item in answer.json()["detail"]} == {
+        "material": "Input should be 'ore' or 'coke', got null",
+        "batch_mass_kg": "Input should be greater than 0, got -1",
+        "matrix[0].angle_deg": "Input should be less than or equal to 90, got 95"}
+    item = refusal(shared_client.get("/v1/dumps", params={"limit": "1e3"}))
+    assert item["reason"] == "Input should be a valid integer, unable to parse string as an integer, got '1e3'"
+
+
 def test_a_type_refusal_names_what_was_sent_not_what_the_route_reads(shared_client):
     """A what-if reads "3.0" as 3.0, so its refusal of true must not say "not text"."""
     body = {**CORRECTION, "scene": {"outputs": ["angles", "ratio_profile"], "numerics": {"warmup_charges": True}}}
