@@ -248,8 +248,8 @@ def unit_slip(field: str, text: str, whole: bool) -> str | None:
     value = number * table[unit.lower()] / size
     if not math.isfinite(value):
         return None
-    shown = f"{round(value)}" if whole else f"{value:g}"
-    return f"the setting is in {own}: {match[1]} {unit} is {shown}"
+    written = f"{round(value)}" if whole else f"{value:g}"
+    return f"the setting is in {own}: {match[1]} {unit} is {written}"
 
 
 def nearest_setting(variable: str) -> str | None:
