@@ -326,6 +326,11 @@ def _material(name: str, spec: _Table) -> Callable[[], Material]:
     return lambda: Material(**parts)
 
 
+BLEND_ROUNDING = 0.005
+"""How far a blend's mass fractions may sum past 1, as fractions written to two decimals do (0.34 + 0.33
++ 0.34)."""
+
+
 def _blend(name: str, spec: _Table, materials: Mapping[str, Material]) -> Callable[[], Material]:
     weights = spec.table("blend")
     fractions = {part: weights.number(part) for part in list(weights.keys())}
@@ -334,6 +339,11 @@ def _blend(name: str, spec: _Table, materials: Mapping[str, Material]) -> Callab
     friction, density, repose = spec.number("friction"), spec.number("bulk_density_kg_m3"), _repose(spec)
 
     def make() -> Material:
+        total = sum(fractions.values())
+        if total > 1.0 + BLEND_ROUNDING:
+            raise InvalidInput(f"{spec.path}.blend", f"the mass fractions sum to {total:g}, more than the whole "
+                                                     "blend (1); a part left out, such as the paper's 5 % lump, is "
+                                                     "simply not listed")
         parts = {choose(materials, part, f"{spec.path}.blend"): w for part, w in fractions.items()}
         made = blend(name, parts, friction=friction, bulk_density=density, repose=repose)
         if made.kind != kind:

@@ -120,6 +120,17 @@ def test_implausible_values_are_refused_with_the_range_and_the_likely_slip(tmp_p
     assert hint in reasons[key]
 
 
+def test_a_blend_whose_mass_fractions_sum_past_one_is_refused(tmp_path):
+    """Each fraction was checked alone, and the weights normalised: 0.75 + 0.30 (for 0.20) was read as
+    71 % sinter and 29 % pellet."""
+    blend = "blend = { sinter = 0.75, pellet = 0.20 }"
+    with pytest.raises(FurnaceFileInvalid) as caught:
+        load_furnace(edited(tmp_path, (blend, "blend = { sinter = 0.75, pellet = 0.30 }")))
+    assert dict(caught.value.problems)["materials.ore.blend"].startswith("the mass fractions sum to 1.05, more than")
+    rounded = load_furnace(edited(tmp_path, (blend, "blend = { sinter = 0.80, pellet = 0.204 }")))  # rounding
+    assert rounded.materials["ore"].kind == "ore"
+
+
 def test_every_problem_of_a_file_is_reported_at_once_with_the_nearest_key(tmp_path):
     path = edited(tmp_path, ("throat_diameter_m = 6.0", "throat_diameter_m = 9000"),
                   ("pipe_diameter_mm = 600.0", "pipe_diamter_mm = 600.0"), ("friction = 0.36", "friction = -1"))
