@@ -49,10 +49,16 @@ class Plausible:
         reason = f"{value:g} {self.unit} lies outside the plausible {self.low:g}-{self.high:g} {self.unit} ({self.why})"
         if self.from_horizontal and self.low <= 90.0 - value <= self.high:
             return f"{reason}: measured from the vertical? From the horizontal it is {90.0 - value:g} deg"
+        readings: dict[float, list[str]] = {}  # units of the same factor read alike (t/m^3, g/cm^3)
         for unit, factor in SLIPS[self.unit]:
             if self.low <= value * factor <= self.high:
-                return f"{reason}: did you mean {unit}? {value:g} {unit} is {value * factor:g} {self.unit}"
-        return reason
+                readings.setdefault(value * factor, []).append(unit)
+        if not readings:
+            return reason
+        units = " or ".join(unit for alike in readings.values() for unit in alike)
+        read = ", ".join(f"{value:g} {' or '.join(alike)} is {converted:g} {self.unit}"
+                         for converted, alike in readings.items())
+        return f"{reason}: did you mean {units}? {read}"
 
 
 RANGES = {

@@ -105,6 +105,11 @@ def edited(tmp_path, *replacements) -> Path:
     ("stack_angle_deg = 83.0", "stack_angle_deg = 8", "geometry.stack_angle_deg",
      "measured from the vertical? From the horizontal it is 82 deg"),
     ("speed_rpm = 8.0", "speed_rpm = 0.84", "chute.speed_rpm", "did you mean rad/s?"),
+    # was "did you mean mm? 140 mm is 0.14 m" alone, where the paper's 1.4 m is 140 cm
+    ("reference_stock_line_m = 1.4", "reference_stock_line_m = 140", "charging.reference_stock_line_m",
+     "did you mean mm or cm? 140 mm is 0.14 m, 140 cm is 1.4 m"),
+    ("bulk_density_kg_m3 = 530.0", "bulk_density_kg_m3 = 0.53", "materials.coke.bulk_density_kg_m3",
+     "did you mean t/m^3 or g/cm^3? 0.53 t/m^3 or g/cm^3 is 530 kg/m^3"),
     ("batch_mass_kg = { ore = 36000.0, coke = 8800.0 }", "batch_mass_kg = { ore = 36.0, coke = 8800.0 }",
      "charging.batch_mass_kg.ore", "did you mean t? 36 t is 36000 kg"),
     ("tilt_range_deg = [0.0, 50.0]", "tilt_range_deg = [0.0, 0.87]", "chute.tilt_range_deg",
