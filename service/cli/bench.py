@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Annotated
 
@@ -25,7 +26,8 @@ def accuracy(
     plot: Annotated[Path | None, plot_option(
         "Draw error against time (log-log) to this file; its extension names the format (.png, .pdf, "
         ".svg ...).")] = None,
-    only: Annotated[list[str] | None, typer.Option("--only", help="Run only these knobs (repeatable).")] = None,
+    only: Annotated[list[str] | None, typer.Option(
+        "--only", help="Run only these knobs (repeatable); grid_cells is read as \"grid cells\".")] = None,
 ):
     """Error against a converged reference (or the paper's DEM) and median time, knob by knob."""
     from tqdm import tqdm
@@ -33,8 +35,8 @@ def accuracy(
     from ..bench.accuracy import STUDIES
     from ..bench.report import accuracy_csv, accuracy_table
 
-    names = list(dict.fromkeys(only or STUDIES))  # a knob named twice runs once
-    unknown = [n for n in names if n not in STUDIES]
+    names = list(dict.fromkeys(map(_knob, only or STUDIES)))  # a knob named twice runs once
+    unknown = [given for given in only or () if _knob(given) not in STUDIES]
     try:
         if unknown:
             raise BurdenError("--only", f"unknown knob {shown(unknown[0])}; valid knobs are {', '.join(STUDIES)}")
@@ -54,6 +56,12 @@ def accuracy(
             save_figure(accuracy_figure(points), plot, dpi=120)
     except BurdenError as exc:
         fail(exc)
+
+
+def _knob(name: str) -> str:
+    """A knob's name as :data:`~burden.service.bench.accuracy.STUDIES` spells it: ``grid_cells``, ``Grid-Cells``
+    and ``grid cells`` alike, since a shell needs quotes around the spaces."""
+    return " ".join(re.split(r"[\s_-]+", name.strip().lower()))
 
 
 @bench.command()

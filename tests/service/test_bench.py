@@ -71,7 +71,7 @@ def test_bench_accuracy_cli_writes_csv_and_plot(tmp_path):
     from burden.service.cli import app
 
     out = CliRunner().invoke(app, ["bench", "accuracy", "--quick", "--only", "trajectory model",
-                                   "--only", "trajectory model",  # given twice, run once
+                                   "--only", "trajectory_model",  # given twice (as a shell writes it), run once
                                    "--csv", str(tmp_path / "a.csv"), "--plot", str(tmp_path / "a.png")])
     assert out.exit_code == 0, out.output
     rows = list(csv.DictReader((tmp_path / "a.csv").open()))
