@@ -27,7 +27,7 @@ from .correction import CORRECTIONS
 from .errors import TOO_LARGE_FOR_A_FLOAT, BurdenError, InvalidInput, choose, shown, shown_name
 from .furnace import Chute, Feeder, Furnace
 from .materials import AttenuationFit, InitialVelocityFit, Material, ReposeAngles, blend
-from .plausible import GEAR_LABELS, plausible_range, radians_slip
+from .plausible import GEAR_LABELS, SLIPS, plausible_range, radians_slip
 
 DEFAULT_FURNACE = "furnace_1080.toml"
 SLIP_MARGIN = 1.5
@@ -156,9 +156,11 @@ class FurnaceConfig:
 
 
 def _mass_slip(mass: float, low: float, high: float) -> str:
-    """The end of a refused batch's reason: the mass [kg] read as tonnes or as grams where that fits
-    the band ``low``-``high`` [kg], or that the mass is in kg."""
-    for unit, in_kg in (("t", mass * 1000.0), ("g", mass / 1000.0)):
+    """The end of a refused batch's reason: the mass [kg] read in a unit it is likely typed in
+    (:data:`~burden.model.plausible.SLIPS`: tonnes, grams) where that fits the band ``low``-``high`` [kg],
+    or that the mass is in kg."""
+    for unit, factor in SLIPS["kg"]:
+        in_kg = mass * factor
         if low <= in_kg <= high:
             return f"; did you mean {unit}? The mass is in kg: {amount(mass)} {unit} is {kilograms(in_kg)}"
     return "; the mass is in kg"
